@@ -1,0 +1,38 @@
+"""Open-loop manoeuvring input: body-frame tau as piecewise-constant segments, the same for every vessel."""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+from controllers.base import Observation
+
+
+class OpenLoop:
+    """tau(t) = tau of the last segment whose ``start`` is <= t; zero before the first segment.
+
+    ``segments`` is a sequence of ``(start (s), tau = [X (N), Y (N), N (N m)])`` with increasing starts. The harness
+    calls :meth:`act` once per control period, so a segment takes effect at the first control step at or after its
+    start.
+    """
+
+    def __init__(self, segments: Sequence[tuple[float, Sequence[float]]]):
+        self._starts = np.array([float(s) for s, _ in segments])
+        self._taus = np.array([np.asarray(tau, dtype=float) for _, tau in segments]).reshape(len(segments), 3)
+        if np.any(np.diff(self._starts) <= 0):
+            raise ValueError("segment starts must increase")
+        self._n = 0
+
+    def reset(self, n_vessels: int, control_period: float) -> None:
+        self._n = n_vessels
+
+    def tau_at(self, t: float) -> np.ndarray:
+        k = int(np.searchsorted(self._starts, t + 1e-9, side="right")) - 1  # 1e-9 s: starts on the control grid
+        return self._taus[k] if k >= 0 else np.zeros(3)
+
+    def act(self, observations: Sequence[Observation]) -> np.ndarray:
+        out = np.empty((len(observations), 3))
+        for row, obs in enumerate(observations):
+            out[row] = self.tau_at(obs.t)
+        return out

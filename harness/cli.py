@@ -1,0 +1,160 @@
+"""The ``cybership-harness`` command.
+
+Exit codes: 0 success, 1 a run whose claims failed (verdicts, once they exist), 2 invalid input (a bad scenario,
+option or output folder). Bad input is reported as one line per problem, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+DEFAULT_SCENARIO = "turning"
+EXIT_OK, EXIT_FAILED, EXIT_INVALID = 0, 1, 2
+RESULT_FILES = ("trajectory.npz", "summary.json", "recording.rrd")
+
+
+class InputError(Exception):
+    """Bad input that is not in the scenario file (an option, the output folder)."""
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="cybership-harness",
+        description="MuJoCo physics-backed validation harness for multi-vessel CyberShip II controllers.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+    run = sub.add_parser("run", help="run a scenario and write its results")
+    run.add_argument(
+        "scenario",
+        nargs="?",
+        default=DEFAULT_SCENARIO,
+        help=f"a scenario file, or the name of a bundled scenario (default: {DEFAULT_SCENARIO}; "
+        "see 'cybership-harness scenarios')",
+    )
+    run.add_argument("--out", type=Path, help="output folder (default: runs/<name>-<date>-<time>)")
+    run.add_argument("--duration", type=float, metavar="S", help="override the scenario's duration (s)")
+    run.add_argument("--overwrite", action="store_true", help="allow --out to name a folder with an earlier run")
+    sub.add_parser("scenarios", help="list the bundled scenarios")
+    sub.add_parser("fields", help="print the table of every scenario field (Markdown)")
+    models = sub.add_parser("models", help="check or regenerate the generated MJCF files in models/")
+    models.add_argument("--write", action="store_true", help="rewrite the files instead of checking them")
+    return parser
+
+
+def resolve_scenario(spec: str) -> Path:
+    """A path, or the name of a bundled scenario."""
+    from harness.resources import bundled_scenarios
+
+    path = Path(spec)
+    if path.exists() or path.suffix == ".toml" or "/" in spec:
+        return path
+    bundled = bundled_scenarios()
+    if spec in bundled:
+        return bundled[spec]
+    import difflib
+
+    close = difflib.get_close_matches(spec, list(bundled), n=1)
+    hint = f" (did you mean {close[0]!r}?)" if close else ""
+    raise InputError(f"{spec}: no such file, and no bundled scenario of that name{hint}; bundled: {', '.join(bundled)}")
+
+
+def _output_dir(out: Path | None, name: str, overwrite: bool) -> Path:
+    if out is None:
+        out = Path("runs") / f"{name}-{time.strftime('%Y%m%d-%H%M%S')}"
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out}: exists and is not a folder")
+    earlier = [f for f in RESULT_FILES if (out / f).exists()]
+    if earlier and not overwrite:
+        raise InputError(f"--out {out}: holds an earlier run ({', '.join(earlier)}); pass --overwrite to replace it")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"--out {out}: cannot create the folder: {exc.strerror}") from None
+    return out
+
+
+def _cmd_run(args) -> int:
+    from harness import scenario as scenario_mod
+
+    scenario = scenario_mod.load(resolve_scenario(args.scenario))
+    if args.duration is not None:
+        scenario = scenario.with_duration(args.duration)
+    out = _output_dir(args.out, scenario.name, args.overwrite)
+
+    from harness import runner
+
+    print(f"scenario {scenario.name}: {scenario.fleet.n} vessels, {scenario.duration:g} s, "
+          f"controller {scenario.controller.kind}, disturbance {scenario.disturbance.kind}")
+    started = time.perf_counter()
+    trajectory, sim = runner.run(scenario)
+    wall = time.perf_counter() - started
+    trajectory.save(out / "trajectory.npz")
+    warnings = sim.warnings()
+    print(f"simulated {scenario.duration:g} s in {wall:.2f} s wall ({scenario.duration / wall:.1f}x real time)")
+    if warnings:
+        print("MuJoCo warnings: " + ", ".join(f"{k} x{v}" for k, v in warnings.items()))
+    print(f"wrote {out / 'trajectory.npz'} ({len(trajectory.t)} samples)")
+    return EXIT_FAILED if warnings else EXIT_OK
+
+
+def _cmd_scenarios(args) -> int:
+    from harness.resources import bundled_scenarios
+    from harness.scenario import ScenarioError, load
+
+    for name, path in bundled_scenarios().items():
+        try:
+            s = load(path)
+            print(f"{name:24s} {s.fleet.n:4d} vessels  {s.duration:7g} s  {s.description}")
+        except ScenarioError as exc:  # a bundled file that does not validate is a bug; show it, keep listing
+            print(f"{name:24s} INVALID: {exc.problems[0]}")
+    return EXIT_OK
+
+
+def _cmd_fields(args) -> int:
+    from harness.scenario import fields_markdown
+
+    print(fields_markdown())
+    return EXIT_OK
+
+
+def _cmd_models(args) -> int:
+    from harness.fleet import generated_models, write_models
+    from harness.resources import models_dir
+
+    if args.write:
+        written = write_models()
+        print(f"wrote {', '.join(written)}" if written else "models are up to date")
+        return EXIT_OK
+    stale = [n for n, text in generated_models().items() if not (models_dir() / n).exists() or (models_dir() / n).read_text() != text]
+    if stale:
+        print(f"out of date: {', '.join(stale)} (run 'cybership-harness models --write')")
+        return EXIT_FAILED
+    print("models are up to date")
+    return EXIT_OK
+
+
+def main(argv=None) -> int:
+    args = _parser().parse_args(argv)
+    from harness.scenario import ScenarioError
+
+    try:
+        return {"run": _cmd_run, "scenarios": _cmd_scenarios, "fields": _cmd_fields, "models": _cmd_models}[
+            args.command
+        ](args)
+    except ScenarioError as exc:
+        for line in str(exc).splitlines():
+            print(f"error: {line}", file=sys.stderr)
+        return EXIT_INVALID
+    except InputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_INVALID
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

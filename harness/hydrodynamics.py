@@ -1,0 +1,213 @@
+"""Hydrodynamics MuJoCo lacks, applied in every physics step through the passive callback.
+
+MuJoCo's rigid body (mass m at x_g, I_z about CO; see :mod:`harness.fleet`) already gives the rigid-body part of
+eq. (2), ``M_RB nu_dot + C_RB(nu) nu``. This module adds everything else in eq. (2) of Sun & Ge (2014):
+
+* the added mass M_A = M - M_RB, applied **exactly**: ``R M_A R^T`` is added to the vessel's 3x3 block of MuJoCo's
+  mass matrix ``d.M`` and the matrix is refactored (``mj_factorM``), so qacc solves the full system
+  ``(M_RB + M_A) nu_dot = ...`` of the current step. No lagged accelerations are used;
+* the added-mass Coriolis terms ``C_A(nu) nu = C(nu) nu - C_RB(nu) nu`` (C of eq. (2), C_RB of the rigid body);
+* the full nonlinear damping ``D(nu) nu`` with every coefficient of :class:`harness.params.VesselParameters`;
+* the environmental force ``R(psi)^T d(t)``, with d in the earth frame (:mod:`harness.disturbances`).
+
+Derivation. With qvel = R nu (eq. (1)) and R_dot = R S(r), nu_dot = R^T qacc - S(r) nu, where S(r) nu = [-r v, r u, 0].
+The body-frame force MuJoCo lacks is f = -M_A nu_dot - C_A(nu) nu - D(nu) nu + R^T d, a generalised force R f, so
+
+    (M_mujoco + R M_A R^T) qacc = ... + R [M_A S(r) nu - C_A(nu) nu - D(nu) nu] + d.
+
+The matrix part goes into ``d.M``, the rest into ``d.qfrc_passive``.
+
+MuJoCo's passive callback is global to the process. One dispatcher looks the ``MjData`` up in a registry
+(:func:`register`), so several simulations, run one after another or interleaved, each get their own hydrodynamics
+and never each other's. An unregistered ``MjData`` gets nothing (or the callback that was installed before ours, if
+any). The dispatcher is installed only while the harness steps (:func:`installed`).
+
+Known limitation: MuJoCo projects contact constraints (``efc_AR``, used for constraint softness) in its position
+stage, before the passive callback runs, so during a vessel-vessel contact the constraint regulariser is computed
+from the rigid-body inertia; the contact dynamics themselves use the full mass matrix.
+"""
+
+from __future__ import annotations
+
+import weakref
+from contextlib import contextmanager
+from typing import Callable, Protocol
+
+import mujoco
+import numpy as np
+
+from harness.params import VesselParameters
+
+
+class Disturbance(Protocol):
+    """Environmental force d(t) of eq. (2), earth frame."""
+
+    def force(self, t: float) -> np.ndarray | None:
+        """(N, 3) array [Fx (N), Fy (N), Mz (N m)] per vessel at time t, or None for no force."""
+
+
+def _csr_position(model, row: int, col: int) -> int:
+    """Index into ``d.M`` (CSR, lower triangle) of entry (row, col), row >= col."""
+    start = model.M_rowadr[row]
+    cols = model.M_colind[start : start + model.M_rownnz[row]]
+    hits = np.flatnonzero(cols == col)
+    if len(hits) != 1:
+        raise RuntimeError(
+            f"MuJoCo's sparse mass matrix has no entry ({row}, {col}); the vessel block is not stored in full "
+            "(is the body 'simple'?), so the added mass cannot be applied exactly"
+        )
+    return int(start + hits[0])
+
+
+#: The velocity features that every term of f is linear in (see :func:`force_coefficients`).
+FEATURES = ("u", "|u|u", "u^3", "v", "|v|v", "|r|v", "r", "|v|r", "|r|r", "vr", "rr", "ur", "uv")
+
+
+def force_coefficients(p: VesselParameters) -> np.ndarray:
+    """W (13, 3) with f = phi(nu) W, phi the :data:`FEATURES`, f = M_A S(r) nu - C_A(nu) nu - D(nu) nu (body frame).
+
+    Worked out from eq. (2) once, so the callback does one matrix product. With a_ij the entries of M_A and
+    c13 = -m22 v - m23 r, c23 = m11 u (paper), C_RB nu = [-m x_g r^2 - m v r, m u r, m x_g u r] (rigid body):
+
+    * f_X = -a11 v r - c13 r + (C_RB nu)_X - d11 u           = (m22 - m11) v r + a23 r^2 - d11(u) u
+    * f_Y =  a22 u r - c23 r + (C_RB nu)_Y - d22 v - d23 r   = (a22 - a11) u r - d22(nu) v - d23(nu) r
+    * f_N =  a32 u r + c13 u + c23 v + (C_RB nu)_N - d32 v - d33 r = (m11 - m22) u v - d32(nu) v - d33(nu) r
+
+    (the u r terms of f_N cancel because a32 = a23). The damping terms carry every coefficient of the table, e.g.
+    -d11(u) u = X_u u + X_|u|u |u| u + X_uuu u^3.
+    """
+    ma = p.added_mass_matrix
+    W = np.zeros((len(FEATURES), 3))
+    col = {name: i for i, name in enumerate(FEATURES)}
+    W[col["u"], 0], W[col["|u|u"], 0], W[col["u^3"], 0] = p.X_u, p.X_absu_u, p.X_uuu
+    for axis, (lin_v, vv, rv, lin_r, vr, rr) in (
+        (1, (p.Y_v, p.Y_absv_v, p.Y_absr_v, p.Y_r, p.Y_absv_r, p.Y_absr_r)),
+        (2, (p.N_v, p.N_absv_v, p.N_absr_v, p.N_r, p.N_absv_r, p.N_absr_r)),
+    ):
+        W[col["v"], axis], W[col["|v|v"], axis], W[col["|r|v"], axis] = lin_v, vv, rv
+        W[col["r"], axis], W[col["|v|r"], axis], W[col["|r|r"], axis] = lin_r, vr, rr
+    W[col["vr"], 0] = p.m22 - p.m11
+    W[col["rr"], 0] = ma[1, 2]
+    W[col["ur"], 1] = ma[1, 1] - ma[0, 0]
+    W[col["uv"], 2] = p.m11 - p.m22
+    return W
+
+
+class Hydrodynamics:
+    """The eq. (2) terms MuJoCo lacks, for every vessel of one fleet model (see the module docstring).
+
+    Vectorised over vessels with numpy. ``index`` is a :class:`harness.fleet.FleetIndex`.
+    """
+
+    def __init__(self, model, index, params: VesselParameters, disturbance: Disturbance | None = None):
+        self.params = params
+        self.disturbance = disturbance
+        self._dof = index.dof  # (N, 3)
+        self._psi = index.qpos[:, 2]
+        # Lower-triangle entries of each vessel's 3x3 block: (0,0) (1,0) (1,1) (2,0) (2,1) (2,2).
+        pairs = ((0, 0), (1, 0), (1, 1), (2, 0), (2, 1), (2, 2))
+        self._mpos = np.array(
+            [[_csr_position(model, dofs[a], dofs[b]) for a, b in pairs] for dofs in index.dof]
+        ).T.copy()  # (6, N), all distinct
+        self._block = np.empty(self._mpos.shape)
+        ma = params.added_mass_matrix
+        self._a11, self._a22, self._a23, self._a33 = ma[0, 0], ma[1, 1], ma[1, 2], ma[2, 2]
+        self._W = force_coefficients(params)
+        self._phi = np.empty((len(self._psi), len(FEATURES)))
+        self._block[5] = self._a33
+
+    def body_force(self, nu: np.ndarray) -> np.ndarray:
+        """f = M_A S(r) nu - C_A(nu) nu - D(nu) nu, body frame, (N, 3), for nu (N, 3): eq. (2) less M_RB, C_RB."""
+        u, v, r = nu[:, 0], nu[:, 1], nu[:, 2]
+        phi = self._phi if len(nu) == len(self._phi) else np.empty((len(nu), len(FEATURES)))
+        phi[:, 0] = u
+        phi[:, 1] = np.abs(u) * u
+        phi[:, 2] = u * u * u
+        phi[:, 3] = v
+        phi[:, 4] = np.abs(v) * v
+        phi[:, 5] = np.abs(r) * v
+        phi[:, 6] = r
+        phi[:, 7] = np.abs(v) * r
+        phi[:, 8] = np.abs(r) * r
+        phi[:, 9] = v * r
+        phi[:, 10] = r * r
+        phi[:, 11] = u * r
+        phi[:, 12] = u * v
+        return phi @ self._W
+
+    def __call__(self, m, d) -> None:
+        psi = d.qpos[self._psi]
+        c, s = np.cos(psi), np.sin(psi)
+        qv = d.qvel[self._dof]  # (N, 3): x_dot, y_dot, r (world)
+        nu = np.empty_like(qv)
+        nu[:, 0] = c * qv[:, 0] + s * qv[:, 1]
+        nu[:, 1] = -s * qv[:, 0] + c * qv[:, 1]
+        nu[:, 2] = qv[:, 2]
+        f = self.body_force(nu)
+        gen = np.empty_like(f)
+        gen[:, 0] = c * f[:, 0] - s * f[:, 1]
+        gen[:, 1] = s * f[:, 0] + c * f[:, 1]
+        gen[:, 2] = f[:, 2]
+        if self.disturbance is not None:
+            dist = self.disturbance.force(d.time)
+            if dist is not None:
+                gen += dist  # R (R^T d) = d: an earth-frame force enters the world-frame joints as it is
+        d.qfrc_passive[self._dof] += gen
+        # R M_A R^T, lower triangle (0,0) (1,0) (1,1) (2,0) (2,1) (2,2); M_A = [[a11,0,0],[0,a22,a23],[0,a23,a33]].
+        a11, a22, a23 = self._a11, self._a22, self._a23
+        cc, ss = c * c, s * s
+        blk = self._block
+        blk[0] = a11 * cc + a22 * ss
+        blk[1] = (a11 - a22) * c * s
+        blk[2] = a11 * ss + a22 * cc
+        blk[3] = -a23 * s
+        blk[4] = a23 * c  # blk[5] = a33, set once
+        d.M[self._mpos] += blk
+        mujoco.mj_factorM(m, d)
+
+
+# --- the process-wide callback -----------------------------------------------------------------------------------
+
+_HANDLERS: dict[int, Callable] = {}
+_previous: list = [None]  # the callback that was installed when ours went in, chained for other MjData
+
+
+def _dispatch(m, d) -> None:
+    handler = _HANDLERS.get(d._address)
+    if handler is not None:
+        handler(m, d)
+    elif _previous[0] is not None:
+        _previous[0](m, d)
+
+
+def register(data, handler: Callable) -> None:
+    """Run ``handler(m, d)`` in the passive stage of ``data``'s steps taken inside :func:`installed`."""
+    address = data._address
+    _HANDLERS[address] = handler
+    weakref.finalize(data, _HANDLERS.pop, address, None)
+
+
+def unregister(data) -> None:
+    """Stop applying hydrodynamics to ``data``."""
+    _HANDLERS.pop(data._address, None)
+
+
+@contextmanager
+def installed():
+    """Install the dispatcher as MuJoCo's passive callback for the duration of a block of steps.
+
+    The callback is global to the process and, while a Python callable is installed, MuJoCo cannot compile a model
+    (its compiler runs the callback on an internal MjData that has no Python wrapper, and compiling fails with
+    "Python exception raised"). So it is installed only around stepping, and whatever was there before is restored.
+    """
+    current = mujoco.get_mjcb_passive()
+    if current is _dispatch:  # nested
+        yield
+        return
+    _previous[0] = current
+    mujoco.set_mjcb_passive(_dispatch)
+    try:
+        yield
+    finally:
+        mujoco.set_mjcb_passive(current)
+        _previous[0] = None

@@ -1,0 +1,136 @@
+"""The truth model's parameter table: CyberShip II, 3 DOF (surge, sway, yaw).
+
+This module is the *only* place where a physical constant of the vessel is written down. The MJCF files in
+``models/`` are generated from it (:mod:`harness.fleet`), the hydrodynamics callback reads it
+(:mod:`harness.hydrodynamics`), and the tests check the compiled ``MjModel`` against it.
+
+Source: R. Skjetne, T. I. Fossen, P. V. Kokotovic, *Adaptive maneuvering, with experiments, for a model ship in a
+marine control laboratory*, Automatica 41(2):289-298, 2005 (identification in R. Skjetne, O. N. Smogeli,
+T. I. Fossen, *Modeling, identification, and adaptive maneuvering of CyberShip II*, MIC 25(1), 2004). This is the
+parameter set Sun & Ge (2014) cite as [26]. The positive N_v, N_|v|v, N_|r|v and N_|v|r are real, not typos.
+A second set circulates (Y_v = -0.8612, Y_|v|v = -36.2823, ...) and MSS ``initCS2.m`` is a different, linear model;
+neither is used here.
+
+Notation follows eq. (2) of the paper: ``M nu_dot = tau - C(nu) nu - D(nu) nu + R(psi)^T d``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+import numpy as np
+
+CITATION = (
+    "Skjetne, Fossen & Kokotovic, Automatica 41(2):289-298, 2005 (identified in Skjetne, Smogeli & Fossen, "
+    "MIC 25(1), 2004); cited by Sun & Ge (2014) as [26]"
+)
+
+
+def _p(value: float, unit: str, meaning: str) -> float:
+    return field(default=value, metadata={"unit": unit, "meaning": meaning})
+
+
+@dataclass(frozen=True)
+class VesselParameters:
+    """Rigid-body, added-mass and damping coefficients of one vessel, with units (eq. (2) of the paper).
+
+    Hydrodynamic derivatives use SNAME notation: ``X_udot`` is dX/d(u_dot), ``Y_absv_v`` is Y_|v|v, and so on.
+    ``I_z`` is the yaw inertia about the body origin CO (not about the centre of gravity).
+    """
+
+    name: str = field(default="cybership2", metadata={"unit": "", "meaning": "model name"})
+    m: float = _p(23.800, "kg", "mass")
+    I_z: float = _p(1.760, "kg m^2", "yaw moment of inertia about the body origin CO")
+    x_g: float = _p(0.046, "m", "x coordinate of the centre of gravity in the body frame")
+    X_udot: float = _p(-2.0, "kg", "surge added mass")
+    Y_vdot: float = _p(-10.0, "kg", "sway added mass")
+    Y_rdot: float = _p(0.0, "kg m", "sway added mass due to yaw acceleration")
+    N_vdot: float = _p(0.0, "kg m", "yaw added mass due to sway acceleration")
+    N_rdot: float = _p(-1.0, "kg m^2", "yaw added moment of inertia")
+    X_u: float = _p(-0.72253, "kg/s", "linear surge damping")
+    X_absu_u: float = _p(-1.32742, "kg/m", "quadratic surge damping X_|u|u")
+    X_uuu: float = _p(-5.86643, "kg s/m^2", "cubic surge damping")
+    Y_v: float = _p(-0.88965, "kg/s", "linear sway damping")
+    Y_absv_v: float = _p(-36.47287, "kg/m", "quadratic sway damping Y_|v|v")
+    Y_absr_v: float = _p(-0.805, "kg", "sway damping Y_|r|v")
+    Y_r: float = _p(-7.250, "kg m/s", "linear sway damping due to yaw rate")
+    Y_absv_r: float = _p(-0.845, "kg", "sway damping Y_|v|r")
+    Y_absr_r: float = _p(-3.450, "kg m", "sway damping Y_|r|r")
+    N_v: float = _p(0.03130, "kg m/s", "linear yaw damping due to sway")
+    N_absv_v: float = _p(3.95645, "kg", "yaw damping N_|v|v")
+    N_absr_v: float = _p(0.130, "kg m", "yaw damping N_|r|v")
+    N_r: float = _p(-1.900, "kg m^2/s", "linear yaw damping")
+    N_absv_r: float = _p(0.080, "kg m", "yaw damping N_|v|r")
+    N_absr_r: float = _p(-0.750, "kg m^2", "yaw damping N_|r|r")
+    length: float = _p(1.255, "m", "length between perpendiculars L_pp (hull geom length)")
+    beam: float = _p(0.29, "m", "beam (hull geom width)")
+    hull_height: float = _p(0.1, "m", "hull geom height: visual and contact only, not a ship measurement")
+
+    def __post_init__(self) -> None:
+        if self.m23 != self.m32:
+            # The paper states M = M^T > 0 (Section II-A); MuJoCo's mass matrix is symmetric too.
+            raise ValueError(f"{self.name}: M must be symmetric, but m23={self.m23} != m32={self.m32}")
+        if self.izz_cg <= 0.0:
+            raise ValueError(f"{self.name}: I_z - m x_g^2 = {self.izz_cg} must be positive")
+
+    # --- entries of M, eq. (2) -------------------------------------------------------------------------------
+    @property
+    def m11(self) -> float:
+        return self.m - self.X_udot
+
+    @property
+    def m22(self) -> float:
+        return self.m - self.Y_vdot
+
+    @property
+    def m23(self) -> float:
+        return self.m * self.x_g - self.Y_rdot
+
+    @property
+    def m32(self) -> float:
+        return self.m * self.x_g - self.N_vdot
+
+    @property
+    def m33(self) -> float:
+        return self.I_z - self.N_rdot
+
+    @property
+    def izz_cg(self) -> float:
+        """Yaw inertia about the centre of gravity, I_z - m x_g^2 (kg m^2): what MuJoCo's <inertial> takes."""
+        return self.I_z - self.m * self.x_g**2
+
+    @property
+    def mass_matrix(self) -> np.ndarray:
+        """M of eq. (2), body frame, (3, 3)."""
+        return np.array([[self.m11, 0.0, 0.0], [0.0, self.m22, self.m23], [0.0, self.m32, self.m33]])
+
+    @property
+    def rigid_body_mass_matrix(self) -> np.ndarray:
+        """M_RB: the part of M that MuJoCo's rigid body already has (mass m at x_g, I_z about CO)."""
+        mx = self.m * self.x_g
+        return np.array([[self.m, 0.0, 0.0], [0.0, self.m, mx], [0.0, mx, self.I_z]])
+
+    @property
+    def added_mass_matrix(self) -> np.ndarray:
+        """M_A = M - M_RB: what the hydrodynamics callback adds to MuJoCo's mass matrix."""
+        return self.mass_matrix - self.rigid_body_mass_matrix
+
+    def replace(self, **changes: float) -> "VesselParameters":
+        """A copy with some coefficients changed (for sensitivity studies and decoupled test vessels)."""
+        return dataclasses.replace(self, **changes)
+
+    @classmethod
+    def table(cls) -> list[tuple[str, float, str, str]]:
+        """Rows (symbol, value, unit, meaning) of the default table, for documentation and tests."""
+        default = cls()
+        rows = []
+        for f in dataclasses.fields(cls):
+            if f.name == "name":
+                continue
+            rows.append((f.name, getattr(default, f.name), f.metadata["unit"], f.metadata["meaning"]))
+        return rows
+
+
+CYBERSHIP2 = VesselParameters()
+"""The CyberShip II parameter table used by the truth model (see the module docstring for its source)."""

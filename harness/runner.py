@@ -1,0 +1,180 @@
+"""The runner: builds the physics of a scenario, closes the loop with a controller, and records the trajectory.
+
+Timing. The physics advances in steps of ``physics.timestep``. Every ``physics.control_period`` the controller gets
+one observation per vessel and returns tau, which is held (zero-order hold) until the next control step. Every
+``physics.record_period`` and at the final time the runner samples t, eta, nu and tau; tau(t) is the force applied
+from t on, so the last row is what the controller commands at the final time.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from controllers.base import Observation
+from harness import hydrodynamics
+from harness.disturbances import make_disturbance
+from harness.fleet import FleetIndex, build_fleet
+from harness.params import CYBERSHIP2, VesselParameters
+from harness.scenario import Scenario
+
+MODELS = {"cybership2": CYBERSHIP2}
+
+
+@dataclass
+class Trajectory:
+    """Samples of a run: t (T,), eta (T, N, 3), nu (T, N, 3), tau (T, N, 3)."""
+
+    t: np.ndarray
+    eta: np.ndarray
+    nu: np.ndarray
+    tau: np.ndarray
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {"t": self.t, "eta": self.eta, "nu": self.nu, "tau": self.tau}
+
+    def save(self, path) -> None:
+        """Write ``trajectory.npz`` atomically (a temporary file in the same folder, then a rename)."""
+        path = Path(path)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                np.savez(fh, **self.arrays())
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+
+
+class Simulation:
+    """One fleet in MuJoCo with the hydrodynamics of eq. (2): state access, forces in, steps.
+
+    ``params`` overrides the scenario's vessel table (used by tests for decoupled test vessels).
+    """
+
+    def __init__(self, scenario: Scenario, params: VesselParameters | None = None):
+        self.scenario = scenario
+        self.params = params if params is not None else MODELS[scenario.fleet.model]
+        ph = scenario.physics
+        arena = build_fleet(
+            scenario.fleet.initial_eta,
+            scenario.fleet.initial_nu,
+            self.params,
+            timestep=ph.timestep,
+            integrator=ph.integrator,
+        )
+        self.model = mujoco.MjModel.from_xml_string(arena.to_xml_string(precision=17))
+        if not ph.contacts:
+            self.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+        self.data = mujoco.MjData(self.model)
+        self.index = FleetIndex.from_model(self.model)
+        key = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_KEY, "initial")
+        mujoco.mj_resetDataKeyframe(self.model, self.data, key)
+        self.disturbance = make_disturbance(
+            scenario.disturbance.kind,
+            scenario.disturbance.params,
+            n=scenario.fleet.n,
+            seed=scenario.seed,
+            duration=scenario.duration,
+        )
+        self.hydrodynamics = hydrodynamics.Hydrodynamics(self.model, self.index, self.params, self.disturbance)
+        hydrodynamics.register(self.data, self.hydrodynamics)
+        self.forward()
+
+    @property
+    def n(self) -> int:
+        return self.index.n
+
+    @property
+    def time(self) -> float:
+        return float(self.data.time)
+
+    def eta(self) -> np.ndarray:
+        """(N, 3): x, y (m), psi (rad), earth frame. psi is continuous (not wrapped)."""
+        return self.data.qpos[self.index.qpos].copy()
+
+    def nu(self) -> np.ndarray:
+        """(N, 3): u, v (m/s), r (rad/s), body frame: nu = R(psi)^T eta_dot, eq. (1)."""
+        psi = self.data.qpos[self.index.qpos[:, 2]]
+        qv = self.data.qvel[self.index.dof]
+        c, s = np.cos(psi), np.sin(psi)
+        return np.stack([c * qv[:, 0] + s * qv[:, 1], -s * qv[:, 0] + c * qv[:, 1], qv[:, 2]], axis=1)
+
+    def apply(self, tau: np.ndarray) -> None:
+        """Set the body-frame forces tau (N, 3) = [X, Y, N] on the actuators (held until changed)."""
+        self.data.ctrl[self.index.actuator] = tau
+
+    def step(self, n: int = 1) -> None:
+        """Advance ``n`` physics steps, with the hydrodynamics callback installed."""
+        with hydrodynamics.installed():
+            mujoco.mj_step(self.model, self.data, nstep=n)
+
+    def forward(self) -> None:
+        """Recompute derived quantities (qacc included) for the current state, hydrodynamics included."""
+        with hydrodynamics.installed():
+            mujoco.mj_forward(self.model, self.data)
+
+    def warnings(self) -> dict[str, int]:
+        """MuJoCo warnings raised so far, by name (empty when there were none)."""
+        out = {}
+        for i, w in enumerate(self.data.warning):
+            if w.number:
+                out[mujoco.mjtWarning(i).name] = int(w.number)
+        return out
+
+    def close(self) -> None:
+        hydrodynamics.unregister(self.data)
+
+
+def make_controller(scenario: Scenario):
+    """The controller of a scenario's ``[controller]`` section."""
+    kind, params = scenario.controller.kind, scenario.controller.params
+    if kind == "open_loop":
+        from controllers.open_loop import OpenLoop
+
+        return OpenLoop(params["segments"])
+    raise ValueError(f"unknown controller kind {kind!r}")
+
+
+def observations(t: float, eta: np.ndarray, nu: np.ndarray) -> list[Observation]:
+    """One observation per vessel, each holding only that vessel's own state."""
+    return [Observation(vessel=i, t=t, eta=eta[i].copy(), nu=nu[i].copy()) for i in range(len(eta))]
+
+
+def run(scenario: Scenario, controller=None, *, params: VesselParameters | None = None) -> tuple[Trajectory, Simulation]:
+    """Run a scenario to its end; return the sampled trajectory and the (finished) simulation."""
+    sim = Simulation(scenario, params)
+    try:
+        controller = controller if controller is not None else make_controller(scenario)
+        ph = scenario.physics
+        substeps = int(round(ph.control_period / ph.timestep))
+        per_record = int(round(ph.record_period / ph.control_period))
+        n_control = int(round(scenario.duration / ph.control_period))
+        controller.reset(sim.n, ph.control_period)
+        record_steps = list(range(0, n_control + 1, per_record))
+        if record_steps[-1] != n_control:
+            record_steps.append(n_control)
+        T = len(record_steps)
+        out = Trajectory(np.empty(T), np.empty((T, sim.n, 3)), np.empty((T, sim.n, 3)), np.empty((T, sim.n, 3)))
+        row = 0
+        for k in range(n_control + 1):
+            t = k * ph.control_period
+            eta, nu = sim.eta(), sim.nu()
+            tau = np.asarray(controller.act(observations(t, eta, nu)), dtype=float)
+            if tau.shape != (sim.n, 3):
+                raise ValueError(f"controller returned tau of shape {tau.shape}, expected ({sim.n}, 3)")
+            if row < T and record_steps[row] == k:
+                out.t[row], out.eta[row], out.nu[row], out.tau[row] = t, eta, nu, tau
+                row += 1
+            if k == n_control:
+                break
+            sim.apply(tau)
+            sim.step(substeps)
+        return out, sim
+    finally:
+        sim.close()

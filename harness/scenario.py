@@ -1,0 +1,499 @@
+"""Scenario files: the TOML schema, its validation, and the typed :class:`Scenario` a run is made from.
+
+Every field is declared once, in :data:`FIELDS`, with its type, unit, default and meaning. Validation, the error
+messages and the README's field table (``cybership-harness fields``) are all derived from that one list.
+
+Errors name the TOML key path (``fleet.initial_eta[3]``), one line per problem, and are raised together as a
+:class:`ScenarioError`. Unknown keys are rejected with the nearest valid key as a suggestion. Nothing in a file is
+evaluated as an expression: values are TOML data, read with the standard library's ``tomllib``.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+REQUIRED = object()
+_INVALID = object()  # a value that failed validation (its problem is already reported)
+
+
+class ScenarioError(Exception):
+    """One or more problems with a scenario, each a line ``key.path: message``."""
+
+    def __init__(self, problems: list[str], source: str | None = None):
+        self.problems = list(problems)
+        self.source = source
+        prefix = f"{source}: " if source else ""
+        super().__init__("\n".join(prefix + p for p in self.problems))
+
+
+@dataclass(frozen=True)
+class Field:
+    """One scenario key. ``when`` = (selector key, kinds) limits it to sections of those kinds."""
+
+    key: str
+    type: str  # float | int | str | bool | vec3 | rows3 | vec3_or_rows3 | segments | components
+    default: Any = REQUIRED
+    unit: str = ""
+    doc: str = ""
+    choices: tuple = ()
+    positive: bool = False
+    nonnegative: bool = False
+    when: tuple[str, tuple[str, ...]] | None = None
+    default_doc: str | None = None  # how the default reads in the docs, when it is derived
+
+    @property
+    def section(self) -> str:
+        return self.key.rpartition(".")[0]
+
+    @property
+    def name(self) -> str:
+        return self.key.rpartition(".")[2]
+
+
+INTEGRATORS = ("Euler", "RK4", "implicit", "implicitfast")  # as MJCF <option integrator=...> spells them
+CONTROLLER_KINDS = ("open_loop",)
+DISTURBANCE_KINDS = ("none", "constant", "sinusoidal", "gauss_markov")
+SECTIONS = ("physics", "fleet", "controller", "disturbance")
+REQUIRED_SECTIONS = ("fleet", "controller")
+
+_OL = ("controller.kind", ("open_loop",))
+_CONST = ("disturbance.kind", ("constant",))
+_SIN = ("disturbance.kind", ("sinusoidal",))
+_GM = ("disturbance.kind", ("gauss_markov",))
+
+FIELDS: tuple[Field, ...] = (
+    Field("name", "str", None, "", "scenario name, used in output", default_doc="the file name without .toml"),
+    Field("description", "str", "", "", "free text shown in summaries"),
+    Field("duration", "float", REQUIRED, "s", "simulated time; a multiple of physics.control_period", positive=True),
+    Field("seed", "int", 0, "", "seed of every random process (the Gauss-Markov disturbance)", nonnegative=True),
+    Field("physics.timestep", "float", 0.01, "s", "MuJoCo physics timestep", positive=True),
+    Field("physics.integrator", "str", "RK4", "", "MuJoCo integrator: Euler, RK4, implicit, implicitfast",
+          choices=INTEGRATORS),
+    Field("physics.control_period", "float", None, "s", "controller period; a multiple of physics.timestep",
+          positive=True, default_doc="physics.timestep"),
+    Field("physics.record_period", "float", 0.1, "s",
+          "sampling period of trajectory.npz; a multiple of physics.control_period", positive=True),
+    Field("physics.contacts", "bool", True, "", "vessel-vessel hull contact in MuJoCo"),
+    Field("fleet.model", "str", "cybership2", "", "vessel model (parameter table)", choices=("cybership2",)),
+    Field("fleet.initial_eta", "rows3", REQUIRED, "m, m, rad", "a row per vessel: x, y (earth frame), heading psi"),
+    Field("fleet.initial_nu", "rows3", None, "m/s, m/s, rad/s", "a row per vessel: surge u, sway v, yaw rate r",
+          default_doc="zeros"),
+    Field("controller.kind", "str", REQUIRED, "", "controller under test: open_loop", choices=CONTROLLER_KINDS),
+    Field("controller.segments", "segments", REQUIRED, "s; N, N, N m",
+          "open_loop: list of { start, tau = [X, Y, N] }, starts increasing; tau is 0 before the first", when=_OL),
+    Field("disturbance.kind", "str", "none", "", "none, constant, sinusoidal, gauss_markov (earth frame)",
+          choices=DISTURBANCE_KINDS),
+    Field("disturbance.force", "vec3_or_rows3", REQUIRED, "N, N, N m",
+          "constant: [Fx, Fy, Mz] for every vessel, or a row per vessel", when=_CONST),
+    Field("disturbance.mean", "vec3_or_rows3", (0.0, 0.0, 0.0), "N, N, N m",
+          "sinusoidal, gauss_markov: mean force [Fx, Fy, Mz], or a row per vessel", when=("disturbance.kind", ("sinusoidal", "gauss_markov"))),
+    Field("disturbance.components", "components", REQUIRED, "N, rad/s, rad",
+          "sinusoidal: list of { amplitude = [Fx, Fy, Mz], omega, phase = [..] (default 0) }; adds sum of "
+          "amplitude * sin(omega t + phase)", when=_SIN),
+    Field("disturbance.sigma", "vec3_or_rows3", REQUIRED, "N, N, N m",
+          "gauss_markov: stationary standard deviation per axis", when=_GM),
+    Field("disturbance.time_constant", "float", REQUIRED, "s", "gauss_markov: correlation time T", positive=True,
+          when=_GM),
+    Field("disturbance.period", "float", 0.1, "s",
+          "gauss_markov: sampling period (linear between samples); a multiple of physics.timestep", positive=True,
+          when=_GM),
+)
+
+_BY_KEY = {f.key: f for f in FIELDS}
+
+
+@dataclass(frozen=True)
+class Physics:
+    timestep: float
+    integrator: str
+    control_period: float
+    record_period: float
+    contacts: bool
+
+
+@dataclass(frozen=True)
+class Fleet:
+    model: str
+    initial_eta: np.ndarray  # (N, 3)
+    initial_nu: np.ndarray  # (N, 3)
+
+    @property
+    def n(self) -> int:
+        return len(self.initial_eta)
+
+
+@dataclass(frozen=True)
+class Section:
+    """A section selected by ``kind``, with the validated keys of that kind."""
+
+    kind: str
+    params: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    description: str
+    duration: float
+    seed: int
+    physics: Physics
+    fleet: Fleet
+    controller: Section
+    disturbance: Section
+    source: str | None = None
+
+    def with_duration(self, duration: float) -> "Scenario":
+        """The same scenario with another duration (``--duration``), validated like the file's."""
+        if not (math.isfinite(duration) and duration > 0):
+            problems = [f"duration: must be a positive number of seconds, got {duration!r}"]
+        else:
+            problems = _check_multiple(duration, self.physics.control_period, "duration", "physics.control_period")
+        if problems:
+            raise ScenarioError(problems, self.source)
+        return _replace(self, duration=float(duration))
+
+
+def _replace(obj, **changes):
+    import dataclasses
+
+    return dataclasses.replace(obj, **changes)
+
+
+# --- conversion of single values ----------------------------------------------------------------------------------
+
+
+def _is_number(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
+def _vec3(value, path: str, problems: list[str]):
+    if not isinstance(value, list) or len(value) != 3 or not all(_is_number(x) for x in value):
+        problems.append(f"{path}: expected 3 numbers, got {_show(value)}")
+        return None
+    if not all(math.isfinite(x) for x in value):
+        problems.append(f"{path}: expected finite numbers, got {_show(value)}")
+        return None
+    return [float(x) for x in value]
+
+
+def _rows3(value, path: str, problems: list[str]):
+    if not isinstance(value, list) or len(value) == 0:
+        problems.append(f"{path}: expected a non-empty list of rows of 3 numbers, got {_show(value)}")
+        return None
+    rows = [_vec3(row, f"{path}[{i}]", problems) for i, row in enumerate(value)]
+    return None if any(r is None for r in rows) else np.array(rows, dtype=float)
+
+
+def _show(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _convert(f: Field, value, path: str, problems: list[str]):
+    t = f.type
+    if t == "float":
+        if not _is_number(value) or not math.isfinite(value):
+            problems.append(f"{path}: expected a finite number{_unit(f)}, got {_show(value)}")
+            return None
+        value = float(value)
+    elif t == "int":
+        if not isinstance(value, int) or isinstance(value, bool):
+            problems.append(f"{path}: expected an integer, got {_show(value)}")
+            return None
+    elif t == "str":
+        if not isinstance(value, str):
+            problems.append(f"{path}: expected a string, got {_show(value)}")
+            return None
+    elif t == "bool":
+        if not isinstance(value, bool):
+            problems.append(f"{path}: expected true or false, got {_show(value)}")
+            return None
+    elif t == "vec3":
+        return _vec3(value, path, problems)
+    elif t == "rows3":
+        return _rows3(value, path, problems)
+    elif t == "vec3_or_rows3":
+        if isinstance(value, list) and value and all(isinstance(r, list) for r in value):
+            return _rows3(value, path, problems)
+        v = _vec3(value, path, problems)
+        return None if v is None else np.array(v)
+    elif t == "segments":
+        return _segments(value, path, problems)
+    elif t == "components":
+        return _components(value, path, problems)
+    else:  # pragma: no cover - a schema bug
+        raise AssertionError(t)
+    if f.choices and value not in f.choices:
+        close = difflib.get_close_matches(str(value), [str(c) for c in f.choices], n=1)
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        problems.append(f"{path}: must be one of {', '.join(map(repr, f.choices))}, got {value!r}{hint}")
+        return None
+    if f.positive and not value > 0:
+        problems.append(f"{path}: must be > 0{_unit(f)}, got {value!r}")
+        return None
+    if f.nonnegative and not value >= 0:
+        problems.append(f"{path}: must be >= 0, got {value!r}")
+        return None
+    return value
+
+
+def _unit(f: Field) -> str:
+    return f" ({f.unit})" if f.unit else ""
+
+
+def _table_items(value, path: str, allowed: dict[str, bool], problems: list[str]):
+    """Each item of a list of inline tables, with unknown and missing keys reported. allowed: key -> required."""
+    if not isinstance(value, list) or len(value) == 0:
+        problems.append(f"{path}: expected a non-empty list of tables, got {_show(value)}")
+        return None
+    items = []
+    for i, item in enumerate(value):
+        p = f"{path}[{i}]"
+        if not isinstance(item, dict):
+            problems.append(f"{p}: expected a table like {{ {', '.join(allowed)} }}, got {_show(item)}")
+            items.append(None)
+            continue
+        for k in item:
+            if k not in allowed:
+                problems.append(_unknown(f"{p}.{k}", k, list(allowed)))
+        for k, required in allowed.items():
+            if required and k not in item:
+                problems.append(f"{p}.{k}: missing")
+        items.append(item)
+    return items
+
+
+def _segments(value, path: str, problems: list[str]):
+    items = _table_items(value, path, {"start": True, "tau": True}, problems)
+    if items is None:
+        return None
+    out, ok = [], True
+    for i, item in enumerate(items):
+        if item is None:
+            ok = False
+            continue
+        start = item.get("start")
+        if "start" in item and not (_is_number(start) and math.isfinite(start) and start >= 0):
+            problems.append(f"{path}[{i}].start: expected a time >= 0 (s), got {_show(start)}")
+            ok = False
+        tau = _vec3(item["tau"], f"{path}[{i}].tau", problems) if "tau" in item else None
+        if tau is None or "start" not in item:
+            ok = False
+            continue
+        out.append((float(start), tau))
+    if not ok:
+        return None
+    for i in range(1, len(out)):
+        if out[i][0] <= out[i - 1][0]:
+            problems.append(
+                f"{path}[{i}].start: segments must be in increasing order of start, but {out[i][0]} follows "
+                f"{out[i - 1][0]}"
+            )
+            return None
+    return out
+
+
+def _components(value, path: str, problems: list[str]):
+    items = _table_items(value, path, {"amplitude": True, "omega": True, "phase": False}, problems)
+    if items is None:
+        return None
+    out, ok = [], True
+    for i, item in enumerate(items):
+        if item is None:
+            ok = False
+            continue
+        amp = _convert(Field("amplitude", "vec3_or_rows3"), item["amplitude"], f"{path}[{i}].amplitude", problems) if "amplitude" in item else None
+        omega = item.get("omega")
+        if "omega" in item and not (_is_number(omega) and math.isfinite(omega)):
+            problems.append(f"{path}[{i}].omega: expected a finite number (rad/s), got {_show(omega)}")
+            omega = None
+        phase = (
+            _convert(Field("phase", "vec3_or_rows3"), item["phase"], f"{path}[{i}].phase", problems)
+            if "phase" in item
+            else np.zeros(3)
+        )
+        if amp is None or omega is None or phase is None:
+            ok = False
+            continue
+        out.append({"amplitude": amp, "omega": float(omega), "phase": phase})
+    return out if ok else None
+
+
+def _unknown(path: str, key: str, valid: list[str], elsewhere: str = "") -> str:
+    close = difflib.get_close_matches(key, valid, n=1, cutoff=0.6)
+    hint = f" (did you mean {close[0]!r}?)" if close else ""
+    return f"{path}: unknown key{elsewhere}{hint}"
+
+
+def _check_multiple(value: float, base: float, key: str, base_key: str) -> list[str]:
+    ratio = value / base
+    if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
+        return [f"{key}: must be a positive multiple of {base_key} = {base!r}, got {value!r}"]
+    return []
+
+
+# --- the document -------------------------------------------------------------------------------------------------
+
+
+def _active(f: Field, values: dict) -> bool:
+    if f.when is None:
+        return True
+    selector, kinds = f.when
+    return values.get(selector) in kinds
+
+
+def parse(document: dict, *, source: str | None = None, default_name: str = "scenario") -> Scenario:
+    """Validate a TOML document (already parsed into dicts) and return the :class:`Scenario`."""
+    problems: list[str] = []
+    if not isinstance(document, dict):
+        raise ScenarioError(["expected a TOML table at the top level"], source)
+    top_fields = [f for f in FIELDS if not f.section]
+    for key, value in document.items():
+        if key in SECTIONS:
+            if not isinstance(value, dict):
+                problems.append(f"{key}: expected a table [{key}], got {_show(value)}")
+        elif key not in {f.key for f in top_fields}:
+            problems.append(_unknown(key, key, [f.key for f in top_fields] + list(SECTIONS)))
+    for section in REQUIRED_SECTIONS:
+        if section not in document:
+            problems.append(f"{section}: missing section [{section}]")
+
+    values: dict[str, Any] = {}
+    # Selectors (kind keys) first, so that kind-specific keys know whether they apply.
+    ordered = sorted(FIELDS, key=lambda f: f.when is not None)
+    for f in ordered:
+        table = document if not f.section else document.get(f.section, {})
+        if not isinstance(table, dict) or not _active(f, values):
+            continue
+        if f.name in table:
+            v = _convert(f, table[f.name], f.key, problems)
+            values[f.key] = _INVALID if v is None else v
+        elif f.default is REQUIRED:
+            if f.section in document or not f.section:  # a missing section is reported once, above
+                problems.append(f"{f.key}: missing{_unit(f)}: {f.doc}")
+            values[f.key] = _INVALID
+        else:
+            values[f.key] = f.default
+
+    for section in SECTIONS:
+        table = document.get(section)
+        if not isinstance(table, dict):
+            continue
+        known = [f for f in FIELDS if f.section == section]
+        active = [f.name for f in known if _active(f, values)]
+        for key in table:
+            if key in active:
+                continue
+            other = [f for f in known if f.name == key]
+            if other:
+                selector, kinds = other[0].when
+                if values.get(selector, _INVALID) is _INVALID:
+                    continue  # the kind itself is wrong, and reported
+                problems.append(
+                    f"{section}.{key}: not used with {selector.split('.')[-1]} = {values.get(selector)!r} "
+                    f"(only with {', '.join(map(repr, kinds))})"
+                )
+            else:
+                problems.append(_unknown(f"{section}.{key}", key, [f.name for f in known]))
+
+    if problems or any(v is _INVALID for v in values.values()):
+        raise ScenarioError(problems or ["invalid scenario"], source)
+    return _assemble(values, problems, source, default_name)
+
+
+def _assemble(values: dict, problems: list[str], source, default_name) -> Scenario:
+    v = values
+    timestep = v["physics.timestep"]
+    control_period = v["physics.control_period"] if v["physics.control_period"] is not None else timestep
+    problems += _check_multiple(control_period, timestep, "physics.control_period", "physics.timestep")
+    problems += _check_multiple(v["physics.record_period"], control_period, "physics.record_period", "physics.control_period")
+    problems += _check_multiple(v["duration"], control_period, "duration", "physics.control_period")
+    eta = v["fleet.initial_eta"]
+    n = len(eta)
+    nu = v["fleet.initial_nu"]
+    if nu is None:
+        nu = np.zeros((n, 3))
+    elif len(nu) != n:
+        problems.append(f"fleet.initial_nu: expected {n} rows (one per vessel in fleet.initial_eta), got {len(nu)}")
+    for key in ("disturbance.force", "disturbance.mean", "disturbance.sigma"):
+        arr = v.get(key)
+        if arr is not None and arr.ndim == 2 and len(arr) != n:
+            problems.append(f"{key}: expected 3 numbers or {n} rows (one per vessel), got {len(arr)} rows")
+    sigma = v.get("disturbance.sigma")
+    if sigma is not None and np.any(sigma < 0):
+        problems.append("disturbance.sigma: standard deviations must be >= 0")
+    if "disturbance.period" in v:
+        problems += _check_multiple(v["disturbance.period"], timestep, "disturbance.period", "physics.timestep")
+    for i, comp in enumerate(v.get("disturbance.components") or []):
+        for key in ("amplitude", "phase"):
+            arr = comp[key]
+            if arr.ndim == 2 and len(arr) != n:
+                problems.append(f"disturbance.components[{i}].{key}: expected 3 numbers or {n} rows, got {len(arr)} rows")
+    if problems:
+        raise ScenarioError(problems, source)
+
+    def section(name: str) -> Section:
+        kind = v[f"{name}.kind"]
+        params = {f.name: v[f.key] for f in FIELDS if f.section == name and f.name != "kind" and f.key in v}
+        return Section(kind, params)
+
+    return Scenario(
+        name=v["name"] if v["name"] is not None else default_name,
+        description=v["description"],
+        duration=v["duration"],
+        seed=v["seed"],
+        physics=Physics(timestep, v["physics.integrator"], control_period, v["physics.record_period"], v["physics.contacts"]),
+        fleet=Fleet(v["fleet.model"], eta, nu),
+        controller=section("controller"),
+        disturbance=section("disturbance"),
+        source=source,
+    )
+
+
+def load(path) -> Scenario:
+    """Read and validate a scenario file. Raises :class:`ScenarioError` (never another exception) on bad input."""
+    path = Path(path)
+    source = str(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ScenarioError(["no such file"], source) from None
+    except IsADirectoryError:
+        raise ScenarioError(["is a folder, not a scenario file"], source) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError([f"cannot read: {exc}"], source) from None
+    try:
+        document = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError([f"not valid TOML: {exc}"], source) from None
+    return parse(document, source=source, default_name=path.stem)
+
+
+def fields_markdown() -> str:
+    """The table of every scenario field (key, meaning, unit, default), as it stands in the README."""
+    lines = ["| key | meaning | unit | default |", "|---|---|---|---|"]
+    for f in FIELDS:
+        if f.default_doc is not None:
+            default = f.default_doc
+        elif f.default is REQUIRED:
+            default = "required"
+        elif isinstance(f.default, str):
+            default = f'"{f.default}"' if f.default else '""'
+        elif isinstance(f.default, bool):
+            default = str(f.default).lower()
+        elif isinstance(f.default, tuple):
+            default = "[" + ", ".join(repr(x) for x in f.default) + "]"
+        else:
+            default = repr(f.default)
+        key = f"`{f.key}`"
+        if f.when:
+            key += f" ({f.when[0].split('.')[0]} kind {'/'.join(f.when[1])})"
+        lines.append(f"| {key} | {f.doc} | {f.unit or '-'} | {default} |")
+    return "\n".join(lines)
