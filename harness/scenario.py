@@ -231,8 +231,7 @@ def _convert(f: Field, value, path: str, problems: list[str]):
     else:  # pragma: no cover - a schema bug
         raise AssertionError(t)
     if f.choices and value not in f.choices:
-        close = difflib.get_close_matches(str(value), [str(c) for c in f.choices], n=1)
-        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        hint = _suggest(str(value), [str(c) for c in f.choices])
         problems.append(f"{path}: must be one of {', '.join(map(repr, f.choices))}, got {value!r}{hint}")
         return None
     if f.positive and not value > 0:
@@ -326,10 +325,15 @@ def _components(value, path: str, problems: list[str]):
     return out if ok else None
 
 
-def _unknown(path: str, key: str, valid: list[str], elsewhere: str = "") -> str:
-    close = difflib.get_close_matches(key, valid, n=1, cutoff=0.6)
-    hint = f" (did you mean {close[0]!r}?)" if close else ""
-    return f"{path}: unknown key{elsewhere}{hint}"
+def _suggest(word: str, options: list[str]) -> str:
+    """`` (did you mean 'x'?)`` for the nearest option, ignoring case, or an empty string."""
+    lowered = {o.lower(): o for o in options}
+    close = difflib.get_close_matches(word.lower(), list(lowered), n=1, cutoff=0.6)
+    return f" (did you mean {lowered[close[0]]!r}?)" if close else ""
+
+
+def _unknown(path: str, key: str, valid: list[str]) -> str:
+    return f"{path}: unknown key{_suggest(key, valid)}"
 
 
 def _check_multiple(value: float, base: float, key: str, base_key: str) -> list[str]:
@@ -380,7 +384,7 @@ def parse(document: dict, *, source: str | None = None, default_name: str = "sce
                 problems.append(f"{f.key}: missing{_unit(f)}: {f.doc}")
             values[f.key] = _INVALID
         else:
-            values[f.key] = f.default
+            values[f.key] = np.array(f.default, dtype=float) if f.type.startswith("vec3") else f.default
 
     for section in SECTIONS:
         table = document.get(section)

@@ -1,0 +1,75 @@
+"""The command line, typed as a new user would type it."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+
+from harness.resources import bundled_scenarios
+
+
+def _cli(*args, cwd=None):
+    env = dict(os.environ, MUJOCO_GL="egl")
+    return subprocess.run(
+        [sys.executable, "-m", "harness.cli", *args], capture_output=True, text=True, cwd=cwd, env=env, timeout=300
+    )
+
+
+def test_run_a_bundled_manoeuvre_writes_the_trajectory(tmp_path):
+    out = tmp_path / "turning"
+    result = _cli("run", "turning", "--out", str(out), "--duration", "3")
+    assert result.returncode == 0, result.stderr
+    with np.load(out / "trajectory.npz") as npz:
+        assert set(npz.files) == {"t", "eta", "nu", "tau"}
+        t, eta, nu, tau = npz["t"], npz["eta"], npz["nu"], npz["tau"]
+    np.testing.assert_allclose(t, np.arange(31) * 0.1, rtol=0, atol=1e-12)  # every record_period, t=0 to the end
+    assert t[0] == 0.0 and t[-1] == 3.0
+    assert eta.shape == nu.shape == tau.shape == (31, 2, 3)
+    np.testing.assert_array_equal(eta[0], [[0.0, 0.0, 0.0], [5.0, 0.0, 1.57]])
+    np.testing.assert_allclose(nu[0], [[0.0, 0.0, 0.0], [0.2, 0.0, 0.0]], atol=1e-15)
+    np.testing.assert_array_equal(tau[:, 0], np.tile([2.0, 0.0, 0.0], (31, 1)))  # the first segment until 10 s
+    assert eta[-1, 0, 0] > 0.1  # it moved
+
+
+def test_duration_override_and_a_final_time_off_the_record_grid(tmp_path):
+    result = _cli("run", str(bundled_scenarios()["turning"]), "--out", str(tmp_path / "r"), "--duration", "0.25")
+    assert result.returncode == 0, result.stderr
+    with np.load(tmp_path / "r" / "trajectory.npz") as npz:
+        np.testing.assert_allclose(npz["t"], [0.0, 0.1, 0.2, 0.25], atol=1e-12)
+
+
+def test_an_invalid_scenario_exits_2_with_one_line_and_no_traceback(tmp_path):
+    bad = tmp_path / "typo.toml"
+    bad.write_text(bundled_scenarios()["turning"].read_text().replace("duration =", "duraton ="))
+    result = _cli("run", str(bad), "--out", str(tmp_path / "r"))
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert lines == [f"error: {bad}: duraton: unknown key (did you mean 'duration'?)", f"error: {bad}: duration: missing (s): simulated time; a multiple of physics.control_period"]
+    assert "Traceback" not in result.stderr + result.stdout
+    assert not (tmp_path / "r").exists()
+
+
+def test_a_missing_file_and_an_unknown_name_exit_2(tmp_path):
+    for spec in (str(tmp_path / "nope.toml"), "turnign"):
+        result = _cli("run", spec, "--out", str(tmp_path / "r"))
+        assert result.returncode == 2
+        assert len(result.stderr.strip().splitlines()) == 1 and "Traceback" not in result.stderr
+    assert "did you mean 'turning'" in result.stderr
+
+
+def test_an_earlier_run_is_not_overwritten_without_overwrite(tmp_path):
+    out = tmp_path / "r"
+    assert _cli("run", "turning", "--out", str(out), "--duration", "0.1").returncode == 0
+    before = (out / "trajectory.npz").read_bytes()
+    refused = _cli("run", "turning", "--out", str(out), "--duration", "0.2")
+    assert refused.returncode == 2 and "--overwrite" in refused.stderr
+    assert (out / "trajectory.npz").read_bytes() == before
+    assert _cli("run", "turning", "--out", str(out), "--duration", "0.2", "--overwrite").returncode == 0
+
+
+def test_models_are_reported_current():
+    result = _cli("models")
+    assert result.returncode == 0 and "up to date" in result.stdout

@@ -1,0 +1,132 @@
+"""The compiled MJCF is the parameter table: mass, inertia, geometry, names, actuators and the added mass."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from harness import hydrodynamics, runner
+from harness.fleet import FLEET_FILE, PAPER_INITIAL_ETA, VESSEL_FILE, FleetIndex, generated_models
+from harness.params import CYBERSHIP2 as P
+from harness.resources import models_dir
+from tests.reference import matrices, rotation, single_vessel_scenario
+
+
+@pytest.fixture(scope="module")
+def fleet_model():
+    return mujoco.MjModel.from_xml_path(str(models_dir() / FLEET_FILE))
+
+
+@pytest.mark.parametrize("name", [VESSEL_FILE, FLEET_FILE])
+def test_committed_model_files_are_what_the_builder_writes_today(name):
+    committed = (models_dir() / name).read_text()
+    assert committed == generated_models()[name], f"models/{name} is stale: run 'cybership-harness models --write'"
+
+
+def test_compiled_mass_and_inertia_equal_the_parameter_table(fleet_model):
+    index = FleetIndex.from_model(fleet_model)
+    assert index.n == len(PAPER_INITIAL_ETA) == 8
+    for body in index.body:
+        assert fleet_model.body_mass[body] == P.m
+        np.testing.assert_array_equal(fleet_model.body_ipos[body], [P.x_g, 0.0, 0.0])
+        np.testing.assert_array_equal(fleet_model.body_iquat[body], [1.0, 0.0, 0.0, 0.0])
+        assert fleet_model.body_inertia[body][2] == pytest.approx(P.I_z - P.m * P.x_g**2, rel=1e-15)
+    for geom in index.geom:
+        np.testing.assert_allclose(fleet_model.geom_size[geom][:2], [P.length / 2, P.beam / 2], rtol=1e-15)
+
+
+def test_rigid_body_mass_matrix_is_m_rb_of_eq_2_rotated(fleet_model):
+    """Without the callback, MuJoCo's mass matrix of a vessel is R M_RB R^T (mass m at x_g, I_z about CO)."""
+    data = mujoco.MjData(fleet_model)
+    index = FleetIndex.from_model(fleet_model)
+    rng = np.random.default_rng(0)
+    data.qpos[index.qpos[:, 2]] = rng.uniform(-np.pi, np.pi, index.n)
+    mujoco.mj_forward(fleet_model, data)  # no callback installed here
+    full = np.zeros((fleet_model.nv, fleet_model.nv))
+    mujoco.mj_fullM(fleet_model, data, full)
+    M_RB = np.array([[P.m, 0, 0], [0, P.m, P.m * P.x_g], [0, P.m * P.x_g, P.I_z]])  # Fossen (2011), eq. (3.44)
+    for i in range(index.n):
+        R = rotation(data.qpos[index.qpos[i, 2]])
+        block = full[np.ix_(index.dof[i], index.dof[i])]
+        np.testing.assert_allclose(block, R @ M_RB @ R.T, rtol=0, atol=1e-12)
+
+
+def test_every_element_is_named(fleet_model):
+    kinds = {
+        "body": (fleet_model.nbody, mujoco.mjtObj.mjOBJ_BODY, 1),  # the world body is unnamed
+        "joint": (fleet_model.njnt, mujoco.mjtObj.mjOBJ_JOINT, 0),
+        "geom": (fleet_model.ngeom, mujoco.mjtObj.mjOBJ_GEOM, 0),
+        "site": (fleet_model.nsite, mujoco.mjtObj.mjOBJ_SITE, 0),
+        "actuator": (fleet_model.nu, mujoco.mjtObj.mjOBJ_ACTUATOR, 0),
+        "key": (fleet_model.nkey, mujoco.mjtObj.mjOBJ_KEY, 0),
+    }
+    for kind, (count, obj, first) in kinds.items():
+        for i in range(first, count):
+            assert mujoco.mj_id2name(fleet_model, obj, i), f"{kind} {i} has no name"
+
+
+def test_keyframe_initial_holds_the_papers_section_iv_poses(fleet_model):
+    key = mujoco.mj_name2id(fleet_model, mujoco.mjtObj.mjOBJ_KEY, "initial")
+    index = FleetIndex.from_model(fleet_model)
+    np.testing.assert_array_equal(fleet_model.key_qpos[key][index.qpos], np.array(PAPER_INITIAL_ETA))
+
+
+@given(psi=st.floats(-10, 10), tau=st.lists(st.floats(-5, 5), min_size=3, max_size=3))
+@settings(max_examples=30, deadline=None)
+def test_actuators_apply_body_frame_tau(psi, tau):
+    """ctrl = [X, Y, N] in the body frame becomes the generalised force R(psi) tau on (x, y, yaw), eq. (1)-(2)."""
+    sim = _one_vessel(psi)
+    sim.apply(np.array([tau]))
+    mujoco.mj_forward(sim.model, sim.data)
+    np.testing.assert_allclose(sim.data.qfrc_actuator[sim.index.dof[0]], rotation(psi) @ tau, rtol=0, atol=1e-12)
+    sim.close()
+
+
+state = st.tuples(st.floats(-3, 3), st.floats(-1.5, 1.5), st.floats(-1.5, 1.5), st.floats(-1, 1), st.floats(-10, 10))
+
+
+@given(state=state, tau=st.lists(st.floats(-5, 5), min_size=3, max_size=3), d=st.lists(st.floats(-2, 2), min_size=3, max_size=3))
+@settings(max_examples=40, deadline=None)
+def test_acceleration_solves_the_full_eq_2_in_the_same_step(state, tau, d):
+    """With the callback, MuJoCo's mass matrix is R M R^T exactly and qacc gives nu_dot = M^-1 (tau - C nu - D nu + R^T d).
+
+    This is the exact added mass: the acceleration of the current step, not a lagged one.
+    """
+    u, v, r, _, psi = state
+    nu = np.array([u, v, r])
+    sim = _one_vessel(psi, nu, disturbance=list(d))
+    sim.apply(np.array([tau]))
+    sim.forward()
+    M, C, D = matrices(P, nu)
+    R = rotation(psi)
+    full = np.zeros((3, 3))
+    mujoco.mj_fullM(sim.model, sim.data, full)
+    np.testing.assert_allclose(full, R @ M @ R.T, rtol=1e-14, atol=1e-12)
+    nu_dot_expected = np.linalg.solve(M, np.asarray(tau) - C @ nu - D @ nu + R.T @ np.asarray(d))
+    # nu = R^T qdot  =>  nu_dot = R^T qacc - S(r) nu, with S(r) nu = [-r v, r u, 0].
+    nu_dot = R.T @ sim.data.qacc - np.array([-r * v, r * u, 0.0])
+    np.testing.assert_allclose(nu_dot, nu_dot_expected, rtol=1e-10, atol=1e-10)
+    sim.close()
+
+
+def test_the_callback_touches_only_registered_simulations():
+    """A model stepped outside the harness's registry gets no hydrodynamics, even while the dispatcher is installed."""
+    sim = _one_vessel(0.0, np.array([0.5, 0.0, 0.0]))
+    plain = mujoco.MjData(sim.model)
+    plain.qvel[:] = sim.data.qvel
+    with hydrodynamics.installed():
+        mujoco.mj_forward(sim.model, plain)
+        mujoco.mj_forward(sim.model, sim.data)
+    assert np.all(plain.qfrc_passive == 0.0)
+    assert sim.data.qfrc_passive[sim.index.dof[0][0]] < 0.0  # surge damping
+    assert mujoco.get_mjcb_passive() is None  # removed after the block, so models compile again
+    sim.close()
+
+
+def _one_vessel(psi, nu=(0.0, 0.0, 0.0), disturbance=None):
+    dist = {"kind": "constant", "force": disturbance} if disturbance is not None else None
+    scenario = single_vessel_scenario((0.0, 0.0, psi), tuple(nu), [(0.0, (0.0, 0.0, 0.0))], 1.0, disturbance=dist)
+    return runner.Simulation(scenario)

@@ -1,0 +1,121 @@
+"""The MuJoCo fleet moves exactly as eqs. (1)-(2) of the paper say, checked against an independent integration."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from harness import runner
+from harness.params import CYBERSHIP2
+from tests.reference import integrate, single_vessel_scenario
+
+DURATION = 30.0
+POSITION_TOLERANCE = 1e-5  # m, after 30 s with RK4 at 0.01 s (the issue's bound; measured about 1e-10)
+HEADING_TOLERANCE = 1e-6  # rad
+
+CASES = {
+    # surge, sway and yaw forces together, switching at 10 s: exercises the x_g coupling (m23, m32)
+    "turning_manoeuvre": dict(eta0=(0, 0, 0), nu0=(0, 0, 0), segments=[(0.0, (2.0, 0.5, 0.3)), (10.0, (1.0, -0.3, -0.2))]),
+    # a constant earth-frame force [Fx, Fy, Mz] on a vessel that turns through it
+    "constant_disturbance": dict(
+        eta0=(0, 0, 0), nu0=(0, 0, 0), segments=[(0.0, (1.5, 0.0, 0.2))], force=(0.5, -0.2, 0.05)
+    ),
+    # a vessel that starts moving (u, v, r != 0) at psi != 0, in a disturbance
+    "moving_start_rotated": dict(
+        eta0=(1.0, -2.0, 0.8), nu0=(0.3, -0.1, 0.1), segments=[(0.0, (1.5, 0.2, 0.1))], force=(0.5, -0.2, 0.0)
+    ),
+    # a pure yaw moment on CyberShip II: m23 = m x_g != 0 and Y_r, N_v != 0 make it sway, exactly as eq. (2) says
+    "pure_yaw_moment": dict(eta0=(0, 0, 0.3), nu0=(0, 0, 0), segments=[(0.0, (0.0, 0.0, 0.5))]),
+}
+
+
+def _run(case, duration=DURATION, **kwargs):
+    force = case.get("force")
+    disturbance = {"kind": "constant", "force": list(force)} if force else None
+    scenario = single_vessel_scenario(case["eta0"], case["nu0"], case["segments"], duration, disturbance=disturbance, **kwargs)
+    trajectory, _ = runner.run(scenario)
+    return trajectory
+
+
+def _reference(case, duration=DURATION, **terms):
+    force = np.asarray(case.get("force", (0, 0, 0)), float)
+    return integrate(case["eta0"], case["nu0"], case["segments"], duration, lambda t: force, **terms)
+
+
+@pytest.mark.parametrize("name", CASES)
+def test_mujoco_matches_an_independent_integration_of_eqs_1_2(name):
+    case = CASES[name]
+    traj = _run(case)
+    ref = _reference(case)
+    assert traj.t[-1] == DURATION
+    position_error = np.hypot(*(traj.eta[-1, 0, :2] - ref[:2]))
+    heading_error = abs(traj.eta[-1, 0, 2] - ref[2])
+    velocity_error = np.max(np.abs(traj.nu[-1, 0] - ref[3:]))
+    assert position_error < POSITION_TOLERANCE, position_error
+    assert heading_error < HEADING_TOLERANCE, heading_error
+    assert velocity_error < 1e-6, velocity_error
+    # The run must actually have gone somewhere, or agreement would prove little.
+    assert np.hypot(*(ref[:2] - np.asarray(case["eta0"][:2]))) > 0.05
+
+
+@pytest.mark.parametrize("missing", ["coriolis", "damping"])
+def test_the_comparison_detects_a_missing_term(missing):
+    """The same comparison against eq. (2) with a term left out fails by orders of magnitude: the test can fail."""
+    case = CASES["turning_manoeuvre"]
+    traj = _run(case)
+    wrong = _reference(case, **{missing: False})
+    assert np.hypot(*(traj.eta[-1, 0, :2] - wrong[:2])) > 1000 * POSITION_TOLERANCE
+
+
+def test_pure_yaw_moment_leaves_the_position_fixed_when_sway_and_yaw_are_decoupled():
+    """With x_g = 0 and no sway-yaw coupling in M or D, a pure yaw moment turns the hull in place.
+
+    (On CyberShip II itself m23 = m x_g - Y_rdot = 1.09 kg m and Y_r, N_v != 0, so a pure yaw moment does make it
+    sway: that motion is checked against eq. (2) in ``pure_yaw_moment`` above.)
+    """
+    decoupled = CYBERSHIP2.replace(
+        x_g=0.0, Y_rdot=0.0, N_vdot=0.0, Y_r=0.0, Y_absv_r=0.0, Y_absr_r=0.0, N_v=0.0, N_absv_v=0.0, N_absr_v=0.0
+    )
+    scenario = single_vessel_scenario((1.0, 2.0, 0.5), (0, 0, 0), [(0.0, (0.0, 0.0, 0.5))], 20.0)
+    traj, _ = runner.run(scenario, params=decoupled)
+    assert np.max(np.abs(traj.eta[:, 0, :2] - [1.0, 2.0])) < 1e-12
+    assert np.max(np.abs(traj.nu[:, 0, :2])) < 1e-12
+    assert traj.eta[-1, 0, 2] - 0.5 > 1.0  # it did turn
+    # and CyberShip II itself does move under the same moment:
+    traj_cs2, _ = runner.run(scenario)
+    assert np.max(np.abs(traj_cs2.eta[:, 0, :2] - [1.0, 2.0])) > 1e-3
+
+
+def test_surge_speed_settles_where_thrust_equals_damping():
+    """Under a constant surge force X, u settles at the root of X = d11(u) u (eq. (2), straight line)."""
+    X = 2.0
+    p = CYBERSHIP2
+    u_star = brentq(lambda u: (-p.X_u - p.X_absu_u * abs(u) - p.X_uuu * u * u) * u - X, 0.0, 5.0, xtol=1e-14)
+    # The surge time constant near u* is m11 / (d(d11 u)/du) = 3.2 s: after 120 s the transient is e^-37 of u*.
+    # The equilibrium does not depend on the step, so a coarse one will do.
+    scenario = single_vessel_scenario((0, 0, 0), (0, 0, 0), [(0.0, (X, 0.0, 0.0))], 120.0, timestep=0.05)
+    traj, _ = runner.run(scenario)
+    assert abs(traj.nu[-1, 0, 0] - u_star) < 1e-9, (traj.nu[-1, 0, 0], u_star)
+    assert np.max(np.abs(traj.nu[:, 0, 1:])) < 1e-12  # straight: no sway, no yaw
+    assert 0.3 < u_star < 1.0  # a plausible model-ship speed (about 1 m/s top speed)
+
+
+def test_sinusoidal_disturbance_matches_the_reference():
+    case = dict(eta0=(0, 0, 0), nu0=(0.2, 0, 0), segments=[(0.0, (1.0, 0.0, 0.1))])
+    amp, omega, phase = np.array([0.6, -0.4, 0.05]), 0.7, np.array([0.0, 0.5, 1.0])
+    disturbance = {"kind": "sinusoidal", "components": [{"amplitude": amp.tolist(), "omega": omega, "phase": phase.tolist()}]}
+    scenario = single_vessel_scenario(case["eta0"], case["nu0"], case["segments"], 20.0, disturbance=disturbance)
+    traj, _ = runner.run(scenario)
+    ref = integrate(case["eta0"], case["nu0"], case["segments"], 20.0, lambda t: amp * np.sin(omega * t + phase))
+    assert np.hypot(*(traj.eta[-1, 0, :2] - ref[:2])) < POSITION_TOLERANCE
+    assert abs(traj.eta[-1, 0, 2] - ref[2]) < HEADING_TOLERANCE
+
+
+@pytest.mark.parametrize("integrator", ["Euler", "implicitfast"])
+def test_other_integrators_converge_to_the_same_motion(integrator):
+    """First-order integrators at a small step agree with eq. (2) to their (coarser) accuracy."""
+    case = CASES["turning_manoeuvre"]
+    traj = _run(case, duration=10.0, timestep=0.001, integrator=integrator)
+    ref = _reference(case, duration=10.0)
+    assert np.hypot(*(traj.eta[-1, 0, :2] - ref[:2])) < 1e-3

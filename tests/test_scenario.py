@@ -1,0 +1,103 @@
+"""Scenario files: every bundled one validates, and bad input gets one clear line naming the key."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from harness.resources import bundled_scenarios
+from harness.scenario import FIELDS, ScenarioError, fields_markdown, load, parse
+
+README = Path(__file__).resolve().parents[1] / "README.md"
+
+MINIMAL = {
+    "duration": 1.0,
+    "fleet": {"initial_eta": [[0.0, 0.0, 0.0]]},
+    "controller": {"kind": "open_loop", "segments": [{"start": 0.0, "tau": [1.0, 0.0, 0.0]}]},
+}
+
+
+def _problems(doc) -> list[str]:
+    with pytest.raises(ScenarioError) as info:
+        parse(doc)
+    return info.value.problems
+
+
+def _with(path: str, value, doc=None):
+    doc = {k: (dict(v) if isinstance(v, dict) else v) for k, v in (doc or MINIMAL).items()}
+    *sections, key = path.split(".")
+    table = doc
+    for s in sections:
+        table = table.setdefault(s, {})
+    table[key] = value
+    return doc
+
+
+@pytest.mark.parametrize("name", sorted(bundled_scenarios()))
+def test_every_bundled_scenario_is_valid(name):
+    scenario = load(bundled_scenarios()[name])
+    assert scenario.name == name
+
+
+def test_the_issue_example_keys_work_as_written():
+    s = load(bundled_scenarios()["turning"])
+    assert (s.duration, s.seed, s.physics.timestep, s.physics.integrator) == (30.0, 0, 0.01, "RK4")
+    assert (s.physics.control_period, s.physics.record_period) == (0.01, 0.1)
+    np.testing.assert_array_equal(s.fleet.initial_eta, [[0.0, 0.0, 0.0], [5.0, 0.0, 1.57]])
+    np.testing.assert_array_equal(s.fleet.initial_nu, [[0.0, 0.0, 0.0], [0.2, 0.0, 0.0]])
+    assert s.controller.params["segments"] == [(0.0, [2.0, 0.0, 0.0]), (10.0, [2.0, 0.5, 0.3])]
+    np.testing.assert_array_equal(s.disturbance.params["force"], [0.5, -0.2, 0.0])
+
+
+def test_defaults_fill_what_a_file_leaves_out():
+    s = parse(MINIMAL)
+    assert s.physics.control_period == s.physics.timestep == 0.01
+    assert s.disturbance.kind == "none"
+    np.testing.assert_array_equal(s.fleet.initial_nu, np.zeros((1, 3)))
+
+
+@pytest.mark.parametrize(
+    "doc, expected",
+    [
+        (_with("duraton", 3.0), r"^duraton: unknown key \(did you mean 'duration'\?\)$"),
+        (_with("physics.timestpe", 0.01), r"^physics\.timestpe: unknown key \(did you mean 'timestep'\?\)$"),
+        (_with("fleet.initial_eta", [[0, 0, 0], [0, 0, 0], [1, 2, 3], [1, 2]]), r"^fleet\.initial_eta\[3\]: expected 3 numbers"),
+        (_with("fleet.initial_eta", [[0, 0, "x"]]), r"^fleet\.initial_eta\[0\]: expected 3 numbers"),
+        (_with("physics.integrator", "rk4"), r"^physics\.integrator: must be one of .* \(did you mean 'RK4'\?\)$"),
+        (_with("physics.timestep", -0.01), r"^physics\.timestep: must be > 0 \(s\)"),
+        (_with("physics.timestep", "0.01"), r"^physics\.timestep: expected a finite number \(s\)"),
+        (_with("physics.record_period", 0.015), r"^physics\.record_period: must be a positive multiple of physics\.control_period"),
+        (_with("duration", 0.005), r"^duration: must be a positive multiple of physics\.control_period"),
+        (_with("controller.segments", [{"start": 2.0, "tau": [0, 0, 0]}, {"start": 1.0, "tau": [0, 0, 0]}]),
+         r"^controller\.segments\[1\]\.start: segments must be in increasing order"),
+        (_with("controller.segments", [{"start": 0.0, "tua": [0, 0, 0]}]), r"^controller\.segments\[0\]\.tua: unknown key \(did you mean 'tau'\?\)$"),
+        (_with("disturbance.force", [1, 2, 3]), r"^disturbance\.force: not used with kind = 'none'"),
+        (_with("disturbance.kind", "constant"), r"^disturbance\.force: missing"),
+        (_with("fleet.initial_nu", [[0, 0, 0], [0, 0, 0]]), r"^fleet\.initial_nu: expected 1 rows"),
+        ({k: v for k, v in MINIMAL.items() if k != "controller"}, r"^controller: missing section \[controller\]$"),
+        ({k: v for k, v in MINIMAL.items() if k != "duration"}, r"^duration: missing"),
+    ],
+)
+def test_bad_input_gets_one_line_naming_the_key(doc, expected):
+    problems = _problems(doc)
+    assert any(re.search(expected, p) for p in problems), problems
+    assert all("\n" not in p for p in problems)
+
+
+def test_a_file_that_is_not_toml_or_does_not_exist_gets_the_same_treatment(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("duration = = 3\n")
+    with pytest.raises(ScenarioError, match=r"bad\.toml: not valid TOML"):
+        load(bad)
+    with pytest.raises(ScenarioError, match=r"missing\.toml: no such file"):
+        load(tmp_path / "missing.toml")
+
+
+def test_readme_documents_every_field_with_unit_and_default():
+    text = README.read_text()
+    assert fields_markdown() in text, "README's field table is stale: paste the output of 'cybership-harness fields'"
+    for f in FIELDS:
+        assert f"`{f.key}`" in text
