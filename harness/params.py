@@ -134,3 +134,21 @@ class VesselParameters:
 
 CYBERSHIP2 = VesselParameters()
 """The CyberShip II parameter table used by the truth model (see the module docstring for its source)."""
+
+
+def parameter_markdown(params: VesselParameters = CYBERSHIP2) -> str:
+    """The parameter table as it stands in ``models/README.md`` (a test checks that it is current)."""
+    lines = ["| symbol | value | unit | meaning |", "|---|---|---|---|"]
+    for name, value, unit, meaning in params.table():
+        lines.append(f"| `{name}` | {value!r} | {unit} | {meaning.replace('|', chr(92) + '|')} |")
+    derived = [
+        ("m11 = m - X_udot", params.m11, "kg"),
+        ("m22 = m - Y_vdot", params.m22, "kg"),
+        ("m23 = m x_g - Y_rdot", params.m23, "kg m"),
+        ("m32 = m x_g - N_vdot", params.m32, "kg m"),
+        ("m33 = I_z - N_rdot", params.m33, "kg m^2"),
+        ("I_zz about the CG = I_z - m x_g^2 (MJCF <inertial>)", params.izz_cg, "kg m^2"),
+    ]
+    lines += ["", "| derived (eq. (2)) | value | unit |", "|---|---|---|"]
+    lines += [f"| {name} | {value:.10g} | {unit} |" for name, value, unit in derived]
+    return "\n".join(lines)

@@ -87,22 +87,22 @@ FIELDS: tuple[Field, ...] = (
           default_doc="zeros"),
     Field("controller.kind", "str", REQUIRED, "", "controller under test: open_loop", choices=CONTROLLER_KINDS),
     Field("controller.segments", "segments", REQUIRED, "s; N, N, N m",
-          "open_loop: list of { start, tau = [X, Y, N] }, starts increasing; tau is 0 before the first", when=_OL),
+          "list of { start, tau = [X, Y, N] }, starts increasing; tau is 0 before the first", when=_OL),
     Field("disturbance.kind", "str", "none", "", "none, constant, sinusoidal, gauss_markov (earth frame)",
           choices=DISTURBANCE_KINDS),
     Field("disturbance.force", "vec3_or_rows3", REQUIRED, "N, N, N m",
-          "constant: [Fx, Fy, Mz] for every vessel, or a row per vessel", when=_CONST),
+          "[Fx, Fy, Mz] for every vessel, or a row per vessel", when=_CONST),
     Field("disturbance.mean", "vec3_or_rows3", (0.0, 0.0, 0.0), "N, N, N m",
-          "sinusoidal, gauss_markov: mean force [Fx, Fy, Mz], or a row per vessel", when=("disturbance.kind", ("sinusoidal", "gauss_markov"))),
+          "mean force [Fx, Fy, Mz], or a row per vessel", when=("disturbance.kind", ("sinusoidal", "gauss_markov"))),
     Field("disturbance.components", "components", REQUIRED, "N, rad/s, rad",
-          "sinusoidal: list of { amplitude = [Fx, Fy, Mz], omega, phase = [..] (default 0) }; adds sum of "
+          "list of { amplitude = [Fx, Fy, Mz], omega, phase = [..] (default 0) }; adds sum of "
           "amplitude * sin(omega t + phase)", when=_SIN),
     Field("disturbance.sigma", "vec3_or_rows3", REQUIRED, "N, N, N m",
-          "gauss_markov: stationary standard deviation per axis", when=_GM),
-    Field("disturbance.time_constant", "float", REQUIRED, "s", "gauss_markov: correlation time T", positive=True,
+          "stationary standard deviation per axis", when=_GM),
+    Field("disturbance.time_constant", "float", REQUIRED, "s", "correlation time T", positive=True,
           when=_GM),
     Field("disturbance.period", "float", 0.1, "s",
-          "gauss_markov: sampling period (linear between samples); a multiple of physics.timestep", positive=True,
+          "sampling period (linear between samples); a multiple of physics.timestep", positive=True,
           when=_GM),
 )
 
@@ -498,6 +498,6 @@ def fields_markdown() -> str:
             default = repr(f.default)
         key = f"`{f.key}`"
         if f.when:
-            key += f" ({f.when[0].split('.')[0]} kind {'/'.join(f.when[1])})"
+            key += f" (kind {', '.join(f.when[1])})"
         lines.append(f"| {key} | {f.doc} | {f.unit or '-'} | {default} |")
     return "\n".join(lines)

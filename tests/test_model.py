@@ -130,3 +130,10 @@ def _one_vessel(psi, nu=(0.0, 0.0, 0.0), disturbance=None):
     dist = {"kind": "constant", "force": disturbance} if disturbance is not None else None
     scenario = single_vessel_scenario((0.0, 0.0, psi), tuple(nu), [(0.0, (0.0, 0.0, 0.0))], 1.0, disturbance=dist)
     return runner.Simulation(scenario)
+
+
+def test_models_readme_gives_the_parameter_table_as_it_is():
+    from harness.params import parameter_markdown
+
+    text = (models_dir() / "README.md").read_text() if (models_dir() / "README.md").exists() else ""
+    assert parameter_markdown() in text, "models/README.md's table is stale: paste harness.params.parameter_markdown()"
