@@ -1,29 +1,128 @@
 """The interface between the harness and a controller under test.
 
-A controller never sees the simulator. Every control period the harness hands it one :class:`Observation` per
-vessel, holding only what that vessel may know, and takes back body-frame forces tau_i = [X (N), Y (N), N (N m)]
-(eq. (2) of Sun & Ge, 2014). This package imports neither ``mujoco`` nor the harness.
+A controller never sees the simulator. Every control period the harness hands it the fleet's observations and
+takes back body-frame forces tau_i = [X (N), Y (N), N (N m)] per vessel (eq. (2) of Sun & Ge, 2014). This package
+imports neither ``mujoco`` nor the harness.
+
+:class:`Observations` packs one observation per vessel into arrays, so that a controller can be vectorised: row i
+of ``eta`` and ``nu`` is what vessel i measures of itself, and each row of the edge arrays is something one vessel
+(``edge_i``) knows about one neighbour (``edge_j``): the neighbour's eta and nu, whether it is in G_i (fixed at
+t = 0 by eq. (5)) and whether it is in H_i(t) (inside the danger radius r). Nothing else is in it.
+:meth:`Observations.vessel` gives vessel i's own observation as a :class:`Observation`.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Protocol, Sequence
+from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 
 
 @dataclass(frozen=True)
-class Observation:
-    """What vessel ``vessel`` knows at time ``t``: its own pose and velocity.
+class TargetState:
+    """The moving target region as every vessel is told it (Section II-A): centre q0(t) and its derivatives.
 
-    eta = [x (m), y (m), psi (rad)] in the earth frame (eq. (1)); nu = [u (m/s), v (m/s), r (rad/s)] in the body frame.
+    psi_d is the desired heading, atan2(q0y_dot, q0x_dot) continued in time (not the paper's atan; see
+    ``controllers.potentials``), or the path's fixed heading when the target does not move.
     """
+
+    t: float
+    q0: np.ndarray  # (2,) m
+    dq0: np.ndarray  # (2,) m/s
+    ddq0: np.ndarray  # (2,) m/s^2
+    dddq0: np.ndarray  # (2,) m/s^3
+    psi_d: float  # rad
+    dpsi_d: float  # rad/s
+    ddpsi_d: float  # rad/s^2
+    radius: float  # r0, m
+
+    @property
+    def eta_d(self) -> np.ndarray:
+        """eta_{i,d} = [q0x, q0y, psi_d] (after eq. (7))."""
+        return np.array([self.q0[0], self.q0[1], self.psi_d])
+
+    @property
+    def deta_d(self) -> np.ndarray:
+        return np.array([self.dq0[0], self.dq0[1], self.dpsi_d])
+
+    @property
+    def ddeta_d(self) -> np.ndarray:
+        return np.array([self.ddq0[0], self.ddq0[1], self.ddpsi_d])
+
+
+@dataclass(frozen=True)
+class Neighbour:
+    vessel: int
+    eta: np.ndarray
+    nu: np.ndarray
+    in_g: bool  # j in G_i: a communication link since t = 0 (eq. (5))
+    in_h: bool  # j in H_i(t): inside the danger radius now
+
+
+@dataclass(frozen=True)
+class Observation:
+    """What vessel ``vessel`` knows at time ``t``: its own eta, nu; the target; its neighbours' eta, nu."""
 
     vessel: int
     t: float
-    eta: np.ndarray
-    nu: np.ndarray
+    eta: np.ndarray  # [x (m), y (m), psi (rad)], earth frame
+    nu: np.ndarray  # [u (m/s), v (m/s), r (rad/s)], body frame
+    target: TargetState | None
+    neighbours: tuple[Neighbour, ...]
+
+
+@dataclass(frozen=True)
+class Observations:
+    """One observation per vessel, packed (see the module docstring). E directed edges."""
+
+    t: float
+    eta: np.ndarray  # (N, 3)
+    nu: np.ndarray  # (N, 3)
+    target: TargetState | None = None
+    edge_i: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))  # (E,) the vessel that knows
+    edge_j: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))  # (E,) the neighbour it knows about
+    edge_eta: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # (E, 3) eta_j
+    edge_nu: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # (E, 3) nu_j
+    edge_in_g: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))  # (E,) j in G_i
+    edge_in_h: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))  # (E,) j in H_i(t)
+
+    @property
+    def n(self) -> int:
+        return len(self.eta)
+
+    def vessel(self, i: int) -> Observation:
+        rows = np.flatnonzero(self.edge_i == i)
+        neighbours = tuple(
+            Neighbour(int(self.edge_j[e]), self.edge_eta[e].copy(), self.edge_nu[e].copy(),
+                      bool(self.edge_in_g[e]), bool(self.edge_in_h[e]))
+            for e in rows
+        )
+        return Observation(i, self.t, self.eta[i].copy(), self.nu[i].copy(), self.target, neighbours)
+
+
+@dataclass(frozen=True)
+class NominalModel:
+    """What the controller may know of the vessel: M and C of eq. (2) and the known part kappa(nu) of the damping.
+
+    ``linear_damping`` is D_L (3, 3) with kappa(nu) = -D_L nu, e.g. D_L = -[[X_u, 0, 0], [0, Y_v, Y_r], [0, N_v, N_r]].
+    The nonlinear damping coefficients and the disturbance are unknown to the controller (eq. (4): g_i).
+    """
+
+    mass_matrix: np.ndarray  # (3, 3) M
+    linear_damping: np.ndarray  # (3, 3) D_L
+
+    def coriolis_times_nu(self, nu: np.ndarray) -> np.ndarray:
+        """C(nu) nu of eq. (2) for nu (N, 3): c13 = -m22 v - m23 r, c23 = m11 u."""
+        M = self.mass_matrix
+        u, v, r = nu[:, 0], nu[:, 1], nu[:, 2]
+        c13 = -M[1, 1] * v - M[1, 2] * r
+        c23 = M[0, 0] * u
+        return np.stack([c13 * r, c23 * r, -c13 * u - c23 * v], axis=1)
+
+    def kappa(self, nu: np.ndarray) -> np.ndarray:
+        """kappa(nu) = -D_L nu for nu (N, 3): the known part of -D(nu) nu (eq. (4))."""
+        return -nu @ self.linear_damping.T
 
 
 class Controller(Protocol):
@@ -31,4 +130,4 @@ class Controller(Protocol):
 
     def reset(self, n_vessels: int, control_period: float) -> None: ...
 
-    def act(self, observations: Sequence[Observation]) -> np.ndarray: ...
+    def act(self, observations: Observations) -> np.ndarray: ...

@@ -6,7 +6,7 @@ from typing import Sequence
 
 import numpy as np
 
-from controllers.base import Observation
+from controllers.base import Observations
 
 
 class OpenLoop:
@@ -31,8 +31,5 @@ class OpenLoop:
         k = int(np.searchsorted(self._starts, t + 1e-9, side="right")) - 1  # 1e-9 s: starts on the control grid
         return self._taus[k] if k >= 0 else np.zeros(3)
 
-    def act(self, observations: Sequence[Observation]) -> np.ndarray:
-        out = np.empty((len(observations), 3))
-        for row, obs in enumerate(observations):
-            out[row] = self.tau_at(obs.t)
-        return out
+    def act(self, observations: Observations) -> np.ndarray:
+        return np.tile(self.tau_at(observations.t), (observations.n, 1))

@@ -11,7 +11,7 @@ import sys
 import time
 from pathlib import Path
 
-DEFAULT_SCENARIO = "turning"
+DEFAULT_SCENARIO = "paper_2014"
 EXIT_OK, EXIT_FAILED, EXIT_INVALID = 0, 1, 2
 RESULT_FILES = ("trajectory.npz", "summary.json", "recording.rrd")
 

@@ -135,6 +135,9 @@ class VesselParameters:
 CYBERSHIP2 = VesselParameters()
 """The CyberShip II parameter table used by the truth model (see the module docstring for its source)."""
 
+MODELS = {"cybership2": CYBERSHIP2}
+"""Vessel tables by the name a scenario's ``fleet.model`` uses."""
+
 
 def parameter_markdown(params: VesselParameters = CYBERSHIP2) -> str:
     """The parameter table as it stands in ``models/README.md`` (a test checks that it is current)."""

@@ -16,27 +16,31 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from controllers.base import Observation
+from controllers.base import NominalModel
 from harness import hydrodynamics
 from harness.disturbances import make_disturbance
 from harness.fleet import FleetIndex, build_fleet
-from harness.params import CYBERSHIP2, VesselParameters
+from harness.neighbours import InformationStructure
+from harness.params import MODELS, VesselParameters
 from harness.scenario import Scenario
-
-MODELS = {"cybership2": CYBERSHIP2}
+from harness.target import Target
 
 
 @dataclass
 class Trajectory:
-    """Samples of a run: t (T,), eta (T, N, 3), nu (T, N, 3), tau (T, N, 3)."""
+    """Samples of a run: t (T,), eta (T, N, 3), nu (T, N, 3), tau (T, N, 3), and q0 (T, 2) when there is a target."""
 
     t: np.ndarray
     eta: np.ndarray
     nu: np.ndarray
     tau: np.ndarray
+    q0: np.ndarray | None = None
 
     def arrays(self) -> dict[str, np.ndarray]:
-        return {"t": self.t, "eta": self.eta, "nu": self.nu, "tau": self.tau}
+        out = {"t": self.t, "eta": self.eta, "nu": self.nu, "tau": self.tau}
+        if self.q0 is not None:
+            out["q0"] = self.q0
+        return out
 
     def save(self, path) -> None:
         """Write ``trajectory.npz`` atomically (a temporary file in the same folder, then a rename)."""
@@ -131,26 +135,62 @@ class Simulation:
         hydrodynamics.unregister(self.data)
 
 
-def make_controller(scenario: Scenario):
+def nominal_model(params: VesselParameters, known_damping: str = "linear") -> NominalModel:
+    """What the controller is told of the vessel: M and C of eq. (2), and kappa(nu) = -D_L nu (eq. (4)).
+
+    D_L holds the linear damping coefficients only; the nonlinear ones and the disturbance stay unknown.
+    """
+    p = params
+    D_L = -np.array([[p.X_u, 0.0, 0.0], [0.0, p.Y_v, p.Y_r], [0.0, p.N_v, p.N_r]])
+    return NominalModel(p.mass_matrix.copy(), D_L if known_damping == "linear" else np.zeros((3, 3)))
+
+
+def make_controller(scenario: Scenario, params: VesselParameters | None = None):
     """The controller of a scenario's ``[controller]`` section."""
-    kind, params = scenario.controller.kind, scenario.controller.params
+    kind, c = scenario.controller.kind, scenario.controller.params
     if kind == "open_loop":
         from controllers.open_loop import OpenLoop
 
-        return OpenLoop(params["segments"])
+        return OpenLoop(c["segments"])
+    if kind in ("region_tracking", "backstepping"):
+        from controllers.potentials import PotentialParams
+        from controllers.region_tracking import Gains, RegionTracking
+
+        fleet = scenario.fleet
+        default_target_gain = 1.0 if c["potentials"] == "smooth" else 0.02
+        potentials = PotentialParams(
+            r0=scenario.target.params["radius"], L=fleet.collision_distance, r=fleet.danger_radius,
+            R=fleet.communication_radius, variant=c["potentials"],
+            target_gain=c["target_gain"] if c["target_gain"] is not None else default_target_gain,
+            heading_gain=c["heading_gain"], region_smoothing=c["region_smoothing"],
+            collision_gain=c["collision_gain"], connectivity_gain=c["connectivity_gain"],
+        )
+        gain_keys = [f for f in Gains.__dataclass_fields__ if f in c]
+        gains = Gains(network=(kind == "region_tracking"), **{k: _plain(c[k]) for k in gain_keys})
+        params = params if params is not None else MODELS[fleet.model]
+        return RegionTracking(potentials, nominal_model(params, c["known_damping"]), gains)
     raise ValueError(f"unknown controller kind {kind!r}")
 
 
-def observations(t: float, eta: np.ndarray, nu: np.ndarray) -> list[Observation]:
-    """One observation per vessel, each holding only that vessel's own state."""
-    return [Observation(vessel=i, t=t, eta=eta[i].copy(), nu=nu[i].copy()) for i in range(len(eta))]
+def _plain(value):
+    return tuple(float(x) for x in value) if isinstance(value, np.ndarray) else value
+
+
+def make_target(scenario: Scenario) -> Target | None:
+    if scenario.target is None:
+        return None
+    return Target(scenario.target.kind, scenario.target.params["radius"], scenario.target.params)
 
 
 def run(scenario: Scenario, controller=None, *, params: VesselParameters | None = None) -> tuple[Trajectory, Simulation]:
     """Run a scenario to its end; return the sampled trajectory and the (finished) simulation."""
     sim = Simulation(scenario, params)
     try:
-        controller = controller if controller is not None else make_controller(scenario)
+        controller = controller if controller is not None else make_controller(scenario, params)
+        target = make_target(scenario)
+        info = InformationStructure(
+            scenario.fleet.initial_eta[:, :2], scenario.fleet.communication_radius, scenario.fleet.danger_radius
+        )
         ph = scenario.physics
         substeps = int(round(ph.control_period / ph.timestep))
         per_record = int(round(ph.record_period / ph.control_period))
@@ -160,16 +200,20 @@ def run(scenario: Scenario, controller=None, *, params: VesselParameters | None 
         if record_steps[-1] != n_control:
             record_steps.append(n_control)
         T = len(record_steps)
-        out = Trajectory(np.empty(T), np.empty((T, sim.n, 3)), np.empty((T, sim.n, 3)), np.empty((T, sim.n, 3)))
+        out = Trajectory(np.empty(T), np.empty((T, sim.n, 3)), np.empty((T, sim.n, 3)), np.empty((T, sim.n, 3)),
+                         np.empty((T, 2)) if target is not None else None)
         row = 0
         for k in range(n_control + 1):
             t = k * ph.control_period
             eta, nu = sim.eta(), sim.nu()
-            tau = np.asarray(controller.act(observations(t, eta, nu)), dtype=float)
+            tstate = target.state(t) if target is not None else None
+            tau = np.asarray(controller.act(info.observe(t, eta, nu, tstate)), dtype=float)
             if tau.shape != (sim.n, 3):
                 raise ValueError(f"controller returned tau of shape {tau.shape}, expected ({sim.n}, 3)")
             if row < T and record_steps[row] == k:
                 out.t[row], out.eta[row], out.nu[row], out.tau[row] = t, eta, nu, tau
+                if target is not None:
+                    out.q0[row] = tstate.q0
                 row += 1
             if k == n_control:
                 break

@@ -19,6 +19,11 @@ from typing import Any, Callable
 
 import numpy as np
 
+from controllers.potentials import VARIANTS, PotentialParams
+from controllers.region_tracking import Gains
+from harness.params import MODELS
+from harness.target import PATHS
+
 REQUIRED = object()
 _INVALID = object()  # a value that failed validation (its problem is already reported)
 
@@ -58,15 +63,20 @@ class Field:
 
 
 INTEGRATORS = ("Euler", "RK4", "implicit", "implicitfast")  # as MJCF <option integrator=...> spells them
-CONTROLLER_KINDS = ("open_loop",)
+CONTROLLER_KINDS = ("open_loop", "region_tracking", "backstepping")
+CLOSED_LOOP = ("region_tracking", "backstepping")
 DISTURBANCE_KINDS = ("none", "constant", "sinusoidal", "gauss_markov")
-SECTIONS = ("physics", "fleet", "controller", "disturbance")
+SECTIONS = ("physics", "fleet", "target", "controller", "disturbance")
 REQUIRED_SECTIONS = ("fleet", "controller")
 
 _OL = ("controller.kind", ("open_loop",))
 _CONST = ("disturbance.kind", ("constant",))
 _SIN = ("disturbance.kind", ("sinusoidal",))
 _GM = ("disturbance.kind", ("gauss_markov",))
+_CL = ("controller.kind", CLOSED_LOOP)
+_NN = ("controller.kind", ("region_tracking",))
+_G = Gains()
+_P = PotentialParams(r0=1.0, L=1.0, r=2.0, R=3.0)  # only its gain defaults are read
 
 FIELDS: tuple[Field, ...] = (
     Field("name", "str", None, "", "scenario name, used in output", default_doc="the file name without .toml"),
@@ -81,13 +91,64 @@ FIELDS: tuple[Field, ...] = (
     Field("physics.record_period", "float", 0.1, "s",
           "sampling period of trajectory.npz; a multiple of physics.control_period", positive=True),
     Field("physics.contacts", "bool", True, "", "vessel-vessel hull contact in MuJoCo"),
-    Field("fleet.model", "str", "cybership2", "", "vessel model (parameter table)", choices=("cybership2",)),
+    Field("fleet.model", "str", "cybership2", "", "vessel model (parameter table)", choices=tuple(MODELS)),
     Field("fleet.initial_eta", "rows3", REQUIRED, "m, m, rad", "a row per vessel: x, y (earth frame), heading psi"),
     Field("fleet.initial_nu", "rows3", None, "m/s, m/s, rad/s", "a row per vessel: surge u, sway v, yaw rate r",
           default_doc="zeros"),
-    Field("controller.kind", "str", REQUIRED, "", "controller under test: open_loop", choices=CONTROLLER_KINDS),
+    Field("fleet.collision_distance", "float", None, "m", "L: pairs closer than this have collided (eq. (9))",
+          positive=True, default_doc="the hull length, 1.255"),
+    Field("fleet.danger_radius", "float", 2.0, "m", "r: H_i(t) holds the vessels within r of vessel i (Definition 2)",
+          positive=True),
+    Field("fleet.communication_radius", "float", None, "m",
+          "R: G_i holds the vessels within R of vessel i at t = 0 (eq. (5)); none means no links", positive=True,
+          default_doc="none"),
+    Field("target.radius", "float", REQUIRED, "m", "r0, radius of the target region", positive=True),
+    Field("target.path", "str", REQUIRED, "", "sinusoid, line, circle or stationary (see 'The target')", choices=PATHS),
+    Field("target.start", "vec2", (0.0, 0.0), "m", "q0 at t = 0 (sinusoid, line, stationary)",
+          when=("target.path", ("sinusoid", "line", "stationary"))),
+    Field("target.speed", "float", 1.0, "m/s", "sinusoid: x speed (not 0); line: speed along heading (>= 0)",
+          when=("target.path", ("sinusoid", "line"))),
+    Field("target.amplitude", "float", 20.0, "m", "sinusoid: y amplitude", when=("target.path", ("sinusoid",))),
+    Field("target.omega", "float", 0.1, "rad/s", "sinusoid: y frequency; circle: angular rate (not 0)",
+          when=("target.path", ("sinusoid", "circle"))),
+    Field("target.heading", "float", 0.0, "rad", "line: direction of travel; stationary: desired heading psi_d",
+          when=("target.path", ("line", "stationary"))),
+    Field("target.center", "vec2", (0.0, 0.0), "m", "circle: centre", when=("target.path", ("circle",))),
+    Field("target.path_radius", "float", REQUIRED, "m", "circle: radius of the centre's path", positive=True,
+          when=("target.path", ("circle",))),
+    Field("controller.kind", "str", REQUIRED, "",
+          "open_loop; region_tracking (the paper's adaptive neural law); backstepping (the same without the network)",
+          choices=CONTROLLER_KINDS),
     Field("controller.segments", "segments", REQUIRED, "s; N, N, N m",
           "list of { start, tau = [X, Y, N] }, starts increasing; tau is 0 before the first", when=_OL),
+    Field("controller.potentials", "str", "smooth", "", "smooth (C^2 variant) or paper (eqs. (8)-(10) as printed)",
+          choices=VARIANTS, when=_CL),
+    Field("controller.k1", "float", _G.k1, "1/s", "Step 1 gain: alpha = R^T (-k1 grad V1 + eta_d_dot)", positive=True, when=_CL),
+    Field("controller.k2", "float", _G.k2, "1/s", "Step 2 gain on z2 (eq. (34))", positive=True, when=_CL),
+    Field("controller.target_gain", "float", None, "-", "c_i of P_i0 (eq. (8))", positive=True, when=_CL,
+          default_doc="1.0 (smooth), 0.02 (paper)"),
+    Field("controller.heading_gain", "float", _P.heading_gain, "-", "c_psi of the heading term (smooth only)",
+          nonnegative=True, when=_CL),
+    Field("controller.region_smoothing", "float", _P.region_smoothing, "m", "delta of the C^2 region ramp (smooth only)",
+          positive=True, when=_CL),
+    Field("controller.collision_gain", "float", _P.collision_gain, "-", "c_ij of P_ij (eq. (9))", positive=True, when=_CL),
+    Field("controller.connectivity_gain", "float", _P.connectivity_gain, "-", "c'_ij of Q_ij (eq. (10))", positive=True,
+          when=_CL),
+    Field("controller.known_damping", "str", "linear", "", "kappa(nu) the controller knows: linear (-D_L nu) or none",
+          choices=("linear", "none"), when=_CL),
+    Field("controller.alpha_dot", "str", _G.alpha_dot, "", "analytic (the paper's) or filter (dynamic surface)",
+          choices=("analytic", "filter"), when=_CL),
+    Field("controller.filter_time_constant", "float", _G.filter_time_constant, "s", "command filter time constant",
+          positive=True, when=_CL),
+    Field("controller.adaptation_gain", "float", _G.adaptation_gain, "-", "Gamma of eq. (35)", positive=True, when=_NN),
+    Field("controller.sigma", "float", _G.sigma, "-", "sigma-modification of eq. (35)", nonnegative=True, when=_NN),
+    Field("controller.robust_bound", "vec3", _G.robust_bound, "N, N, N m", "eps* of the tanh term (eq. (34))", when=_NN),
+    Field("controller.robust_epsilon", "float", _G.robust_epsilon, "-", "epsilon of the tanh term", positive=True, when=_NN),
+    Field("controller.rbf_per_axis", "int", _G.rbf_per_axis, "", "RBF centres per axis of Z (l = n^3)", positive=True,
+          when=_NN),
+    Field("controller.rbf_width", "float", _G.rbf_width, "-", "RBF width, in units of Z", positive=True, when=_NN),
+    Field("controller.velocity_scale", "vec3", _G.velocity_scale, "m/s, m/s, rad/s",
+          "normalisation of the network input Z = nu / velocity_scale", when=_NN),
     Field("disturbance.kind", "str", "none", "", "none, constant, sinusoidal, gauss_markov (earth frame)",
           choices=DISTURBANCE_KINDS),
     Field("disturbance.force", "vec3_or_rows3", REQUIRED, "N, N, N m",
@@ -123,6 +184,9 @@ class Fleet:
     model: str
     initial_eta: np.ndarray  # (N, 3)
     initial_nu: np.ndarray  # (N, 3)
+    collision_distance: float = 1.255  # L, m
+    danger_radius: float = 2.0  # r, m
+    communication_radius: float | None = None  # R, m
 
     @property
     def n(self) -> int:
@@ -145,6 +209,7 @@ class Scenario:
     seed: int
     physics: Physics
     fleet: Fleet
+    target: Section | None  # kind = the path; params include radius
     controller: Section
     disturbance: Section
     source: str | None = None
@@ -215,6 +280,11 @@ def _convert(f: Field, value, path: str, problems: list[str]):
         if not isinstance(value, bool):
             problems.append(f"{path}: expected true or false, got {_show(value)}")
             return None
+    elif t == "vec2":
+        if not isinstance(value, list) or len(value) != 2 or not all(_is_number(x) and math.isfinite(x) for x in value):
+            problems.append(f"{path}: expected 2 finite numbers, got {_show(value)}")
+            return None
+        return [float(x) for x in value]
     elif t == "vec3":
         return _vec3(value, path, problems)
     elif t == "rows3":
@@ -380,11 +450,11 @@ def parse(document: dict, *, source: str | None = None, default_name: str = "sce
             v = _convert(f, table[f.name], f.key, problems)
             values[f.key] = _INVALID if v is None else v
         elif f.default is REQUIRED:
-            if f.section in document or not f.section:  # a missing section is reported once, above
+            if f.section in document or not f.section:  # a missing required section is reported once, above
                 problems.append(f"{f.key}: missing{_unit(f)}: {f.doc}")
-            values[f.key] = _INVALID
+                values[f.key] = _INVALID
         else:
-            values[f.key] = np.array(f.default, dtype=float) if f.type.startswith("vec3") else f.default
+            values[f.key] = np.array(f.default, dtype=float) if f.type in ("vec3", "vec3_or_rows3") else f.default
 
     for section in SECTIONS:
         table = document.get(section)
@@ -440,12 +510,30 @@ def _assemble(values: dict, problems: list[str], source, default_name) -> Scenar
             arr = comp[key]
             if arr.ndim == 2 and len(arr) != n:
                 problems.append(f"disturbance.components[{i}].{key}: expected 3 numbers or {n} rows, got {len(arr)} rows")
+    L = v["fleet.collision_distance"] if v["fleet.collision_distance"] is not None else MODELS[v["fleet.model"]].length
+    r, R = v["fleet.danger_radius"], v["fleet.communication_radius"]
+    if not L < r:
+        problems.append(f"fleet.danger_radius: must exceed the collision distance L = {L!r} (Definition 2), got {r!r}")
+    if R is not None and not r < R:
+        problems.append(f"fleet.communication_radius: must exceed the danger radius r = {r!r} (Definition 2), got {R!r}")
+    kind = v["controller.kind"]
+    has_target = "target.path" in v
+    if kind in CLOSED_LOOP and not has_target:
+        problems.append(f"target: missing section [target], which controller.kind = {kind!r} needs")
+    if has_target:
+        path = v["target.path"]
+        if path == "sinusoid" and v["target.speed"] == 0:
+            problems.append("target.speed: a sinusoid needs speed != 0, or its heading atan2(y', x') is undefined")
+        if path == "line" and v["target.speed"] < 0:
+            problems.append("target.speed: must be >= 0 for a line (set heading for the direction)")
+        if path == "circle" and v["target.omega"] == 0:
+            problems.append("target.omega: a circle needs omega != 0 (use path = 'stationary' for a fixed target)")
     if problems:
         raise ScenarioError(problems, source)
 
-    def section(name: str) -> Section:
-        kind = v[f"{name}.kind"]
-        params = {f.name: v[f.key] for f in FIELDS if f.section == name and f.name != "kind" and f.key in v}
+    def section(name: str, selector: str = "kind") -> Section:
+        kind = v[f"{name}.{selector}"]
+        params = {f.name: v[f.key] for f in FIELDS if f.section == name and f.name != selector and f.key in v}
         return Section(kind, params)
 
     return Scenario(
@@ -454,7 +542,8 @@ def _assemble(values: dict, problems: list[str], source, default_name) -> Scenar
         duration=v["duration"],
         seed=v["seed"],
         physics=Physics(timestep, v["physics.integrator"], control_period, v["physics.record_period"], v["physics.contacts"]),
-        fleet=Fleet(v["fleet.model"], eta, nu),
+        fleet=Fleet(v["fleet.model"], eta, nu, L, r, R),
+        target=section("target", "path") if has_target else None,
         controller=section("controller"),
         disturbance=section("disturbance"),
         source=source,

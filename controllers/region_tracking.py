@@ -1,0 +1,166 @@
+"""The adaptive neural region-tracking controller of Sun & Ge (2014), Section III, eqs. (21)-(35), decentralised.
+
+For each vessel i, from its own observation only (own eta_i, nu_i; the target; neighbours j in G_i or H_i(t)):
+
+* Step 1 (eqs. 21-27): z_{i,1} = eta_i - eta_{i,d}; the virtual control
+  alpha_i = R_i^T (-k1 grad_{eta_i} V1 + eta_d_dot), with grad_{eta_i} V1 of eq. (20) from ``controllers.potentials``.
+* Step 2 (eqs. 28-35): z_{i,2} = nu_i - alpha_i (eq. 22) and
+
+      tau_i = -M R_i^T grad_{eta_i} V1 - k2 M z2 + C(nu) nu - kappa(nu) - W_hat^T S(Z) + M alpha_dot
+              - eps* o tanh((M^-1 z2) o eps* / epsilon)                                              (eq. 34)
+      W_hat_dot = Gamma (S(Z) (M^-1 z2)^T - sigma W_hat)                                             (eq. 35)
+
+  with o the element-wise product (the paper's eps*_i tanh(z^T M^-1 eps*/epsilon) must be a 3-vector; this is the form
+  for which Lemma 1 bounds each component, eq. (39)).
+* alpha_dot, analytic (the paper's): alpha_dot = -S(r_i) alpha_i + R_i^T (-k1 d/dt grad_{eta_i} V1 + eta_d_ddot),
+  where d/dt grad_{eta_i} V1 = H_{P_i0} (eta_dot_i - eta_d_dot) + 2 sum_j (H_{P_ij} + H_{Q_ij}) (q_dot_i - q_dot_j):
+  the Hessians of the potentials, the target's derivatives (psi_d_ddot needs q0's third derivative) and the
+  neighbours' velocities q_dot_j = R_j nu_j. S(r) alpha = [-r alpha_v, r alpha_u, 0].
+  Or, with ``alpha_dot = "filter"``, a first-order command filter (dynamic surface control): alpha_f follows alpha
+  with time constant T, alpha_dot = (alpha - alpha_f) / T, and z2 = nu - alpha_f.
+
+Deviations from the paper, named where they act: the potentials' variant (see ``controllers.potentials``); W_hat
+is a matrix (see ``controllers.rbf``); the adaptive law is integrated exactly over each control period with S and
+z2 held (the paper's is continuous-time); tau is held over the control period (zero-order hold).
+
+The baseline (``network=False``, scenario kind ``backstepping``) is the same law without the network and the robust
+term: model-based backstepping with the nominal model only, to show what the adaptive part buys.
+
+The controller knows only :class:`controllers.base.NominalModel`: M, C and kappa(nu) = -D_L nu. It never sees the
+nonlinear damping or the disturbance.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from controllers.base import NominalModel, Observations
+from controllers.potentials import (
+    PotentialParams,
+    collision_potential,
+    connectivity_potential,
+    pair_gradient_hessian,
+    target_potential,
+)
+from controllers.rbf import RBFNetwork, adapt
+
+
+@dataclass(frozen=True)
+class Gains:
+    """Design constants of eqs. (33)-(35). Defaults are documented in the README's scenario table."""
+
+    k1: float = 0.5  # 1/s: Step 1
+    k2: float = 5.0  # 1/s: Step 2
+    network: bool = True
+    adaptation_gain: float = 5000.0  # Gamma (scalar times identity); large because y = M^-1 z2 is small
+    sigma: float = 1e-5  # sigma-modification: the steady W is S y^T / sigma, so sigma must be small against y
+    robust_bound: tuple = (2.0, 2.0, 0.5)  # eps*, N, N, N m
+    robust_epsilon: float = 0.05  # epsilon of the tanh term
+    rbf_per_axis: int = 5
+    rbf_width: float = 0.6  # in normalised velocity units
+    velocity_scale: tuple = (2.5, 1.5, 1.0)  # m/s, m/s, rad/s: Z = nu / velocity_scale
+    alpha_dot: str = "analytic"  # or "filter"
+    filter_time_constant: float = 0.05  # s
+
+
+@dataclass
+class Diagnostics:
+    """What the last control step computed, per vessel, for recording."""
+
+    alpha: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    z2: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    grad_v1: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    w_norm: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+
+class RegionTracking:
+    """Eqs. (21)-(35) for every vessel, vectorised over vessels; each row uses only that vessel's observation."""
+
+    def __init__(self, potentials: PotentialParams, nominal: NominalModel, gains: Gains = Gains()):
+        self.p = potentials
+        self.nominal = nominal
+        self.gains = gains
+        self.M = np.asarray(nominal.mass_matrix, float)
+        self.Minv = np.linalg.inv(self.M)
+        self.net = RBFNetwork.grid(gains.rbf_per_axis, gains.rbf_width, gains.velocity_scale)
+        self.eps_star = np.asarray(gains.robust_bound, float)
+        self.diagnostics = Diagnostics()
+        self.W = np.zeros((0, self.net.size, 3))
+        self._alpha_f = None
+        self._h = 0.0
+
+    def reset(self, n_vessels: int, control_period: float) -> None:
+        self.W = np.zeros((n_vessels, self.net.size, 3))
+        self._alpha_f = None
+        self._h = float(control_period)
+
+    def virtual_control(self, obs: Observations):
+        """alpha_i, analytic alpha_dot_i and grad_{eta_i} V1 for every vessel (Step 1, and alpha_dot of Step 2)."""
+        eta, nu, tgt = obs.eta, obs.nu, obs.target
+        psi = eta[:, 2]
+        c, s = np.cos(psi), np.sin(psi)
+        eta_dot = np.stack([c * nu[:, 0] - s * nu[:, 1], s * nu[:, 0] + c * nu[:, 1], nu[:, 2]], axis=1)  # eq. (1)
+        deta_d, ddeta_d = tgt.deta_d, tgt.ddeta_d
+        _, grad, H0 = target_potential(self.p, eta[:, :2] - tgt.q0, psi - tgt.psi_d)
+        grad = grad.copy()
+        dgrad = np.einsum("nij,nj->ni", H0, eta_dot - deta_d)
+        if len(obs.edge_i):
+            ei = obs.edge_i
+            q_ij = eta[ei, :2] - obs.edge_eta[:, :2]
+            psi_j = obs.edge_eta[:, 2]
+            cj, sj = np.cos(psi_j), np.sin(psi_j)
+            qd_j = np.stack([cj * obs.edge_nu[:, 0] - sj * obs.edge_nu[:, 1], sj * obs.edge_nu[:, 0] + cj * obs.edge_nu[:, 1]], axis=1)
+            qd_ij = eta_dot[ei, :2] - qd_j
+            sq = np.einsum("ei,ei->e", q_ij, q_ij)
+            _, dP, ddP = collision_potential(self.p, sq)
+            _, dQ, ddQ = connectivity_potential(self.p, sq)
+            h, g = obs.edge_in_h.astype(float), obs.edge_in_g.astype(float)
+            gE, HE = pair_gradient_hessian(h * dP + g * dQ, h * ddP + g * ddQ, q_ij)
+            np.add.at(grad[:, :2], ei, 2.0 * gE)  # the factor 2 of grad V1 after eq. (20)
+            np.add.at(dgrad[:, :2], ei, 2.0 * np.einsum("eij,ej->ei", HE, qd_ij))
+        k1 = self.gains.k1
+        w = -k1 * grad + deta_d
+        wdot = -k1 * dgrad + ddeta_d
+        alpha = np.stack([c * w[:, 0] + s * w[:, 1], -s * w[:, 0] + c * w[:, 1], w[:, 2]], axis=1)  # R^T w
+        r = nu[:, 2]
+        alpha_dot = np.stack(
+            [r * alpha[:, 1] + c * wdot[:, 0] + s * wdot[:, 1], -r * alpha[:, 0] - s * wdot[:, 0] + c * wdot[:, 1], wdot[:, 2]],
+            axis=1,
+        )  # -S(r) alpha + R^T w_dot
+        return alpha, alpha_dot, grad
+
+    def act(self, obs: Observations) -> np.ndarray:
+        gains, M = self.gains, self.M
+        nu = obs.nu
+        alpha, alpha_dot, grad = self.virtual_control(obs)
+        if gains.alpha_dot == "filter":
+            T = gains.filter_time_constant
+            if self._alpha_f is None:
+                self._alpha_f = alpha.copy()
+            alpha_used = self._alpha_f
+            alpha_dot = (alpha - self._alpha_f) / T
+        else:
+            alpha_used = alpha
+        psi = obs.eta[:, 2]
+        c, s = np.cos(psi), np.sin(psi)
+        body_grad = np.stack([c * grad[:, 0] + s * grad[:, 1], -s * grad[:, 0] + c * grad[:, 1], grad[:, 2]], axis=1)
+        z2 = nu - alpha_used  # eq. (22)
+        y = z2 @ self.Minv.T  # M^-1 z2
+        tau = (
+            -body_grad @ M.T  # -M R^T grad V1
+            - gains.k2 * z2 @ M.T
+            + self.nominal.coriolis_times_nu(nu)
+            - self.nominal.kappa(nu)
+            + alpha_dot @ M.T
+        )
+        if gains.network:
+            S = self.net.basis(nu)
+            tau -= np.einsum("nlk,nl->nk", self.W, S)  # W_hat^T S(Z)
+            tau -= self.eps_star * np.tanh(y * self.eps_star / gains.robust_epsilon)
+            self.W = adapt(self.W, S, y, gains.adaptation_gain, gains.sigma, self._h)  # eq. (35), for the next step
+        if gains.alpha_dot == "filter":
+            self._alpha_f = alpha + (self._alpha_f - alpha) * np.exp(-self._h / gains.filter_time_constant)
+        self.diagnostics = Diagnostics(alpha_used.copy(), z2, grad, np.sqrt((self.W**2).sum(axis=(1, 2))))
+        return tau
