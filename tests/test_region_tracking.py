@@ -208,3 +208,35 @@ def test_w_hat_stays_bounded(paper_run):
     last_minute = norms[len(norms) // 2 :]
     assert last_minute.max() < 1.5 * norms[: len(norms) // 2].max()
     assert np.all(np.abs(last_minute[-1] - last_minute.mean(axis=0)) < 0.5 * last_minute.mean(axis=0))
+
+
+def _coarse(kind=None, **controller):
+    """The paper scenario at a 0.01 s physics step and 60 s: the same qualitative result, at a sixth of the cost."""
+    import tomllib
+
+    from harness.scenario import parse
+
+    doc = tomllib.loads(bundled_scenarios()["paper_2014"].read_text())
+    doc["duration"] = 60.0
+    doc["physics"]["timestep"] = 0.01
+    if kind:
+        doc["controller"]["kind"] = kind
+    doc["controller"].update(controller)
+    traj, _ = runner.run(parse(doc))
+    to_centre = np.linalg.norm(traj.eta[:, :, :2] - traj.q0[:, None, :], axis=2)
+    d = _distances(traj) + np.eye(traj.eta.shape[1]) * 1e9
+    return to_centre[traj.t >= 30].max(), d.min()
+
+
+def test_the_adaptive_part_buys_region_tracking_that_the_baseline_lacks():
+    """Without the network (kind = backstepping) the unknown drag leaves vessels outside the region."""
+    adaptive, adaptive_gap = _coarse()
+    baseline, baseline_gap = _coarse("backstepping")
+    r0 = PAPER.target.params["radius"]
+    assert adaptive < r0 < baseline - 0.5, (adaptive, baseline)
+    assert min(adaptive_gap, baseline_gap) > PAPER.fleet.collision_distance
+
+
+def test_the_command_filter_option_also_tracks_the_region():
+    worst, gap = _coarse(alpha_dot="filter")
+    assert worst < PAPER.target.params["radius"] and gap > PAPER.fleet.collision_distance

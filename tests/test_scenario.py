@@ -52,6 +52,17 @@ def test_the_issue_example_keys_work_as_written():
     np.testing.assert_array_equal(s.disturbance.params["force"], [0.5, -0.2, 0.0])
 
 
+def test_the_closed_loop_keys_work_as_written():
+    s = load(bundled_scenarios()["paper_2014"])
+    assert (s.fleet.collision_distance, s.fleet.danger_radius, s.fleet.communication_radius) == (1.255, 2.0, 3.0)
+    assert s.target.kind == "sinusoid"
+    assert {k: s.target.params[k] for k in ("radius", "speed", "amplitude", "omega")} == {
+        "radius": 5.0, "speed": 1.0, "amplitude": 20.0, "omega": 0.1}
+    assert s.target.params["start"] == [0.0, 0.0]
+    assert s.controller.kind == "region_tracking" and s.controller.params["potentials"] == "smooth"
+    assert s.fleet.n == 8 and s.duration >= 120.0
+
+
 def test_defaults_fill_what_a_file_leaves_out():
     s = parse(MINIMAL)
     assert s.physics.control_period == s.physics.timestep == 0.01
@@ -79,6 +90,17 @@ def test_defaults_fill_what_a_file_leaves_out():
         (_with("fleet.initial_nu", [[0, 0, 0], [0, 0, 0]]), r"^fleet\.initial_nu: expected 1 rows"),
         ({k: v for k, v in MINIMAL.items() if k != "controller"}, r"^controller: missing section \[controller\]$"),
         ({k: v for k, v in MINIMAL.items() if k != "duration"}, r"^duration: missing"),
+        ({**MINIMAL, "controller": {"kind": "region_tracking"}}, r"^target: missing section \[target\], which controller\.kind = 'region_tracking' needs$"),
+        (_with("target.path", "spiral", _with("target.radius", 5.0)), r"^target\.path: must be one of"),
+        (_with("target.amplitude", 3.0, _with("target.path", "line", _with("target.radius", 5.0))),
+         r"^target\.amplitude: not used with path = 'line'"),
+        (_with("target.speed", 0.0, _with("target.path", "sinusoid", _with("target.radius", 5.0))), r"^target\.speed: a sinusoid needs speed != 0"),
+        (_with("target.path", "circle", _with("target.radius", 5.0)), r"^target\.path_radius: missing"),
+        (_with("fleet.danger_radius", 1.0), r"^fleet\.danger_radius: must exceed the collision distance L = 1\.255"),
+        (_with("fleet.communication_radius", 1.5), r"^fleet\.communication_radius: must exceed the danger radius r = 2\.0"),
+        (_with("controller.k1", 1.0), r"^controller\.k1: not used with kind = 'open_loop'"),
+        (_with("controller.sigma", 0.1, _with("controller.kind", "backstepping", _with("target.path", "stationary", _with("target.radius", 5.0)))),
+         r"^controller\.sigma: not used with kind = 'backstepping' \(only with 'region_tracking'\)$"),
     ],
 )
 def test_bad_input_gets_one_line_naming_the_key(doc, expected):
