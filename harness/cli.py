@@ -85,19 +85,25 @@ def _cmd_run(args) -> int:
     out = _output_dir(args.out, scenario.name, args.overwrite)
 
     from harness import runner
+    from harness.files import write_json_atomic
+    from harness.verdicts import table
 
     print(f"scenario {scenario.name}: {scenario.fleet.n} vessels, {scenario.duration:g} s, "
           f"controller {scenario.controller.kind}, disturbance {scenario.disturbance.kind}")
-    started = time.perf_counter()
-    trajectory, sim = runner.run(scenario)
-    wall = time.perf_counter() - started
-    trajectory.save(out / "trajectory.npz")
-    warnings = sim.warnings()
-    print(f"simulated {scenario.duration:g} s in {wall:.2f} s wall ({scenario.duration / wall:.1f}x real time)")
-    if warnings:
-        print("MuJoCo warnings: " + ", ".join(f"{k} x{v}" for k, v in warnings.items()))
-    print(f"wrote {out / 'trajectory.npz'} ({len(trajectory.t)} samples)")
-    return EXIT_FAILED if warnings else EXIT_OK
+    result = runner.execute(scenario)
+    result.trajectory.save(out / "trajectory.npz")
+    write_json_atomic(out / "summary.json", result.summary())
+    m = result.metrics
+    print(f"simulated {scenario.duration:g} s in {m['wall_time_s']:.2f} s wall "
+          f"({scenario.duration / m['wall_time_s']:.1f}x real time)")
+    if m["mujoco_warnings"]:
+        print("MuJoCo warnings: " + ", ".join(f"{k} x{v}" for k, v in m["mujoco_warnings"].items()))
+    print()
+    print(table(result.verdicts))
+    print()
+    print(f"{'PASSED' if result.passed else 'FAILED'}: wrote {out}/trajectory.npz ({len(result.trajectory.t)} samples), "
+          f"{out}/summary.json")
+    return EXIT_OK if result.passed else EXIT_FAILED
 
 
 def _cmd_scenarios(args) -> int:

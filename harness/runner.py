@@ -8,10 +8,7 @@ from t on, so the last row is what the controller commands at the final time.
 
 from __future__ import annotations
 
-import os
-import tempfile
 from dataclasses import dataclass
-from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -44,15 +41,11 @@ class Trajectory:
 
     def save(self, path) -> None:
         """Write ``trajectory.npz`` atomically (a temporary file in the same folder, then a rename)."""
-        path = Path(path)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        try:
-            with os.fdopen(fd, "wb") as fh:
+        from harness.files import atomic_path
+
+        with atomic_path(path) as tmp:
+            with open(tmp, "wb") as fh:
                 np.savez(fh, **self.arrays())
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
 
 
 class Simulation:
@@ -123,6 +116,14 @@ class Simulation:
         with hydrodynamics.installed():
             mujoco.mj_forward(self.model, self.data)
 
+    def hull_contacts(self) -> int:
+        """Number of active contacts (every geom is a hull, so every contact is between two vessels)."""
+        return int(self.data.ncon)
+
+    def contact_points(self) -> np.ndarray:
+        """(K, 2) positions of the active contacts, m."""
+        return self.data.contact.pos[: self.data.ncon, :2].copy()
+
     def warnings(self) -> dict[str, int]:
         """MuJoCo warnings raised so far, by name (empty when there were none)."""
         out = {}
@@ -182,15 +183,75 @@ def make_target(scenario: Scenario) -> Target | None:
     return Target(scenario.target.kind, scenario.target.params["radius"], scenario.target.params)
 
 
-def run(scenario: Scenario, controller=None, *, params: VesselParameters | None = None) -> tuple[Trajectory, Simulation]:
-    """Run a scenario to its end; return the sampled trajectory and the (finished) simulation."""
+@dataclass
+class RunResult:
+    """Everything a run produced: the sampled trajectory, the finished simulation, the verdicts and metrics."""
+
+    scenario: Scenario
+    trajectory: Trajectory
+    simulation: Simulation
+    verdicts: dict
+    metrics: dict
+
+    @property
+    def passed(self) -> bool:
+        return all(v.passed for v in self.verdicts.values())
+
+    def summary(self) -> dict:
+        """The content of ``summary.json``."""
+        return {
+            "scenario": self.scenario.name,
+            "passed": self.passed,
+            "verdicts": {name: v.as_dict() for name, v in self.verdicts.items()},
+            "metrics": self.metrics,
+        }
+
+
+class NullRecorder:
+    """The recorder interface, recording nothing (see :mod:`harness.recording`)."""
+
+    def start(self, scenario: Scenario, g_edges: np.ndarray, potentials) -> None: ...
+
+    def sample(self, t: float, eta, nu, tau, q0, pots, w_norm, contacts: np.ndarray) -> None: ...
+
+    def finish(self, verdicts: dict) -> None: ...
+
+
+def potentials_for(scenario: Scenario, controller):
+    """The potentials V1 is judged and recorded with: the controller's own, else the scenario's geometry with the
+    default (smooth) gains. None without a target."""
+    if scenario.target is None:
+        return None
+    p = getattr(controller, "p", None)
+    if p is not None:
+        return p
+    from controllers.potentials import PotentialParams
+
+    f = scenario.fleet
+    return PotentialParams(r0=scenario.target.params["radius"], L=f.collision_distance, r=f.danger_radius,
+                           R=f.communication_radius)
+
+
+def execute(scenario: Scenario, controller=None, *, params: VesselParameters | None = None, recorder=None) -> RunResult:
+    """Run a scenario to its end, judging the verdicts on every control step."""
+    from harness.verdicts import Monitor
+
+    import time as _time
+
+    started = _time.perf_counter()
     sim = Simulation(scenario, params)
+    recorder = recorder if recorder is not None else NullRecorder()
     try:
         controller = controller if controller is not None else make_controller(scenario, params)
         target = make_target(scenario)
-        info = InformationStructure(
-            scenario.fleet.initial_eta[:, :2], scenario.fleet.communication_radius, scenario.fleet.danger_radius
+        fleet = scenario.fleet
+        info = InformationStructure(fleet.initial_eta[:, :2], fleet.communication_radius, fleet.danger_radius)
+        potentials = potentials_for(scenario, controller)
+        monitor = Monitor(
+            n=sim.n, L=fleet.collision_distance, g_edges=info.g_edges, R=fleet.communication_radius,
+            r0=None if target is None else target.radius, potentials=potentials, **scenario.verdicts,
         )
+        recorder.start(scenario, info.g_edges, potentials)
         ph = scenario.physics
         substeps = int(round(ph.control_period / ph.timestep))
         per_record = int(round(ph.record_period / ph.control_period))
@@ -202,7 +263,10 @@ def run(scenario: Scenario, controller=None, *, params: VesselParameters | None 
         T = len(record_steps)
         out = Trajectory(np.empty(T), np.empty((T, sim.n, 3)), np.empty((T, sim.n, 3)), np.empty((T, sim.n, 3)),
                          np.empty((T, 2)) if target is not None else None)
+        limits = fleet.thrust_limits
+        saturated = 0
         row = 0
+        contacts = 0
         for k in range(n_control + 1):
             t = k * ph.control_period
             eta, nu = sim.eta(), sim.nu()
@@ -210,15 +274,46 @@ def run(scenario: Scenario, controller=None, *, params: VesselParameters | None 
             tau = np.asarray(controller.act(info.observe(t, eta, nu, tstate)), dtype=float)
             if tau.shape != (sim.n, 3):
                 raise ValueError(f"controller returned tau of shape {tau.shape}, expected ({sim.n}, 3)")
+            if limits is not None:
+                clipped = np.clip(tau, -limits, limits)
+                saturated += int(np.any(clipped != tau, axis=1).sum())
+                tau = clipped
+            q0 = tstate.q0 if tstate is not None else None
+            pots = monitor.update(t, eta, nu, tau, q0, None if tstate is None else tstate.eta_d, contacts)
             if row < T and record_steps[row] == k:
                 out.t[row], out.eta[row], out.nu[row], out.tau[row] = t, eta, nu, tau
                 if target is not None:
-                    out.q0[row] = tstate.q0
+                    out.q0[row] = q0
+                diag = getattr(controller, "diagnostics", None)
+                recorder.sample(t, eta, nu, tau, q0, pots, getattr(diag, "w_norm", None), sim.contact_points())
                 row += 1
             if k == n_control:
                 break
             sim.apply(tau)
             sim.step(substeps)
-        return out, sim
+            contacts = sim.hull_contacts()
+        verdicts = monitor.verdicts()
+        recorder.finish(verdicts)
+        wall = _time.perf_counter() - started
+        metrics = {
+            "vessels": sim.n,
+            "duration_s": scenario.duration,
+            "control_steps": n_control,
+            "physics_steps": n_control * substeps,
+            "wall_time_s": round(wall, 3),
+            "mujoco_warnings": sim.warnings(),
+            "max_abs_tau": np.abs(out.tau).max(axis=(0, 1)).tolist(),
+            "saturated_fraction": saturated / max(1, (n_control + 1) * sim.n),
+        }
+        if target is not None:
+            dist = np.linalg.norm(out.eta[-1, :, :2] - out.q0[-1], axis=1)
+            metrics["final_distance_to_q0"] = dist.tolist()
+        return RunResult(scenario, out, sim, verdicts, metrics)
     finally:
         sim.close()
+
+
+def run(scenario: Scenario, controller=None, *, params: VesselParameters | None = None) -> tuple[Trajectory, Simulation]:
+    """Run a scenario to its end; return the sampled trajectory and the (finished) simulation."""
+    result = execute(scenario, controller, params=params)
+    return result.trajectory, result.simulation

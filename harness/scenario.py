@@ -66,7 +66,7 @@ INTEGRATORS = ("Euler", "RK4", "implicit", "implicitfast")  # as MJCF <option in
 CONTROLLER_KINDS = ("open_loop", "region_tracking", "backstepping")
 CLOSED_LOOP = ("region_tracking", "backstepping")
 DISTURBANCE_KINDS = ("none", "constant", "sinusoidal", "gauss_markov")
-SECTIONS = ("physics", "fleet", "target", "controller", "disturbance")
+SECTIONS = ("physics", "fleet", "target", "controller", "disturbance", "verdicts")
 REQUIRED_SECTIONS = ("fleet", "controller")
 
 _OL = ("controller.kind", ("open_loop",))
@@ -102,6 +102,8 @@ FIELDS: tuple[Field, ...] = (
     Field("fleet.communication_radius", "float", None, "m",
           "R: G_i holds the vessels within R of vessel i at t = 0 (eq. (5)); none means no links", positive=True,
           default_doc="none"),
+    Field("fleet.thrust_limits", "vec3", None, "N, N, N m",
+          "[X_max, Y_max, N_max]: tau is saturated element-wise to these before it is applied", default_doc="none"),
     Field("target.radius", "float", REQUIRED, "m", "r0, radius of the target region", positive=True),
     Field("target.path", "str", REQUIRED, "", "sinusoid, line, circle or stationary (see 'The target')", choices=PATHS),
     Field("target.start", "vec2", (0.0, 0.0), "m", "q0 at t = 0 (sinusoid, line, stationary)",
@@ -149,6 +151,11 @@ FIELDS: tuple[Field, ...] = (
     Field("controller.rbf_width", "float", _G.rbf_width, "-", "RBF width, in units of Z", positive=True, when=_NN),
     Field("controller.velocity_scale", "vec3", _G.velocity_scale, "m/s, m/s, rad/s",
           "normalisation of the network input Z = nu / velocity_scale", when=_NN),
+    Field("verdicts.settle_time", "float", 30.0, "s",
+          "region_tracking is judged from this time on (from the final time if the run is shorter)", nonnegative=True),
+    Field("verdicts.region_tolerance", "float", 0.1, "m", "region_tracking passes within r0 + this", nonnegative=True),
+    Field("verdicts.bound", "float", 1e9, "-", "bounded: states, tau and V1 must stay below this in magnitude",
+          positive=True),
     Field("disturbance.kind", "str", "none", "", "none, constant, sinusoidal, gauss_markov (earth frame)",
           choices=DISTURBANCE_KINDS),
     Field("disturbance.force", "vec3_or_rows3", REQUIRED, "N, N, N m",
@@ -187,6 +194,7 @@ class Fleet:
     collision_distance: float = 1.255  # L, m
     danger_radius: float = 2.0  # r, m
     communication_radius: float | None = None  # R, m
+    thrust_limits: np.ndarray | None = None  # (3,) N, N, N m
 
     @property
     def n(self) -> int:
@@ -212,6 +220,7 @@ class Scenario:
     target: Section | None  # kind = the path; params include radius
     controller: Section
     disturbance: Section
+    verdicts: dict = field(default_factory=lambda: {"settle_time": 30.0, "region_tolerance": 0.1, "bound": 1e9})
     source: str | None = None
 
     def with_duration(self, duration: float) -> "Scenario":
@@ -454,7 +463,8 @@ def parse(document: dict, *, source: str | None = None, default_name: str = "sce
                 problems.append(f"{f.key}: missing{_unit(f)}: {f.doc}")
                 values[f.key] = _INVALID
         else:
-            values[f.key] = np.array(f.default, dtype=float) if f.type in ("vec3", "vec3_or_rows3") else f.default
+            is_array = f.type in ("vec3", "vec3_or_rows3") and f.default is not None
+            values[f.key] = np.array(f.default, dtype=float) if is_array else f.default
 
     for section in SECTIONS:
         table = document.get(section)
@@ -516,6 +526,9 @@ def _assemble(values: dict, problems: list[str], source, default_name) -> Scenar
         problems.append(f"fleet.danger_radius: must exceed the collision distance L = {L!r} (Definition 2), got {r!r}")
     if R is not None and not r < R:
         problems.append(f"fleet.communication_radius: must exceed the danger radius r = {r!r} (Definition 2), got {R!r}")
+    limits = v["fleet.thrust_limits"]
+    if limits is not None and np.any(np.asarray(limits) <= 0):
+        problems.append(f"fleet.thrust_limits: every limit must be > 0 (N, N, N m), got {list(limits)}")
     kind = v["controller.kind"]
     has_target = "target.path" in v
     if kind in CLOSED_LOOP and not has_target:
@@ -542,10 +555,11 @@ def _assemble(values: dict, problems: list[str], source, default_name) -> Scenar
         duration=v["duration"],
         seed=v["seed"],
         physics=Physics(timestep, v["physics.integrator"], control_period, v["physics.record_period"], v["physics.contacts"]),
-        fleet=Fleet(v["fleet.model"], eta, nu, L, r, R),
+        fleet=Fleet(v["fleet.model"], eta, nu, L, r, R, None if limits is None else np.asarray(limits, float)),
         target=section("target", "path") if has_target else None,
         controller=section("controller"),
         disturbance=section("disturbance"),
+        verdicts={k: v[f"verdicts.{k}"] for k in ("settle_time", "region_tolerance", "bound")},
         source=source,
     )
 

@@ -30,3 +30,30 @@ def no_mujoco_warnings(monkeypatch):
     yield
     for sim in created:
         assert sim.warnings() == {}, f"MuJoCo warnings in {sim.scenario.name}: {sim.warnings()}"
+
+
+@pytest.fixture(scope="session")
+def paper_result():
+    """The paper scenario on the full physics (about a minute), run once per test session.
+
+    Returns (RunResult, W norms (steps, N)): ||W_hat|| of every vessel recorded at every control step.
+    """
+    import numpy as np
+
+    from harness.resources import bundled_scenarios
+    from harness.scenario import load
+
+    scenario = load(bundled_scenarios()["paper_2014"])
+    ctrl = runner.make_controller(scenario)
+    norms = []
+    original = ctrl.act
+
+    def act(obs):
+        tau = original(obs)
+        norms.append(ctrl.diagnostics.w_norm.copy())
+        return tau
+
+    ctrl.act = act
+    result = runner.execute(scenario, ctrl)
+    assert result.simulation.warnings() == {}
+    return result, np.array(norms)

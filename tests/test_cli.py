@@ -28,7 +28,7 @@ def test_run_a_bundled_manoeuvre_writes_the_trajectory(tmp_path):
     np.testing.assert_allclose(t, np.arange(31) * 0.1, rtol=0, atol=1e-12)  # every record_period, t=0 to the end
     assert t[0] == 0.0 and t[-1] == 3.0
     assert eta.shape == nu.shape == tau.shape == (31, 2, 3)
-    np.testing.assert_array_equal(eta[0], [[0.0, 0.0, 0.0], [5.0, 0.0, 1.57]])
+    np.testing.assert_array_equal(eta[0], [[0.0, 0.0, 0.0], [12.0, 0.0, 1.57]])
     np.testing.assert_allclose(nu[0], [[0.0, 0.0, 0.0], [0.2, 0.0, 0.0]], atol=1e-15)
     np.testing.assert_array_equal(tau[:, 0], np.tile([2.0, 0.0, 0.0], (31, 1)))  # the first segment until 10 s
     assert eta[-1, 0, 0] > 0.1  # it moved

@@ -162,20 +162,9 @@ def test_kinematic_vessels_never_increase_v1_and_enter_the_region():
 
 
 @pytest.fixture(scope="module")
-def paper_run():
-    """The paper scenario on the full physics (about a minute), with ||W_hat|| recorded every control step."""
-    ctrl = runner.make_controller(PAPER)
-    norms = []
-    original = ctrl.act
-
-    def act(obs):
-        tau = original(obs)
-        norms.append(ctrl.diagnostics.w_norm.copy())
-        return tau
-
-    ctrl.act = act
-    traj, sim = runner.run(PAPER, ctrl)
-    return traj, np.array(norms)
+def paper_run(paper_result):
+    result, norms = paper_result
+    return result.trajectory, norms
 
 
 def _distances(traj):

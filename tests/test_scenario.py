@@ -42,8 +42,33 @@ def test_every_bundled_scenario_is_valid(name):
     assert scenario.name == name
 
 
-def test_the_issue_example_keys_work_as_written():
-    s = load(bundled_scenarios()["turning"])
+ISSUE_EXAMPLE = """
+name = "turning-test"
+duration = 30.0                 # s
+seed = 0
+[physics]
+timestep = 0.01                 # s
+integrator = "RK4"              # MuJoCo integrator: Euler, RK4, implicit, implicitfast
+control_period = 0.01           # s, a multiple of timestep
+record_period = 0.1             # s, a multiple of control_period
+[fleet]
+model = "cybership2"
+initial_eta = [[0.0, 0.0, 0.0], [5.0, 0.0, 1.57]]   # a row per vessel: x, y (m), psi (rad)
+initial_nu = [[0.0, 0.0, 0.0], [0.2, 0.0, 0.0]]     # optional, default zeros: u, v (m/s), r (rad/s)
+[controller]
+kind = "open_loop"
+segments = [ { start = 0.0, tau = [2.0, 0.0, 0.0] }, { start = 10.0, tau = [2.0, 0.5, 0.3] } ]  # X, Y (N), N (N m)
+[disturbance]
+kind = "constant"               # none | constant | sinusoidal | gauss_markov
+force = [0.5, -0.2, 0.0]        # earth frame: Fx, Fy (N), Mz (N m)
+"""
+
+
+def test_the_issue_example_keys_work_as_written(tmp_path):
+    path = tmp_path / "example.toml"
+    path.write_text(ISSUE_EXAMPLE)
+    s = load(path)
+    assert s.name == "turning-test"
     assert (s.duration, s.seed, s.physics.timestep, s.physics.integrator) == (30.0, 0, 0.01, "RK4")
     assert (s.physics.control_period, s.physics.record_period) == (0.01, 0.1)
     np.testing.assert_array_equal(s.fleet.initial_eta, [[0.0, 0.0, 0.0], [5.0, 0.0, 1.57]])
