@@ -37,6 +37,8 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--out", type=Path, help="output folder (default: runs/<name>-<date>-<time>)")
     run.add_argument("--duration", type=float, metavar="S", help="override the scenario's duration (s)")
     run.add_argument("--overwrite", action="store_true", help="allow --out to name a folder with an earlier run")
+    run.add_argument("--no-recording", action="store_true", help="do not write recording.rrd")
+    run.add_argument("--spawn", action="store_true", help="also stream the recording to a live rerun viewer")
     sub.add_parser("scenarios", help="list the bundled scenarios")
     sub.add_parser("fields", help="print the table of every scenario field (Markdown)")
     models = sub.add_parser("models", help="check or regenerate the generated MJCF files in models/")
@@ -90,7 +92,12 @@ def _cmd_run(args) -> int:
 
     print(f"scenario {scenario.name}: {scenario.fleet.n} vessels, {scenario.duration:g} s, "
           f"controller {scenario.controller.kind}, disturbance {scenario.disturbance.kind}")
-    result = runner.execute(scenario)
+    recorder = None
+    if not args.no_recording or args.spawn:
+        from harness.recording import Recorder
+
+        recorder = Recorder(None if args.no_recording else out / "recording.rrd", spawn=args.spawn)
+    result = runner.execute(scenario, recorder=recorder)
     result.trajectory.save(out / "trajectory.npz")
     write_json_atomic(out / "summary.json", result.summary())
     m = result.metrics
@@ -101,8 +108,10 @@ def _cmd_run(args) -> int:
     print()
     print(table(result.verdicts))
     print()
-    print(f"{'PASSED' if result.passed else 'FAILED'}: wrote {out}/trajectory.npz ({len(result.trajectory.t)} samples), "
-          f"{out}/summary.json")
+    written = ["trajectory.npz", "summary.json"] + ([] if args.no_recording else ["recording.rrd"])
+    print(f"{'PASSED' if result.passed else 'FAILED'}: wrote {', '.join(f'{out}/{w}' for w in written)}")
+    if not args.no_recording:
+        print(f"view the recording with: rerun {out}/recording.rrd")
     return EXIT_OK if result.passed else EXIT_FAILED
 
 

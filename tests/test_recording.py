@@ -1,0 +1,112 @@
+"""The rerun recording holds the run: read back, its series equal the run's arrays; it verifies; it has a blueprint."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rerun.chunk import RrdReader
+
+from controllers.potentials import fleet_potentials
+from harness import runner
+from harness.neighbours import InformationStructure
+from harness.recording import Recorder, hull_outline
+from harness.resources import bundled_scenarios
+from harness.scenario import parse
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory):
+    doc = tomllib.loads(bundled_scenarios()["paper_2014"].read_text())
+    doc["duration"] = 12.0
+    doc["physics"]["timestep"] = 0.01
+    scenario = parse(doc)
+    path = tmp_path_factory.mktemp("rec") / "recording.rrd"
+    result = runner.execute(scenario, recorder=Recorder(path))
+    return scenario, result, path
+
+
+def _columns(path: Path, entity: str) -> tuple[np.ndarray, list]:
+    """(sim_time in s, data rows) of the temporal chunks of one entity."""
+    times, rows = [], []
+    for chunk in RrdReader(path).stream().to_chunks():
+        if chunk.entity_path != entity or chunk.is_static:
+            continue
+        batch = chunk.to_record_batch()
+        data = [n for n in batch.schema.names if batch.schema.field(n).metadata.get(b"rerun:kind") == b"data"]
+        times.append(batch.column("sim_time").cast("int64").to_numpy() / 1e9)
+        rows += batch.column(data[0]).to_pylist()
+    order = np.argsort(np.concatenate(times))
+    return np.concatenate(times)[order], [rows[k] for k in order]
+
+
+def test_logged_series_equal_the_runs_arrays(recorded):
+    scenario, result, path = recorded
+    traj = result.trajectory
+    t, tau_x = _columns(path, "/tau/3/X")
+    np.testing.assert_allclose(t, traj.t, atol=1e-9)  # the duration timeline is quantised to 1 ns
+    np.testing.assert_array_equal(np.array(tau_x)[:, 0], traj.tau[:, 2, 0])
+    # V1, recomputed here from the trajectory and the target, independently of the recorder
+    target = runner.make_target(scenario)
+    g = InformationStructure(scenario.fleet.initial_eta[:, :2], 3.0, 2.0).g_edges
+    ctrl_p = runner.make_controller(scenario).p
+    v1 = [fleet_potentials(ctrl_p, traj.eta[k], target.state(tk).eta_d, g)["V1"] for k, tk in enumerate(traj.t)]
+    _, logged_v1 = _columns(path, "/potentials/V1")
+    np.testing.assert_allclose(np.array(logged_v1)[:, 0], v1, rtol=1e-12)
+    _, p80 = _columns(path, "/potentials/P_i0/8")
+    assert np.array(p80)[0, 0] > 0  # vessel 8 starts outside the region
+
+
+def test_hull_outlines_are_posed_at_eta(recorded):
+    scenario, result, path = recorded
+    traj = result.trajectory
+    _, strips = _columns(path, "/map/vessels/2/hull")
+    k = len(traj.t) // 2
+    x, y, psi = traj.eta[k, 1]
+    c, s = np.cos(psi), np.sin(psi)
+    outline = hull_outline(1.255, 0.29) @ np.array([[c, s], [-s, c]]) + [x, y]
+    np.testing.assert_allclose(np.array(strips[k][0]), outline, atol=1e-5)  # float32 in the file
+
+
+def test_links_verdicts_and_region_are_recorded(recorded):
+    scenario, result, path = recorded
+    _, links = _columns(path, "/map/links")
+    assert len(links[0]) == 9  # the paper's nine initial links
+    t, margins = _columns(path, "/verdicts/no_collision")
+    assert np.array(margins)[-1, 0] == pytest.approx(result.verdicts["no_collision"].margin, abs=0.05)
+    _, region = _columns(path, "/map/target/region")
+    np.testing.assert_allclose(np.mean(region[0][0][:-1], axis=0), [0.0, 0.0], atol=1e-6)  # centred on q0(0)
+
+
+def test_the_recording_has_a_blueprint_and_verifies(recorded, tmp_path):
+    _, _, path = recorded
+    reader = RrdReader(path)
+    assert [b.application_id for b in reader.blueprints()] == ["cybership-harness"]  # the default layout
+    assert [r.application_id for r in reader.recordings()] == ["cybership-harness"]
+    beside = Path(sys.executable).parent / "rerun"  # the CLI the rerun-sdk wheel installed
+    rerun = str(beside) if beside.exists() else shutil.which("rerun")
+    env = dict(os.environ, XDG_CONFIG_HOME=str(tmp_path / "c"), XDG_DATA_HOME=str(tmp_path / "d"),
+               XDG_CACHE_HOME=str(tmp_path / "k"))
+    out = subprocess.run([rerun, "rrd", "verify", str(path)], capture_output=True, text=True, env=env, timeout=300)
+    assert out.returncode == 0, out.stdout + out.stderr
+
+
+def test_contacts_are_recorded_in_a_collision(tmp_path):
+    doc = {
+        "duration": 10.0,
+        "physics": {"timestep": 0.01},
+        "fleet": {"initial_eta": [[0.0, 0.0, 0.0], [5.0, 0.0, 3.14159]]},
+        "controller": {"kind": "open_loop", "segments": [{"start": 0.0, "tau": [2.0, 0.0, 0.0]}]},
+    }
+    path = tmp_path / "r.rrd"
+    result = runner.execute(parse(doc), recorder=Recorder(path))
+    assert not result.verdicts["no_collision"].passed
+    _, points = _columns(path, "/map/contacts")
+    touching = [p for p in points if p]
+    assert touching and abs(touching[-1][0][0] - 2.5) < 0.2  # where the bows meet, half-way
