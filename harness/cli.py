@@ -13,7 +13,7 @@ from pathlib import Path
 
 DEFAULT_SCENARIO = "paper_2014"
 EXIT_OK, EXIT_FAILED, EXIT_INVALID = 0, 1, 2
-RESULT_FILES = ("trajectory.npz", "summary.json", "recording.rrd")
+RESULT_FILES = ("trajectory.npz", "summary.json", "recording.rrd", "scenario.toml")
 
 
 class InputError(Exception):
@@ -39,6 +39,8 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--overwrite", action="store_true", help="allow --out to name a folder with an earlier run")
     run.add_argument("--no-recording", action="store_true", help="do not write recording.rrd")
     run.add_argument("--spawn", action="store_true", help="also stream the recording to a live rerun viewer")
+    plot = sub.add_parser("plot", help="write PNG figures of a run, like Figs. 4-6 of the paper (needs matplotlib)")
+    plot.add_argument("run_dir", type=Path, help="the folder of a run (holds trajectory.npz and scenario.toml)")
     sub.add_parser("scenarios", help="list the bundled scenarios")
     sub.add_parser("fields", help="print the table of every scenario field (Markdown)")
     models = sub.add_parser("models", help="check or regenerate the generated MJCF files in models/")
@@ -87,7 +89,7 @@ def _cmd_run(args) -> int:
     out = _output_dir(args.out, scenario.name, args.overwrite)
 
     from harness import runner
-    from harness.files import write_json_atomic
+    from harness.files import atomic_path, write_json_atomic
     from harness.verdicts import table
 
     print(f"scenario {scenario.name}: {scenario.fleet.n} vessels, {scenario.duration:g} s, "
@@ -98,6 +100,8 @@ def _cmd_run(args) -> int:
 
         recorder = Recorder(None if args.no_recording else out / "recording.rrd", spawn=args.spawn)
     result = runner.execute(scenario, recorder=recorder)
+    with atomic_path(out / "scenario.toml") as tmp:  # the run folder describes itself (and `plot` reads it)
+        tmp.write_text(_scenario_copy(scenario))
     result.trajectory.save(out / "trajectory.npz")
     write_json_atomic(out / "summary.json", result.summary())
     m = result.metrics
@@ -113,6 +117,30 @@ def _cmd_run(args) -> int:
     if not args.no_recording:
         print(f"view the recording with: rerun {out}/recording.rrd")
     return EXIT_OK if result.passed else EXIT_FAILED
+
+
+def _scenario_copy(scenario) -> str:
+    """The scenario file as run; a --duration override replaces its top-level duration line."""
+    import re
+    import tomllib
+
+    text = Path(scenario.source).read_text(encoding="utf-8")
+    if tomllib.loads(text).get("duration") != scenario.duration:
+        line = f"duration = {scenario.duration!r}  # set by cybership-harness run --duration"
+        text = re.sub(r"(?m)^duration\s*=.*$", line, text, count=1)
+    return text
+
+
+def _cmd_plot(args) -> int:
+    from harness.plots import PlotError, plot_run
+
+    try:
+        written = plot_run(args.run_dir)
+    except PlotError as exc:
+        raise InputError(str(exc)) from None
+    for path in written:
+        print(f"wrote {path}")
+    return EXIT_OK
 
 
 def _cmd_scenarios(args) -> int:
@@ -156,7 +184,8 @@ def main(argv=None) -> int:
     from harness.scenario import ScenarioError
 
     try:
-        return {"run": _cmd_run, "scenarios": _cmd_scenarios, "fields": _cmd_fields, "models": _cmd_models}[
+        return {"run": _cmd_run, "plot": _cmd_plot, "scenarios": _cmd_scenarios, "fields": _cmd_fields,
+                "models": _cmd_models}[
             args.command
         ](args)
     except ScenarioError as exc:

@@ -73,3 +73,41 @@ def test_an_earlier_run_is_not_overwritten_without_overwrite(tmp_path):
 def test_models_are_reported_current():
     result = _cli("models")
     assert result.returncode == 0 and "up to date" in result.stdout
+
+
+def test_a_run_writes_all_its_files_and_exits_by_its_verdicts(tmp_path):
+    import json
+
+    out = tmp_path / "r"
+    result = _cli("run", "turning", "--out", str(out), "--duration", "2")
+    assert result.returncode == 0, result.stderr
+    assert {p.name for p in out.iterdir()} == {"trajectory.npz", "summary.json", "recording.rrd", "scenario.toml"}
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["scenario"] == "turning" and summary["passed"] is True
+    assert set(summary["verdicts"]) == {"no_collision", "bounded"}  # no target, no links: those are left out
+    for v in summary["verdicts"].values():
+        assert set(v) >= {"passed", "margin", "detail"}
+    assert "no_collision" in result.stdout and "PASS" in result.stdout
+    assert "duration = 2.0" in (out / "scenario.toml").read_text()
+    # a run whose claims fail exits 1, with its files written
+    head_on = tmp_path / "head_on.toml"
+    head_on.write_text(
+        'duration = 12.0\n[fleet]\ninitial_eta = [[0.0, 0.0, 0.0], [6.0, 0.0, 3.14159]]\n'
+        '[controller]\nkind = "open_loop"\nsegments = [{ start = 0.0, tau = [2.0, 0.0, 0.0] }]\n'
+    )
+    failed = _cli("run", str(head_on), "--out", str(tmp_path / "h"), "--no-recording")
+    assert failed.returncode == 1 and "FAIL" in failed.stdout
+    assert json.loads((tmp_path / "h" / "summary.json").read_text())["passed"] is False
+    assert not (tmp_path / "h" / "recording.rrd").exists()
+
+
+def test_plot_writes_the_figures_of_a_run(tmp_path):
+    out = tmp_path / "p"
+    assert _cli("run", "paper_2014", "--out", str(out), "--duration", "3", "--no-recording").returncode == 0
+    result = _cli("plot", str(out))
+    assert result.returncode == 0, result.stderr
+    for name in ("fig_trajectories.png", "fig_potentials.png"):
+        data = (out / name).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000
+    missing = _cli("plot", str(tmp_path))
+    assert missing.returncode == 2 and "no trajectory.npz" in missing.stderr and "Traceback" not in missing.stderr
