@@ -1,6 +1,7 @@
 """Cost of a physics step: the bare fleet model against the same model with the eq. (2) hydrodynamics callback.
 
-Prints microseconds per mj_step and their ratio, measured in one run on this machine, for N = 8 and N = 64.
+Prints microseconds per mj_step for the bare model, the native (compiled) callback and the numpy callback, and the
+ratios to bare, measured in one run on this machine, for N = 8, 64 and 256.
 Usage: python benchmarks/physics.py [--steps 2000] [--integrator RK4]
 """
 
@@ -43,26 +44,31 @@ def per_step_us(sim: runner.Simulation, steps: int, hydro: bool) -> float:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--steps", type=int, default=2000)
+    ap.add_argument("--steps", type=int, default=1000)
     ap.add_argument("--integrator", default="RK4")
     ap.add_argument("--timestep", type=float, default=0.001)
     args = ap.parse_args()
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
           f"MuJoCo {mujoco.__version__}, numpy {np.__version__}")
     print(f"integrator {args.integrator}, timestep {args.timestep} s, contacts on, {args.steps} steps, best of 3")
-    print(f"{'N':>5} {'bare us/step':>13} {'hydro us/step':>14} {'ratio':>7}")
-    for n in (8, 64):
-        doc = {
-            "duration": 1.0,
-            "physics": {"timestep": args.timestep, "integrator": args.integrator},
-            "fleet": {"initial_eta": lattice(n)},
-            "controller": {"kind": "open_loop", "segments": [{"start": 0.0, "tau": [2.0, 0.3, 0.2]}]},
-        }
-        sim = runner.Simulation(parse(doc))
-        bare = per_step_us(sim, args.steps, hydro=False)
-        hydro = per_step_us(sim, args.steps, hydro=True)
-        print(f"{n:>5} {bare:>13.1f} {hydro:>14.1f} {hydro / bare:>7.2f}")
-        sim.close()
+    print(f"{'N':>5} {'bare us/step':>13} {'native us/step':>15} {'numpy us/step':>14} {'native/bare':>12} {'numpy/bare':>11}")
+    for n in (8, 64, 256):
+        row = {}
+        for backend in ("native", "numpy"):
+            doc = {
+                "duration": 1.0,
+                "physics": {"timestep": args.timestep, "integrator": args.integrator, "hydrodynamics": backend},
+                "fleet": {"initial_eta": lattice(n)},
+                "controller": {"kind": "open_loop", "segments": [{"start": 0.0, "tau": [2.0, 0.3, 0.2]}]},
+            }
+            sim = runner.Simulation(parse(doc))
+            assert sim.hydrodynamics_backend == backend, f"{backend} path unavailable"
+            steps = args.steps if n <= 64 else max(100, args.steps // 4)
+            row.setdefault("bare", per_step_us(sim, steps, hydro=False))
+            row[backend] = per_step_us(sim, steps, hydro=True)
+            sim.close()
+        print(f"{n:>5} {row['bare']:>13.1f} {row['native']:>15.1f} {row['numpy']:>14.1f} "
+              f"{row['native'] / row['bare']:>12.2f} {row['numpy'] / row['bare']:>11.2f}")
 
 
 if __name__ == "__main__":

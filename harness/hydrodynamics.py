@@ -192,22 +192,29 @@ def unregister(data) -> None:
     _HANDLERS.pop(data._address, None)
 
 
+_active: list = [None]  # the callback this module has installed now, if any
+
+
 @contextmanager
-def installed():
-    """Install the dispatcher as MuJoCo's passive callback for the duration of a block of steps.
+def installed(callback=None):
+    """Install a passive callback for the duration of a block of steps: ``callback`` (a native one, see
+    :mod:`harness.native`) or, by default, the Python dispatcher.
 
     The callback is global to the process and, while a Python callable is installed, MuJoCo cannot compile a model
     (its compiler runs the callback on an internal MjData that has no Python wrapper, and compiling fails with
     "Python exception raised"). So it is installed only around stepping, and whatever was there before is restored.
     """
-    current = mujoco.get_mjcb_passive()
-    if current is _dispatch:  # nested
+    wanted = callback if callback is not None else _dispatch
+    if _active[0] is wanted:  # nested
         yield
         return
-    _previous[0] = current
-    mujoco.set_mjcb_passive(_dispatch)
+    current = mujoco.get_mjcb_passive()
+    _previous[0] = None if _active[0] is not None else current
+    mujoco.set_mjcb_passive(wanted)
+    outer, _active[0] = _active[0], wanted
     try:
         yield
     finally:
-        mujoco.set_mjcb_passive(current)
+        mujoco.set_mjcb_passive(current if outer is None else outer)
+        _active[0] = outer
         _previous[0] = None

@@ -80,6 +80,12 @@ class Simulation:
             duration=scenario.duration,
         )
         self.hydrodynamics = hydrodynamics.Hydrodynamics(self.model, self.index, self.params, self.disturbance)
+        self._native = None
+        self.hydrodynamics_backend = "numpy"
+        if ph.hydrodynamics == "native":
+            self._native = _checked_native(self.model, self.data, self.hydrodynamics)
+            if self._native is not None:
+                self.hydrodynamics_backend = "native"
         hydrodynamics.register(self.data, self.hydrodynamics)
         self.forward()
 
@@ -108,12 +114,12 @@ class Simulation:
 
     def step(self, n: int = 1) -> None:
         """Advance ``n`` physics steps, with the hydrodynamics callback installed."""
-        with hydrodynamics.installed():
+        with hydrodynamics.installed(self._native):
             mujoco.mj_step(self.model, self.data, nstep=n)
 
     def forward(self) -> None:
         """Recompute derived quantities (qacc included) for the current state, hydrodynamics included."""
-        with hydrodynamics.installed():
+        with hydrodynamics.installed(self._native):
             mujoco.mj_forward(self.model, self.data)
 
     def hull_contacts(self) -> int:
@@ -134,6 +140,45 @@ class Simulation:
 
     def close(self) -> None:
         hydrodynamics.unregister(self.data)
+        if self._native is not None:
+            from harness import native
+
+            native.unregister(self.data)
+
+
+def _checked_native(model, data, hydro):
+    """The native callback for ``data``, after checking that it gives what the numpy path gives (else None).
+
+    Both paths run on a scratch MjData at a random moving state at t = 0.37 s; qfrc_passive and the mass matrix must
+    agree to 1e-12 (relative to their size) and qacc to 1e-10.
+    """
+    from harness import native
+
+    scratch = mujoco.MjData(model)
+    scratch.qpos[:] = data.qpos
+    rng = np.random.default_rng(12345)
+    scratch.qpos[hydro._psi] += rng.uniform(-np.pi, np.pi, len(hydro._psi))
+    scratch.qvel[:] = rng.uniform(-1.0, 1.0, model.nv)
+    scratch.time = 0.37
+    results = []
+    for use_native in (True, False):
+        cb = native.native_handler(model, scratch, hydro) if use_native else None
+        if use_native and cb is None:
+            return None
+        if not use_native:
+            hydrodynamics.register(scratch, hydro)
+        with hydrodynamics.installed(cb):
+            mujoco.mj_forward(model, scratch)
+        results.append((scratch.qfrc_passive.copy(), scratch.M.copy(), scratch.qacc.copy()))
+        native.unregister(scratch)
+        hydrodynamics.unregister(scratch)
+    (fa, Ma, aa), (fb, Mb, ab) = results
+    scale = 1.0 + max(np.abs(fb).max(), np.abs(Mb).max())
+    if max(np.abs(fa - fb).max(), np.abs(Ma - Mb).max()) > 1e-12 * scale:
+        return None
+    if not np.allclose(aa, ab, rtol=1e-10, atol=1e-12):
+        return None
+    return native.native_handler(model, data, hydro)
 
 
 def nominal_model(params: VesselParameters, known_damping: str = "linear") -> NominalModel:

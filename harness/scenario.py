@@ -91,6 +91,9 @@ FIELDS: tuple[Field, ...] = (
     Field("physics.record_period", "float", 0.1, "s",
           "sampling period of trajectory.npz; a multiple of physics.control_period", positive=True),
     Field("physics.contacts", "bool", True, "", "vessel-vessel hull contact in MuJoCo"),
+    Field("physics.hydrodynamics", "str", "native", "",
+          "native (compiled callback, checked against numpy at start; falls back to numpy) or numpy (the reference)",
+          choices=("native", "numpy")),
     Field("fleet.model", "str", "cybership2", "", "vessel model (parameter table)", choices=tuple(MODELS)),
     Field("fleet.initial_eta", "rows3", REQUIRED, "m, m, rad", "a row per vessel: x, y (earth frame), heading psi"),
     Field("fleet.initial_nu", "rows3", None, "m/s, m/s, rad/s", "a row per vessel: surge u, sway v, yaw rate r",
@@ -184,6 +187,7 @@ class Physics:
     control_period: float
     record_period: float
     contacts: bool
+    hydrodynamics: str = "native"
 
 
 @dataclass(frozen=True)
@@ -554,7 +558,8 @@ def _assemble(values: dict, problems: list[str], source, default_name) -> Scenar
         description=v["description"],
         duration=v["duration"],
         seed=v["seed"],
-        physics=Physics(timestep, v["physics.integrator"], control_period, v["physics.record_period"], v["physics.contacts"]),
+        physics=Physics(timestep, v["physics.integrator"], control_period, v["physics.record_period"],
+                        v["physics.contacts"], v["physics.hydrodynamics"]),
         fleet=Fleet(v["fleet.model"], eta, nu, L, r, R, None if limits is None else np.asarray(limits, float)),
         target=section("target", "path") if has_target else None,
         controller=section("controller"),

@@ -1,0 +1,258 @@
+"""Native-speed hydrodynamics: the same eq. (2) terms as :class:`harness.hydrodynamics.Hydrodynamics`, compiled.
+
+The passive callback is a numba ``cfunc`` (a C function, installed with ``mujoco.set_mjcb_passive``) that reads a
+registry of the simulations registered here, finds the calling ``mjData`` in it and applies that simulation's
+hydrodynamics, then calls MuJoCo's own ``mj_factorM``. Nothing is compiled at install time: numba compiles the
+function once per process, at first use (about a second).
+
+What it assumes about MuJoCo, and how each assumption is checked at run time, before the first step:
+
+* the arrays ``qpos``, ``qvel``, ``qfrc_passive`` and ``M`` of an ``MjData`` keep their addresses for its life
+  (MuJoCo allocates them once); the addresses come from the Python bindings, not from struct offsets;
+* ``mjData.time`` is found by writing three distinct values through the bindings and locating the one offset that
+  holds each of them, scanning the struct in small blocks; no offset is assumed;
+* the native path gives the same generalised forces and mass matrix as the numpy path (the reference) on the
+  simulation's own initial state, to 1e-12.
+
+If numba is missing or any check fails, :func:`native_handler` returns None and the numpy path is used instead
+(``Simulation.hydrodynamics_backend`` says which one runs).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import struct
+from pathlib import Path
+
+import numpy as np
+
+MAX_SIMS = 256
+NI, NF = 24, 8  # int and float slots per registered simulation
+_IREG = np.zeros((MAX_SIMS, NI), dtype=np.int64)
+_FREG = np.zeros((MAX_SIMS, NF), dtype=np.float64)
+_KEEP: dict[int, list] = {}  # arrays whose addresses are in the registry, kept alive while registered
+_compiled = None
+_time_offset = None
+
+# int slots
+D_PTR, N, QPOS, QVEL, QFRC, MBUF, PSI, DOF, MPOS, COEF, TIME_OFF, DKIND, DA, DB, DC, DD, DK = range(17)
+# float slots
+PERIOD = 0
+KINDS = {"none": 0, "constant": 1, "sinusoidal": 2, "gauss_markov": 3}
+
+
+def _build():
+    """Compile the callback (once per process). Returns the cfunc, or raises ImportError/other on failure."""
+    import mujoco
+    from numba import carray, cfunc, njit, types
+    from numba.core import cgutils
+    from numba.extending import intrinsic
+
+    @intrinsic
+    def as_pointer(typingctx, address):
+        sig = types.voidptr(address)
+
+        def codegen(context, builder, signature, args):
+            return builder.inttoptr(args[0], cgutils.voidptr_t)
+
+        return sig, codegen
+
+    lib = ctypes.CDLL(str(next(Path(mujoco.__file__).parent.glob("libmujoco.so*"))))
+    factor_m = lib.mj_factorM
+    factor_m.argtypes = (ctypes.c_ssize_t, ctypes.c_ssize_t)
+    factor_m.restype = None
+    ireg_addr, freg_addr = _IREG.ctypes.data, _FREG.ctypes.data
+
+    @njit(cache=False, fastmath=False)
+    def apply(m, d):
+        ireg = carray(as_pointer(ireg_addr), (MAX_SIMS, NI), np.int64)
+        freg = carray(as_pointer(freg_addr), (MAX_SIMS, NF), np.float64)
+        e = -1
+        for k in range(MAX_SIMS):
+            if ireg[k, D_PTR] == d:
+                e = k
+                break
+        if e < 0:
+            return
+        n = ireg[e, N]
+        qpos = carray(as_pointer(ireg[e, QPOS]), (ireg[e, DK + 1],), np.float64)
+        qvel = carray(as_pointer(ireg[e, QVEL]), (ireg[e, DK + 2],), np.float64)
+        qfrc = carray(as_pointer(ireg[e, QFRC]), (ireg[e, DK + 2],), np.float64)
+        M = carray(as_pointer(ireg[e, MBUF]), (ireg[e, DK + 3],), np.float64)
+        psi_idx = carray(as_pointer(ireg[e, PSI]), (n,), np.int64)
+        dof = carray(as_pointer(ireg[e, DOF]), (n, 3), np.int64)
+        mpos = carray(as_pointer(ireg[e, MPOS]), (6, n), np.int64)
+        coef = carray(as_pointer(ireg[e, COEF]), (43,), np.float64)  # W (13 x 3), a11, a22, a23, a33
+        t = carray(as_pointer(d + ireg[e, TIME_OFF]), (1,), np.float64)[0]
+        kind = ireg[e, DKIND]
+        a11, a22, a23, a33 = coef[39], coef[40], coef[41], coef[42]
+        phi = np.empty(13)
+        for i in range(n):
+            psi = qpos[psi_idx[i]]
+            c, s = np.cos(psi), np.sin(psi)
+            xd, yd, r = qvel[dof[i, 0]], qvel[dof[i, 1]], qvel[dof[i, 2]]
+            u = c * xd + s * yd
+            v = -s * xd + c * yd
+            au, av, ar = abs(u), abs(v), abs(r)
+            phi[0] = u
+            phi[1] = au * u
+            phi[2] = u * u * u
+            phi[3] = v
+            phi[4] = av * v
+            phi[5] = ar * v
+            phi[6] = r
+            phi[7] = av * r
+            phi[8] = ar * r
+            phi[9] = v * r
+            phi[10] = r * r
+            phi[11] = u * r
+            phi[12] = u * v
+            f0 = 0.0
+            f1 = 0.0
+            f2 = 0.0
+            for k in range(13):
+                f0 += phi[k] * coef[3 * k]
+                f1 += phi[k] * coef[3 * k + 1]
+                f2 += phi[k] * coef[3 * k + 2]
+            g0 = c * f0 - s * f1
+            g1 = s * f0 + c * f1
+            g2 = f2
+            if kind == 1:
+                dist = carray(as_pointer(ireg[e, DA]), (n, 3), np.float64)
+                g0 += dist[i, 0]
+                g1 += dist[i, 1]
+                g2 += dist[i, 2]
+            elif kind == 2:
+                K = ireg[e, DK]
+                mean = carray(as_pointer(ireg[e, DA]), (n, 3), np.float64)
+                amp = carray(as_pointer(ireg[e, DB]), (K, n, 3), np.float64)
+                omega = carray(as_pointer(ireg[e, DC]), (K,), np.float64)
+                phase = carray(as_pointer(ireg[e, DD]), (K, n, 3), np.float64)
+                d0, d1, d2 = mean[i, 0], mean[i, 1], mean[i, 2]
+                for k in range(K):
+                    d0 += amp[k, i, 0] * np.sin(omega[k] * t + phase[k, i, 0])
+                    d1 += amp[k, i, 1] * np.sin(omega[k] * t + phase[k, i, 1])
+                    d2 += amp[k, i, 2] * np.sin(omega[k] * t + phase[k, i, 2])
+                g0 += d0
+                g1 += d1
+                g2 += d2
+            elif kind == 3:
+                S = ireg[e, DK]
+                samples = carray(as_pointer(ireg[e, DA]), (S, n, 3), np.float64)
+                x = t / freg[e, PERIOD]
+                k = int(np.floor(x))
+                if k < 0:
+                    k = 0
+                if k > S - 2:
+                    k = S - 2
+                frac = x - k
+                g0 += samples[k, i, 0] + frac * (samples[k + 1, i, 0] - samples[k, i, 0])
+                g1 += samples[k, i, 1] + frac * (samples[k + 1, i, 1] - samples[k, i, 1])
+                g2 += samples[k, i, 2] + frac * (samples[k + 1, i, 2] - samples[k, i, 2])
+            qfrc[dof[i, 0]] += g0
+            qfrc[dof[i, 1]] += g1
+            qfrc[dof[i, 2]] += g2
+            cc, ss = c * c, s * s
+            M[mpos[0, i]] += a11 * cc + a22 * ss
+            M[mpos[1, i]] += (a11 - a22) * c * s
+            M[mpos[2, i]] += a11 * ss + a22 * cc
+            M[mpos[3, i]] += -a23 * s
+            M[mpos[4, i]] += a23 * c
+            M[mpos[5, i]] += a33
+        factor_m(m, d)
+
+    @cfunc(types.void(types.intp, types.intp))
+    def passive(m, d):
+        apply(m, d)
+
+    return passive
+
+
+def _find_time_offset(data) -> int | None:
+    """Offset of mjData.time in the struct, found by writing known values through the bindings (see module doc)."""
+    saved = data.time
+    try:
+        probes = (8765.4321987, -1234.0009876, 3.0e-7 + 0.123456789)
+        data.time = probes[0]
+        pattern = struct.pack("<d", probes[0])
+        block, limit, offset, found = 512, 1 << 21, 0, None
+        while offset < limit and found is None:
+            chunk = ctypes.string_at(data._address + offset, block + 8)
+            k = chunk.find(pattern)
+            while k >= 0 and found is None:
+                if (offset + k) % 8 == 0:
+                    found = offset + k
+                else:
+                    k = chunk.find(pattern, k + 1)
+            offset += block
+        if found is None:
+            return None
+        for value in probes[1:]:
+            data.time = value
+            if struct.unpack("<d", ctypes.string_at(data._address + found, 8))[0] != value:
+                return None
+        return found
+    finally:
+        data.time = saved
+
+
+def native_handler(model, data, hydro) -> object | None:
+    """Register ``data`` for the native callback. Returns the ctypes callback to install, or None (use numpy)."""
+    global _compiled, _time_offset
+    try:
+        if _compiled is None:
+            _compiled = _build()
+        if _time_offset is None:
+            _time_offset = _find_time_offset(data)
+        if _time_offset is None:
+            return None
+    except Exception:  # numba missing or failing to compile: the numpy path stays
+        return None
+    dist = hydro.disturbance
+    kind_name = type(dist).__name__
+    kind = {"NoDisturbance": 0, "ConstantDisturbance": 1, "SinusoidalDisturbance": 2, "GaussMarkovDisturbance": 3}.get(
+        kind_name, 0 if dist is None else -1)
+    if kind < 0:
+        return None
+    free = np.flatnonzero(_IREG[:, D_PTR] == 0)
+    if len(free) == 0:
+        return None
+    e = int(free[0])
+    n = len(hydro._psi)
+    keep = [
+        np.ascontiguousarray(hydro._psi, dtype=np.int64),
+        np.ascontiguousarray(hydro._dof, dtype=np.int64),
+        np.ascontiguousarray(hydro._mpos, dtype=np.int64),
+        np.concatenate([hydro._W.ravel(), [hydro._a11, hydro._a22, hydro._a23, hydro._a33]]).astype(np.float64),
+    ]
+    row = np.zeros(NI, dtype=np.int64)
+    row[N] = n
+    row[QPOS], row[QVEL], row[QFRC], row[MBUF] = (data.qpos.ctypes.data, data.qvel.ctypes.data,
+                                                  data.qfrc_passive.ctypes.data, data.M.ctypes.data)
+    row[PSI], row[DOF], row[MPOS], row[COEF] = (a.ctypes.data for a in keep)
+    row[TIME_OFF] = _time_offset
+    row[DKIND] = kind
+    row[DK + 1], row[DK + 2], row[DK + 3] = model.nq, model.nv, len(data.M)
+    if kind == 1:
+        keep.append(np.ascontiguousarray(dist.value, dtype=np.float64))
+        row[DA] = keep[-1].ctypes.data
+    elif kind == 2:
+        arrays = [np.ascontiguousarray(a, dtype=np.float64) for a in (dist.mean, dist.amplitude, dist.omega, dist.phase)]
+        keep += arrays
+        row[DA], row[DB], row[DC], row[DD] = (a.ctypes.data for a in arrays)
+        row[DK] = len(dist.omega)
+    elif kind == 3:
+        keep.append(np.ascontiguousarray(dist.samples, dtype=np.float64))
+        row[DA] = keep[-1].ctypes.data
+        row[DK] = len(dist.samples)
+        _FREG[e, PERIOD] = dist.period
+    row[D_PTR] = data._address  # last: the row becomes visible to the callback only when complete
+    _IREG[e] = row
+    _KEEP[data._address] = keep
+    return _compiled.ctypes
+
+
+def unregister(data) -> None:
+    rows = np.flatnonzero(_IREG[:, D_PTR] == data._address)
+    _IREG[rows] = 0
+    _KEEP.pop(data._address, None)
