@@ -79,12 +79,12 @@ class PotentialParams:
 # --- P_i0, eq. (8) ------------------------------------------------------------------------------------------------
 
 
-def target_potential(p: PotentialParams, q_tilde: np.ndarray, psi_tilde: np.ndarray):
+def target_potential(p: PotentialParams, q_tilde: np.ndarray, psi_tilde: np.ndarray, hessian: bool = True):
     """P_i0 of eq. (8) (or its smooth variant), its gradient and Hessian with respect to eta_i.
 
     q_tilde = q_i - q0 (N, 2), psi_tilde = psi_i - psi_d (N,) (wrapped here). Returns (P (N,), grad (N, 3),
     hess (N, 3, 3)), the derivatives with respect to (x_i, y_i, psi_i); those with respect to eta_d are their
-    negatives.
+    negatives. With ``hessian=False`` the Hessian is left zero (cheaper, for V1 alone).
     """
     q_tilde = np.asarray(q_tilde, float)
     psi_tilde = wrap_angle(psi_tilde)
@@ -102,6 +102,8 @@ def target_potential(p: PotentialParams, q_tilde: np.ndarray, psi_tilde: np.ndar
         P[out] = 0.5 * c * Fo**2
         dF = np.concatenate([2 * qo, 2 * so[:, None]], axis=1)  # dF/deta (M, 3)
         grad[out] = c * Fo[:, None] * dF
+        if not hessian:
+            return P, grad, hess
         d2F = np.zeros((len(qo), 3, 3))
         d2F[:, 0, 0] = d2F[:, 1, 1] = d2F[:, 2, 2] = 2.0
         hess[out] = c * (np.einsum("mi,mj->mij", dF, dF) + Fo[:, None, None] * d2F)
@@ -117,13 +119,14 @@ def target_potential(p: PotentialParams, q_tilde: np.ndarray, psi_tilde: np.ndar
     P[out] = 0.5 * c * rho
     unit = qo / d[:, None]
     grad[out, :2] = 0.5 * c * drho[:, None] * unit
-    outer = np.einsum("mi,mj->mij", unit, unit)
-    eye = np.eye(2)[None]
-    hess[out, :2, :2] = 0.5 * c * (ddrho[:, None, None] * outer + (drho / d)[:, None, None] * (eye - outer))
     ch = p.heading_gain
     P += ch * (1.0 - np.cos(psi_tilde))
     grad[:, 2] = ch * np.sin(psi_tilde)
-    hess[:, 2, 2] = ch * np.cos(psi_tilde)
+    if hessian:
+        outer = np.einsum("mi,mj->mij", unit, unit)
+        eye = np.eye(2)[None]
+        hess[out, :2, :2] = 0.5 * c * (ddrho[:, None, None] * outer + (drho / d)[:, None, None] * (eye - outer))
+        hess[:, 2, 2] = ch * np.cos(psi_tilde)
     return P, grad, hess
 
 
@@ -180,18 +183,23 @@ def pair_gradient_hessian(dP: np.ndarray, ddP: np.ndarray, q_ij: np.ndarray):
 # --- V1 of the whole fleet (a centralised reference, for the harness and the tests) -------------------------------
 
 
-def fleet_potentials(p: PotentialParams, eta: np.ndarray, eta_d: np.ndarray, g_edges: np.ndarray):
+def fleet_potentials(p: PotentialParams, eta: np.ndarray, eta_d: np.ndarray, g_edges: np.ndarray,
+                     pairs: np.ndarray | None = None):
     """All terms of V1 for the whole fleet, from the full state.
 
-    eta (N, 3); eta_d = [q0x, q0y, psi_d]; g_edges (K, 2) unordered initial links (i < j) of eq. (5).
-    Returns a dict: P0 (N,), P_pairs (N*(N-1)/2,) over all unordered pairs (i < j, zero beyond r), Q (K,), V1
-    (ordered sums, so pairs count twice), and grad (N, 3) = grad_{eta_i} V1 of eq. (20).
+    eta (N, 3); eta_d = [q0x, q0y, psi_d]; g_edges (K, 2) unordered initial links (i < j) of eq. (5); pairs (M, 2)
+    unordered pairs (i < j) that include every pair within r (P_ij is zero beyond r), by default all pairs.
+    Returns a dict: P0 (N,), pairs and P_pairs (M,), Q (K,), V1 (ordered sums, so pairs count twice), and
+    grad (N, 3) = grad_{eta_i} V1 of eq. (20).
     """
     eta = np.asarray(eta, float)
     n = len(eta)
-    P0, g0, _ = target_potential(p, eta[:, :2] - eta_d[:2], eta[:, 2] - eta_d[2])
+    P0, g0, _ = target_potential(p, eta[:, :2] - eta_d[:2], eta[:, 2] - eta_d[2], hessian=False)
     grad = g0.copy()
-    iu, ju = np.triu_indices(n, 1)
+    if pairs is None:
+        pairs = np.stack(np.triu_indices(n, 1), axis=1)
+    pairs = np.asarray(pairs, dtype=int).reshape(-1, 2)
+    iu, ju = pairs[:, 0], pairs[:, 1]
     q_ij = eta[iu, :2] - eta[ju, :2]
     s = np.einsum("ei,ei->e", q_ij, q_ij)
     Pp, dPp, _ = collision_potential(p, s)
@@ -205,4 +213,4 @@ def fleet_potentials(p: PotentialParams, eta: np.ndarray, eta_d: np.ndarray, g_e
     np.add.at(grad[:, :2], g_edges[:, 0], 2.0 * gq)
     np.add.at(grad[:, :2], g_edges[:, 1], -2.0 * gq)
     V1 = P0.sum() + 2.0 * Pp.sum() + 2.0 * Q.sum()
-    return {"P0": P0, "P_pairs": Pp, "pairs": np.stack([iu, ju], axis=1), "Q": Q, "V1": V1, "grad": grad}
+    return {"P0": P0, "P_pairs": Pp, "pairs": pairs, "Q": Q, "V1": V1, "grad": grad}

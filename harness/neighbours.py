@@ -15,15 +15,27 @@ from controllers.base import Observations, TargetState
 
 
 def pairs_within(q: np.ndarray, radius: float) -> np.ndarray:
-    """Unordered pairs (i < j) with ||q_i - q_j|| <= radius, (K, 2), in lexicographic order."""
+    """Unordered pairs (i < j) with ||q_i - q_j|| <= radius, (K, 2), in lexicographic order. A KD-tree: O(N log N)."""
+    from scipy.spatial import cKDTree
+
     q = np.asarray(q, float)
-    n = len(q)
-    if n < 2:
+    if len(q) < 2:
         return np.zeros((0, 2), dtype=int)
-    iu, ju = np.triu_indices(n, 1)
-    d2 = ((q[iu] - q[ju]) ** 2).sum(axis=1)
-    keep = d2 <= radius * radius
-    return np.stack([iu[keep], ju[keep]], axis=1)
+    pairs = cKDTree(q).query_pairs(radius, output_type="ndarray").astype(int)
+    if len(pairs) == 0:
+        return np.zeros((0, 2), dtype=int)
+    pairs.sort(axis=1)
+    return pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
+
+
+def closest_pair(q: np.ndarray) -> tuple[float, int, int]:
+    """The smallest ||q_i - q_j|| and its pair (i < j), by a KD-tree nearest-neighbour query: O(N log N)."""
+    from scipy.spatial import cKDTree
+
+    dist, idx = cKDTree(q).query(q, k=2)
+    i = int(np.argmin(dist[:, 1]))
+    j = int(idx[i, 1])
+    return float(dist[i, 1]), min(i, j), max(i, j)
 
 
 def components(n: int, edges: np.ndarray) -> list[list[int]]:
@@ -55,21 +67,19 @@ class InformationStructure:
         )
 
     def observe(self, t: float, eta: np.ndarray, nu: np.ndarray, target: TargetState | None) -> Observations:
+        n = self.n
         h_edges = pairs_within(eta[:, :2], self.danger_radius) if self.danger_radius is not None else np.zeros((0, 2), int)
-        pairs = {}
-        for i, j in self.g_edges:
-            pairs[(int(i), int(j))] = [True, False]
-        for i, j in h_edges:
-            pairs.setdefault((int(i), int(j)), [False, False])[1] = True
-        if not pairs:
+        keys_g = self.g_edges[:, 0] * n + self.g_edges[:, 1]
+        keys_h = h_edges[:, 0] * n + h_edges[:, 1]
+        keys = np.union1d(keys_g, keys_h)
+        if len(keys) == 0:
             return Observations(t, eta.copy(), nu.copy(), target)
-        und = np.array(list(pairs), dtype=int)
-        flags = np.array(list(pairs.values()), dtype=bool)
-        ei = np.concatenate([und[:, 0], und[:, 1]])  # both directions: i knows j, and j knows i
-        ej = np.concatenate([und[:, 1], und[:, 0]])
-        fl = np.concatenate([flags, flags])
+        in_g, in_h = np.isin(keys, keys_g), np.isin(keys, keys_h)
+        i, j = keys // n, keys % n
+        ei = np.concatenate([i, j])  # both directions: i knows j, and j knows i
+        ej = np.concatenate([j, i])
         return Observations(
             t, eta.copy(), nu.copy(), target,
             edge_i=ei, edge_j=ej, edge_eta=eta[ej].copy(), edge_nu=nu[ej].copy(),
-            edge_in_g=fl[:, 0].copy(), edge_in_h=fl[:, 1].copy(),
+            edge_in_g=np.concatenate([in_g, in_g]), edge_in_h=np.concatenate([in_h, in_h]),
         )

@@ -49,11 +49,15 @@ def potentials_over_time(scenario, arrays):
         return None
     g = InformationStructure(scenario.fleet.initial_eta[:, :2], scenario.fleet.communication_radius,
                              scenario.fleet.danger_radius).g_edges
-    rows = [fleet_potentials(p, arrays["eta"][k], target.state(t).eta_d, g) for k, t in enumerate(arrays["t"])]
+    from harness.neighbours import pairs_within
+    from harness.recording import _pair_series
+
+    rows = [fleet_potentials(p, arrays["eta"][k], target.state(t).eta_d, g, pairs=pairs_within(arrays["eta"][k, :, :2], p.r))
+            for k, t in enumerate(arrays["t"])]
+    pairs, values = _pair_series([r["pairs"] for r in rows], [r["P_pairs"] for r in rows])
     return {
-        "P0": np.array([r["P0"] for r in rows]), "P_pairs": np.array([r["P_pairs"] for r in rows]),
-        "pairs": rows[0]["pairs"], "Q": np.array([r["Q"] for r in rows]), "V1": np.array([r["V1"] for r in rows]),
-        "g_edges": g,
+        "P0": np.array([r["P0"] for r in rows]), "P_pairs": values, "pairs": pairs,
+        "Q": np.array([r["Q"] for r in rows]), "V1": np.array([r["V1"] for r in rows]), "g_edges": g,
     }
 
 

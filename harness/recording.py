@@ -89,7 +89,7 @@ class Recorder:
     def sample(self, t, eta, nu, tau, q0, pots, w_norm, contacts) -> None:
         self.rows.append((
             float(t), eta.copy(), tau.copy(), None if q0 is None else np.array(q0, float),
-            None if pots is None else {k: np.array(pots[k]) for k in ("P0", "P_pairs", "Q", "V1")},
+            None if pots is None else {k: np.array(pots[k]) for k in ("P0", "P_pairs", "pairs", "Q", "V1")},
             None if w_norm is None else np.array(w_norm, float), np.array(contacts, float).reshape(-1, 2),
         ))
 
@@ -121,9 +121,10 @@ class Recorder:
         if self.rows and self.rows[0][3] is not None:
             out["q0"] = np.array([r[3] for r in self.rows])
         if self.rows and self.rows[0][4] is not None:
-            for k in ("P0", "P_pairs", "Q"):
+            for k in ("P0", "Q"):
                 out[k] = np.array([r[4][k] for r in self.rows])
             out["V1"] = np.array([float(r[4]["V1"]) for r in self.rows])
+            out["pairs"], out["P_pairs"] = _pair_series([r[4]["pairs"] for r in self.rows], [r[4]["P_pairs"] for r in self.rows])
         if self.rows and self.rows[0][5] is not None:
             out["w_norm"] = np.array([r[5] for r in self.rows])
         return out
@@ -188,9 +189,9 @@ class Recorder:
         if "V1" in a:
             for i in range(n):
                 series(f"potentials/P_i0/{i + 1}", a["P0"][:, i], vessel_colour(i), f"P_{i + 1},0")
-            iu, ju = np.triu_indices(n, 1)
             for k in np.flatnonzero(np.any(a["P_pairs"] > 0, axis=0)):
-                series(f"potentials/P_ij/{iu[k] + 1}-{ju[k] + 1}", a["P_pairs"][:, k], None, f"P_{iu[k] + 1},{ju[k] + 1}")
+                i, j = a["pairs"][k]
+                series(f"potentials/P_ij/{i + 1}-{j + 1}", a["P_pairs"][:, k], None, f"P_{i + 1},{j + 1}")
             for k, (i, j) in enumerate(self.g_edges):
                 series(f"potentials/Q_ij/{i + 1}-{j + 1}", a["Q"][:, k], None, f"Q_{i + 1},{j + 1}")
             series("potentials/V1", a["V1"], [0, 0, 0], "V1")
@@ -207,9 +208,10 @@ class Recorder:
         q = eta[:, :, :2]
         out = {}
         if n > 1:
-            iu, ju = np.triu_indices(n, 1)
-            d = np.linalg.norm(q[:, iu] - q[:, ju], axis=2).min(axis=1)
-            out["no_collision"] = np.minimum.accumulate(d) - L
+            from harness.neighbours import closest_pair
+
+            d = np.array([closest_pair(qk)[0] if np.all(np.isfinite(qk)) else np.nan for qk in q])
+            out["no_collision"] = np.fmin.accumulate(d) - L
         if R is not None and len(self.g_edges):
             dl = np.linalg.norm(q[:, self.g_edges[:, 0]] - q[:, self.g_edges[:, 1]], axis=2).max(axis=1)
             out["connectivity"] = R - np.maximum.accumulate(dl)
@@ -221,6 +223,21 @@ class Recorder:
             out["region_tracking"] = np.where(np.isfinite(running), self.scenario.target.params["radius"]
                                               + v["region_tolerance"] - running, np.nan)
         return out
+
+
+def _pair_series(pairs_per_sample: list, values_per_sample: list) -> tuple[np.ndarray, np.ndarray]:
+    """Pair potentials sampled over time, each sample for its own pairs, as (union of pairs (U, 2), values (T, U)),
+    zero where a pair was not listed (it was beyond r, where P_ij = 0)."""
+    lists = [np.asarray(p, dtype=int).reshape(-1, 2) for p in pairs_per_sample]
+    union = np.unique(np.vstack(lists), axis=0) if any(len(p) for p in lists) else np.zeros((0, 2), dtype=int)
+    out = np.zeros((len(lists), len(union)))
+    if len(union):
+        n = int(union.max()) + 1
+        keys = union[:, 0] * n + union[:, 1]
+        for k, (p, v) in enumerate(zip(lists, values_per_sample)):
+            if len(p):
+                out[k, np.searchsorted(keys, p[:, 0] * n + p[:, 1])] = v
+    return union, out
 
 
 def _green_to_red(x: np.ndarray) -> np.ndarray:

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from controllers.potentials import PotentialParams, fleet_potentials
+from harness.neighbours import closest_pair, pairs_within
 
 
 @dataclass
@@ -49,7 +50,6 @@ class Monitor:
         self.g_edges = np.asarray(g_edges, dtype=int).reshape(-1, 2)
         self.settle_time, self.region_tolerance, self.bound = settle_time, region_tolerance, bound
         self.potentials = potentials
-        self._iu, self._ju = np.triu_indices(n, 1)
         self.min_gap = (math.inf, None, None)  # (distance, pair, t)
         self.max_link = (-math.inf, None, None)
         self.contacts = 0
@@ -72,11 +72,10 @@ class Monitor:
         self.last_t = t
         q = eta[:, :2]
         finite = bool(np.all(np.isfinite(eta)) and np.all(np.isfinite(nu)) and np.all(np.isfinite(tau)))
-        if self.n > 1:
-            d = np.sqrt(((q[self._iu] - q[self._ju]) ** 2).sum(axis=1))
-            k = int(np.argmin(d))
-            if d[k] < self.min_gap[0]:
-                self.min_gap = (float(d[k]), (int(self._iu[k]) + 1, int(self._ju[k]) + 1), t)
+        if self.n > 1 and finite:
+            dmin, i, j = closest_pair(q)
+            if dmin < self.min_gap[0]:
+                self.min_gap = (dmin, (i + 1, j + 1), t)
         if len(self.g_edges):
             dl = np.sqrt(((q[self.g_edges[:, 0]] - q[self.g_edges[:, 1]]) ** 2).sum(axis=1))
             k = int(np.argmax(dl))
@@ -97,7 +96,8 @@ class Monitor:
                 self.max_dist_settled = np.maximum(self.max_dist_settled, dist)
                 self.settled_steps += 1
             if self.potentials is not None:
-                pots = fleet_potentials(self.potentials, eta, eta_d, self.g_edges)
+                pots = fleet_potentials(self.potentials, eta, eta_d, self.g_edges,
+                                        pairs=pairs_within(q, self.potentials.r) if finite else None)
                 finite &= bool(np.isfinite(pots["V1"]))
                 if np.isfinite(pots["V1"]):
                     self.max_v1 = max(self.max_v1, float(pots["V1"]))
@@ -111,7 +111,7 @@ class Monitor:
 
     def verdicts(self) -> dict[str, Verdict]:
         out: dict[str, Verdict] = {}
-        if self.n > 1:
+        if self.n > 1 and self.min_gap[1] is not None:
             dmin, pair, t = self.min_gap
             margin = dmin - self.L
             passed = margin > 0 and self.contacts == 0

@@ -1,0 +1,65 @@
+"""Controller cost per control step for N = 8, 64, 512 and 2048 vessels, measured in one run.
+
+A square lattice (spacing 2 m, so every vessel has up to 8 links within R = 3 m and its 4 nearest within the danger
+radius r = 2 m) around a stationary region. Prints microseconds per control step for building the observations
+(KD-tree neighbour search) and for the controller (eqs. (21)-(35)), and both per vessel: flat per-vessel figures
+mean cost linear in N.
+Usage: python benchmarks/controller.py [--repeat 20]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import numpy as np  # noqa: E402
+
+from harness import runner  # noqa: E402
+from harness.neighbours import InformationStructure  # noqa: E402
+from harness.scenario import parse  # noqa: E402
+
+
+def lattice_scenario(n: int, spacing: float = 2.0):
+    side = int(np.ceil(np.sqrt(n)))
+    eta = [[spacing * (i % side), spacing * (i // side), 0.0] for i in range(n)]
+    centre = spacing * (side - 1) / 2
+    return parse({
+        "duration": 1.0,
+        "fleet": {"initial_eta": eta, "danger_radius": 2.0, "communication_radius": 3.0},
+        "target": {"radius": spacing * side, "path": "stationary", "start": [centre, centre]},
+        "controller": {"kind": "region_tracking"},
+    })
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=20)
+    args = ap.parse_args()
+    print(f"{'N':>6} {'observe us':>11} {'controller us':>14} {'observe us/vessel':>18} {'controller us/vessel':>21}")
+    rng = np.random.default_rng(0)
+    for n in (8, 64, 512, 2048):
+        scenario = lattice_scenario(n)
+        ctrl = runner.make_controller(scenario)
+        ctrl.reset(n, 0.01)
+        target = runner.make_target(scenario)
+        info = InformationStructure(scenario.fleet.initial_eta[:, :2], 3.0, 2.0)
+        eta = scenario.fleet.initial_eta + rng.normal(0, 0.05, (n, 3))
+        nu = rng.normal(0, 0.2, (n, 3))
+        obs = info.observe(0.0, eta, nu, target.state(0.0))
+        ctrl.act(obs)  # warm up
+        start = time.perf_counter()
+        for k in range(args.repeat):
+            obs = info.observe(0.01 * k, eta, nu, target.state(0.01 * k))
+        t_obs = (time.perf_counter() - start) / args.repeat * 1e6
+        start = time.perf_counter()
+        for _ in range(args.repeat):
+            ctrl.act(obs)
+        t_ctrl = (time.perf_counter() - start) / args.repeat * 1e6
+        print(f"{n:>6} {t_obs:>11.0f} {t_ctrl:>14.0f} {t_obs / n:>18.2f} {t_ctrl / n:>21.2f}")
+
+
+if __name__ == "__main__":
+    main()
