@@ -36,6 +36,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--out", type=Path, help="output folder (default: runs/<name>-<date>-<time>)")
     run.add_argument("--duration", type=float, metavar="S", help="override the scenario's duration (s)")
+    run.add_argument("--vessels", type=int, metavar="N", help="fleet size, for scenarios with a fleet.lattice")
     run.add_argument("--overwrite", action="store_true", help="allow --out to name a folder with an earlier run")
     run.add_argument("--no-recording", action="store_true", help="do not write recording.rrd")
     run.add_argument("--spawn", action="store_true", help="also stream the recording to a live rerun viewer")
@@ -83,7 +84,7 @@ def _output_dir(out: Path | None, name: str, overwrite: bool) -> Path:
 def _cmd_run(args) -> int:
     from harness import scenario as scenario_mod
 
-    scenario = scenario_mod.load(resolve_scenario(args.scenario))
+    scenario = scenario_mod.load(resolve_scenario(args.scenario), vessels=args.vessels)
     if args.duration is not None:
         scenario = scenario.with_duration(args.duration)
     out = _output_dir(args.out, scenario.name, args.overwrite)
@@ -125,6 +126,9 @@ def _scenario_copy(scenario) -> str:
     import tomllib
 
     text = Path(scenario.source).read_text(encoding="utf-8")
+    lattice = tomllib.loads(text).get("fleet", {}).get("lattice")
+    if isinstance(lattice, dict) and lattice.get("count") != scenario.fleet.n:
+        text = re.sub(r"(?m)^(\s*lattice\s*=.*count\s*=\s*)\d+", rf"\g<1>{scenario.fleet.n}", text, count=1)
     if tomllib.loads(text).get("duration") != scenario.duration:
         line = f"duration = {scenario.duration!r}  # set by cybership-harness run --duration"
         text = re.sub(r"(?m)^duration\s*=.*$", line, text, count=1)

@@ -107,12 +107,14 @@ def build_fleet(
     timestep: float = DEFAULT_TIMESTEP,
     integrator: str = DEFAULT_INTEGRATOR,
     vessel_source: str | None = None,
+    actuators: bool = True,
 ):
     """A PyMJCF fleet of N = len(initial_eta) vessels, each a copy of ``cybership2.xml``.
 
     The initial state (eta_i(0), nu_i(0)) is the keyframe ``initial``; all attachment frames sit at the world origin,
     so ``qpos`` of vessel i is its eta_i. ``vessel_source`` overrides the vessel MJCF text (default: the packaged
-    ``cybership2.xml`` for the default parameters, else :func:`vessel_xml` of ``params``). Returns the
+    ``cybership2.xml`` for the default parameters, else :func:`vessel_xml` of ``params``). ``actuators=False``
+    leaves the motors out (for large fleets: their site transmissions cost O(N^2) per step). Returns the
     ``mjcf.RootElement``.
     """
     from dm_control import mjcf  # imported here: dm_control is slow to import and most commands don't need it
@@ -134,6 +136,9 @@ def build_fleet(
     for i in range(len(eta)):
         vessel = mjcf.from_xml_string(source)
         vessel.model = vessel_name(i)
+        if not actuators:  # tau is applied by the hydrodynamics callback instead (see harness.runner)
+            for motor in vessel.find_all("actuator"):
+                motor.remove()
         arena.worldbody.attach(vessel)
     arena.keyframe.add(
         "key", name="initial", qpos=eta.ravel().tolist(), qvel=initial_qvel(eta, nu).ravel().tolist()
@@ -172,7 +177,7 @@ class FleetIndex:
 
     qpos: np.ndarray  # (N, 3) qpos addresses of x, y, yaw
     dof: np.ndarray  # (N, 3) dof addresses of x, y, yaw
-    actuator: np.ndarray  # (N, 3) actuator ids of tau_X, tau_Y, tau_N
+    actuator: np.ndarray | None  # (N, 3) actuator ids of tau_X, tau_Y, tau_N (None: a fleet built without motors)
     geom: np.ndarray  # (N,) hull geom ids
     body: np.ndarray  # (N,) hull body ids
 
@@ -200,7 +205,8 @@ class FleetIndex:
         return cls(
             qpos=model.jnt_qposadr[joints].copy(),
             dof=model.jnt_dofadr[joints].copy(),
-            actuator=np.array([[ident(A, f"{vessel_name(i)}/{a}") for a, _ in ACTUATORS] for i in range(n)]),
+            actuator=(np.array([[ident(A, f"{vessel_name(i)}/{a}") for a, _ in ACTUATORS] for i in range(n)])
+                      if model.nu else None),
             geom=np.array([ident(mujoco.mjtObj.mjOBJ_GEOM, f"{vessel_name(i)}/hull") for i in range(n)]),
             body=np.array([ident(mujoco.mjtObj.mjOBJ_BODY, f"{vessel_name(i)}/hull") for i in range(n)]),
         )

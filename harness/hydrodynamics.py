@@ -115,6 +115,10 @@ class Hydrodynamics:
         self._W = force_coefficients(params)
         self._phi = np.empty((len(self._psi), len(FEATURES)))
         self._block[5] = self._a33
+        # Body-frame tau applied here when the fleet has no motors (actuation = "callback"): the generalised force
+        # R(psi) tau, exactly what the site transmission of the motors gives, at every integrator stage.
+        self.tau = np.zeros((len(self._psi), 3))
+        self.apply_tau = False
 
     def body_force(self, nu: np.ndarray) -> np.ndarray:
         """f = M_A S(r) nu - C_A(nu) nu - D(nu) nu, body frame, (N, 3), for nu (N, 3): eq. (2) less M_RB, C_RB."""
@@ -144,6 +148,8 @@ class Hydrodynamics:
         nu[:, 1] = -s * qv[:, 0] + c * qv[:, 1]
         nu[:, 2] = qv[:, 2]
         f = self.body_force(nu)
+        if self.apply_tau:
+            f = f + self.tau
         gen = np.empty_like(f)
         gen[:, 0] = c * f[:, 0] - s * f[:, 1]
         gen[:, 1] = s * f[:, 0] + c * f[:, 1]

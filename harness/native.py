@@ -36,6 +36,7 @@ _time_offset = None
 
 # int slots
 D_PTR, N, QPOS, QVEL, QFRC, MBUF, PSI, DOF, MPOS, COEF, TIME_OFF, DKIND, DA, DB, DC, DD, DK = range(17)
+TAU = 21  # address of the body-frame tau (N, 3) applied in the callback, or 0
 # float slots
 PERIOD = 0
 KINDS = {"none": 0, "constant": 1, "sinusoidal": 2, "gauss_markov": 3}
@@ -110,6 +111,11 @@ def _build():
             f0 = 0.0
             f1 = 0.0
             f2 = 0.0
+            if ireg[e, TAU] != 0:
+                tau = carray(as_pointer(ireg[e, TAU]), (n, 3), np.float64)
+                f0 = tau[i, 0]
+                f1 = tau[i, 1]
+                f2 = tau[i, 2]
             for k in range(13):
                 f0 += phi[k] * coef[3 * k]
                 f1 += phi[k] * coef[3 * k + 1]
@@ -233,6 +239,8 @@ def native_handler(model, data, hydro) -> object | None:
     row[TIME_OFF] = _time_offset
     row[DKIND] = kind
     row[DK + 1], row[DK + 2], row[DK + 3] = model.nq, model.nv, len(data.M)
+    if hydro.apply_tau:
+        row[TAU] = hydro.tau.ctypes.data  # updated in place by Simulation.apply
     if kind == 1:
         keep.append(np.ascontiguousarray(dist.value, dtype=np.float64))
         row[DA] = keep[-1].ctypes.data

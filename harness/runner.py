@@ -64,6 +64,7 @@ class Simulation:
             self.params,
             timestep=ph.timestep,
             integrator=ph.integrator,
+            actuators=ph.actuation == "actuators",
         )
         self.model = mujoco.MjModel.from_xml_string(arena.to_xml_string(precision=17))
         if not ph.contacts:
@@ -80,6 +81,7 @@ class Simulation:
             duration=scenario.duration,
         )
         self.hydrodynamics = hydrodynamics.Hydrodynamics(self.model, self.index, self.params, self.disturbance)
+        self.hydrodynamics.apply_tau = self.index.actuator is None
         self._native = None
         self.hydrodynamics_backend = "numpy"
         if ph.hydrodynamics == "native":
@@ -109,8 +111,12 @@ class Simulation:
         return np.stack([c * qv[:, 0] + s * qv[:, 1], -s * qv[:, 0] + c * qv[:, 1], qv[:, 2]], axis=1)
 
     def apply(self, tau: np.ndarray) -> None:
-        """Set the body-frame forces tau (N, 3) = [X, Y, N] on the actuators (held until changed)."""
-        self.data.ctrl[self.index.actuator] = tau
+        """Set the body-frame forces tau (N, 3) = [X, Y, N] (held until changed): on the motors, or, for a fleet built
+        without motors (``physics.actuation = "callback"``), in the buffer the hydrodynamics callback applies."""
+        if self.index.actuator is None:
+            self.hydrodynamics.tau[:] = tau  # in place: the native callback holds this buffer's address
+        else:
+            self.data.ctrl[self.index.actuator] = tau
 
     def step(self, n: int = 1) -> None:
         """Advance ``n`` physics steps, with the hydrodynamics callback installed."""

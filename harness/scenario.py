@@ -91,11 +91,18 @@ FIELDS: tuple[Field, ...] = (
     Field("physics.record_period", "float", 0.1, "s",
           "sampling period of trajectory.npz; a multiple of physics.control_period", positive=True),
     Field("physics.contacts", "bool", True, "", "vessel-vessel hull contact in MuJoCo"),
+    Field("physics.actuation", "str", "actuators", "",
+          "actuators (the MJCF motors, site transmission) or callback (the same R(psi) tau applied in the "
+          "hydrodynamics callback: O(N) instead of O(N^2) per step, for large fleets)", choices=("actuators", "callback")),
     Field("physics.hydrodynamics", "str", "native", "",
           "native (compiled callback, checked against numpy at start; falls back to numpy) or numpy (the reference)",
           choices=("native", "numpy")),
     Field("fleet.model", "str", "cybership2", "", "vessel model (parameter table)", choices=tuple(MODELS)),
-    Field("fleet.initial_eta", "rows3", REQUIRED, "m, m, rad", "a row per vessel: x, y (earth frame), heading psi"),
+    Field("fleet.initial_eta", "rows3", None, "m, m, rad", "a row per vessel: x, y (earth frame), heading psi",
+          default_doc="required, unless fleet.lattice"),
+    Field("fleet.lattice", "lattice", None, "-, m",
+          "{ count, spacing = 2.0 }: count vessels on a square lattice around the origin, heading 0 (instead of "
+          "initial_eta; --vessels N sets count)", default_doc="none"),
     Field("fleet.initial_nu", "rows3", None, "m/s, m/s, rad/s", "a row per vessel: surge u, sway v, yaw rate r",
           default_doc="zeros"),
     Field("fleet.collision_distance", "float", None, "m", "L: pairs closer than this have collided (eq. (9))",
@@ -107,7 +114,9 @@ FIELDS: tuple[Field, ...] = (
           default_doc="none"),
     Field("fleet.thrust_limits", "vec3", None, "N, N, N m",
           "[X_max, Y_max, N_max]: tau is saturated element-wise to these before it is applied", default_doc="none"),
-    Field("target.radius", "float", REQUIRED, "m", "r0, radius of the target region", positive=True),
+    Field("target.radius", "radius", REQUIRED, "m",
+          "r0, radius of the target region; \"auto\" (with fleet.lattice) = spacing sqrt(count / pi) + R, room for every "
+          "vessel and its communication range (Assumption 5)"),
     Field("target.path", "str", REQUIRED, "", "sinusoid, line, circle or stationary (see 'The target')", choices=PATHS),
     Field("target.start", "vec2", (0.0, 0.0), "m", "q0 at t = 0 (sinusoid, line, stationary)",
           when=("target.path", ("sinusoid", "line", "stationary"))),
@@ -188,6 +197,7 @@ class Physics:
     record_period: float
     contacts: bool
     hydrodynamics: str = "native"
+    actuation: str = "actuators"
 
 
 @dataclass(frozen=True)
@@ -293,6 +303,28 @@ def _convert(f: Field, value, path: str, problems: list[str]):
         if not isinstance(value, bool):
             problems.append(f"{path}: expected true or false, got {_show(value)}")
             return None
+    elif t == "lattice":
+        if not isinstance(value, dict):
+            problems.append(f"{path}: expected a table {{ count, spacing }}, got {_show(value)}")
+            return None
+        for k in value:
+            if k not in ("count", "spacing"):
+                problems.append(_unknown(f"{path}.{k}", k, ["count", "spacing"]))
+        count, spacing = value.get("count"), value.get("spacing", 2.0)
+        if not isinstance(count, int) or isinstance(count, bool) or count < 1:
+            problems.append(f"{path}.count: expected an integer >= 1, got {_show(count)}")
+            return None
+        if not (_is_number(spacing) and math.isfinite(spacing) and spacing > 0):
+            problems.append(f"{path}.spacing: expected a number > 0 (m), got {_show(spacing)}")
+            return None
+        return {"count": count, "spacing": float(spacing)}
+    elif t == "radius":
+        if value == "auto":
+            return value
+        if not _is_number(value) or not math.isfinite(value) or not value > 0:
+            problems.append(f"{path}: expected a number > 0 (m) or \"auto\", got {_show(value)}")
+            return None
+        return float(value)
     elif t == "vec2":
         if not isinstance(value, list) or len(value) != 2 or not all(_is_number(x) and math.isfinite(x) for x in value):
             problems.append(f"{path}: expected 2 finite numbers, got {_show(value)}")
@@ -503,7 +535,12 @@ def _assemble(values: dict, problems: list[str], source, default_name) -> Scenar
     problems += _check_multiple(control_period, timestep, "physics.control_period", "physics.timestep")
     problems += _check_multiple(v["physics.record_period"], control_period, "physics.record_period", "physics.control_period")
     problems += _check_multiple(v["duration"], control_period, "duration", "physics.control_period")
-    eta = v["fleet.initial_eta"]
+    eta, lattice = v["fleet.initial_eta"], v["fleet.lattice"]
+    if (eta is None) == (lattice is None):
+        problems.append("fleet.initial_eta: give exactly one of fleet.initial_eta and fleet.lattice")
+        raise ScenarioError(problems, source)
+    if lattice is not None:
+        eta = lattice_poses(lattice["count"], lattice["spacing"])
     n = len(eta)
     nu = v["fleet.initial_nu"]
     if nu is None:
@@ -537,6 +574,11 @@ def _assemble(values: dict, problems: list[str], source, default_name) -> Scenar
     has_target = "target.path" in v
     if kind in CLOSED_LOOP and not has_target:
         problems.append(f"target: missing section [target], which controller.kind = {kind!r} needs")
+    if has_target and v["target.radius"] == "auto":
+        if lattice is None:
+            problems.append('target.radius: "auto" needs fleet.lattice (give a number for fleet.initial_eta)')
+        else:
+            v["target.radius"] = lattice["spacing"] * math.sqrt(n / math.pi) + (R if R is not None else r)
     if has_target:
         path = v["target.path"]
         if path == "sinusoid" and v["target.speed"] == 0:
@@ -559,7 +601,7 @@ def _assemble(values: dict, problems: list[str], source, default_name) -> Scenar
         duration=v["duration"],
         seed=v["seed"],
         physics=Physics(timestep, v["physics.integrator"], control_period, v["physics.record_period"],
-                        v["physics.contacts"], v["physics.hydrodynamics"]),
+                        v["physics.contacts"], v["physics.hydrodynamics"], v["physics.actuation"]),
         fleet=Fleet(v["fleet.model"], eta, nu, L, r, R, None if limits is None else np.asarray(limits, float)),
         target=section("target", "path") if has_target else None,
         controller=section("controller"),
@@ -569,7 +611,24 @@ def _assemble(values: dict, problems: list[str], source, default_name) -> Scenar
     )
 
 
-def load(path) -> Scenario:
+def lattice_poses(count: int, spacing: float) -> np.ndarray:
+    """eta of ``count`` vessels on a square lattice centred on the origin, heading 0: (count, 3)."""
+    side = int(math.ceil(math.sqrt(count)))
+    k = np.arange(count)
+    offset = spacing * (side - 1) / 2.0
+    return np.stack([spacing * (k % side) - offset, spacing * (k // side) - offset, np.zeros(count)], axis=1)
+
+
+def with_vessels(document: dict, count: int, source: str | None = None) -> dict:
+    """The document with ``fleet.lattice.count`` set (``--vessels``)."""
+    fleet = document.get("fleet")
+    if not isinstance(fleet, dict) or not isinstance(fleet.get("lattice"), dict):
+        raise ScenarioError(["--vessels: the scenario has no fleet.lattice to size"], source)
+    document = {**document, "fleet": {**fleet, "lattice": {**fleet["lattice"], "count": count}}}
+    return document
+
+
+def load(path, *, vessels: int | None = None) -> Scenario:
     """Read and validate a scenario file. Raises :class:`ScenarioError` (never another exception) on bad input."""
     path = Path(path)
     source = str(path)
@@ -585,6 +644,8 @@ def load(path) -> Scenario:
         document = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError([f"not valid TOML: {exc}"], source) from None
+    if vessels is not None:
+        document = with_vessels(document, vessels, source)
     return parse(document, source=source, default_name=path.stem)
 
 

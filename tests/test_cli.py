@@ -111,3 +111,13 @@ def test_plot_writes_the_figures_of_a_run(tmp_path):
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000
     missing = _cli("plot", str(tmp_path))
     assert missing.returncode == 2 and "no trajectory.npz" in missing.stderr and "Traceback" not in missing.stderr
+
+
+def test_vessels_sizes_a_lattice_and_is_refused_elsewhere(tmp_path):
+    ok = _cli("run", "lattice", "--vessels", "9", "--duration", "0.5", "--out", str(tmp_path / "l"), "--no-recording")
+    assert ok.returncode == 0, ok.stderr
+    with np.load(tmp_path / "l" / "trajectory.npz") as npz:
+        assert npz["eta"].shape[1] == 9
+    assert "count = 9" in (tmp_path / "l" / "scenario.toml").read_text()
+    refused = _cli("run", "turning", "--vessels", "9", "--out", str(tmp_path / "t"))
+    assert refused.returncode == 2 and "no fleet.lattice" in refused.stderr and "Traceback" not in refused.stderr

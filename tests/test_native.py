@@ -72,3 +72,18 @@ def test_the_time_offset_is_found_and_verified():
     mujoco.mj_step(sim.model, sim.data)  # no callback installed here: a bare step advances time
     assert struct.unpack("<d", ctypes.string_at(sim.data._address + offset, 8))[0] == sim.data.time
     sim.close()
+
+
+@pytest.mark.parametrize("backend", ["native", "numpy"])
+def test_tau_applied_in_the_callback_equals_the_site_transmission_motors(backend):
+    """actuation = "callback" (no motors; R(psi) tau added in the passive callback) moves the vessels exactly as the
+    MJCF motors do."""
+    base = _with_backend(single_vessel_scenario((1.0, -2.0, 0.8), (0.3, -0.1, 0.1),
+                                                [(0.0, (1.5, 0.2, 0.1)), (5.0, (2.0, -0.5, -0.3))], 10.0,
+                                                disturbance=DISTURBANCES["sinusoidal"]), backend)
+    callback = dataclasses.replace(base, physics=dataclasses.replace(base.physics, actuation="callback"))
+    a, sim_a = runner.run(base)
+    b, sim_b = runner.run(callback)
+    assert sim_a.model.nu == 3 and sim_b.model.nu == 0 and sim_b.hydrodynamics_backend == backend
+    np.testing.assert_allclose(b.eta, a.eta, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(b.nu, a.nu, rtol=0, atol=1e-12)

@@ -148,3 +148,33 @@ def test_readme_documents_every_field_with_unit_and_default():
     assert fields_markdown() in text, "README's field table is stale: paste the output of 'cybership-harness fields'"
     for f in FIELDS:
         assert f"`{f.key}`" in text
+
+
+def test_the_lattice_family_is_sized_on_the_command_line_and_its_region_scales():
+    import math
+
+    from harness.neighbours import components, pairs_within
+
+    s = load(bundled_scenarios()["lattice"], vessels=100)
+    assert s.fleet.n == 100
+    np.testing.assert_allclose(s.fleet.initial_eta.mean(axis=0), [0.0, 0.0, 0.0], atol=1e-12)
+    assert s.target.params["radius"] == pytest.approx(1.8 * math.sqrt(100 / math.pi) + 3.0)
+    links = pairs_within(s.fleet.initial_eta[:, :2], s.fleet.communication_radius)
+    assert len(components(100, links)) == 1  # the communication graph is connected (Assumption 2)
+    d = np.linalg.norm(s.fleet.initial_eta[:, :2], axis=1)
+    assert d.max() + s.fleet.communication_radius <= s.target.params["radius"] + 1.8  # room for the fleet
+
+
+@pytest.mark.parametrize(
+    "fleet, target_radius, expected",
+    [
+        ({"initial_eta": [[0, 0, 0]], "lattice": {"count": 4}}, 5.0, r"give exactly one of fleet\.initial_eta and fleet\.lattice"),
+        ({"initial_eta": [[0, 0, 0]]}, "auto", r'target\.radius: "auto" needs fleet\.lattice'),
+        ({"lattice": {"count": 0}}, 5.0, r"fleet\.lattice\.count: expected an integer >= 1"),
+        ({"lattice": {"count": 4, "spaceing": 2.0}}, 5.0, r"fleet\.lattice\.spaceing: unknown key \(did you mean 'spacing'\?\)"),
+    ],
+)
+def test_lattice_errors(fleet, target_radius, expected):
+    doc = {"duration": 1.0, "fleet": fleet, "target": {"radius": target_radius, "path": "stationary"},
+           "controller": {"kind": "region_tracking"}}
+    assert any(re.search(expected, p) for p in _problems(doc)), _problems(doc)
