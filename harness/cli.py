@@ -100,16 +100,22 @@ def _cmd_run(args) -> int:
         from harness.recording import Recorder
 
         recorder = Recorder(None if args.no_recording else out / "recording.rrd", spawn=args.spawn)
-    result = runner.execute(scenario, recorder=recorder)
+    result = runner.execute(scenario, recorder=recorder,
+                            on_start=lambda: print("running (Ctrl-C stops the run and keeps its results)", flush=True))
     with atomic_path(out / "scenario.toml") as tmp:  # the run folder describes itself (and `plot` reads it)
         tmp.write_text(_scenario_copy(scenario))
     result.trajectory.save(out / "trajectory.npz")
     write_json_atomic(out / "summary.json", result.summary())
     m = result.metrics
-    print(f"simulated {scenario.duration:g} s in {m['wall_time_s']:.2f} s wall "
-          f"({scenario.duration / m['wall_time_s']:.1f}x real time)")
+    simulated = result.fault.time if result.fault is not None else scenario.duration
+    print(f"simulated {simulated:g} s of {scenario.duration:g} s in {m['wall_time_s']:.2f} s wall "
+          f"({simulated / m['wall_time_s']:.1f}x real time)")
     if m["mujoco_warnings"]:
         print("MuJoCo warnings: " + ", ".join(f"{k} x{v}" for k, v in m["mujoco_warnings"].items()))
+    if result.fault is not None:
+        f = result.fault
+        where = f" (vessels {', '.join(map(str, f.vessels))})" if f.vessels else ""
+        print(f"STOPPED at t = {f.time:.3f} s{where}: {f.message}; the files hold the run up to there")
     print()
     print(table(result.verdicts))
     print()
@@ -185,6 +191,15 @@ def _cmd_models(args) -> int:
 
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
+    if args.command == "run":
+        from harness.runner import sigint_flag
+
+        with sigint_flag():  # Ctrl-C from here on stops the run between steps, with its results written
+            return _dispatch(args)
+    return _dispatch(args)
+
+
+def _dispatch(args) -> int:
     from harness.scenario import ScenarioError
 
     try:

@@ -105,7 +105,8 @@ class Recorder:
             tmp = self.path.with_name(f".{self.path.name}.tmp")
             rec.save(tmp, default_blueprint=bp)
         try:
-            self._send(rec, verdicts)
+            if self.rows:  # a run stopped before its first sample leaves a valid, empty recording
+                self._send(rec, verdicts)
             rec.flush()
         finally:
             rec.disconnect()

@@ -8,6 +8,9 @@ from t on, so the last row is what the controller commands at the final time.
 
 from __future__ import annotations
 
+import signal
+import threading
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import mujoco
@@ -38,6 +41,11 @@ class Trajectory:
         if self.q0 is not None:
             out["q0"] = self.q0
         return out
+
+    def first(self, rows: int) -> "Trajectory":
+        """The first ``rows`` samples (a run that stopped early)."""
+        return Trajectory(self.t[:rows], self.eta[:rows], self.nu[:rows], self.tau[:rows],
+                          None if self.q0 is None else self.q0[:rows])
 
     def save(self, path) -> None:
         """Write ``trajectory.npz`` atomically (a temporary file in the same folder, then a rename)."""
@@ -235,6 +243,24 @@ def make_target(scenario: Scenario) -> Target | None:
 
 
 @dataclass
+class Fault:
+    """Why a run stopped before its end: ``kind``, the time (s), the vessels concerned (1-based) and a message.
+
+    Kinds: non_finite_state, non_finite_tau, mujoco_warning (each fails ``bounded``), controller_exception,
+    controller_output, interrupted. Leaving a barrier's domain is not a fault: it fails ``no_collision`` or
+    ``connectivity`` and the run goes on.
+    """
+
+    kind: str
+    time: float
+    vessels: list
+    message: str
+
+    def as_dict(self) -> dict:
+        return {"kind": self.kind, "time": self.time, "vessels": self.vessels, "message": self.message}
+
+
+@dataclass
 class RunResult:
     """Everything a run produced: the sampled trajectory, the finished simulation, the verdicts and metrics."""
 
@@ -243,19 +269,49 @@ class RunResult:
     simulation: Simulation
     verdicts: dict
     metrics: dict
+    fault: Fault | None = None
 
     @property
     def passed(self) -> bool:
-        return all(v.passed for v in self.verdicts.values())
+        return self.fault is None and all(v.passed for v in self.verdicts.values())
 
     def summary(self) -> dict:
         """The content of ``summary.json``."""
         return {
             "scenario": self.scenario.name,
             "passed": self.passed,
+            "interrupted": self.fault is not None and self.fault.kind == "interrupted",
+            "fault": None if self.fault is None else self.fault.as_dict(),
             "verdicts": {name: v.as_dict() for name, v in self.verdicts.items()},
             "metrics": self.metrics,
         }
+
+
+_SIGINT = {"depth": 0, "hit": False}
+
+
+@contextmanager
+def sigint_flag():
+    """While running, Ctrl-C (SIGINT) sets a flag that the loop checks every control step, so the run stops between
+    steps and writes what it has. Re-entrant: the CLI holds it for a whole command, so a Ctrl-C while the model is
+    still being built stops the run at its first step. Outside the main thread the default handling stays."""
+    if threading.current_thread() is not threading.main_thread():
+        yield lambda: False
+        return
+    if _SIGINT["depth"] == 0:
+        _SIGINT["hit"] = False
+
+        def handler(signum, frame):
+            _SIGINT["hit"] = True
+
+        previous = signal.signal(signal.SIGINT, handler)
+    _SIGINT["depth"] += 1
+    try:
+        yield lambda: _SIGINT["hit"]
+    finally:
+        _SIGINT["depth"] -= 1
+        if _SIGINT["depth"] == 0:
+            signal.signal(signal.SIGINT, previous)
 
 
 class NullRecorder:
@@ -283,8 +339,10 @@ def potentials_for(scenario: Scenario, controller):
                            R=f.communication_radius)
 
 
-def execute(scenario: Scenario, controller=None, *, params: VesselParameters | None = None, recorder=None) -> RunResult:
-    """Run a scenario to its end, judging the verdicts on every control step."""
+def execute(scenario: Scenario, controller=None, *, params: VesselParameters | None = None, recorder=None,
+            on_start=None) -> RunResult:
+    """Run a scenario to its end, judging the verdicts on every control step. ``on_start()`` is called when the
+    model is built and the control loop begins."""
     from harness.verdicts import Monitor
 
     import time as _time
@@ -318,48 +376,101 @@ def execute(scenario: Scenario, controller=None, *, params: VesselParameters | N
         saturated = 0
         row = 0
         contacts = 0
-        for k in range(n_control + 1):
-            t = k * ph.control_period
-            eta, nu = sim.eta(), sim.nu()
-            tstate = target.state(t) if target is not None else None
-            tau = np.asarray(controller.act(info.observe(t, eta, nu, tstate)), dtype=float)
-            if tau.shape != (sim.n, 3):
-                raise ValueError(f"controller returned tau of shape {tau.shape}, expected ({sim.n}, 3)")
-            if limits is not None:
-                clipped = np.clip(tau, -limits, limits)
-                saturated += int(np.any(clipped != tau, axis=1).sum())
-                tau = clipped
-            q0 = tstate.q0 if tstate is not None else None
-            pots = monitor.update(t, eta, nu, tau, q0, None if tstate is None else tstate.eta_d, contacts)
-            if row < T and record_steps[row] == k:
-                out.t[row], out.eta[row], out.nu[row], out.tau[row] = t, eta, nu, tau
-                if target is not None:
-                    out.q0[row] = q0
-                diag = getattr(controller, "diagnostics", None)
-                recorder.sample(t, eta, nu, tau, q0, pots, getattr(diag, "w_norm", None), sim.contact_points())
-                row += 1
-            if k == n_control:
-                break
-            sim.apply(tau)
-            sim.step(substeps)
-            contacts = sim.hull_contacts()
+        clock = _time.perf_counter
+        spent = dict.fromkeys(("physics", "observations", "controller", "verdicts", "recording"), 0.0)
+        loop_start = clock()
+        fault = None
+        if on_start is not None:
+            on_start()
+        with sigint_flag() as interrupted:
+            for k in range(n_control + 1):
+                t = k * ph.control_period
+                if interrupted():
+                    fault = Fault("interrupted", t, [], "interrupted by SIGINT (Ctrl-C)")
+                    break
+                eta, nu = sim.eta(), sim.nu()
+                tstate = target.state(t) if target is not None else None
+                c0 = clock()
+                obs = info.observe(t, eta, nu, tstate)
+                c1 = clock()
+                try:
+                    tau = np.asarray(controller.act(obs), dtype=float)
+                except Exception as exc:  # the controller under test failed: a result, not a crash of the harness
+                    fault = Fault("controller_exception", t, [], f"the controller raised {type(exc).__name__}: {exc}")
+                    break
+                c2 = clock()
+                spent["observations"] += c1 - c0
+                spent["controller"] += c2 - c1
+                if tau.shape != (sim.n, 3):
+                    fault = Fault("controller_output", t, [], f"tau of shape {tau.shape}, expected ({sim.n}, 3)")
+                    break
+                bad = np.flatnonzero(~np.all(np.isfinite(tau), axis=1))
+                if len(bad):
+                    fault = Fault("non_finite_tau", t, (bad + 1).tolist(), "the controller returned NaN or inf")
+                    break
+                if limits is not None:
+                    clipped = np.clip(tau, -limits, limits)
+                    saturated += int(np.any(clipped != tau, axis=1).sum())
+                    tau = clipped
+                q0 = tstate.q0 if tstate is not None else None
+                c0 = clock()
+                pots = monitor.update(t, eta, nu, tau, q0, None if tstate is None else tstate.eta_d, contacts)
+                spent["verdicts"] += clock() - c0
+                if row < T and record_steps[row] == k:
+                    out.t[row], out.eta[row], out.nu[row], out.tau[row] = t, eta, nu, tau
+                    if target is not None:
+                        out.q0[row] = q0
+                    diag = getattr(controller, "diagnostics", None)
+                    c0 = clock()
+                    recorder.sample(t, eta, nu, tau, q0, pots, getattr(diag, "w_norm", None), sim.contact_points())
+                    spent["recording"] += clock() - c0
+                    row += 1
+                if k == n_control:
+                    break
+                sim.apply(tau)
+                c0 = clock()
+                sim.step(substeps)
+                spent["physics"] += clock() - c0
+                contacts = sim.hull_contacts()
+                t_next = (k + 1) * ph.control_period
+                warnings = sim.warnings()
+                if warnings:  # MuJoCo resets the state on a bad acceleration: what follows is not the physics
+                    fault = Fault("mujoco_warning", t_next, [], "MuJoCo warned: " + ", ".join(warnings))
+                    break
+                state = np.concatenate([sim.eta(), sim.nu()], axis=1)
+                bad = np.flatnonzero(~np.all(np.isfinite(state), axis=1))
+                if len(bad):
+                    fault = Fault("non_finite_state", t_next, (bad + 1).tolist(), "the state became NaN or inf")
+                    break
+        if fault is not None:
+            monitor.fault(fault)
+            out = out.first(row)
+        loop = clock() - loop_start
         verdicts = monitor.verdicts()
+        c0 = clock()
         recorder.finish(verdicts)
+        spent["recording"] += clock() - c0
         wall = _time.perf_counter() - started
+        spent["other"] = wall - sum(spent.values())  # building the model, state reads, bookkeeping
+        spent["loop"] = loop
         metrics = {
             "vessels": sim.n,
             "duration_s": scenario.duration,
             "control_steps": n_control,
             "physics_steps": n_control * substeps,
             "wall_time_s": round(wall, 3),
+            "time_breakdown_s": {k: round(v, 3) for k, v in spent.items()},
+            "hydrodynamics_backend": sim.hydrodynamics_backend,
             "mujoco_warnings": sim.warnings(),
-            "max_abs_tau": np.abs(out.tau).max(axis=(0, 1)).tolist(),
+            "max_abs_tau": np.abs(out.tau).max(axis=(0, 1)).tolist() if len(out.t) else None,
             "saturated_fraction": saturated / max(1, (n_control + 1) * sim.n),
         }
-        if target is not None:
+        if target is not None and len(out.t):
             dist = np.linalg.norm(out.eta[-1, :, :2] - out.q0[-1], axis=1)
             metrics["final_distance_to_q0"] = dist.tolist()
-        return RunResult(scenario, out, sim, verdicts, metrics)
+        if fault is not None:
+            metrics["stopped_at_s"] = fault.time
+        return RunResult(scenario, out, sim, verdicts, metrics, fault)
     finally:
         sim.close()
 

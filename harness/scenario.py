@@ -363,16 +363,17 @@ def _unit(f: Field) -> str:
 
 
 def _table_items(value, path: str, allowed: dict[str, bool], problems: list[str]):
-    """Each item of a list of inline tables, with unknown and missing keys reported. allowed: key -> required."""
+    """The (index, table) items of a list of inline tables, with unknown and missing keys and non-tables reported
+    (allowed: key -> required); None when the value is not a non-empty list or any item is not a table."""
     if not isinstance(value, list) or len(value) == 0:
         problems.append(f"{path}: expected a non-empty list of tables, got {_show(value)}")
         return None
-    items = []
+    items, ok = [], True
     for i, item in enumerate(value):
         p = f"{path}[{i}]"
         if not isinstance(item, dict):
             problems.append(f"{p}: expected a table like {{ {', '.join(allowed)} }}, got {_show(item)}")
-            items.append(None)
+            ok = False
             continue
         for k in item:
             if k not in allowed:
@@ -380,8 +381,8 @@ def _table_items(value, path: str, allowed: dict[str, bool], problems: list[str]
         for k, required in allowed.items():
             if required and k not in item:
                 problems.append(f"{p}.{k}: missing")
-        items.append(item)
-    return items
+        items.append((i, item))
+    return items if ok else None
 
 
 def _segments(value, path: str, problems: list[str]):
@@ -389,10 +390,7 @@ def _segments(value, path: str, problems: list[str]):
     if items is None:
         return None
     out, ok = [], True
-    for i, item in enumerate(items):
-        if item is None:
-            ok = False
-            continue
+    for i, item in items:
         start = item.get("start")
         if "start" in item and not (_is_number(start) and math.isfinite(start) and start >= 0):
             problems.append(f"{path}[{i}].start: expected a time >= 0 (s), got {_show(start)}")
@@ -419,10 +417,7 @@ def _components(value, path: str, problems: list[str]):
     if items is None:
         return None
     out, ok = [], True
-    for i, item in enumerate(items):
-        if item is None:
-            ok = False
-            continue
+    for i, item in items:
         amp = _convert(Field("amplitude", "vec3_or_rows3"), item["amplitude"], f"{path}[{i}].amplitude", problems) if "amplitude" in item else None
         omega = item.get("omega")
         if "omega" in item and not (_is_number(omega) and math.isfinite(omega)):

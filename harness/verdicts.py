@@ -64,6 +64,9 @@ class Monitor:
         self.first_nonfinite = None
         self.max_v1 = -math.inf
         self.steps = 0
+        self.fault_detail = None
+        self.first_collision = None  # (t, pair): the first step with ||q_i - q_j|| <= L (P_ij's domain left)
+        self.first_break = None  # (t, link): the first step with a link >= R (Q_ij's domain left)
 
     def update(self, t: float, eta: np.ndarray, nu: np.ndarray, tau: np.ndarray, q0: np.ndarray | None,
                eta_d: np.ndarray | None, contacts: int) -> dict | None:
@@ -76,11 +79,15 @@ class Monitor:
             dmin, i, j = closest_pair(q)
             if dmin < self.min_gap[0]:
                 self.min_gap = (dmin, (i + 1, j + 1), t)
+            if dmin <= self.L and self.first_collision is None:
+                self.first_collision = (t, [i + 1, j + 1])
         if len(self.g_edges):
             dl = np.sqrt(((q[self.g_edges[:, 0]] - q[self.g_edges[:, 1]]) ** 2).sum(axis=1))
             k = int(np.argmax(dl))
             if dl[k] > self.max_link[0]:
                 self.max_link = (float(dl[k]), (int(self.g_edges[k, 0]) + 1, int(self.g_edges[k, 1]) + 1), t)
+            if self.R is not None and dl[k] >= self.R and self.first_break is None:
+                self.first_break = (t, [int(self.g_edges[k, 0]) + 1, int(self.g_edges[k, 1]) + 1])
         if contacts:
             self.contacts += contacts
             if self.first_contact is None:
@@ -109,6 +116,13 @@ class Monitor:
             self.first_nonfinite = t
         return pots
 
+    def fault(self, fault) -> None:
+        """A run stopped by a fault: divergence (non-finite state or tau, a MuJoCo warning) fails ``bounded``."""
+        if fault.kind in ("non_finite_state", "non_finite_tau", "mujoco_warning") and self.finite:
+            self.finite = False
+            self.first_nonfinite = fault.time
+            self.fault_detail = fault.as_dict()
+
     def verdicts(self) -> dict[str, Verdict]:
         out: dict[str, Verdict] = {}
         if self.n > 1 and self.min_gap[1] is not None:
@@ -118,18 +132,22 @@ class Monitor:
             out["no_collision"] = Verdict(
                 "no_collision", passed, margin, "m",
                 {"min_distance": dmin, "pair": list(pair), "time": t, "L": self.L, "hull_contacts": self.contacts,
-                 "first_contact_time": self.first_contact},
+                 "first_contact_time": self.first_contact,
+                 "first_violation": None if self.first_collision is None else
+                 {"time": self.first_collision[0], "pair": self.first_collision[1]}},
                 f"closest vessels {pair[0]}-{pair[1]}: {dmin:.3f} m at t = {t:.2f} s; {self.contacts} hull contacts",
             )
-        if self.R is not None and len(self.g_edges):
+        if self.R is not None and len(self.g_edges) and self.max_link[1] is not None:
             dmax, pair, t = self.max_link
             out["connectivity"] = Verdict(
                 "connectivity", self.R - dmax > 0, self.R - dmax, "m",
-                {"max_link_distance": dmax, "link": list(pair), "time": t, "R": self.R, "links": len(self.g_edges)},
+                {"max_link_distance": dmax, "link": list(pair), "time": t, "R": self.R, "links": len(self.g_edges),
+                 "first_violation": None if self.first_break is None else
+                 {"time": self.first_break[0], "link": self.first_break[1]}},
                 f"longest link {pair[0]}-{pair[1]}: {dmax:.3f} m at t = {t:.2f} s (R = {self.R:g} m, "
                 f"{len(self.g_edges)} links)",
             )
-        if self.r0 is not None:
+        if self.r0 is not None and self.last_dist is not None:
             worst = self.max_dist_settled if self.settled_steps else self.last_dist
             judged_from = self.settle_time if self.settled_steps else self.last_t
             k = int(np.argmax(worst))
@@ -146,8 +164,10 @@ class Monitor:
         out["bounded"] = Verdict(
             "bounded", self.finite and margin > 0, margin, "decades",
             {"finite": self.finite, "first_nonfinite_time": self.first_nonfinite, "largest_magnitude": self.largest,
-             "bound": self.bound, "max_V1": self.max_v1 if self.max_v1 > -math.inf else None},
-            ("all finite" if self.finite else f"not finite from t = {self.first_nonfinite:.3f} s")
+             "bound": self.bound, "max_V1": self.max_v1 if self.max_v1 > -math.inf else None,
+             "fault": self.fault_detail},
+            ("all finite" if self.finite else f"diverged at t = {self.first_nonfinite:.3f} s"
+             + (f": {self.fault_detail['message']}" if self.fault_detail else ""))
             + (f"; max V1 = {self.max_v1:.4g}" if self.max_v1 > -math.inf else ""),
         )
         return out

@@ -1,0 +1,94 @@
+"""Faults during a run are caught in the step where they occur; the run stops and its files hold it up to there."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+from harness import runner
+from rerun.chunk import RrdReader
+from tests.reference import single_vessel_scenario
+
+SCENARIO = single_vessel_scenario((0, 0, 0), (0, 0, 0), [(0.0, (1.0, 0.0, 0.0))], 2.0)
+
+
+class Breaks:
+    """A controller that works until ``at`` seconds, then returns NaN for vessel 1 or raises."""
+
+    def __init__(self, at: float, how: str):
+        self.at, self.how = at, how
+
+    def reset(self, n, period):
+        self.n = n
+
+    def act(self, obs):
+        if obs.t >= self.at - 1e-9:
+            if self.how == "raise":
+                raise ZeroDivisionError("division by zero in the controller under test")
+            return np.full((self.n, 3), np.nan)
+        return np.tile([1.0, 0.0, 0.0], (self.n, 1))
+
+
+def test_a_nan_from_the_controller_stops_the_run_and_fails_bounded_at_that_step():
+    result = runner.execute(SCENARIO, Breaks(0.5, "nan"))
+    assert result.fault.kind == "non_finite_tau" and result.fault.time == 0.5 and result.fault.vessels == [1]
+    assert not result.passed and not result.verdicts["bounded"].passed
+    assert result.verdicts["bounded"].detail["first_nonfinite_time"] == 0.5
+    traj = result.trajectory
+    assert traj.t[-1] == 0.4 and np.all(np.isfinite(traj.eta))  # every sample recorded before the fault
+    assert result.summary()["fault"]["kind"] == "non_finite_tau"
+
+
+def test_an_exception_in_the_controller_is_a_reported_fault_not_a_crash():
+    result = runner.execute(SCENARIO, Breaks(0.3, "raise"))
+    assert result.fault.kind == "controller_exception" and result.fault.time == 0.3
+    assert "ZeroDivisionError: division by zero" in result.fault.message
+    assert not result.passed and result.summary()["interrupted"] is False
+
+
+def _cli(*args, **kw):
+    return subprocess.Popen([sys.executable, "-m", "harness.cli", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, env=dict(os.environ, MUJOCO_GL="egl"), **kw)
+
+
+def test_a_diverging_run_stops_with_its_files_and_no_traceback(tmp_path):
+    """Links that start near R make this lattice's forces blow up: MuJoCo warns, and the run stops there."""
+    bad = tmp_path / "diverges.toml"
+    bad.write_text('duration = 5.0\n[fleet]\nlattice = { count = 16, spacing = 2.0 }\ncommunication_radius = 3.0\n'
+                   '[physics]\ncontrol_period = 0.05\n[target]\nradius = "auto"\npath = "stationary"\n'
+                   '[controller]\nkind = "region_tracking"\n')
+    proc = _cli("run", str(bad), "--out", str(tmp_path / "r"))
+    out, err = proc.communicate(timeout=300)
+    assert proc.returncode == 1, out + err
+    assert "Traceback" not in out + err and "STOPPED at t =" in out
+    summary = json.loads((tmp_path / "r" / "summary.json").read_text())
+    assert summary["passed"] is False and summary["fault"]["kind"] in ("mujoco_warning", "non_finite_state")
+    assert summary["verdicts"]["bounded"]["passed"] is False
+    with np.load(tmp_path / "r" / "trajectory.npz") as npz:
+        assert npz["t"][-1] < 5.0 and np.all(np.isfinite(npz["eta"]))
+
+
+def test_ctrl_c_leaves_a_readable_recording_a_partial_trajectory_and_an_interrupted_summary(tmp_path):
+    out_dir = tmp_path / "r"
+    proc = _cli("run", "paper_2014", "--out", str(out_dir))
+    for line in proc.stdout:  # wait until the control loop is under way
+        if line.startswith("running"):
+            break
+    time.sleep(3.0)
+    proc.send_signal(signal.SIGINT)  # a real signal, as Ctrl-C sends
+    out, err = proc.communicate(timeout=300)
+    assert proc.returncode == 1, out + err
+    assert "Traceback" not in out + err and "STOPPED at t =" in out
+    summary = json.loads((out_dir / "summary.json").read_text())
+    assert summary["interrupted"] is True and summary["fault"]["kind"] == "interrupted"
+    with np.load(out_dir / "trajectory.npz") as npz:
+        t = npz["t"]
+    assert 0.0 < t[-1] < 120.0
+    chunks = RrdReader(out_dir / "recording.rrd").stream().to_chunks()
+    assert any(c.entity_path == "/potentials/V1" for c in chunks)
