@@ -63,6 +63,8 @@ def main() -> None:
           f"goal 1x); {breakdown(result)}")
     print("verdicts: " + ", ".join(f"{k} {'PASS' if v.passed else 'FAIL'} ({v.margin:+.3f} {v.unit})"
                                    for k, v in result.verdicts.items()))
+    if result.fault is not None:
+        print(f"stopped at t = {result.fault.time:.2f} s: {result.fault.message}")
 
     section("5. start-up")
     best = min(_timed([sys.executable, "-m", "harness.cli", "run", "--help"]) for _ in range(3))
