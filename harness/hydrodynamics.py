@@ -59,6 +59,15 @@ def _csr_position(model, row: int, col: int) -> int:
     return int(start + hits[0])
 
 
+def body_velocity(c: np.ndarray, s: np.ndarray, qvel: np.ndarray) -> np.ndarray:
+    """nu = R(psi)^T eta_dot (eq. (1)) for each vessel: c, s = cos, sin of psi (N,), qvel (N, 3) world x_dot, y_dot, r."""
+    nu = np.empty_like(qvel)
+    nu[:, 0] = c * qvel[:, 0] + s * qvel[:, 1]
+    nu[:, 1] = -s * qvel[:, 0] + c * qvel[:, 1]
+    nu[:, 2] = qvel[:, 2]
+    return nu
+
+
 #: The velocity features that every term of f is linear in (see :func:`force_coefficients`).
 FEATURES = ("u", "|u|u", "u^3", "v", "|v|v", "|r|v", "r", "|v|r", "|r|r", "vr", "rr", "ur", "uv")
 
@@ -142,11 +151,7 @@ class Hydrodynamics:
     def __call__(self, m, d) -> None:
         psi = d.qpos[self._psi]
         c, s = np.cos(psi), np.sin(psi)
-        qv = d.qvel[self._dof]  # (N, 3): x_dot, y_dot, r (world)
-        nu = np.empty_like(qv)
-        nu[:, 0] = c * qv[:, 0] + s * qv[:, 1]
-        nu[:, 1] = -s * qv[:, 0] + c * qv[:, 1]
-        nu[:, 2] = qv[:, 2]
+        nu = body_velocity(c, s, d.qvel[self._dof])
         f = self.body_force(nu)
         if self.apply_tau:
             f = f + self.tau

@@ -45,7 +45,7 @@ def circle(radius: float, n: int = 48) -> np.ndarray:
     return radius * np.stack([np.cos(phi), np.sin(phi)], axis=1)
 
 
-def blueprint(n: int):
+def blueprint():
     """The default layout: the map (Figs. 4-5) beside the potentials (Fig. 6), tau, ||W_hat|| and the margins."""
     import rerun.blueprint as rrb
 
@@ -97,7 +97,7 @@ class Recorder:
         import rerun as rr
 
         rec = rr.RecordingStream(APP_ID)
-        bp = blueprint(self.rows[0][1].shape[0] if self.rows else 0)
+        bp = blueprint()
         if self.spawn:
             rec.spawn(default_blueprint=bp)
         tmp = None

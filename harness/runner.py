@@ -114,9 +114,7 @@ class Simulation:
     def nu(self) -> np.ndarray:
         """(N, 3): u, v (m/s), r (rad/s), body frame: nu = R(psi)^T eta_dot, eq. (1)."""
         psi = self.data.qpos[self.index.qpos[:, 2]]
-        qv = self.data.qvel[self.index.dof]
-        c, s = np.cos(psi), np.sin(psi)
-        return np.stack([c * qv[:, 0] + s * qv[:, 1], -s * qv[:, 0] + c * qv[:, 1], qv[:, 2]], axis=1)
+        return hydrodynamics.body_velocity(np.cos(psi), np.sin(psi), self.data.qvel[self.index.dof])
 
     def apply(self, tau: np.ndarray) -> None:
         """Set the body-frame forces tau (N, 3) = [X, Y, N] (held until changed): on the motors, or, for a fleet built

@@ -10,12 +10,13 @@ evaluated as an expression: values are TOML data, read with the standard library
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -245,13 +246,7 @@ class Scenario:
             problems = _check_multiple(duration, self.physics.control_period, "duration", "physics.control_period")
         if problems:
             raise ScenarioError(problems, self.source)
-        return _replace(self, duration=float(duration))
-
-
-def _replace(obj, **changes):
-    import dataclasses
-
-    return dataclasses.replace(obj, **changes)
+        return dataclasses.replace(self, duration=float(duration))
 
 
 # --- conversion of single values ----------------------------------------------------------------------------------
