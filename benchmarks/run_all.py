@@ -26,7 +26,7 @@ def section(title: str) -> None:
 
 
 def breakdown(result) -> str:
-    b = result.metrics["time_breakdown_s"]
+    b = result.timing["time_breakdown_s"]
     return ", ".join(f"{k} {b[k]:.2f} s" for k in ("physics", "controller", "observations", "verdicts", "recording", "other"))
 
 
@@ -44,8 +44,8 @@ def main() -> None:
     runner.execute(scenario.with_duration(0.1))  # compile the native callback first: start-up is not the run
     with tempfile.TemporaryDirectory() as tmp:
         result = runner.execute(scenario, recorder=Recorder(Path(tmp) / "recording.rrd"))
-    loop = result.metrics["time_breakdown_s"]["loop"] + result.metrics["time_breakdown_s"]["recording"]
-    print(f"120 s simulated in {result.metrics['wall_time_s']:.2f} s wall: {120 / result.metrics['wall_time_s']:.1f}x "
+    loop = result.timing["time_breakdown_s"]["loop"] + result.timing["time_breakdown_s"]["recording"]
+    print(f"120 s simulated in {result.timing['wall_time_s']:.2f} s wall: {120 / result.timing['wall_time_s']:.1f}x "
           f"real time (goal 100x); {breakdown(result)}")
     print(f"hydrodynamics backend: {result.metrics['hydrodynamics_backend']}; loop and recording alone: "
           f"{120 / loop:.1f}x real time")
@@ -58,7 +58,7 @@ def main() -> None:
     start = time.perf_counter()
     result = runner.execute(big)
     wall = time.perf_counter() - start
-    b = result.metrics["time_breakdown_s"]
+    b = result.timing["time_breakdown_s"]
     print(f"10 s simulated in {wall:.1f} s wall ({10 / wall:.2f}x real time; the loop alone {10 / b['loop']:.2f}x; "
           f"goal 1x); {breakdown(result)}")
     print("verdicts: " + ", ".join(f"{k} {'PASS' if v.passed else 'FAIL'} ({v.margin:+.3f} {v.unit})"

@@ -13,7 +13,7 @@ from pathlib import Path
 
 DEFAULT_SCENARIO = "paper_2014"
 EXIT_OK, EXIT_FAILED, EXIT_INVALID = 0, 1, 2
-RESULT_FILES = ("trajectory.npz", "summary.json", "recording.rrd", "scenario.toml")
+RESULT_FILES = ("trajectory.npz", "summary.json", "timing.json", "recording.rrd", "scenario.toml")
 
 
 class InputError(Exception):
@@ -88,6 +88,8 @@ def _cmd_run(args) -> int:
     if args.duration is not None:
         scenario = scenario.with_duration(args.duration)
     out = _output_dir(args.out, scenario.name, args.overwrite)
+    for line in scenario.warnings:  # they do not stop the run; summary.json keeps them too
+        print(f"warning: {scenario.source}: {line}", file=sys.stderr)
 
     from harness import runner
     from harness.files import atomic_path, write_json_atomic
@@ -106,10 +108,12 @@ def _cmd_run(args) -> int:
         tmp.write_text(_scenario_copy(scenario))
     result.trajectory.save(out / "trajectory.npz")
     write_json_atomic(out / "summary.json", result.summary())
+    write_json_atomic(out / "timing.json", result.timing)
     m = result.metrics
     simulated = result.fault.time if result.fault is not None else scenario.duration
-    print(f"simulated {simulated:g} s of {scenario.duration:g} s in {m['wall_time_s']:.2f} s wall "
-          f"({simulated / m['wall_time_s']:.1f}x real time)")
+    wall = result.timing["wall_time_s"]
+    print(f"simulated {simulated:g} s of {scenario.duration:g} s in {wall:.2f} s wall "
+          f"({simulated / wall:.1f}x real time)")
     if m["mujoco_warnings"]:
         print("MuJoCo warnings: " + ", ".join(f"{k} x{v}" for k, v in m["mujoco_warnings"].items()))
     if result.fault is not None:
@@ -119,7 +123,7 @@ def _cmd_run(args) -> int:
     print()
     print(table(result.verdicts))
     print()
-    written = ["trajectory.npz", "summary.json"] + ([] if args.no_recording else ["recording.rrd"])
+    written = ["trajectory.npz", "summary.json", "timing.json"] + ([] if args.no_recording else ["recording.rrd"])
     print(f"{'PASSED' if result.passed else 'FAILED'}: wrote {', '.join(f'{out}/{w}' for w in written)}")
     if not args.no_recording:
         print(f"view the recording with: rerun {out}/recording.rrd")

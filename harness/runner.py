@@ -11,7 +11,7 @@ from __future__ import annotations
 import signal
 import threading
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
@@ -48,12 +48,21 @@ class Trajectory:
                           None if self.q0 is None else self.q0[:rows])
 
     def save(self, path) -> None:
-        """Write ``trajectory.npz`` atomically (a temporary file in the same folder, then a rename)."""
+        """Write ``trajectory.npz`` atomically (a temporary file in the same folder, then a rename).
+
+        The file is byte-for-byte reproducible: the same arrays give the same bytes (``np.savez`` would stamp each
+        member with the current time). It reads back with ``np.load``.
+        """
+        import zipfile
+
         from harness.files import atomic_path
 
         with atomic_path(path) as tmp:
-            with open(tmp, "wb") as fh:
-                np.savez(fh, **self.arrays())
+            with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_STORED) as zf:
+                for name, array in self.arrays().items():
+                    info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+                    with zf.open(info, "w", force_zip64=True) as fh:
+                        np.lib.format.write_array(fh, np.ascontiguousarray(array), allow_pickle=False)
 
 
 class Simulation:
@@ -266,8 +275,9 @@ class RunResult:
     trajectory: Trajectory
     simulation: Simulation
     verdicts: dict
-    metrics: dict
+    metrics: dict  # deterministic: the same scenario and seed give the same metrics (summary.json)
     fault: Fault | None = None
+    timing: dict = field(default_factory=dict)  # wall time and its breakdown (timing.json): not repeatable
 
     @property
     def passed(self) -> bool:
@@ -278,6 +288,7 @@ class RunResult:
         return {
             "scenario": self.scenario.name,
             "passed": self.passed,
+            "scenario_warnings": list(self.scenario.warnings),
             "interrupted": self.fault is not None and self.fault.kind == "interrupted",
             "fault": None if self.fault is None else self.fault.as_dict(),
             "verdicts": {name: v.as_dict() for name, v in self.verdicts.items()},
@@ -456,8 +467,6 @@ def execute(scenario: Scenario, controller=None, *, params: VesselParameters | N
             "duration_s": scenario.duration,
             "control_steps": n_control,
             "physics_steps": n_control * substeps,
-            "wall_time_s": round(wall, 3),
-            "time_breakdown_s": {k: round(v, 3) for k, v in spent.items()},
             "hydrodynamics_backend": sim.hydrodynamics_backend,
             "mujoco_warnings": sim.warnings(),
             "max_abs_tau": np.abs(out.tau).max(axis=(0, 1)).tolist() if len(out.t) else None,
@@ -468,7 +477,8 @@ def execute(scenario: Scenario, controller=None, *, params: VesselParameters | N
             metrics["final_distance_to_q0"] = dist.tolist()
         if fault is not None:
             metrics["stopped_at_s"] = fault.time
-        return RunResult(scenario, out, sim, verdicts, metrics, fault)
+        timing = {"wall_time_s": round(wall, 3), "time_breakdown_s": {k: round(v, 3) for k, v in spent.items()}}
+        return RunResult(scenario, out, sim, verdicts, metrics, fault, timing)
     finally:
         sim.close()
 

@@ -12,7 +12,9 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import json
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -237,6 +239,7 @@ class Scenario:
     disturbance: Section
     verdicts: dict = field(default_factory=lambda: {"settle_time": 30.0, "region_tolerance": 0.1, "bound": 1e9})
     source: str | None = None
+    warnings: tuple[str, ...] = ()  # problems that do not stop a run (Assumption 5 at the danger radius)
 
     def with_duration(self, duration: float) -> "Scenario":
         """The same scenario with another duration (``--duration``), validated like the file's."""
@@ -304,7 +307,7 @@ def _convert(f: Field, value, path: str, problems: list[str]):
             return None
         for k in value:
             if k not in ("count", "spacing"):
-                problems.append(_unknown(f"{path}.{k}", k, ["count", "spacing"]))
+                problems.append(_unknown(f"{path}.{_bare(k)}", k, ["count", "spacing"]))
         count, spacing = value.get("count"), value.get("spacing", 2.0)
         if not isinstance(count, int) or isinstance(count, bool) or count < 1:
             problems.append(f"{path}.count: expected an integer >= 1, got {_show(count)}")
@@ -372,7 +375,7 @@ def _table_items(value, path: str, allowed: dict[str, bool], problems: list[str]
             continue
         for k in item:
             if k not in allowed:
-                problems.append(_unknown(f"{p}.{k}", k, list(allowed)))
+                problems.append(_unknown(f"{p}.{_bare(k)}", k, list(allowed)))
         for k, required in allowed.items():
             if required and k not in item:
                 problems.append(f"{p}.{k}: missing")
@@ -387,11 +390,11 @@ def _segments(value, path: str, problems: list[str]):
     out, ok = [], True
     for i, item in items:
         start = item.get("start")
-        if "start" in item and not (_is_number(start) and math.isfinite(start) and start >= 0):
+        bad_start = "start" in item and not (_is_number(start) and math.isfinite(start) and start >= 0)
+        if bad_start:
             problems.append(f"{path}[{i}].start: expected a time >= 0 (s), got {_show(start)}")
-            ok = False
         tau = _vec3(item["tau"], f"{path}[{i}].tau", problems) if "tau" in item else None
-        if tau is None or "start" not in item:
+        if tau is None or "start" not in item or bad_start:
             ok = False
             continue
         out.append((float(start), tau))
@@ -437,6 +440,11 @@ def _suggest(word: str, options: list[str]) -> str:
     return f" (did you mean {lowered[close[0]]!r}?)" if close else ""
 
 
+def _bare(key: str) -> str:
+    """A key as TOML writes it in a dotted path: bare when it can be, else quoted (so a path stays one line)."""
+    return key if re.fullmatch(r"[A-Za-z0-9_-]+", key) else json.dumps(key)
+
+
 def _unknown(path: str, key: str, valid: list[str]) -> str:
     return f"{path}: unknown key{_suggest(key, valid)}"
 
@@ -446,6 +454,91 @@ def _check_multiple(value: float, base: float, key: str, base_key: str) -> list[
     if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
         return [f"{key}: must be a positive multiple of {base_key} = {base!r}, got {value!r}"]
     return []
+
+
+# --- conditions across fields -------------------------------------------------------------------------------------
+
+_LISTED = 5  # pairs or components named in one message; the rest are counted
+
+
+def _eta_key(lattice, i: int) -> str:
+    return "fleet.lattice.spacing" if lattice is not None else f"fleet.initial_eta[{i}]"
+
+
+def _initial_spacing(eta: np.ndarray, L: float, lattice) -> list[str]:
+    """Every pair must start more than L apart (eq. (9)): a pair within L has collided before the run begins."""
+    from harness.neighbours import pairs_within
+
+    q = eta[:, :2]
+    pairs = pairs_within(q, L)
+    problems = []
+    for i, j in pairs[:_LISTED]:
+        d = float(np.linalg.norm(q[i] - q[j]))
+        where = (f"fleet.lattice.spacing: vessels {i + 1} and {j + 1}" if lattice is not None
+                 else f"fleet.initial_eta[{i}], fleet.initial_eta[{j}]: vessels {i + 1} and {j + 1}")
+        problems.append(f"{where} start {d:.3f} m apart, not more than the collision distance L = {L!r} m (eq. (9))")
+    if len(pairs) > _LISTED:
+        problems.append(f"{_eta_key(lattice, 0).split('[')[0]}: and {len(pairs) - _LISTED} more pairs within L")
+    return problems
+
+
+def _vessel_list(group: list[int]) -> str:
+    shown = ", ".join(str(i + 1) for i in group[:8])
+    return "{" + (shown if len(group) <= 8 else f"{shown}, ... ({len(group)} vessels)") + "}"
+
+
+def _initial_graph(eta: np.ndarray, R: float, lattice) -> list[str]:
+    """The initial communication graph G(0), edges ||q_i - q_j|| <= R (eq. (5)), must be connected (Assumption 2)."""
+    from harness.neighbours import components, pairs_within
+
+    q = eta[:, :2]
+    links = pairs_within(q, R)
+    d = np.linalg.norm(q[links[:, 0]] - q[links[:, 1]], axis=1) if len(links) else np.zeros(0)
+    at_R = links[d >= R * (1.0 - 1e-12)]
+    if len(at_R):  # eq. (5) links them (<= R), but the connectivity potential Q_ij of eq. (10) is infinite at R
+        i, j = at_R[0]
+        return [f"{_eta_key(lattice, i)}: vessels {i + 1} and {j + 1} start exactly R = {R!r} m apart: eq. (5) links "
+                f"them, and the connectivity potential of eq. (10) is infinite there (move them closer or farther)"
+                + (f"; {len(at_R) - 1} more such pairs" if len(at_R) > 1 else "")]
+    groups = components(len(eta), links)
+    if len(groups) == 1:
+        return []
+    listed = ", ".join(_vessel_list(g) for g in groups[:_LISTED])
+    more = f" and {len(groups) - _LISTED} more" if len(groups) > _LISTED else ""
+    key = "fleet.lattice.spacing" if lattice is not None else "fleet.initial_eta"
+    return [f"{key}: the initial communication graph (links within R = {R!r} m) is not connected (Assumption 2): "
+            f"{len(groups)} components, vessels {listed}{more}"]
+
+
+def region_capacity(n: int, spacing: float) -> float:
+    """The smallest r0 whose disc can hold n points at mutual distances >= ``spacing``, by an area bound.
+
+    Discs of radius spacing/2 around the points do not overlap and lie inside the disc of radius r0 + spacing/2, so
+    n (spacing/2)^2 <= (r0 + spacing/2)^2, i.e. r0 >= (sqrt(n) - 1) spacing / 2. A necessary condition (no packing
+    beats the area), not a sufficient one.
+    """
+    return (math.sqrt(n) - 1.0) * spacing / 2.0
+
+
+def _region_room(n: int, r0: float, L: float, r: float) -> tuple[list[str], list[str]]:
+    """Assumption 5 (the region is big enough for the fleet), made quantitative in two tiers.
+
+    Error: the region cannot hold n vessels more than L apart, so convergence to it (Theorem 1's claim (i)) would
+    force a collision (claim (ii)); the paper's claims contradict each other. Warning: it cannot hold them outside
+    each other's danger radius r, so the collision potentials cannot all vanish at convergence; the run is valid,
+    but its potentials stay active.
+    """
+    if n < 2:
+        return [], []
+    need_L, need_r = region_capacity(n, L), region_capacity(n, r)
+    if r0 < need_L:
+        return [f"target.radius: r0 = {r0!r} m cannot hold {n} vessels more than L = {L!r} m apart (Assumption 5): "
+                f"it needs r0 >= (sqrt(N) - 1) L / 2 = {need_L:.3f} m"], []
+    if r0 < need_r:
+        return [], [f"target.radius: r0 = {r0!r} m cannot hold {n} vessels outside each other's danger radius r = "
+                    f"{r!r} m (Assumption 5: r0 >= (sqrt(N) - 1) r / 2 = {need_r:.3f} m); collision potentials will "
+                    f"stay active at convergence"]
+    return [], []
 
 
 # --- the document -------------------------------------------------------------------------------------------------
@@ -469,7 +562,7 @@ def parse(document: dict, *, source: str | None = None, default_name: str = "sce
             if not isinstance(value, dict):
                 problems.append(f"{key}: expected a table [{key}], got {_show(value)}")
         elif key not in {f.key for f in top_fields}:
-            problems.append(_unknown(key, key, [f.key for f in top_fields] + list(SECTIONS)))
+            problems.append(_unknown(_bare(key), key, [f.key for f in top_fields] + list(SECTIONS)))
     for section in REQUIRED_SECTIONS:
         if section not in document:
             problems.append(f"{section}: missing section [{section}]")
@@ -511,7 +604,7 @@ def parse(document: dict, *, source: str | None = None, default_name: str = "sce
                     f"(only with {', '.join(map(repr, kinds))})"
                 )
             else:
-                problems.append(_unknown(f"{section}.{key}", key, [f.name for f in known]))
+                problems.append(_unknown(f"{section}.{_bare(key)}", key, [f.name for f in known]))
 
     if problems or any(v is _INVALID for v in values.values()):
         raise ScenarioError(problems or ["invalid scenario"], source)
@@ -569,6 +662,14 @@ def _assemble(values: dict, problems: list[str], source, default_name) -> Scenar
             problems.append('target.radius: "auto" needs fleet.lattice (give a number for fleet.initial_eta)')
         else:
             v["target.radius"] = lattice["spacing"] * math.sqrt(n / math.pi) + (R if R is not None else r)
+    warnings: list[str] = []
+    if not problems:  # the cross-field conditions need the single fields to be right
+        problems += _initial_spacing(eta, L, lattice)
+        if kind in CLOSED_LOOP and R is not None:
+            problems += _initial_graph(eta, R, lattice)
+        if kind in CLOSED_LOOP and has_target:
+            errors, warnings = _region_room(n, v["target.radius"], L, r)
+            problems += errors
     if has_target:
         path = v["target.path"]
         if path == "sinusoid" and v["target.speed"] == 0:
@@ -598,6 +699,7 @@ def _assemble(values: dict, problems: list[str], source, default_name) -> Scenar
         disturbance=section("disturbance"),
         verdicts={k: v[f"verdicts.{k}"] for k in ("settle_time", "region_tolerance", "bound")},
         source=source,
+        warnings=tuple(warnings),
     )
 
 

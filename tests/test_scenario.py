@@ -109,6 +109,8 @@ def test_defaults_fill_what_a_file_leaves_out():
         (_with("duration", 0.005), r"^duration: must be a positive multiple of physics\.control_period"),
         (_with("controller.segments", [{"start": 2.0, "tau": [0, 0, 0]}, {"start": 1.0, "tau": [0, 0, 0]}]),
          r"^controller\.segments\[1\]\.start: segments must be in increasing order"),
+        (_with("controller.segments", [{"start": [1.0], "tau": [0, 0, 0]}]),  # found by the fuzz test
+         r"^controller\.segments\[0\]\.start: expected a time >= 0 \(s\), got \[1\.0\]$"),
         (_with("controller.segments", [{"start": 0.0, "tua": [0, 0, 0]}]), r"^controller\.segments\[0\]\.tua: unknown key \(did you mean 'tau'\?\)$"),
         (_with("disturbance.force", [1, 2, 3]), r"^disturbance\.force: not used with kind = 'none'"),
         (_with("disturbance.kind", "constant"), r"^disturbance\.force: missing"),
@@ -178,3 +180,88 @@ def test_lattice_errors(fleet, target_radius, expected):
     doc = {"duration": 1.0, "fleet": fleet, "target": {"radius": target_radius, "path": "stationary"},
            "controller": {"kind": "region_tracking"}}
     assert any(re.search(expected, p) for p in _problems(doc)), _problems(doc)
+
+
+# --- conditions across fields ---------------------------------------------------------------------------------------
+
+PAPER_L = 1.255
+
+
+def _closed_loop(eta, radius=5.0, **fleet):
+    return {"duration": 1.0, "fleet": {"initial_eta": eta, "communication_radius": 3.0, **fleet},
+            "target": {"radius": radius, "path": "stationary"}, "controller": {"kind": "region_tracking"}}
+
+
+def test_a_pair_that_starts_within_L_is_named_with_its_distance():
+    eta = [[0, 0, 0], [2.0, 0, 0], [2.0, 0.9, 1.0], [4.0, 0, 0]]  # vessels 2 and 3 (rows 1, 2) are 0.9 m apart
+    problems = _problems(_closed_loop(eta))
+    assert problems == [
+        "fleet.initial_eta[1], fleet.initial_eta[2]: vessels 2 and 3 start 0.900 m apart, not more than the collision "
+        "distance L = 1.255 m (eq. (9))"]
+    # exactly L apart is a collision too (eq. (9) needs ||q_ij|| > L); just beyond it is valid
+    assert _problems(_closed_loop([[0, 0, 0], [PAPER_L, 0, 0]]))[0].startswith("fleet.initial_eta[0], fleet.initial_eta[1]")
+    parse(_closed_loop([[0, 0, 0], [PAPER_L + 1e-9, 0, 0]]))
+
+
+def test_the_spacing_check_holds_for_open_loop_runs_and_lattices_too():
+    problems = _problems(_with("fleet.initial_eta", [[0, 0, 0], [0.5, 0.5, 0]]))
+    assert problems[0].startswith("fleet.initial_eta[0], fleet.initial_eta[1]: vessels 1 and 2 start 0.707 m apart")
+    doc = {"duration": 1.0, "fleet": {"lattice": {"count": 9, "spacing": 1.0}, "communication_radius": 3.0},
+           "target": {"radius": "auto", "path": "stationary"}, "controller": {"kind": "region_tracking"}}
+    problems = _problems(doc)
+    assert problems[0].startswith("fleet.lattice.spacing: vessels 1 and 2 start 1.000 m apart")
+    assert problems[-1] == "fleet.lattice.spacing: and 7 more pairs within L"  # 12 lattice edges, 5 named
+
+
+def test_a_disconnected_initial_graph_names_its_components():
+    eta = [[0, 0, 0], [2.5, 0, 0], [10, 0, 0], [12.5, 0, 0], [12.5, 2.5, 0], [30, 0, 0]]
+    problems = _problems(_closed_loop(eta, radius=20.0))
+    assert problems == [
+        "fleet.initial_eta: the initial communication graph (links within R = 3.0 m) is not connected (Assumption 2): "
+        "3 components, vessels {1, 2}, {3, 4, 5}, {6}"]
+    # the links are those within R (eq. (5)): vessel 3 just beyond R from vessel 2 is cut off, just inside is linked
+    assert "2 components, vessels {1, 2}, {3}" in _problems(_closed_loop(eta[:2] + [[5.5 + 1e-6, 0, 0]], radius=20.0))[0]
+    parse(_closed_loop(eta[:2] + [[5.5 - 1e-6, 0, 0]], radius=20.0))
+    # exactly R apart: linked by eq. (5), but on the connectivity barrier, where the potential is infinite
+    assert _problems(_closed_loop(eta[:2] + [[5.5, 0, 0]], radius=20.0)) == [
+        "fleet.initial_eta[1]: vessels 2 and 3 start exactly R = 3.0 m apart: eq. (5) links them, and the connectivity "
+        "potential of eq. (10) is infinite there (move them closer or farther)"]
+
+
+def test_an_open_loop_fleet_needs_no_links():
+    s = load(bundled_scenarios()["turning"])  # two vessels 12 m apart, no communication radius
+    assert s.fleet.n == 2 and not s.warnings
+
+
+def test_a_region_too_small_for_the_fleet_is_an_error_and_a_tight_one_a_warning():
+    import math
+
+    eta = [[2.0 * (k % 3), 2.0 * (k // 3), 0.0] for k in range(8)]  # 8 vessels, 2 m apart
+    need_L = (math.sqrt(8) - 1) * PAPER_L / 2  # 1.147 m: 8 discs of diameter L in a disc of radius r0 + L/2
+    need_r = (math.sqrt(8) - 1) * 2.0 / 2  # 1.828 m: the same for the danger radius r = 2 m
+    problems = _problems(_closed_loop(eta, radius=need_L - 1e-3))
+    assert problems == [f"target.radius: r0 = {need_L - 1e-3!r} m cannot hold 8 vessels more than L = 1.255 m apart "
+                        f"(Assumption 5): it needs r0 >= (sqrt(N) - 1) L / 2 = 1.147 m"]
+    s = parse(_closed_loop(eta, radius=need_L + 1e-3))
+    assert len(s.warnings) == 1 and s.warnings[0].startswith(
+        f"target.radius: r0 = {need_L + 1e-3!r} m cannot hold 8 vessels outside each other's danger radius r = 2.0 m")
+    assert "1.828 m" in s.warnings[0]
+    assert parse(_closed_loop(eta, radius=need_r + 1e-3)).warnings == ()
+
+
+def test_the_cli_prints_the_warning_and_the_summary_keeps_it(tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    eta = [[2.0 * (k % 3), 2.0 * (k // 3), 0.0] for k in range(8)]
+    path = tmp_path / "tight.toml"
+    path.write_text(f"duration = 0.02\n[fleet]\ninitial_eta = {eta}\ncommunication_radius = 3.0\n"
+                    "[target]\nradius = 1.5\npath = \"stationary\"\n[controller]\nkind = \"backstepping\"\n")
+    run = subprocess.run([sys.executable, "-m", "harness.cli", "run", str(path), "--out", str(tmp_path / "out"),
+                          "--no-recording"], capture_output=True, text=True)
+    assert run.returncode in (0, 1), run.stderr
+    warnings = [line for line in run.stderr.splitlines() if line.startswith("warning:")]
+    assert len(warnings) == 1 and "danger radius" in warnings[0] and "Traceback" not in run.stderr
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["scenario_warnings"] == [warnings[0].split(": ", 2)[2]]
