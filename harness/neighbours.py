@@ -14,13 +14,30 @@ import numpy as np
 from controllers.base import Observations, TargetState
 
 
+# Below this many vessels, every pair is checked directly (N (N - 1) / 2 <= 528 distances, cheaper than building a
+# KD-tree); from it on, a KD-tree, so that the cost grows as N log N. Both give the same pairs (tests/test_neighbours.py).
+DIRECT_BELOW = 33
+_TRIU: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _all_pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
+    if n not in _TRIU:
+        _TRIU[n] = np.triu_indices(n, 1)
+    return _TRIU[n]
+
+
 def pairs_within(q: np.ndarray, radius: float) -> np.ndarray:
     """Unordered pairs (i < j) with ||q_i - q_j|| <= radius, (K, 2), in lexicographic order. A KD-tree: O(N log N)."""
-    from scipy.spatial import cKDTree
-
     q = np.asarray(q, float)
     if len(q) < 2:
         return np.zeros((0, 2), dtype=int)
+    if len(q) < DIRECT_BELOW:
+        i, j = _all_pairs(len(q))
+        d = q[i] - q[j]
+        keep = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]) <= radius
+        return np.stack([i[keep], j[keep]], axis=1)  # triu_indices are already in lexicographic order
+    from scipy.spatial import cKDTree
+
     pairs = cKDTree(q).query_pairs(radius, output_type="ndarray").astype(int)
     if len(pairs) == 0:
         return np.zeros((0, 2), dtype=int)
@@ -30,6 +47,12 @@ def pairs_within(q: np.ndarray, radius: float) -> np.ndarray:
 
 def closest_pair(q: np.ndarray) -> tuple[float, int, int]:
     """The smallest ||q_i - q_j|| and its pair (i < j), by a KD-tree nearest-neighbour query: O(N log N)."""
+    if len(q) < DIRECT_BELOW:
+        i, j = _all_pairs(len(q))
+        d = q[i] - q[j]
+        dist = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
+        k = int(np.argmin(dist))
+        return float(dist[k]), int(i[k]), int(j[k])
     from scipy.spatial import cKDTree
 
     dist, idx = cKDTree(q).query(q, k=2)

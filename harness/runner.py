@@ -106,6 +106,7 @@ class Simulation:
             if self._native is not None:
                 self.hydrodynamics_backend = "native"
         hydrodynamics.register(self.data, self.hydrodynamics)
+        self._warning_counts = self.data.warning.number  # a view: it follows the counts without a copy
         self.forward()
 
     @property
@@ -151,13 +152,13 @@ class Simulation:
         """(K, 2) positions of the active contacts, m."""
         return self.data.contact.pos[: self.data.ncon, :2].copy()
 
+    def warned(self) -> bool:
+        """Whether MuJoCo has raised any warning so far: one read of a view on ``mjData.warning[].number``."""
+        return bool(self._warning_counts.any())
+
     def warnings(self) -> dict[str, int]:
         """MuJoCo warnings raised so far, by name (empty when there were none)."""
-        out = {}
-        for i, w in enumerate(self.data.warning):
-            if w.number:
-                out[mujoco.mjtWarning(i).name] = int(w.number)
-        return out
+        return {mujoco.mjtWarning(i).name: int(c) for i, c in enumerate(self._warning_counts) if c}
 
     def close(self) -> None:
         hydrodynamics.unregister(self.data)
@@ -442,9 +443,8 @@ def execute(scenario: Scenario, controller=None, *, params: VesselParameters | N
                 spent["physics"] += clock() - c0
                 contacts = sim.hull_contacts()
                 t_next = (k + 1) * ph.control_period
-                warnings = sim.warnings()
-                if warnings:  # MuJoCo resets the state on a bad acceleration: what follows is not the physics
-                    fault = Fault("mujoco_warning", t_next, [], "MuJoCo warned: " + ", ".join(warnings))
+                if sim.warned():  # MuJoCo resets the state on a bad acceleration: what follows is not the physics
+                    fault = Fault("mujoco_warning", t_next, [], "MuJoCo warned: " + ", ".join(sim.warnings()))
                     break
                 state = np.concatenate([sim.eta(), sim.nu()], axis=1)
                 bad = np.flatnonzero(~np.all(np.isfinite(state), axis=1))
