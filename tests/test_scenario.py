@@ -265,3 +265,29 @@ def test_the_cli_prints_the_warning_and_the_summary_keeps_it(tmp_path):
     assert len(warnings) == 1 and "danger radius" in warnings[0] and "Traceback" not in run.stderr
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert summary["scenario_warnings"] == [warnings[0].split(": ", 2)[2]]
+
+
+def test_nothing_in_a_scenario_is_evaluated(tmp_path, monkeypatch):
+    """Expressions where numbers belong are refused as text, and are never run (the sentinel file stays absent)."""
+    monkeypatch.chdir(tmp_path)
+    payload = "__import__('pathlib').Path('SENTINEL').touch() or 1.0"
+    path = tmp_path / "expr.toml"
+    path.write_text(f'duration = "{payload}"\n[physics]\ntimestep = "1e-3"\n[fleet]\ninitial_eta = [[0, 0, "2*3"]]\n'
+                    '[controller]\nkind = "open_loop"\nsegments = [{ start = 0.0, tau = ["1+1", 0, 0] }]\n')
+    with pytest.raises(ScenarioError) as info:
+        load(path)
+    keys = sorted(p.split(":")[0] for p in info.value.problems)
+    assert keys == ["controller.segments[0].tau", "duration", "fleet.initial_eta[0]", "physics.timestep"], keys
+    assert not (tmp_path / "SENTINEL").exists()
+
+
+def test_the_harness_has_no_eval():
+    import ast
+
+    root = Path(__file__).resolve().parents[1]
+    for source in sorted((root / "harness").glob("*.py")) + sorted((root / "controllers").glob("*.py")):
+        for node in ast.walk(ast.parse(source.read_text())):
+            if isinstance(node, ast.Call):  # the builtins by name (re.compile is fine), and ast.literal_eval
+                builtin = isinstance(node.func, ast.Name) and node.func.id in ("eval", "exec", "compile")
+                literal = isinstance(node.func, ast.Attribute) and node.func.attr == "literal_eval"
+                assert not (builtin or literal), f"{source.name}:{node.lineno} evaluates text"
