@@ -254,7 +254,7 @@ def make_target(scenario: Scenario) -> Target | None:
 class Fault:
     """Why a run stopped before its end: ``kind``, the time (s), the vessels concerned (1-based) and a message.
 
-    Kinds: non_finite_state, non_finite_tau, mujoco_warning (each fails ``bounded``), controller_exception,
+    Kinds: non_finite_state, non_finite_tau, mujoco_warning, mujoco_error (each fails ``bounded``), controller_exception,
     controller_output, interrupted. Leaving a barrier's domain is not a fault: it fails ``no_collision`` or
     ``connectivity`` and the run goes on.
     """
@@ -439,8 +439,14 @@ def execute(scenario: Scenario, controller=None, *, params: VesselParameters | N
                     break
                 sim.apply(tau)
                 c0 = clock()
-                sim.step(substeps)
-                spent["physics"] += clock() - c0
+                try:
+                    sim.step(substeps)
+                except mujoco.FatalError as exc:  # e.g. out of arena memory for a pile of contacts: no physics follows
+                    fault = Fault("mujoco_error", (k + 1) * ph.control_period, [],
+                                  f"MuJoCo stopped with an error: {str(exc).splitlines()[0]}")
+                    break
+                finally:
+                    spent["physics"] += clock() - c0
                 contacts = sim.hull_contacts()
                 t_next = (k + 1) * ph.control_period
                 if sim.warned():  # MuJoCo resets the state on a bad acceleration: what follows is not the physics

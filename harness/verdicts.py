@@ -118,7 +118,7 @@ class Monitor:
 
     def fault(self, fault) -> None:
         """A run stopped by a fault: divergence (non-finite state or tau, a MuJoCo warning) fails ``bounded``."""
-        if fault.kind in ("non_finite_state", "non_finite_tau", "mujoco_warning") and self.finite:
+        if fault.kind in ("non_finite_state", "non_finite_tau", "mujoco_warning", "mujoco_error") and self.finite:
             self.finite = False
             self.first_nonfinite = fault.time
             self.fault_detail = fault.as_dict()

@@ -92,3 +92,24 @@ def test_ctrl_c_leaves_a_readable_recording_a_partial_trajectory_and_an_interrup
     assert 0.0 < t[-1] < 120.0
     chunks = RrdReader(out_dir / "recording.rrd").stream().to_chunks()
     assert any(c.entity_path == "/potentials/V1" for c in chunks)
+
+
+def test_an_error_inside_mujoco_is_a_reported_fault_not_a_crash(monkeypatch):
+    """MuJoCo raises FatalError when, e.g., a pile of hulls overflows its contact arena (seen at N = 1024)."""
+    import mujoco
+
+    real_step, calls = mujoco.mj_step, []
+
+    def failing_step(model, data, nstep=1):
+        calls.append(nstep)
+        if len(calls) == 31:
+            raise mujoco.FatalError("mj_stackAlloc: out of memory, stack overflow at mj_instantiateContact\n  max = 1")
+        real_step(model, data, nstep=nstep)
+
+    monkeypatch.setattr(mujoco, "mj_step", failing_step)
+    result = runner.execute(SCENARIO, Breaks(10.0, "nan"))
+    assert result.fault.kind == "mujoco_error" and result.fault.time == SCENARIO.physics.control_period * 31
+    assert result.fault.message == ("MuJoCo stopped with an error: mj_stackAlloc: out of memory, stack overflow at "
+                                    "mj_instantiateContact")
+    assert not result.verdicts["bounded"].passed
+    assert result.trajectory.t[-1] <= result.fault.time and np.all(np.isfinite(result.trajectory.eta))
