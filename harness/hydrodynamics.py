@@ -133,6 +133,12 @@ class Hydrodynamics:
         """f = M_A S(r) nu - C_A(nu) nu - D(nu) nu, body frame, (N, 3), for nu (N, 3): eq. (2) less M_RB, C_RB."""
         u, v, r = nu[:, 0], nu[:, 1], nu[:, 2]
         phi = self._phi if len(nu) == len(self._phi) else np.empty((len(nu), len(FEATURES)))
+        with np.errstate(over="ignore", invalid="ignore"):  # a diverging state is the runner's to report, not numpy's
+            self._features(phi, u, v, r)
+            return phi @ self._W
+
+    @staticmethod
+    def _features(phi, u, v, r) -> None:
         phi[:, 0] = u
         phi[:, 1] = np.abs(u) * u
         phi[:, 2] = u * u * u
@@ -146,7 +152,6 @@ class Hydrodynamics:
         phi[:, 10] = r * r
         phi[:, 11] = u * r
         phi[:, 12] = u * v
-        return phi @ self._W
 
     def __call__(self, m, d) -> None:
         psi = d.qpos[self._psi]

@@ -118,8 +118,9 @@ FIELDS: tuple[Field, ...] = (
     Field("fleet.thrust_limits", "vec3", None, "N, N, N m",
           "[X_max, Y_max, N_max]: tau is saturated element-wise to these before it is applied", default_doc="none"),
     Field("target.radius", "radius", REQUIRED, "m",
-          "r0, radius of the target region; \"auto\" (with fleet.lattice) = spacing sqrt(count / pi) + R, room for every "
-          "vessel and its communication range (Assumption 5)"),
+          "r0, radius of the target region; \"auto\" (with fleet.lattice) = max(spacing, r) sqrt(count / pi) + R: an "
+          "area max(spacing, r)^2 per vessel, so that all fit outside each other's danger radius, plus the communication "
+          "range (Assumption 5)"),
     Field("target.path", "str", REQUIRED, "", "sinusoid, line, circle or stationary (see 'The target')", choices=PATHS),
     Field("target.start", "vec2", (0.0, 0.0), "m", "q0 at t = 0 (sinusoid, line, stationary)",
           when=("target.path", ("sinusoid", "line", "stationary"))),
@@ -661,7 +662,8 @@ def _assemble(values: dict, problems: list[str], source, default_name) -> Scenar
         if lattice is None:
             problems.append('target.radius: "auto" needs fleet.lattice (give a number for fleet.initial_eta)')
         else:
-            v["target.radius"] = lattice["spacing"] * math.sqrt(n / math.pi) + (R if R is not None else r)
+            cell = max(lattice["spacing"], r)  # the lattice cell, and at least the danger radius (Assumption 5)
+            v["target.radius"] = cell * math.sqrt(n / math.pi) + (R if R is not None else r)
     warnings: list[str] = []
     if not problems:  # the cross-field conditions need the single fields to be right
         problems += _initial_spacing(eta, L, lattice)

@@ -160,7 +160,9 @@ def test_the_lattice_family_is_sized_on_the_command_line_and_its_region_scales()
     s = load(bundled_scenarios()["lattice"], vessels=100)
     assert s.fleet.n == 100
     np.testing.assert_allclose(s.fleet.initial_eta.mean(axis=0), [0.0, 0.0, 0.0], atol=1e-12)
-    assert s.target.params["radius"] == pytest.approx(1.8 * math.sqrt(100 / math.pi) + 3.0)
+    # max(spacing 1.8, r = 2) sqrt(N / pi) + R: an area r^2 per vessel (all can sit outside each other's r), plus R
+    assert s.target.params["radius"] == pytest.approx(2.0 * math.sqrt(100 / math.pi) + 3.0)
+    assert not s.warnings  # clear of the Assumption 5 tiers: (sqrt(N) - 1) r / 2 = 9 m < 14.3 m
     links = pairs_within(s.fleet.initial_eta[:, :2], s.fleet.communication_radius)
     assert len(components(100, links)) == 1  # the communication graph is connected (Assumption 2)
     d = np.linalg.norm(s.fleet.initial_eta[:, :2], axis=1)
