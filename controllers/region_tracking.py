@@ -159,8 +159,8 @@ class RegionTracking:
             S = self.net.basis(nu)
             tau -= np.einsum("nlk,nl->nk", self.W, S)  # W_hat^T S(Z)
             tau -= self.eps_star * np.tanh(y * self.eps_star / gains.robust_epsilon)
-            self.W = adapt(self.W, S, y, gains.adaptation_gain, gains.sigma, self._h)  # eq. (35), for the next step
+            adapt(self.W, S, y, gains.adaptation_gain, gains.sigma, self._h, out=self.W)  # eq. (35), for the next step
         if gains.alpha_dot == "filter":
             self._alpha_f = alpha + (self._alpha_f - alpha) * np.exp(-self._h / gains.filter_time_constant)
-        self.diagnostics = Diagnostics(alpha_used.copy(), z2, grad, np.sqrt((self.W**2).sum(axis=(1, 2))))
+        self.diagnostics = Diagnostics(alpha_used.copy(), z2, grad, np.sqrt(np.einsum("nlk,nlk->n", self.W, self.W)))
         return tau

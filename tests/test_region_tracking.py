@@ -137,6 +137,24 @@ def test_the_adaptive_law_is_integrated_exactly_over_a_control_period():
     np.testing.assert_allclose(adapt(W0, S, y, gamma, 0.0, h), W0 + gamma * h * np.einsum("nl,nk->nlk", S, y))
 
 
+def test_the_factored_basis_and_the_in_place_update_equal_the_definitions():
+    """S(Z) by axis factors equals exp(-||Z - mu_k||^2 / w^2) centre by centre; adapt(out=W) equals adapt()."""
+    rng = np.random.default_rng(1)
+    for per_axis in (1, 3, 5):
+        net = RBFNetwork.grid(per_axis, 0.6, (2.5, 1.5, 1.0))
+        nu = rng.normal(size=(50, 3)) * [1.5, 0.8, 0.5]
+        S = net.basis(nu)
+        assert S.shape == (50, per_axis**3)
+        np.testing.assert_allclose(S, net.direct_basis(nu), rtol=1e-13, atol=1e-300)
+        general = RBFNetwork(net.centres, net.width, net.velocity_scale)  # no axis: the direct formula
+        np.testing.assert_array_equal(general.basis(nu), net.direct_basis(nu))
+    W = rng.normal(size=(50, net.size, 3))
+    y = rng.normal(size=(50, 3)) * 0.01
+    expected = adapt(W, S, y, 5000.0, 1e-5, 0.01)
+    assert adapt(W, S, y, 5000.0, 1e-5, 0.01, out=W) is W
+    np.testing.assert_allclose(W, expected, rtol=1e-15, atol=0)
+
+
 def test_kinematic_vessels_never_increase_v1_and_enter_the_region():
     """With nu = alpha exactly (Step 1 alone), dV1/dt = -k1 sum ||grad V1||^2 <= 0 (eq. (26) with z2 = 0)."""
     ctrl, target, info, _, _ = _setup()
