@@ -26,20 +26,20 @@ def lattice(n: int, spacing: float = 2.5) -> list[list[float]]:
     return [[spacing * (i % side), spacing * (i // side), 0.0] for i in range(n)]
 
 
+ROUNDS = 5
+
+
 def per_step_us(sim: runner.Simulation, steps: int, hydro: bool) -> float:
+    """One timed stretch of ``steps`` steps from the initial keyframe, in microseconds per step."""
     m, d = sim.model, sim.data
-    key = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "initial")
-    best = float("inf")
-    for _ in range(3):  # best of three: the machine is shared
-        mujoco.mj_resetDataKeyframe(m, d, key)
-        d.ctrl[:] = np.tile([2.0, 0.3, 0.2], sim.n)
-        start = time.perf_counter()
-        if hydro:
-            sim.step(steps)
-        else:
-            mujoco.mj_step(m, d, nstep=steps)  # no callback installed outside sim.step
-        best = min(best, (time.perf_counter() - start) / steps * 1e6)
-    return best
+    mujoco.mj_resetDataKeyframe(m, d, mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "initial"))
+    d.ctrl[:] = np.tile([2.0, 0.3, 0.2], sim.n)
+    start = time.perf_counter()
+    if hydro:
+        sim.step(steps)
+    else:
+        mujoco.mj_step(m, d, nstep=steps)  # no callback installed outside sim.step
+    return (time.perf_counter() - start) / steps * 1e6
 
 
 def main() -> None:
@@ -50,10 +50,11 @@ def main() -> None:
     args = ap.parse_args()
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
           f"MuJoCo {mujoco.__version__}, numpy {np.__version__}")
-    print(f"integrator {args.integrator}, timestep {args.timestep} s, contacts on, {args.steps} steps, best of 3")
+    print(f"integrator {args.integrator}, timestep {args.timestep} s, contacts on, {args.steps} steps; bare, native "
+          f"and numpy timed in turn, {ROUNDS} rounds, best of each (the machine is shared)")
     print(f"{'N':>5} {'bare us/step':>13} {'native us/step':>15} {'numpy us/step':>14} {'native/bare':>12} {'numpy/bare':>11}")
     for n in (8, 64, 256):
-        row = {}
+        sims = {}
         for backend in ("native", "numpy"):
             doc = {
                 "duration": 1.0,
@@ -61,11 +62,15 @@ def main() -> None:
                 "fleet": {"initial_eta": lattice(n)},
                 "controller": {"kind": "open_loop", "segments": [{"start": 0.0, "tau": [2.0, 0.3, 0.2]}]},
             }
-            sim = runner.Simulation(parse(doc))
-            assert sim.hydrodynamics_backend == backend, f"{backend} path unavailable"
-            steps = args.steps if n <= 64 else max(100, args.steps // 4)
-            row.setdefault("bare", per_step_us(sim, steps, hydro=False))
-            row[backend] = per_step_us(sim, steps, hydro=True)
+            sims[backend] = runner.Simulation(parse(doc))
+            assert sims[backend].hydrodynamics_backend == backend, f"{backend} path unavailable"
+        steps = args.steps if n <= 64 else max(100, args.steps // 4)
+        row = dict.fromkeys(("bare", "native", "numpy"), float("inf"))
+        for _ in range(ROUNDS):  # interleaved, so that a slow spell of the machine hits all three alike
+            row["bare"] = min(row["bare"], per_step_us(sims["native"], steps, hydro=False))
+            row["native"] = min(row["native"], per_step_us(sims["native"], steps, hydro=True))
+            row["numpy"] = min(row["numpy"], per_step_us(sims["numpy"], steps, hydro=True))
+        for sim in sims.values():
             sim.close()
         print(f"{n:>5} {row['bare']:>13.1f} {row['native']:>15.1f} {row['numpy']:>14.1f} "
               f"{row['native'] / row['bare']:>12.2f} {row['numpy'] / row['bare']:>11.2f}")

@@ -496,19 +496,21 @@ def _initial_graph(eta: np.ndarray, R: float, lattice) -> list[str]:
     links = pairs_within(q, R)
     d = np.linalg.norm(q[links[:, 0]] - q[links[:, 1]], axis=1) if len(links) else np.zeros(0)
     at_R = links[d >= R * (1.0 - 1e-12)]
+    problems = []
     if len(at_R):  # eq. (5) links them (<= R), but the connectivity potential Q_ij of eq. (10) is infinite at R
         i, j = at_R[0]
-        return [f"{_eta_key(lattice, i)}: vessels {i + 1} and {j + 1} start exactly R = {R!r} m apart: eq. (5) links "
-                f"them, and the connectivity potential of eq. (10) is infinite there (move them closer or farther)"
-                + (f"; {len(at_R) - 1} more such pairs" if len(at_R) > 1 else "")]
+        where = "fleet.lattice.spacing" if lattice is not None else f"fleet.initial_eta[{i}], fleet.initial_eta[{j}]"
+        problems.append(f"{where}: vessels {i + 1} and {j + 1} start exactly R = {R!r} m apart: eq. (5) links them, "
+                        f"and the connectivity potential of eq. (10) is infinite there (move them closer or farther)"
+                        + (f"; {len(at_R) - 1} more such pairs" if len(at_R) > 1 else ""))
     groups = components(len(eta), links)
     if len(groups) == 1:
-        return []
+        return problems
     listed = ", ".join(_vessel_list(g) for g in groups[:_LISTED])
     more = f" and {len(groups) - _LISTED} more" if len(groups) > _LISTED else ""
     key = "fleet.lattice.spacing" if lattice is not None else "fleet.initial_eta"
-    return [f"{key}: the initial communication graph (links within R = {R!r} m) is not connected (Assumption 2): "
-            f"{len(groups)} components, vessels {listed}{more}"]
+    return problems + [f"{key}: the initial communication graph (links within R = {R!r} m) is not connected "
+                       f"(Assumption 2): {len(groups)} components, vessels {listed}{more}"]
 
 
 def region_capacity(n: int, spacing: float) -> float:

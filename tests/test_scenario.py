@@ -224,10 +224,12 @@ def test_a_disconnected_initial_graph_names_its_components():
     # the links are those within R (eq. (5)): vessel 3 just beyond R from vessel 2 is cut off, just inside is linked
     assert "2 components, vessels {1, 2}, {3}" in _problems(_closed_loop(eta[:2] + [[5.5 + 1e-6, 0, 0]], radius=20.0))[0]
     parse(_closed_loop(eta[:2] + [[5.5 - 1e-6, 0, 0]], radius=20.0))
+    both = _problems(_closed_loop(eta[:2] + [[5.5, 0, 0], [30, 0, 0]], radius=20.0))  # at R, and cut off: both said
+    assert len(both) == 2 and "exactly R" in both[0] and "2 components, vessels {1, 2, 3}, {4}" in both[1]
     # exactly R apart: linked by eq. (5), but on the connectivity barrier, where the potential is infinite
     assert _problems(_closed_loop(eta[:2] + [[5.5, 0, 0]], radius=20.0)) == [
-        "fleet.initial_eta[1]: vessels 2 and 3 start exactly R = 3.0 m apart: eq. (5) links them, and the connectivity "
-        "potential of eq. (10) is infinite there (move them closer or farther)"]
+        "fleet.initial_eta[1], fleet.initial_eta[2]: vessels 2 and 3 start exactly R = 3.0 m apart: eq. (5) links them, "
+        "and the connectivity potential of eq. (10) is infinite there (move them closer or farther)"]
 
 
 def test_an_open_loop_fleet_needs_no_links():
