@@ -1,11 +1,12 @@
 """Every performance figure of the README in one run: ``python benchmarks/run_all.py``.
 
-1. physics step: bare MuJoCo against native and numpy hydrodynamics, N = 8 and 256 (ratios; goal <= 1.3);
+1. physics step: bare MuJoCo against native and numpy hydrodynamics, N = 8, 64 and 256 (ratios; goal <= 1.3);
 2. the paper scenario end to end with its recording (real-time factor; goal >= 100), with the breakdown;
 3. controller microseconds per control step for N = 8, 64, 512, 2048 (goal: linear in N);
 4. the lattice family at N = 1024 (real-time factor; goal >= 1);
-5. start-up: ``cybership-harness run --help`` (goal < 1 s).
-Takes about three minutes. Figures are measured in this run, on this machine.
+5. recording: the paper scenario with and without the recorder (goal: at most +20 %);
+6. start-up: ``cybership-harness run --help`` (goal < 1 s).
+Takes about six minutes. Figures are measured in this run, on this machine.
 """
 
 from __future__ import annotations
@@ -66,7 +67,10 @@ def main() -> None:
     if result.fault is not None:
         print(f"stopped at t = {result.fault.time:.2f} s: {result.fault.message}")
 
-    section("5. start-up")
+    section("5. recording (benchmarks/recording.py)")
+    subprocess.run([sys.executable, str(HERE / "recording.py")], check=True)
+
+    section("6. start-up")
     best = min(_timed([sys.executable, "-m", "harness.cli", "run", "--help"]) for _ in range(3))
     print(f"cybership-harness run --help: {best:.3f} s (goal < 1 s; interpreter start included)")
 
