@@ -92,19 +92,22 @@ def _check(doc):
     return scenario
 
 
-@settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+SLOW_OK = [HealthCheck.too_slow, HealthCheck.data_too_large]  # the machine is shared; big documents are the point
+
+
+@settings(max_examples=400, deadline=None, suppress_health_check=SLOW_OK)
 @given(mutated())
 def test_mutated_scenarios_are_valid_or_rejected_with_key_paths(doc):
     _check(doc)
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=300, deadline=None, suppress_health_check=SLOW_OK)
 @given(random_documents)
 def test_random_documents_are_valid_or_rejected_with_key_paths(doc):
     _check(doc)
 
 
-@settings(max_examples=100, deadline=None)
+@settings(max_examples=100, deadline=None, suppress_health_check=SLOW_OK)
 @given(st.binary(max_size=200) | st.text(max_size=200))
 def test_random_files_are_rejected_in_one_line(tmp_path_factory, content):
     path = tmp_path_factory.mktemp("fuzz") / "scenario.toml"
