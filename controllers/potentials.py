@@ -184,13 +184,13 @@ def pair_gradient_hessian(dP: np.ndarray, ddP: np.ndarray, q_ij: np.ndarray):
 
 
 def fleet_potentials(p: PotentialParams, eta: np.ndarray, eta_d: np.ndarray, g_edges: np.ndarray,
-                     pairs: np.ndarray | None = None):
+                     pairs: np.ndarray | None = None, *, gradient: bool = True):
     """All terms of V1 for the whole fleet, from the full state.
 
     eta (N, 3); eta_d = [q0x, q0y, psi_d]; g_edges (K, 2) unordered initial links (i < j) of eq. (5); pairs (M, 2)
     unordered pairs (i < j) that include every pair within r (P_ij is zero beyond r), by default all pairs.
     Returns a dict: P0 (N,), pairs and P_pairs (M,), Q (K,), V1 (ordered sums, so pairs count twice), and
-    grad (N, 3) = grad_{eta_i} V1 of eq. (20).
+    grad (N, 3) = grad_{eta_i} V1 of eq. (20) (None with ``gradient=False``, for V1 alone).
     """
     eta = np.asarray(eta, float)
     n = len(eta)
@@ -203,14 +203,16 @@ def fleet_potentials(p: PotentialParams, eta: np.ndarray, eta_d: np.ndarray, g_e
     q_ij = eta[iu, :2] - eta[ju, :2]
     s = np.einsum("ei,ei->e", q_ij, q_ij)
     Pp, dPp, _ = collision_potential(p, s)
-    gp = 2.0 * dPp[:, None] * q_ij
-    np.add.at(grad[:, :2], iu, 2.0 * gp)
-    np.add.at(grad[:, :2], ju, -2.0 * gp)
     g_edges = np.asarray(g_edges, dtype=int).reshape(-1, 2)
     q_g = eta[g_edges[:, 0], :2] - eta[g_edges[:, 1], :2]
     Q, dQ, _ = connectivity_potential(p, np.einsum("ei,ei->e", q_g, q_g))
+    V1 = P0.sum() + 2.0 * Pp.sum() + 2.0 * Q.sum()
+    if not gradient:
+        return {"P0": P0, "P_pairs": Pp, "pairs": pairs, "Q": Q, "V1": V1, "grad": None}
+    gp = 2.0 * dPp[:, None] * q_ij
+    np.add.at(grad[:, :2], iu, 2.0 * gp)
+    np.add.at(grad[:, :2], ju, -2.0 * gp)
     gq = 2.0 * dQ[:, None] * q_g
     np.add.at(grad[:, :2], g_edges[:, 0], 2.0 * gq)
     np.add.at(grad[:, :2], g_edges[:, 1], -2.0 * gq)
-    V1 = P0.sum() + 2.0 * Pp.sum() + 2.0 * Q.sum()
     return {"P0": P0, "P_pairs": Pp, "pairs": pairs, "Q": Q, "V1": V1, "grad": grad}

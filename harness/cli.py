@@ -37,6 +37,8 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--out", type=Path, help="output folder (default: runs/<name>-<date>-<time>)")
     run.add_argument("--duration", type=float, metavar="S", help="override the scenario's duration (s)")
     run.add_argument("--vessels", type=int, metavar="N", help="fleet size, for scenarios with a fleet.lattice")
+    run.add_argument("--seed", type=int, metavar="K",
+                     help="override the scenario's seed (the Gauss-Markov disturbance), for campaigns over seeds")
     run.add_argument("--overwrite", action="store_true", help="allow --out to name a folder with an earlier run")
     run.add_argument("--no-recording", action="store_true", help="do not write recording.rrd")
     run.add_argument("--spawn", action="store_true", help="also stream the recording to a live rerun viewer")
@@ -87,6 +89,8 @@ def _cmd_run(args) -> int:
     scenario = scenario_mod.load(resolve_scenario(args.scenario), vessels=args.vessels)
     if args.duration is not None:
         scenario = scenario.with_duration(args.duration)
+    if args.seed is not None:
+        scenario = scenario.with_seed(args.seed)
     out = _output_dir(args.out, scenario.name, args.overwrite)
     for line in scenario.warnings:  # they do not stop the run; summary.json keeps them too
         print(f"warning: {scenario.source}: {line}", file=sys.stderr)
@@ -131,7 +135,7 @@ def _cmd_run(args) -> int:
 
 
 def _scenario_copy(scenario) -> str:
-    """The scenario file as run; a --duration override replaces its top-level duration line."""
+    """The scenario file as run: --vessels, --duration and --seed overrides replace their lines (or add one)."""
     import re
     import tomllib
 
@@ -142,6 +146,12 @@ def _scenario_copy(scenario) -> str:
     if tomllib.loads(text).get("duration") != scenario.duration:
         line = f"duration = {scenario.duration!r}  # set by cybership-harness run --duration"
         text = re.sub(r"(?m)^duration\s*=.*$", line, text, count=1)
+    if tomllib.loads(text).get("seed", 0) != scenario.seed:
+        line = f"seed = {scenario.seed}  # set by cybership-harness run --seed"
+        if re.search(r"(?m)^seed\s*=", text):
+            text = re.sub(r"(?m)^seed\s*=.*$", line, text, count=1)
+        else:  # top-level keys go before the first table: the file's first line will do
+            text = line + "\n" + text
     return text
 
 

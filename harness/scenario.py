@@ -252,6 +252,12 @@ class Scenario:
             raise ScenarioError(problems, self.source)
         return dataclasses.replace(self, duration=float(duration))
 
+    def with_seed(self, seed: int) -> "Scenario":
+        """The same scenario with another seed (``--seed``), validated like the file's."""
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise ScenarioError([f"seed: expected an integer >= 0, got {seed!r}"], self.source)
+        return dataclasses.replace(self, seed=seed)
+
 
 # --- conversion of single values ----------------------------------------------------------------------------------
 

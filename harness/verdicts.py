@@ -104,7 +104,8 @@ class Monitor:
                 self.settled_steps += 1
             if self.potentials is not None:
                 pots = fleet_potentials(self.potentials, eta, eta_d, self.g_edges,
-                                        pairs=pairs_within(q, self.potentials.r) if finite else None)
+                                        pairs=pairs_within(q, self.potentials.r) if finite else None,
+                                        gradient=False)
                 finite &= bool(np.isfinite(pots["V1"]))
                 if np.isfinite(pots["V1"]):
                     self.max_v1 = max(self.max_v1, float(pots["V1"]))

@@ -122,3 +122,16 @@ def test_vessels_sizes_a_lattice_and_is_refused_elsewhere(tmp_path):
     assert "count = 9" in (tmp_path / "l" / "scenario.toml").read_text()
     refused = _cli("run", "turning", "--vessels", "9", "--out", str(tmp_path / "t"))
     assert refused.returncode == 2 and "no fleet.lattice" in refused.stderr and "Traceback" not in refused.stderr
+
+
+def test_a_seed_override_is_written_into_the_run_folders_scenario(tmp_path):
+    """A file without a seed line gets one (top-level keys go before the first table), and it reads back."""
+    import tomllib
+
+    path = tmp_path / "noseed.toml"
+    path.write_text('duration = 0.1\n[fleet]\ninitial_eta = [[0.0, 0.0, 0.0]]\n'
+                    '[controller]\nkind = "open_loop"\nsegments = [{ start = 0.0, tau = [1.0, 0.0, 0.0] }]\n')
+    result = _cli("run", str(path), "--seed", "4", "--out", str(tmp_path / "r"), "--no-recording")
+    assert result.returncode == 0, result.stderr
+    copy = tomllib.loads((tmp_path / "r" / "scenario.toml").read_text())
+    assert copy["seed"] == 4 and copy["fleet"]["initial_eta"] == [[0.0, 0.0, 0.0]]

@@ -118,3 +118,29 @@ def test_the_trajectory_file_reads_back_exactly(tmp_path):
         assert sorted(back.files) == ["eta", "nu", "q0", "t", "tau"]
         for key, array in traj.arrays().items():
             np.testing.assert_array_equal(back[key], array)
+
+
+def test_seed_on_the_command_line_and_the_run_folder_reproduces_the_run(tmp_path):
+    """``--seed`` changes the disturbance; the folder's scenario.toml records it and runs to the same bytes."""
+    _cli_args = ("zigzag_gauss_markov", "--duration", "3", "--no-recording")
+    runs = {}
+    for label, extra in (("file", ()), ("seed3", ("--seed", "3")), ("seed7", ("--seed", "7"))):
+        out = tmp_path / label
+        proc = subprocess.run([sys.executable, "-m", "harness.cli", "run", *_cli_args, *extra, "--out", str(out)],
+                              capture_output=True, text=True, env={**os.environ, "MUJOCO_GL": "egl"}, timeout=600)
+        assert proc.returncode == 0, proc.stderr
+        runs[label] = out
+    assert tomllib.loads((runs["seed3"] / "scenario.toml").read_text())["seed"] == 3
+    assert _sha(runs["seed7"] / "trajectory.npz") == _sha(runs["file"] / "trajectory.npz")  # the file's seed is 7
+    assert _sha(runs["seed3"] / "trajectory.npz") != _sha(runs["file"] / "trajectory.npz")
+    again = _cli_run(runs["seed3"] / "scenario.toml", tmp_path / "again")
+    assert _sha(again / "trajectory.npz") == _sha(runs["seed3"] / "trajectory.npz")
+
+
+def test_a_bad_seed_is_refused():
+    from harness.scenario import ScenarioError
+
+    scenario = parse(_document(1))
+    with pytest.raises(ScenarioError, match=r"seed: expected an integer >= 0, got -1"):
+        scenario.with_seed(-1)
+    assert scenario.with_seed(5).seed == 5

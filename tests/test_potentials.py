@@ -218,3 +218,7 @@ def test_grad_v1_with_the_factor_2_is_the_gradient_of_v1(variant, seed):
             e[i, k] = FD_STEP
             fd[i, k] = (fleet_potentials(p, eta + e, eta_d, g_edges)["V1"] - fleet_potentials(p, eta - e, eta_d, g_edges)["V1"]) / (2 * FD_STEP)
     np.testing.assert_allclose(grad, fd, rtol=1e-5, atol=1e-6 * (1 + np.abs(fd).max()))
+    full, light = fleet_potentials(p, eta, eta_d, g_edges), fleet_potentials(p, eta, eta_d, g_edges, gradient=False)
+    assert light["grad"] is None and light["V1"] == full["V1"]  # the monitor's V1-only call gives the same V1
+    for key in ("P0", "P_pairs", "Q"):
+        np.testing.assert_array_equal(light[key], full[key])
