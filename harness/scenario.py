@@ -468,8 +468,9 @@ def _check_multiple(value: float, base: float, key: str, base_key: str) -> list[
 _LISTED = 5  # pairs or components named in one message; the rest are counted
 
 
-def _eta_key(lattice, i: int) -> str:
-    return "fleet.lattice.spacing" if lattice is not None else f"fleet.initial_eta[{i}]"
+def _fleet_key(lattice) -> str:
+    """The key a problem with the initial positions is reported under."""
+    return "fleet.lattice.spacing" if lattice is not None else "fleet.initial_eta"
 
 
 def _initial_spacing(eta: np.ndarray, L: float, lattice) -> list[str]:
@@ -485,7 +486,7 @@ def _initial_spacing(eta: np.ndarray, L: float, lattice) -> list[str]:
                  else f"fleet.initial_eta[{i}], fleet.initial_eta[{j}]: vessels {i + 1} and {j + 1}")
         problems.append(f"{where} start {d:.3f} m apart, not more than the collision distance L = {L!r} m (eq. (9))")
     if len(pairs) > _LISTED:
-        problems.append(f"{_eta_key(lattice, 0).split('[')[0]}: and {len(pairs) - _LISTED} more pairs within L")
+        problems.append(f"{_fleet_key(lattice)}: and {len(pairs) - _LISTED} more pairs within L")
     return problems
 
 
@@ -514,9 +515,8 @@ def _initial_graph(eta: np.ndarray, R: float, lattice) -> list[str]:
         return problems
     listed = ", ".join(_vessel_list(g) for g in groups[:_LISTED])
     more = f" and {len(groups) - _LISTED} more" if len(groups) > _LISTED else ""
-    key = "fleet.lattice.spacing" if lattice is not None else "fleet.initial_eta"
-    return problems + [f"{key}: the initial communication graph (links within R = {R!r} m) is not connected "
-                       f"(Assumption 2): {len(groups)} components, vessels {listed}{more}"]
+    return problems + [f"{_fleet_key(lattice)}: the initial communication graph (links within R = {R!r} m) is not "
+                       f"connected (Assumption 2): {len(groups)} components, vessels {listed}{more}"]
 
 
 def region_capacity(n: int, spacing: float) -> float:
