@@ -44,9 +44,9 @@ class RBFNetwork:
         S is the outer product of three (N, p) factors: 3p exponentials per vessel instead of p^3. Equal to the
         direct formula to rounding (tests/test_region_tracking.py).
         """
-        z = nu / self.velocity_scale
         if self.axis is None:
             return self.direct_basis(nu)
+        z = nu / self.velocity_scale
         f = np.exp(-((z[:, :, None] - self.axis[None, None, :]) ** 2) / self.width**2)  # (N, 3, p)
         p = len(self.axis)
         return (f[:, 0, :, None, None] * f[:, 1, None, :, None] * f[:, 2, None, None, :]).reshape(len(z), p**3)

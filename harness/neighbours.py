@@ -20,22 +20,26 @@ DIRECT_BELOW = 33
 _TRIU: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
 
-def _all_pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
+def _every_pair(q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every pair (i < j, lexicographic order) of a small fleet and its distance ||q_i - q_j||."""
+    n = len(q)
     if n not in _TRIU:
         _TRIU[n] = np.triu_indices(n, 1)
-    return _TRIU[n]
+    i, j = _TRIU[n]
+    d = q[i] - q[j]
+    return i, j, np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
 
 
 def pairs_within(q: np.ndarray, radius: float) -> np.ndarray:
-    """Unordered pairs (i < j) with ||q_i - q_j|| <= radius, (K, 2), in lexicographic order. A KD-tree: O(N log N)."""
+    """Unordered pairs (i < j) with ||q_i - q_j|| <= radius, (K, 2), in lexicographic order: directly below
+    :data:`DIRECT_BELOW` vessels, else by a KD-tree, O(N log N)."""
     q = np.asarray(q, float)
     if len(q) < 2:
         return np.zeros((0, 2), dtype=int)
     if len(q) < DIRECT_BELOW:
-        i, j = _all_pairs(len(q))
-        d = q[i] - q[j]
-        keep = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]) <= radius
-        return np.stack([i[keep], j[keep]], axis=1)  # triu_indices are already in lexicographic order
+        i, j, dist = _every_pair(q)
+        keep = dist <= radius
+        return np.stack([i[keep], j[keep]], axis=1)
     from scipy.spatial import cKDTree
 
     pairs = cKDTree(q).query_pairs(radius, output_type="ndarray").astype(int)
@@ -46,11 +50,10 @@ def pairs_within(q: np.ndarray, radius: float) -> np.ndarray:
 
 
 def closest_pair(q: np.ndarray) -> tuple[float, int, int]:
-    """The smallest ||q_i - q_j|| and its pair (i < j), by a KD-tree nearest-neighbour query: O(N log N)."""
+    """The smallest ||q_i - q_j|| and its pair (i < j): directly below :data:`DIRECT_BELOW` vessels, else by a
+    KD-tree nearest-neighbour query, O(N log N)."""
     if len(q) < DIRECT_BELOW:
-        i, j = _all_pairs(len(q))
-        d = q[i] - q[j]
-        dist = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
+        i, j, dist = _every_pair(np.asarray(q, float))
         k = int(np.argmin(dist))
         return float(dist[k]), int(i[k]), int(j[k])
     from scipy.spatial import cKDTree

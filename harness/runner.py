@@ -254,8 +254,8 @@ def make_target(scenario: Scenario) -> Target | None:
 class Fault:
     """Why a run stopped before its end: ``kind``, the time (s), the vessels concerned (1-based) and a message.
 
-    Kinds: non_finite_state, non_finite_tau, mujoco_warning, mujoco_error (each fails ``bounded``), controller_exception,
-    controller_output, interrupted. Leaving a barrier's domain is not a fault: it fails ``no_collision`` or
+    Kinds: non_finite_state, non_finite_tau, mujoco_warning, mujoco_error (each fails ``bounded``),
+    controller_exception, controller_output, interrupted. Leaving a barrier's domain is not a fault: it fails ``no_collision`` or
     ``connectivity`` and the run goes on.
     """
 
@@ -438,17 +438,16 @@ def execute(scenario: Scenario, controller=None, *, params: VesselParameters | N
                 if k == n_control:
                     break
                 sim.apply(tau)
+                t_next = (k + 1) * ph.control_period
                 c0 = clock()
                 try:
                     sim.step(substeps)
                 except mujoco.FatalError as exc:  # e.g. out of arena memory for a pile of contacts: no physics follows
-                    fault = Fault("mujoco_error", (k + 1) * ph.control_period, [],
-                                  f"MuJoCo stopped with an error: {str(exc).splitlines()[0]}")
+                    fault = Fault("mujoco_error", t_next, [], f"MuJoCo stopped with an error: {str(exc).splitlines()[0]}")
                     break
                 finally:
                     spent["physics"] += clock() - c0
                 contacts = sim.hull_contacts()
-                t_next = (k + 1) * ph.control_period
                 if sim.warned():  # MuJoCo resets the state on a bad acceleration: what follows is not the physics
                     fault = Fault("mujoco_warning", t_next, [], "MuJoCo warned: " + ", ".join(sim.warnings()))
                     break

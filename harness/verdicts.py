@@ -118,7 +118,7 @@ class Monitor:
         return pots
 
     def fault(self, fault) -> None:
-        """A run stopped by a fault: divergence (non-finite state or tau, a MuJoCo warning) fails ``bounded``."""
+        """A run stopped by a fault: divergence (non-finite state or tau, a MuJoCo warning or error) fails ``bounded``."""
         if fault.kind in ("non_finite_state", "non_finite_tau", "mujoco_warning", "mujoco_error") and self.finite:
             self.finite = False
             self.first_nonfinite = fault.time
