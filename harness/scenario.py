@@ -473,6 +473,11 @@ def _fleet_key(lattice) -> str:
     return "fleet.lattice.spacing" if lattice is not None else "fleet.initial_eta"
 
 
+def _pair_key(lattice, i: int, j: int) -> str:
+    """The key(s) a problem with the initial positions of vessels i and j (0-based) is reported under."""
+    return "fleet.lattice.spacing" if lattice is not None else f"fleet.initial_eta[{i}], fleet.initial_eta[{j}]"
+
+
 def _initial_spacing(eta: np.ndarray, L: float, lattice) -> list[str]:
     """Every pair must start more than L apart (eq. (9)): a pair within L has collided before the run begins."""
     from harness.neighbours import pairs_within
@@ -482,9 +487,8 @@ def _initial_spacing(eta: np.ndarray, L: float, lattice) -> list[str]:
     problems = []
     for i, j in pairs[:_LISTED]:
         d = float(np.linalg.norm(q[i] - q[j]))
-        where = (f"fleet.lattice.spacing: vessels {i + 1} and {j + 1}" if lattice is not None
-                 else f"fleet.initial_eta[{i}], fleet.initial_eta[{j}]: vessels {i + 1} and {j + 1}")
-        problems.append(f"{where} start {d:.3f} m apart, not more than the collision distance L = {L!r} m (eq. (9))")
+        problems.append(f"{_pair_key(lattice, i, j)}: vessels {i + 1} and {j + 1} start {d:.3f} m apart, not more "
+                        f"than the collision distance L = {L!r} m (eq. (9))")
     if len(pairs) > _LISTED:
         problems.append(f"{_fleet_key(lattice)}: and {len(pairs) - _LISTED} more pairs within L")
     return problems
@@ -506,8 +510,7 @@ def _initial_graph(eta: np.ndarray, R: float, lattice) -> list[str]:
     problems = []
     if len(at_R):  # eq. (5) links them (<= R), but the connectivity potential Q_ij of eq. (10) is infinite at R
         i, j = at_R[0]
-        where = "fleet.lattice.spacing" if lattice is not None else f"fleet.initial_eta[{i}], fleet.initial_eta[{j}]"
-        problems.append(f"{where}: vessels {i + 1} and {j + 1} start exactly R = {R!r} m apart: eq. (5) links them, "
+        problems.append(f"{_pair_key(lattice, i, j)}: vessels {i + 1} and {j + 1} start exactly R = {R!r} m apart: eq. (5) links them, "
                         f"and the connectivity potential of eq. (10) is infinite there (move them closer or farther)"
                         + (f"; {len(at_R) - 1} more such pairs" if len(at_R) > 1 else ""))
     groups = components(len(eta), links)
