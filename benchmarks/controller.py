@@ -17,9 +17,10 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import numpy as np  # noqa: E402
 
-from harness import runner  # noqa: E402
+from harness.registry import make_controller  # noqa: E402
 from harness.neighbours import InformationStructure  # noqa: E402
 from harness.scenario import parse  # noqa: E402
+from harness.target import target_of  # noqa: E402
 
 
 def lattice_scenario(n: int, spacing: float = 2.0):
@@ -42,9 +43,9 @@ def main() -> None:
     rng = np.random.default_rng(0)
     for n in (8, 64, 512, 2048):
         scenario = lattice_scenario(n)
-        ctrl = runner.make_controller(scenario)
+        ctrl = make_controller(scenario).controller
         ctrl.reset(n, 0.01)
-        target = runner.make_target(scenario)
+        target = target_of(scenario)
         info = InformationStructure(scenario.fleet.initial_eta[:, :2], 3.0, 2.0)
         eta = scenario.fleet.initial_eta + rng.normal(0, 0.05, (n, 3))
         nu = rng.normal(0, 0.2, (n, 3))

@@ -17,7 +17,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from harness import runner  # noqa: E402
+from harness import physics  # noqa: E402
 from harness.scenario import parse  # noqa: E402
 
 
@@ -29,7 +29,7 @@ def lattice(n: int, spacing: float = 2.5) -> list[list[float]]:
 ROUNDS = 5
 
 
-def per_step_us(sim: runner.Simulation, steps: int, hydro: bool) -> float:
+def per_step_us(sim: physics.Simulation, steps: int, hydro: bool) -> float:
     """One timed stretch of ``steps`` steps from the initial keyframe, in microseconds per step."""
     m, d = sim.model, sim.data
     mujoco.mj_resetDataKeyframe(m, d, mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "initial"))
@@ -62,7 +62,7 @@ def main() -> None:
                 "fleet": {"initial_eta": lattice(n)},
                 "controller": {"kind": "open_loop", "segments": [{"start": 0.0, "tau": [2.0, 0.3, 0.2]}]},
             }
-            sims[backend] = runner.Simulation(parse(doc))
+            sims[backend] = physics.Simulation(parse(doc))
             assert sims[backend].hydrodynamics_backend == backend, f"{backend} path unavailable"
         steps = args.steps if n <= 64 else max(100, args.steps // 4)
         row = dict.fromkeys(("bare", "native", "numpy"), float("inf"))

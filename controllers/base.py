@@ -1,6 +1,8 @@
-"""The interface between the harness and a controller under test.
+"""The interface between the harness and a controller under test: what a factory is told, what a controller sees.
 
-A controller never sees the simulator. Every control period the harness hands it the fleet's observations and
+A controller is made by a factory, ``factory(context, **params) -> Controller``: :class:`ControllerContext` is what
+the harness tells it of the scenario, and ``params`` are the scenario's keywords for it. A controller never sees
+the simulator. Every control period the harness hands it the fleet's observations and
 takes back body-frame forces tau_i = [X (N), Y (N), N (N m)] per vessel (eq. (2) of Sun & Ge, 2014). This package
 imports neither ``mujoco`` nor the harness.
 
@@ -126,8 +128,26 @@ class NominalModel:
 
 
 class Controller(Protocol):
-    """What the harness calls. ``act`` returns an (N, 3) array, row i the tau of vessel i."""
+    """What the harness calls. ``reset`` once before the first control step; ``act`` every control period, returning
+    an (N, 3) array, row i the body-frame tau_i = [X (N), Y (N), N (N m)] of vessel i."""
 
     def reset(self, n_vessels: int, control_period: float) -> None: ...
 
     def act(self, observations: Observations) -> np.ndarray: ...
+
+
+@dataclass(frozen=True)
+class ControllerContext:
+    """What the harness tells a controller factory about the scenario it will run in.
+
+    Fleet-wide facts only, the same for every vessel: a decentralised controller needs nothing else to be built.
+    """
+
+    n_vessels: int  # N
+    control_period: float  # s: tau is held this long (zero-order hold)
+    nominal: NominalModel  # what the controller may know of each vessel: M, C and kappa(nu) = -D_L nu (eq. (4))
+    collision_distance: float  # L, m: pairs closer than this have collided (eq. (9))
+    danger_radius: float  # r, m: H_i(t) holds the vessels within r of vessel i (Definition 2)
+    communication_radius: float | None  # R, m: G_i holds the vessels within R at t = 0 (eq. (5)); None: no links
+    target_radius: float | None  # r0, m, of the target region; None when the scenario has no [target]
+    thrust_limits: tuple[float, float, float] | None  # [X_max (N), Y_max (N), N_max (N m)], or None (unlimited)

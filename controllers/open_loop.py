@@ -33,3 +33,8 @@ class OpenLoop:
 
     def act(self, observations: Observations) -> np.ndarray:
         return np.tile(self.tau_at(observations.t), (observations.n, 1))
+
+
+def open_loop(context, *, segments) -> OpenLoop:
+    """Factory of kind ``open_loop`` (see :mod:`harness.registry`): the same segments for every vessel."""
+    return OpenLoop(segments)

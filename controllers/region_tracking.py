@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from controllers.base import NominalModel, Observations
+from controllers.base import ControllerContext, NominalModel, Observations
 from controllers.potentials import (
     PotentialParams,
     collision_potential,
@@ -164,3 +164,41 @@ class RegionTracking:
             self._alpha_f = alpha + (self._alpha_f - alpha) * np.exp(-self._h / gains.filter_time_constant)
         self.diagnostics = Diagnostics(alpha_used.copy(), z2, grad, np.sqrt(np.einsum("nlk,nlk->n", self.W, self.W)))
         return tau
+
+
+# --- factories (registered as the kinds region_tracking and backstepping, see harness.registry) -----------------
+
+#: Keywords of the factories that shape the potentials (eqs. (8)-(10)); the rest are :class:`Gains`.
+POTENTIAL_KEYWORDS = ("heading_gain", "region_smoothing", "collision_gain", "connectivity_gain")
+#: c_i of P_i0 (eq. (8)) when the scenario gives none, by variant: the paper's quartic needs a much smaller gain.
+DEFAULT_TARGET_GAIN = {"smooth": 1.0, "paper": 0.02}
+
+
+def region_tracking(context: ControllerContext, **keywords) -> RegionTracking:
+    """Factory of kind ``region_tracking``: the paper's adaptive neural law, eqs. (21)-(35)."""
+    return _make(context, network=True, **keywords)
+
+
+def backstepping(context: ControllerContext, **keywords) -> RegionTracking:
+    """Factory of kind ``backstepping``: the same law without the network and the robust term (the baseline)."""
+    return _make(context, network=False, **keywords)
+
+
+def _make(context: ControllerContext, *, network: bool, potentials: str = "smooth", target_gain: float | None = None,
+          known_damping: str = "linear", **keywords) -> RegionTracking:
+    """The controller from the context's geometry and nominal model. ``known_damping = "none"`` withholds even the
+    linear damping D_L; the other keywords are the potentials' gains (:data:`POTENTIAL_KEYWORDS`) and :class:`Gains`."""
+    if context.target_radius is None:
+        raise ValueError("the region-tracking law needs a target region ([target])")
+    if known_damping not in ("linear", "none"):
+        raise ValueError(f"known_damping must be 'linear' or 'none', got {known_damping!r}")
+    shape = {k: keywords.pop(k) for k in POTENTIAL_KEYWORDS if k in keywords}
+    potentials_params = PotentialParams(
+        r0=context.target_radius, L=context.collision_distance, r=context.danger_radius,
+        R=context.communication_radius, variant=potentials,
+        target_gain=target_gain if target_gain is not None else DEFAULT_TARGET_GAIN[potentials], **shape,
+    )
+    nominal = context.nominal
+    if known_damping == "none":
+        nominal = NominalModel(nominal.mass_matrix, np.zeros((3, 3)))
+    return RegionTracking(potentials_params, nominal, Gains(network=network, **keywords))

@@ -7,6 +7,7 @@ option or output folder). Bad input is reported as one line per problem, never a
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 import time
 from pathlib import Path
@@ -14,6 +15,7 @@ from pathlib import Path
 DEFAULT_SCENARIO = "paper_2014"
 EXIT_OK, EXIT_FAILED, EXIT_INVALID = 0, 1, 2
 RESULT_FILES = ("trajectory.npz", "summary.json", "timing.json", "recording.rrd", "scenario.toml")
+_BUNDLED = ("open_loop", "region_tracking", "backstepping")  # no need to name this project's own distribution
 
 
 class InputError(Exception):
@@ -42,13 +44,29 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--overwrite", action="store_true", help="allow --out to name a folder with an earlier run")
     run.add_argument("--no-recording", action="store_true", help="do not write recording.rrd")
     run.add_argument("--spawn", action="store_true", help="also stream the recording to a live rerun viewer")
+    run.add_argument("--controller", metavar="MODULE:CALLABLE",
+                     help="run this controller instead of the scenario's: a factory 'package.module:callable' "
+                     "(kind python), or an installed plugin's name; the scenario's [controller.params] go to it")
+    run.add_argument("--check-information-structure", action="store_true",
+                     help="add the verdict information_structure: at --check-steps control steps, tau_i must not "
+                     "change when any vessel outside G_i and H_i(t) changes state")
+    run.add_argument("--check-steps", type=int, metavar="K", default=None,
+                     help=f"control steps the information-structure check samples (default {_check_steps()})")
     plot = sub.add_parser("plot", help="write PNG figures of a run, like Figs. 4-6 of the paper (needs matplotlib)")
     plot.add_argument("run_dir", type=Path, help="the folder of a run (holds trajectory.npz and scenario.toml)")
     sub.add_parser("scenarios", help="list the bundled scenarios")
+    sub.add_parser("controllers", help="list the registered controllers (entry-point group "
+                   "cybership_harness.controllers)")
     sub.add_parser("fields", help="print the table of every scenario field (Markdown)")
     models = sub.add_parser("models", help="check or regenerate the generated MJCF files in models/")
     models.add_argument("--write", action="store_true", help="rewrite the files instead of checking them")
     return parser
+
+
+def _check_steps() -> int:
+    from harness.conformance import DEFAULT_STEPS
+
+    return DEFAULT_STEPS
 
 
 def resolve_scenario(spec: str) -> Path:
@@ -86,30 +104,45 @@ def _output_dir(out: Path | None, name: str, overwrite: bool) -> Path:
 def _cmd_run(args) -> int:
     from harness import scenario as scenario_mod
 
-    scenario = scenario_mod.load(resolve_scenario(args.scenario), vessels=args.vessels)
+    if args.check_steps is not None and args.check_steps < 1:
+        raise InputError(f"--check-steps: expected an integer >= 1, got {args.check_steps}")
+    if args.check_steps is not None and not args.check_information_structure:
+        raise InputError("--check-steps: only with --check-information-structure")
+    scenario = scenario_mod.load(resolve_scenario(args.scenario), vessels=args.vessels, controller=args.controller)
     if args.duration is not None:
         scenario = scenario.with_duration(args.duration)
     if args.seed is not None:
         scenario = scenario.with_seed(args.seed)
+
+    from harness import registry
+
+    made = registry.make_controller(scenario)  # before anything is written: a bad controller is bad input
     out = _output_dir(args.out, scenario.name, args.overwrite)
     for line in scenario.warnings:  # they do not stop the run; summary.json keeps them too
         print(f"warning: {scenario.source}: {line}", file=sys.stderr)
 
     from harness import runner
     from harness.files import atomic_path, write_json_atomic
+    from harness.progress import Progress
     from harness.verdicts import table
 
+    origin = f" ({made.distribution} {made.version})" if made.distribution and made.kind not in _BUNDLED else ""
+    name = made.kind if made.kind != registry.PYTHON else made.factory
     print(f"scenario {scenario.name}: {scenario.fleet.n} vessels, {scenario.duration:g} s, "
-          f"controller {scenario.controller.kind}, disturbance {scenario.disturbance.kind}")
+          f"controller {name}{origin}, disturbance {scenario.disturbance.kind}")
     recorder = None
     if not args.no_recording or args.spawn:
         from harness.recording import Recorder
 
         recorder = Recorder(None if args.no_recording else out / "recording.rrd", spawn=args.spawn)
-    result = runner.execute(scenario, recorder=recorder,
+    steps = None
+    if args.check_information_structure:
+        steps = args.check_steps if args.check_steps is not None else _check_steps()
+    result = runner.execute(scenario, made, recorder=recorder, progress=Progress(scenario.duration),
+                            check_information_structure=steps,
                             on_start=lambda: print("running (Ctrl-C stops the run and keeps its results)", flush=True))
     with atomic_path(out / "scenario.toml") as tmp:  # the run folder describes itself (and `plot` reads it)
-        tmp.write_text(_scenario_copy(scenario))
+        tmp.write_text(_scenario_copy(scenario, args.controller))
     result.trajectory.save(out / "trajectory.npz")
     write_json_atomic(out / "summary.json", result.summary())
     write_json_atomic(out / "timing.json", result.timing)
@@ -134,25 +167,79 @@ def _cmd_run(args) -> int:
     return EXIT_OK if result.passed else EXIT_FAILED
 
 
-def _scenario_copy(scenario) -> str:
-    """The scenario file as run: --vessels, --duration and --seed overrides replace their lines (or add one)."""
+def _scenario_copy(scenario, controller: str | None = None) -> str:
+    """The scenario file as run: the --vessels, --duration and --seed overrides replace their lines (or add one), and
+    --controller replaces the [controller] section. The text is checked by reading it back: when it does not give
+    the document that ran (an unusual layout), the whole document is written out instead, without the comments."""
     import re
     import tomllib
 
+    import tomli_w
+
+    from harness.scenario import with_controller, with_vessels
+
     text = Path(scenario.source).read_text(encoding="utf-8")
-    lattice = tomllib.loads(text).get("fleet", {}).get("lattice")
+    document = tomllib.loads(text)
+    lattice = document.get("fleet", {}).get("lattice")
     if isinstance(lattice, dict) and lattice.get("count") != scenario.fleet.n:
+        document = with_vessels(document, scenario.fleet.n)
         text = re.sub(r"(?m)^(\s*lattice\s*=.*count\s*=\s*)\d+", rf"\g<1>{scenario.fleet.n}", text, count=1)
-    if tomllib.loads(text).get("duration") != scenario.duration:
+    if document.get("duration") != scenario.duration:
+        document["duration"] = scenario.duration
         line = f"duration = {scenario.duration!r}  # set by cybership-harness run --duration"
         text = re.sub(r"(?m)^duration\s*=.*$", line, text, count=1)
-    if tomllib.loads(text).get("seed", 0) != scenario.seed:
+    if document.get("seed", 0) != scenario.seed:
+        document["seed"] = scenario.seed
         line = f"seed = {scenario.seed}  # set by cybership-harness run --seed"
         if re.search(r"(?m)^seed\s*=", text):
             text = re.sub(r"(?m)^seed\s*=.*$", line, text, count=1)
         else:  # top-level keys go before the first table: the file's first line will do
             text = line + "\n" + text
-    return text
+    if controller is not None:
+        document = with_controller(document, controller)
+        text = _replace_table(text, "controller", "# set by cybership-harness run --controller\n"
+                              + tomli_w.dumps({"controller": document["controller"]}))
+    try:
+        if tomllib.loads(text) == document:
+            return text
+    except tomllib.TOMLDecodeError:
+        pass
+    return f"# {scenario.source} as run by cybership-harness (overrides written in)\n" + tomli_w.dumps(document)
+
+
+_HEADER = re.compile(r'^\s*\[\[?\s*([A-Za-z0-9_."\- ]+?)\s*\]\]?\s*(#.*)?$')
+
+
+def _replace_table(text: str, name: str, replacement: str) -> str:
+    """``text`` with the table ``[name]`` and its subtables ``[name.*]`` replaced by ``replacement`` (appended when
+    there is none). Only as good as the layout is plain; the caller reads the result back to check it."""
+    lines = text.splitlines(keepends=True)
+    kept, inside, placed = [], False, False
+    for line in lines:
+        header = _HEADER.match(line)
+        if header:
+            table = header.group(1).replace(" ", "")
+            inside = table == name or table.startswith(name + ".")
+            if inside and not placed:
+                kept.append(replacement if replacement.endswith("\n") else replacement + "\n")
+                placed = True
+        if not inside:
+            kept.append(line)
+    if not placed:
+        kept.append("\n" + replacement)
+    return "".join(kept)
+
+
+def _cmd_controllers(args) -> int:
+    from harness.registry import PYTHON, registered
+
+    rows = registered()
+    width = max([len(r["kind"]) for r in rows] + [len(PYTHON)])
+    for r in rows:
+        origin = f"{r['distribution']} {r['version']}" if r["distribution"] else "(no distribution)"
+        print(f"{r['kind']:{width}s}  {r['factory']}  [{origin}]")
+    print(f"{PYTHON:{width}s}  any factory named by controller.factory = 'package.module:callable'")
+    return EXIT_OK
 
 
 def _cmd_plot(args) -> int:
@@ -218,7 +305,7 @@ def _dispatch(args) -> int:
 
     try:
         return {"run": _cmd_run, "plot": _cmd_plot, "scenarios": _cmd_scenarios, "fields": _cmd_fields,
-                "models": _cmd_models}[
+                "models": _cmd_models, "controllers": _cmd_controllers}[
             args.command
         ](args)
     except ScenarioError as exc:

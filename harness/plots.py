@@ -39,12 +39,18 @@ def _load(run_dir: Path):
 def potentials_over_time(scenario, arrays):
     """P_i0 (T, N), P_ij (T, pairs), Q_ij (T, K), V1 (T,) recomputed from the trajectory, and the pairs."""
     from controllers.potentials import fleet_potentials
-    from harness import runner
     from harness.neighbours import InformationStructure
+    from harness.registry import make_controller
+    from harness.scenario import ScenarioError
+    from harness.target import target_of
+    from harness.verdicts import potentials_for
 
-    controller = runner.make_controller(scenario) if scenario.controller.kind != "open_loop" else None
-    p = runner.potentials_for(scenario, controller)
-    target = runner.make_target(scenario)
+    try:
+        controller = make_controller(scenario).controller if scenario.controller.closed_loop else None
+    except ScenarioError as exc:
+        raise PlotError(str(exc).splitlines()[0]) from None
+    p = potentials_for(scenario, controller)
+    target = target_of(scenario)
     if p is None:
         return None
     g = InformationStructure(scenario.fleet.initial_eta[:, :2], scenario.fleet.communication_radius,

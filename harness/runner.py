@@ -1,271 +1,33 @@
-"""The runner: builds the physics of a scenario, closes the loop with a controller, and records the trajectory.
+"""The closed loop: a controller under test driving :class:`harness.env.FleetEnv`, with the judge and the recorder
+watching each step.
 
-Timing. The physics advances in steps of ``physics.timestep``. Every ``physics.control_period`` the controller gets
-one observation per vessel and returns tau, which is held (zero-order hold) until the next control step. Every
-``physics.record_period`` and at the final time the runner samples t, eta, nu and tau; tau(t) is the force applied
-from t on, so the last row is what the controller commands at the final time.
+:func:`execute` makes the controller (:mod:`harness.registry`), resets the environment and the controller, and
+then, every control period, hands the controller its observations and the environment its tau, until the episode
+ends. What the run is judged and recorded by are observers of the environment: the verdict monitor
+(:class:`harness.verdicts.Monitor`), the recorder (:mod:`harness.recording`) and the progress display
+(:mod:`harness.progress`). The conformance check of the information structure (:mod:`harness.conformance`) wraps
+the controller. The runner itself only decides when the loop stops: at the end, on a fault of the physics
+(reported by the environment), on a failure of the controller (an exception, or a tau of the wrong shape), or on
+Ctrl-C between two steps.
 """
 
 from __future__ import annotations
 
 import signal
 import threading
+import time
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 
-import mujoco
 import numpy as np
 
-from controllers.base import NominalModel
-from harness import hydrodynamics
-from harness.disturbances import make_disturbance
-from harness.fleet import FleetIndex, build_fleet
-from harness.neighbours import InformationStructure
-from harness.params import MODELS, VesselParameters
+from harness.env import Fault, FleetEnv, Trajectory
+from harness.params import VesselParameters
+from harness.registry import Made, make_controller
 from harness.scenario import Scenario
-from harness.target import Target
+from harness.verdicts import Monitor, potentials_for
 
-
-@dataclass
-class Trajectory:
-    """Samples of a run: t (T,), eta (T, N, 3), nu (T, N, 3), tau (T, N, 3), and q0 (T, 2) when there is a target."""
-
-    t: np.ndarray
-    eta: np.ndarray
-    nu: np.ndarray
-    tau: np.ndarray
-    q0: np.ndarray | None = None
-
-    def arrays(self) -> dict[str, np.ndarray]:
-        out = {"t": self.t, "eta": self.eta, "nu": self.nu, "tau": self.tau}
-        if self.q0 is not None:
-            out["q0"] = self.q0
-        return out
-
-    def first(self, rows: int) -> "Trajectory":
-        """The first ``rows`` samples (a run that stopped early)."""
-        return Trajectory(self.t[:rows], self.eta[:rows], self.nu[:rows], self.tau[:rows],
-                          None if self.q0 is None else self.q0[:rows])
-
-    def save(self, path) -> None:
-        """Write ``trajectory.npz`` atomically (a temporary file in the same folder, then a rename).
-
-        The file is byte-for-byte reproducible: the same arrays give the same bytes (``np.savez`` would stamp each
-        member with the current time). It reads back with ``np.load``.
-        """
-        import zipfile
-
-        from harness.files import atomic_path
-
-        with atomic_path(path) as tmp:
-            with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_STORED) as zf:
-                for name, array in self.arrays().items():
-                    info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
-                    with zf.open(info, "w", force_zip64=True) as fh:
-                        np.lib.format.write_array(fh, np.ascontiguousarray(array), allow_pickle=False)
-
-
-class Simulation:
-    """One fleet in MuJoCo with the hydrodynamics of eq. (2): state access, forces in, steps.
-
-    ``params`` overrides the scenario's vessel table (used by tests for decoupled test vessels).
-    """
-
-    def __init__(self, scenario: Scenario, params: VesselParameters | None = None):
-        self.scenario = scenario
-        self.params = params if params is not None else MODELS[scenario.fleet.model]
-        ph = scenario.physics
-        arena = build_fleet(
-            scenario.fleet.initial_eta,
-            scenario.fleet.initial_nu,
-            self.params,
-            timestep=ph.timestep,
-            integrator=ph.integrator,
-            actuators=ph.actuation == "actuators",
-        )
-        self.model = mujoco.MjModel.from_xml_string(arena.to_xml_string(precision=17))
-        if not ph.contacts:
-            self.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
-        self.data = mujoco.MjData(self.model)
-        self.index = FleetIndex.from_model(self.model)
-        key = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_KEY, "initial")
-        mujoco.mj_resetDataKeyframe(self.model, self.data, key)
-        self.disturbance = make_disturbance(
-            scenario.disturbance.kind,
-            scenario.disturbance.params,
-            n=scenario.fleet.n,
-            seed=scenario.seed,
-            duration=scenario.duration,
-        )
-        self.hydrodynamics = hydrodynamics.Hydrodynamics(self.model, self.index, self.params, self.disturbance)
-        self.hydrodynamics.apply_tau = self.index.actuator is None
-        self._native = None
-        self.hydrodynamics_backend = "numpy"
-        if ph.hydrodynamics == "native":
-            self._native = _checked_native(self.model, self.data, self.hydrodynamics)
-            if self._native is not None:
-                self.hydrodynamics_backend = "native"
-        hydrodynamics.register(self.data, self.hydrodynamics)
-        self._warning_counts = self.data.warning.number  # a view: it follows the counts without a copy
-        self.forward()
-
-    @property
-    def n(self) -> int:
-        return self.index.n
-
-    @property
-    def time(self) -> float:
-        return float(self.data.time)
-
-    def eta(self) -> np.ndarray:
-        """(N, 3): x, y (m), psi (rad), earth frame. psi is continuous (not wrapped)."""
-        return self.data.qpos[self.index.qpos].copy()
-
-    def nu(self) -> np.ndarray:
-        """(N, 3): u, v (m/s), r (rad/s), body frame: nu = R(psi)^T eta_dot, eq. (1)."""
-        psi = self.data.qpos[self.index.qpos[:, 2]]
-        return hydrodynamics.body_velocity(np.cos(psi), np.sin(psi), self.data.qvel[self.index.dof])
-
-    def apply(self, tau: np.ndarray) -> None:
-        """Set the body-frame forces tau (N, 3) = [X, Y, N] (held until changed): on the motors, or, for a fleet built
-        without motors (``physics.actuation = "callback"``), in the buffer the hydrodynamics callback applies."""
-        if self.index.actuator is None:
-            self.hydrodynamics.tau[:] = tau  # in place: the native callback holds this buffer's address
-        else:
-            self.data.ctrl[self.index.actuator] = tau
-
-    def step(self, n: int = 1) -> None:
-        """Advance ``n`` physics steps, with the hydrodynamics callback installed."""
-        with hydrodynamics.installed(self._native):
-            mujoco.mj_step(self.model, self.data, nstep=n)
-
-    def forward(self) -> None:
-        """Recompute derived quantities (qacc included) for the current state, hydrodynamics included."""
-        with hydrodynamics.installed(self._native):
-            mujoco.mj_forward(self.model, self.data)
-
-    def hull_contacts(self) -> int:
-        """Number of active contacts (every geom is a hull, so every contact is between two vessels)."""
-        return int(self.data.ncon)
-
-    def contact_points(self) -> np.ndarray:
-        """(K, 2) positions of the active contacts, m."""
-        return self.data.contact.pos[: self.data.ncon, :2].copy()
-
-    def warned(self) -> bool:
-        """Whether MuJoCo has raised any warning so far: one read of a view on ``mjData.warning[].number``."""
-        return bool(self._warning_counts.any())
-
-    def warnings(self) -> dict[str, int]:
-        """MuJoCo warnings raised so far, by name (empty when there were none)."""
-        return {mujoco.mjtWarning(i).name: int(c) for i, c in enumerate(self._warning_counts) if c}
-
-    def close(self) -> None:
-        hydrodynamics.unregister(self.data)
-        if self._native is not None:
-            from harness import native
-
-            native.unregister(self.data)
-
-
-def _checked_native(model, data, hydro):
-    """The native callback for ``data``, after checking that it gives what the numpy path gives (else None).
-
-    Both paths run on a scratch MjData at a random moving state at t = 0.37 s; qfrc_passive and the mass matrix must
-    agree to 1e-12 (relative to their size) and qacc to 1e-10.
-    """
-    from harness import native
-
-    scratch = mujoco.MjData(model)
-    scratch.qpos[:] = data.qpos
-    rng = np.random.default_rng(12345)
-    scratch.qpos[hydro._psi] += rng.uniform(-np.pi, np.pi, len(hydro._psi))
-    scratch.qvel[:] = rng.uniform(-1.0, 1.0, model.nv)
-    scratch.time = 0.37
-    results = []
-    for use_native in (True, False):
-        cb = native.native_handler(model, scratch, hydro) if use_native else None
-        if use_native and cb is None:
-            return None
-        if not use_native:
-            hydrodynamics.register(scratch, hydro)
-        with hydrodynamics.installed(cb):
-            mujoco.mj_forward(model, scratch)
-        results.append((scratch.qfrc_passive.copy(), scratch.M.copy(), scratch.qacc.copy()))
-        native.unregister(scratch)
-        hydrodynamics.unregister(scratch)
-    (fa, Ma, aa), (fb, Mb, ab) = results
-    scale = 1.0 + max(np.abs(fb).max(), np.abs(Mb).max())
-    if max(np.abs(fa - fb).max(), np.abs(Ma - Mb).max()) > 1e-12 * scale:
-        return None
-    if not np.allclose(aa, ab, rtol=1e-10, atol=1e-12):
-        return None
-    return native.native_handler(model, data, hydro)
-
-
-def nominal_model(params: VesselParameters, known_damping: str = "linear") -> NominalModel:
-    """What the controller is told of the vessel: M and C of eq. (2), and kappa(nu) = -D_L nu (eq. (4)).
-
-    D_L holds the linear damping coefficients only; the nonlinear ones and the disturbance stay unknown.
-    """
-    p = params
-    D_L = -np.array([[p.X_u, 0.0, 0.0], [0.0, p.Y_v, p.Y_r], [0.0, p.N_v, p.N_r]])
-    return NominalModel(p.mass_matrix.copy(), D_L if known_damping == "linear" else np.zeros((3, 3)))
-
-
-def make_controller(scenario: Scenario, params: VesselParameters | None = None):
-    """The controller of a scenario's ``[controller]`` section."""
-    kind, c = scenario.controller.kind, scenario.controller.params
-    if kind == "open_loop":
-        from controllers.open_loop import OpenLoop
-
-        return OpenLoop(c["segments"])
-    if kind in ("region_tracking", "backstepping"):
-        from controllers.potentials import PotentialParams
-        from controllers.region_tracking import Gains, RegionTracking
-
-        fleet = scenario.fleet
-        default_target_gain = 1.0 if c["potentials"] == "smooth" else 0.02
-        potentials = PotentialParams(
-            r0=scenario.target.params["radius"], L=fleet.collision_distance, r=fleet.danger_radius,
-            R=fleet.communication_radius, variant=c["potentials"],
-            target_gain=c["target_gain"] if c["target_gain"] is not None else default_target_gain,
-            heading_gain=c["heading_gain"], region_smoothing=c["region_smoothing"],
-            collision_gain=c["collision_gain"], connectivity_gain=c["connectivity_gain"],
-        )
-        gain_keys = [f for f in Gains.__dataclass_fields__ if f in c]
-        gains = Gains(network=(kind == "region_tracking"), **{k: _plain(c[k]) for k in gain_keys})
-        params = params if params is not None else MODELS[fleet.model]
-        return RegionTracking(potentials, nominal_model(params, c["known_damping"]), gains)
-    raise ValueError(f"unknown controller kind {kind!r}")
-
-
-def _plain(value):
-    return tuple(float(x) for x in value) if isinstance(value, np.ndarray) else value
-
-
-def make_target(scenario: Scenario) -> Target | None:
-    if scenario.target is None:
-        return None
-    return Target(scenario.target.kind, scenario.target.params["radius"], scenario.target.params)
-
-
-@dataclass
-class Fault:
-    """Why a run stopped before its end: ``kind``, the time (s), the vessels concerned (1-based) and a message.
-
-    Kinds: non_finite_state, non_finite_tau, mujoco_warning, mujoco_error (each fails ``bounded``),
-    controller_exception, controller_output, interrupted. Leaving a barrier's domain is not a fault: it fails ``no_collision`` or
-    ``connectivity`` and the run goes on.
-    """
-
-    kind: str
-    time: float
-    vessels: list
-    message: str
-
-    def as_dict(self) -> dict:
-        return {"kind": self.kind, "time": self.time, "vessels": self.vessels, "message": self.message}
+__all__ = ["execute", "run", "RunResult", "Fault", "Trajectory", "NullRecorder", "sigint_flag"]
 
 
 @dataclass
@@ -274,11 +36,12 @@ class RunResult:
 
     scenario: Scenario
     trajectory: Trajectory
-    simulation: Simulation
+    simulation: object  # harness.physics.Simulation, finished
     verdicts: dict
     metrics: dict  # deterministic: the same scenario and seed give the same metrics (summary.json)
     fault: Fault | None = None
     timing: dict = field(default_factory=dict)  # wall time and its breakdown (timing.json): not repeatable
+    controller: dict = field(default_factory=dict)  # which controller ran (summary.json)
 
     @property
     def passed(self) -> bool:
@@ -288,6 +51,7 @@ class RunResult:
         """The content of ``summary.json``."""
         return {
             "scenario": self.scenario.name,
+            "controller": self.controller,
             "passed": self.passed,
             "scenario_warnings": list(self.scenario.warnings),
             "interrupted": self.fault is not None and self.fault.kind == "interrupted",
@@ -334,161 +98,110 @@ class NullRecorder:
     def finish(self, verdicts: dict) -> None: ...
 
 
-def potentials_for(scenario: Scenario, controller):
-    """The potentials V1 is judged and recorded with: the controller's own, else the scenario's geometry with the
-    default (smooth) gains. None without a target."""
-    if scenario.target is None:
-        return None
-    p = getattr(controller, "p", None)
-    if p is not None:
-        return p
-    from controllers.potentials import PotentialParams
+class _RecorderFeed:
+    """The observer that feeds a recorder its samples: the state and tau of each recorded step, the terms of V1 the
+    monitor computed, and ||W_hat|| when the controller offers it (``controller.diagnostics.w_norm``)."""
 
-    f = scenario.fleet
-    return PotentialParams(r0=scenario.target.params["radius"], L=f.collision_distance, r=f.danger_radius,
-                           R=f.communication_radius)
+    timing_key = "recording"
+
+    def __init__(self, recorder, monitor: Monitor, controller):
+        self.recorder, self.monitor, self.controller = recorder, monitor, controller
+
+    def on_step(self, step) -> None:
+        if step.recorded:
+            diag = getattr(self.controller, "diagnostics", None)
+            self.recorder.sample(step.t, step.eta, step.nu, step.tau, None if step.target is None else step.target.q0,
+                                 self.monitor.last_potentials, getattr(diag, "w_norm", None), step.contact_points)
 
 
 def execute(scenario: Scenario, controller=None, *, params: VesselParameters | None = None, recorder=None,
-            on_start=None) -> RunResult:
-    """Run a scenario to its end, judging the verdicts on every control step. ``on_start()`` is called when the
-    model is built and the control loop begins."""
-    from harness.verdicts import Monitor
+            on_start=None, progress=None, check_information_structure: int | None = None) -> RunResult:
+    """Run a scenario to its end, judging the verdicts on every control step.
 
-    import time as _time
-
-    started = _time.perf_counter()
-    sim = Simulation(scenario, params)
+    ``controller`` is a :class:`harness.registry.Made`, any object with ``reset`` and ``act``, or None for the
+    scenario's own (made by the registry). ``params`` overrides the truth model's vessel table (and so the nominal
+    model the controller is told). ``recorder`` gets the samples (:class:`harness.recording.Recorder`);
+    ``progress`` is one more observer (:class:`harness.progress.Progress`). ``check_information_structure = K``
+    adds the ``information_structure`` verdict, checked at K control steps. ``on_start()`` is called when the
+    model is built and the control loop begins.
+    """
+    started = time.perf_counter()
+    if controller is None:
+        controller = make_controller(scenario, params)
+    made = controller if isinstance(controller, Made) else None
+    ctrl = made.controller if made is not None else controller
+    described = made.describe() if made is not None else {
+        "kind": "object", "factory": None, "params": {}, "distribution": None, "version": None,
+        "class": f"{type(ctrl).__module__}.{type(ctrl).__qualname__}"}
     recorder = recorder if recorder is not None else NullRecorder()
+    env = FleetEnv(scenario, params=params)
+    potentials = potentials_for(scenario, ctrl)
+    monitor = Monitor.for_scenario(scenario, env.links, potentials)
+    env.observers = [monitor, _RecorderFeed(recorder, monitor, ctrl)] + ([progress] if progress is not None else [])
+    actor = ctrl
+    if check_information_structure:
+        from harness.conformance import InformationStructureCheck
+
+        actor = InformationStructureCheck(ctrl, n_control=env.n_control, danger_radius=scenario.fleet.danger_radius,
+                                          steps=check_information_structure, seed=scenario.seed)
+    clock = time.perf_counter
+    spent_controller = 0.0
     try:
-        controller = controller if controller is not None else make_controller(scenario, params)
-        target = make_target(scenario)
-        fleet = scenario.fleet
-        info = InformationStructure(fleet.initial_eta[:, :2], fleet.communication_radius, fleet.danger_radius)
-        potentials = potentials_for(scenario, controller)
-        monitor = Monitor(
-            n=sim.n, L=fleet.collision_distance, g_edges=info.g_edges, R=fleet.communication_radius,
-            r0=None if target is None else target.radius, potentials=potentials, **scenario.verdicts,
-        )
-        recorder.start(scenario, info.g_edges, potentials)
-        ph = scenario.physics
-        substeps = int(round(ph.control_period / ph.timestep))
-        per_record = int(round(ph.record_period / ph.control_period))
-        n_control = int(round(scenario.duration / ph.control_period))
-        controller.reset(sim.n, ph.control_period)
-        record_steps = list(range(0, n_control + 1, per_record))
-        if record_steps[-1] != n_control:
-            record_steps.append(n_control)
-        T = len(record_steps)
-        out = Trajectory(np.empty(T), np.empty((T, sim.n, 3)), np.empty((T, sim.n, 3)), np.empty((T, sim.n, 3)),
-                         np.empty((T, 2)) if target is not None else None)
-        limits = fleet.thrust_limits
-        saturated = 0
-        row = 0
-        contacts = 0
-        clock = _time.perf_counter
-        spent = dict.fromkeys(("physics", "observations", "controller", "verdicts", "recording"), 0.0)
+        obs = env.reset()
+        recorder.start(scenario, env.links, potentials)
+        actor.reset(env.n, env.control_period)
         loop_start = clock()
-        fault = None
         if on_start is not None:
             on_start()
         with sigint_flag() as interrupted:
-            for k in range(n_control + 1):
-                t = k * ph.control_period
+            while not env.done:
                 if interrupted():
-                    fault = Fault("interrupted", t, [], "interrupted by SIGINT (Ctrl-C)")
+                    env.stop(Fault("interrupted", env.time, [], "interrupted by SIGINT (Ctrl-C)"))
                     break
-                eta, nu = sim.eta(), sim.nu()
-                tstate = target.state(t) if target is not None else None
                 c0 = clock()
-                obs = info.observe(t, eta, nu, tstate)
-                c1 = clock()
                 try:
-                    tau = np.asarray(controller.act(obs), dtype=float)
+                    tau = np.asarray(actor.act(obs), dtype=float)
                 except Exception as exc:  # the controller under test failed: a result, not a crash of the harness
-                    fault = Fault("controller_exception", t, [], f"the controller raised {type(exc).__name__}: {exc}")
-                    break
-                c2 = clock()
-                spent["observations"] += c1 - c0
-                spent["controller"] += c2 - c1
-                if tau.shape != (sim.n, 3):
-                    fault = Fault("controller_output", t, [], f"tau of shape {tau.shape}, expected ({sim.n}, 3)")
-                    break
-                bad = np.flatnonzero(~np.all(np.isfinite(tau), axis=1))
-                if len(bad):
-                    fault = Fault("non_finite_tau", t, (bad + 1).tolist(), "the controller returned NaN or inf")
-                    break
-                if limits is not None:
-                    clipped = np.clip(tau, -limits, limits)
-                    saturated += int(np.any(clipped != tau, axis=1).sum())
-                    tau = clipped
-                q0 = tstate.q0 if tstate is not None else None
-                c0 = clock()
-                pots = monitor.update(t, eta, nu, tau, q0, None if tstate is None else tstate.eta_d, contacts)
-                spent["verdicts"] += clock() - c0
-                if row < T and record_steps[row] == k:
-                    out.t[row], out.eta[row], out.nu[row], out.tau[row] = t, eta, nu, tau
-                    if target is not None:
-                        out.q0[row] = q0
-                    diag = getattr(controller, "diagnostics", None)
-                    c0 = clock()
-                    recorder.sample(t, eta, nu, tau, q0, pots, getattr(diag, "w_norm", None), sim.contact_points())
-                    spent["recording"] += clock() - c0
-                    row += 1
-                if k == n_control:
-                    break
-                sim.apply(tau)
-                t_next = (k + 1) * ph.control_period
-                c0 = clock()
-                try:
-                    sim.step(substeps)
-                except mujoco.FatalError as exc:  # e.g. out of arena memory for a pile of contacts: no physics follows
-                    fault = Fault("mujoco_error", t_next, [], f"MuJoCo stopped with an error: {str(exc).splitlines()[0]}")
+                    env.stop(Fault("controller_exception", env.time, [],
+                                   f"the controller raised {type(exc).__name__}: {exc}"))
                     break
                 finally:
-                    spent["physics"] += clock() - c0
-                contacts = sim.hull_contacts()
-                if sim.warned():  # MuJoCo resets the state on a bad acceleration: what follows is not the physics
-                    fault = Fault("mujoco_warning", t_next, [], "MuJoCo warned: " + ", ".join(sim.warnings()))
+                    spent_controller += clock() - c0
+                if tau.shape != (env.n, 3):
+                    env.stop(Fault("controller_output", env.time, [], f"tau of shape {tau.shape}, expected ({env.n}, 3)"))
                     break
-                state = np.concatenate([sim.eta(), sim.nu()], axis=1)
-                bad = np.flatnonzero(~np.all(np.isfinite(state), axis=1))
-                if len(bad):
-                    fault = Fault("non_finite_state", t_next, (bad + 1).tolist(), "the state became NaN or inf")
-                    break
-        if fault is not None:
-            monitor.fault(fault)
-            out = out.first(row)
+                obs = env.step(tau)
         loop = clock() - loop_start
         verdicts = monitor.verdicts()
+        if actor is not ctrl:
+            verdict = actor.verdict()
+            if verdict is not None:
+                verdicts[verdict.name] = verdict
         c0 = clock()
         recorder.finish(verdicts)
-        spent["recording"] += clock() - c0
-        wall = _time.perf_counter() - started
+        spent = {"physics": env.timing["physics"], "observations": env.timing["observations"],
+                 "controller": spent_controller - getattr(actor, "spent", 0.0),
+                 "verdicts": env.timing.get("verdicts", 0.0),
+                 "recording": env.timing.get("recording", 0.0) + clock() - c0}
+        if actor is not ctrl:
+            spent["information_structure_check"] = actor.spent
+        wall = time.perf_counter() - started
         spent["other"] = wall - sum(spent.values())  # building the model, state reads, bookkeeping
         spent["loop"] = loop
-        metrics = {
-            "vessels": sim.n,
-            "duration_s": scenario.duration,
-            "control_steps": n_control,
-            "physics_steps": n_control * substeps,
-            "hydrodynamics_backend": sim.hydrodynamics_backend,
-            "mujoco_warnings": sim.warnings(),
-            "max_abs_tau": np.abs(out.tau).max(axis=(0, 1)).tolist() if len(out.t) else None,
-            "saturated_fraction": saturated / max(1, (n_control + 1) * sim.n),
-        }
-        if target is not None and len(out.t):
-            dist = np.linalg.norm(out.eta[-1, :, :2] - out.q0[-1], axis=1)
+        trajectory = env.trajectory()
+        metrics = env.metrics()
+        if scenario.target is not None and len(trajectory.t):
+            dist = np.linalg.norm(trajectory.eta[-1, :, :2] - trajectory.q0[-1], axis=1)
             metrics["final_distance_to_q0"] = dist.tolist()
-        if fault is not None:
-            metrics["stopped_at_s"] = fault.time
+        if env.fault is not None:
+            metrics["stopped_at_s"] = env.fault.time
         timing = {"wall_time_s": round(wall, 3), "time_breakdown_s": {k: round(v, 3) for k, v in spent.items()}}
-        return RunResult(scenario, out, sim, verdicts, metrics, fault, timing)
+        return RunResult(scenario, trajectory, env.simulation, verdicts, metrics, env.fault, timing, described)
     finally:
-        sim.close()
+        env.close()
 
 
-def run(scenario: Scenario, controller=None, *, params: VesselParameters | None = None) -> tuple[Trajectory, Simulation]:
+def run(scenario: Scenario, controller=None, *, params: VesselParameters | None = None) -> tuple[Trajectory, object]:
     """Run a scenario to its end; return the sampled trajectory and the (finished) simulation."""
     result = execute(scenario, controller, params=params)
     return result.trajectory, result.simulation

@@ -77,3 +77,10 @@ class Target:
         q, dq, ddq, dddq = self.derivatives(t)
         psi, dpsi, ddpsi = self.heading(t, dq, ddq, dddq)
         return TargetState(float(t), q, dq, ddq, dddq, psi, dpsi, ddpsi, self.radius)
+
+
+def target_of(scenario) -> Target | None:
+    """The :class:`Target` of a scenario's ``[target]`` section, or None when it has none."""
+    if scenario.target is None:
+        return None
+    return Target(scenario.target.kind, scenario.target.params["radius"], scenario.target.params)

@@ -41,8 +41,34 @@ def _json_number(x: float):
     return x if math.isfinite(x) else ("inf" if x > 0 else "-inf" if x < 0 else "nan")
 
 
+def potentials_for(scenario, controller):
+    """The potentials V1 is judged and recorded with: the controller's own, else the scenario's geometry with the
+    default (smooth) gains. None without a target."""
+    if scenario.target is None:
+        return None
+    p = getattr(controller, "p", None)
+    if p is not None:
+        return p
+    f = scenario.fleet
+    return PotentialParams(r0=scenario.target.params["radius"], L=f.collision_distance, r=f.danger_radius,
+                           R=f.communication_radius)
+
+
 class Monitor:
-    """Accumulates what the verdicts need, one control step at a time (vessels are numbered from 1 in reports)."""
+    """Accumulates what the verdicts need, one control step at a time (vessels are numbered from 1 in reports).
+
+    An observer of :class:`harness.env.FleetEnv`: :meth:`on_step` judges each step, :meth:`on_fault` a fault.
+    """
+
+    timing_key = "verdicts"
+
+    @classmethod
+    def for_scenario(cls, scenario, g_edges: np.ndarray, potentials: PotentialParams | None) -> "Monitor":
+        """The monitor of a scenario's claims, with its initial links G (eq. (5)) and the potentials of V1."""
+        fleet = scenario.fleet
+        return cls(n=fleet.n, L=fleet.collision_distance, g_edges=g_edges, R=fleet.communication_radius,
+                   r0=None if scenario.target is None else scenario.target.params["radius"], potentials=potentials,
+                   **scenario.verdicts)
 
     def __init__(self, *, n: int, L: float, g_edges: np.ndarray, R: float | None, r0: float | None,
                  settle_time: float, region_tolerance: float, bound: float, potentials: PotentialParams | None):
@@ -67,6 +93,16 @@ class Monitor:
         self.fault_detail = None
         self.first_collision = None  # (t, pair): the first step with ||q_i - q_j|| <= L (P_ij's domain left)
         self.first_break = None  # (t, link): the first step with a link >= R (Q_ij's domain left)
+        self.last_potentials = None  # the terms of V1 at the last step judged (for the recorder)
+
+    def on_step(self, step) -> None:
+        """Judge a :class:`harness.env.Step`."""
+        target = step.target
+        self.last_potentials = self.update(step.t, step.eta, step.nu, step.tau, None if target is None else target.q0,
+                                           None if target is None else target.eta_d, step.contacts)
+
+    def on_fault(self, fault) -> None:
+        self.fault(fault)
 
     def update(self, t: float, eta: np.ndarray, nu: np.ndarray, tau: np.ndarray, q0: np.ndarray | None,
                eta_d: np.ndarray | None, contacts: int) -> dict | None:
@@ -123,6 +159,20 @@ class Monitor:
             self.finite = False
             self.first_nonfinite = fault.time
             self.fault_detail = fault.as_dict()
+
+    def margins(self) -> dict[str, float]:
+        """The margin of every verdict that applies, as :meth:`verdicts` would give it if the run ended now (without
+        the details): before ``settle_time``, region_tracking is judged at the last step, as for a short run."""
+        out = {}
+        if self.n > 1 and self.min_gap[1] is not None:
+            out["no_collision"] = self.min_gap[0] - self.L
+        if self.R is not None and len(self.g_edges) and self.max_link[1] is not None:
+            out["connectivity"] = self.R - self.max_link[0]
+        if self.r0 is not None and self.last_dist is not None:
+            worst = self.max_dist_settled if self.settled_steps else self.last_dist
+            out["region_tracking"] = self.r0 + self.region_tolerance - float(worst.max())
+        out["bounded"] = math.log10(self.bound / max(self.largest, 1e-300)) if self.finite else -math.inf
+        return out
 
     def verdicts(self) -> dict[str, Verdict]:
         out: dict[str, Verdict] = {}

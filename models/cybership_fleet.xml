@@ -2,124 +2,113 @@
 <mujoco model="cybership_fleet">
   <compiler angle="radian"/>
   <option timestep="0.001" gravity="0 0 0" integrator="RK4"/>
-  <default>
-    <default class="/"/>
-    <default class="vessel_1/"/>
-    <default class="vessel_2/"/>
-    <default class="vessel_3/"/>
-    <default class="vessel_4/"/>
-    <default class="vessel_5/"/>
-    <default class="vessel_6/"/>
-    <default class="vessel_7/"/>
-    <default class="vessel_8/"/>
-  </default>
   <worldbody>
     <body name="vessel_1/">
       <body name="vessel_1/hull" simple="false">
-        <joint name="vessel_1/x" class="vessel_1/" type="slide" axis="1 0 0"/>
-        <joint name="vessel_1/y" class="vessel_1/" type="slide" axis="0 1 0"/>
-        <joint name="vessel_1/yaw" class="vessel_1/" type="hinge" axis="0 0 1"/>
+        <joint name="vessel_1/x" type="slide" axis="1 0 0"/>
+        <joint name="vessel_1/y" type="slide" axis="0 1 0"/>
+        <joint name="vessel_1/yaw" type="hinge" axis="0 0 1"/>
         <inertial pos="0.045999999999999999 0 0" mass="23.800000000000001" diaginertia="1.7096392 1.7096392 1.7096392"/>
-        <geom name="vessel_1/hull" class="vessel_1/" type="box" size="0.62749999999999995 0.14499999999999999 0.050000000000000003" rgba="0.84999999999999998 0.55000000000000004 0.14999999999999999 1"/>
-        <site name="vessel_1/co" class="vessel_1/" size="0.02"/>
+        <geom name="vessel_1/hull" type="box" size="0.62749999999999995 0.14499999999999999 0.050000000000000003" rgba="0.84999999999999998 0.55000000000000004 0.14999999999999999 1"/>
+        <site name="vessel_1/co" size="0.02"/>
       </body>
     </body>
     <body name="vessel_2/">
       <body name="vessel_2/hull" simple="false">
-        <joint name="vessel_2/x" class="vessel_2/" type="slide" axis="1 0 0"/>
-        <joint name="vessel_2/y" class="vessel_2/" type="slide" axis="0 1 0"/>
-        <joint name="vessel_2/yaw" class="vessel_2/" type="hinge" axis="0 0 1"/>
+        <joint name="vessel_2/x" type="slide" axis="1 0 0"/>
+        <joint name="vessel_2/y" type="slide" axis="0 1 0"/>
+        <joint name="vessel_2/yaw" type="hinge" axis="0 0 1"/>
         <inertial pos="0.045999999999999999 0 0" mass="23.800000000000001" diaginertia="1.7096392 1.7096392 1.7096392"/>
-        <geom name="vessel_2/hull" class="vessel_2/" type="box" size="0.62749999999999995 0.14499999999999999 0.050000000000000003" rgba="0.84999999999999998 0.55000000000000004 0.14999999999999999 1"/>
-        <site name="vessel_2/co" class="vessel_2/" size="0.02"/>
+        <geom name="vessel_2/hull" type="box" size="0.62749999999999995 0.14499999999999999 0.050000000000000003" rgba="0.84999999999999998 0.55000000000000004 0.14999999999999999 1"/>
+        <site name="vessel_2/co" size="0.02"/>
       </body>
     </body>
     <body name="vessel_3/">
       <body name="vessel_3/hull" simple="false">
-        <joint name="vessel_3/x" class="vessel_3/" type="slide" axis="1 0 0"/>
-        <joint name="vessel_3/y" class="vessel_3/" type="slide" axis="0 1 0"/>
-        <joint name="vessel_3/yaw" class="vessel_3/" type="hinge" axis="0 0 1"/>
+        <joint name="vessel_3/x" type="slide" axis="1 0 0"/>
+        <joint name="vessel_3/y" type="slide" axis="0 1 0"/>
+        <joint name="vessel_3/yaw" type="hinge" axis="0 0 1"/>
         <inertial pos="0.045999999999999999 0 0" mass="23.800000000000001" diaginertia="1.7096392 1.7096392 1.7096392"/>
-        <geom name="vessel_3/hull" class="vessel_3/" type="box" size="0.62749999999999995 0.14499999999999999 0.050000000000000003" rgba="0.84999999999999998 0.55000000000000004 0.14999999999999999 1"/>
-        <site name="vessel_3/co" class="vessel_3/" size="0.02"/>
+        <geom name="vessel_3/hull" type="box" size="0.62749999999999995 0.14499999999999999 0.050000000000000003" rgba="0.84999999999999998 0.55000000000000004 0.14999999999999999 1"/>
+        <site name="vessel_3/co" size="0.02"/>
       </body>
     </body>
     <body name="vessel_4/">
       <body name="vessel_4/hull" simple="false">
-        <joint name="vessel_4/x" class="vessel_4/" type="slide" axis="1 0 0"/>
-        <joint name="vessel_4/y" class="vessel_4/" type="slide" axis="0 1 0"/>
-        <joint name="vessel_4/yaw" class="vessel_4/" type="hinge" axis="0 0 1"/>
+        <joint name="vessel_4/x" type="slide" axis="1 0 0"/>
+        <joint name="vessel_4/y" type="slide" axis="0 1 0"/>
+        <joint name="vessel_4/yaw" type="hinge" axis="0 0 1"/>
         <inertial pos="0.045999999999999999 0 0" mass="23.800000000000001" diaginertia="1.7096392 1.7096392 1.7096392"/>
-        <geom name="vessel_4/hull" class="vessel_4/" type="box" size="0.62749999999999995 0.14499999999999999 0.050000000000000003" rgba="0.84999999999999998 0.55000000000000004 0.14999999999999999 1"/>
-        <site name="vessel_4/co" class="vessel_4/" size="0.02"/>
+        <geom name="vessel_4/hull" type="box" size="0.62749999999999995 0.14499999999999999 0.050000000000000003" rgba="0.84999999999999998 0.55000000000000004 0.14999999999999999 1"/>
+        <site name="vessel_4/co" size="0.02"/>
       </body>
     </body>
     <body name="vessel_5/">
       <body name="vessel_5/hull" simple="false">
-        <joint name="vessel_5/x" class="vessel_5/" type="slide" axis="1 0 0"/>
-        <joint name="vessel_5/y" class="vessel_5/" type="slide" axis="0 1 0"/>
-        <joint name="vessel_5/yaw" class="vessel_5/" type="hinge" axis="0 0 1"/>
+        <joint name="vessel_5/x" type="slide" axis="1 0 0"/>
+        <joint name="vessel_5/y" type="slide" axis="0 1 0"/>
+        <joint name="vessel_5/yaw" type="hinge" axis="0 0 1"/>
         <inertial pos="0.045999999999999999 0 0" mass="23.800000000000001" diaginertia="1.7096392 1.7096392 1.7096392"/>
-        <geom name="vessel_5/hull" class="vessel_5/" type="box" size="0.62749999999999995 0.14499999999999999 0.050000000000000003" rgba="0.84999999999999998 0.55000000000000004 0.14999999999999999 1"/>
-        <site name="vessel_5/co" class="vessel_5/" size="0.02"/>
+        <geom name="vessel_5/hull" type="box" size="0.62749999999999995 0.14499999999999999 0.050000000000000003" rgba="0.84999999999999998 0.55000000000000004 0.14999999999999999 1"/>
+        <site name="vessel_5/co" size="0.02"/>
       </body>
     </body>
     <body name="vessel_6/">
       <body name="vessel_6/hull" simple="false">
-        <joint name="vessel_6/x" class="vessel_6/" type="slide" axis="1 0 0"/>
-        <joint name="vessel_6/y" class="vessel_6/" type="slide" axis="0 1 0"/>
-        <joint name="vessel_6/yaw" class="vessel_6/" type="hinge" axis="0 0 1"/>
+        <joint name="vessel_6/x" type="slide" axis="1 0 0"/>
+        <joint name="vessel_6/y" type="slide" axis="0 1 0"/>
+        <joint name="vessel_6/yaw" type="hinge" axis="0 0 1"/>
         <inertial pos="0.045999999999999999 0 0" mass="23.800000000000001" diaginertia="1.7096392 1.7096392 1.7096392"/>
-        <geom name="vessel_6/hull" class="vessel_6/" type="box" size="0.62749999999999995 0.14499999999999999 0.050000000000000003" rgba="0.84999999999999998 0.55000000000000004 0.14999999999999999 1"/>
-        <site name="vessel_6/co" class="vessel_6/" size="0.02"/>
+        <geom name="vessel_6/hull" type="box" size="0.62749999999999995 0.14499999999999999 0.050000000000000003" rgba="0.84999999999999998 0.55000000000000004 0.14999999999999999 1"/>
+        <site name="vessel_6/co" size="0.02"/>
       </body>
     </body>
     <body name="vessel_7/">
       <body name="vessel_7/hull" simple="false">
-        <joint name="vessel_7/x" class="vessel_7/" type="slide" axis="1 0 0"/>
-        <joint name="vessel_7/y" class="vessel_7/" type="slide" axis="0 1 0"/>
-        <joint name="vessel_7/yaw" class="vessel_7/" type="hinge" axis="0 0 1"/>
+        <joint name="vessel_7/x" type="slide" axis="1 0 0"/>
+        <joint name="vessel_7/y" type="slide" axis="0 1 0"/>
+        <joint name="vessel_7/yaw" type="hinge" axis="0 0 1"/>
         <inertial pos="0.045999999999999999 0 0" mass="23.800000000000001" diaginertia="1.7096392 1.7096392 1.7096392"/>
-        <geom name="vessel_7/hull" class="vessel_7/" type="box" size="0.62749999999999995 0.14499999999999999 0.050000000000000003" rgba="0.84999999999999998 0.55000000000000004 0.14999999999999999 1"/>
-        <site name="vessel_7/co" class="vessel_7/" size="0.02"/>
+        <geom name="vessel_7/hull" type="box" size="0.62749999999999995 0.14499999999999999 0.050000000000000003" rgba="0.84999999999999998 0.55000000000000004 0.14999999999999999 1"/>
+        <site name="vessel_7/co" size="0.02"/>
       </body>
     </body>
     <body name="vessel_8/">
       <body name="vessel_8/hull" simple="false">
-        <joint name="vessel_8/x" class="vessel_8/" type="slide" axis="1 0 0"/>
-        <joint name="vessel_8/y" class="vessel_8/" type="slide" axis="0 1 0"/>
-        <joint name="vessel_8/yaw" class="vessel_8/" type="hinge" axis="0 0 1"/>
+        <joint name="vessel_8/x" type="slide" axis="1 0 0"/>
+        <joint name="vessel_8/y" type="slide" axis="0 1 0"/>
+        <joint name="vessel_8/yaw" type="hinge" axis="0 0 1"/>
         <inertial pos="0.045999999999999999 0 0" mass="23.800000000000001" diaginertia="1.7096392 1.7096392 1.7096392"/>
-        <geom name="vessel_8/hull" class="vessel_8/" type="box" size="0.62749999999999995 0.14499999999999999 0.050000000000000003" rgba="0.84999999999999998 0.55000000000000004 0.14999999999999999 1"/>
-        <site name="vessel_8/co" class="vessel_8/" size="0.02"/>
+        <geom name="vessel_8/hull" type="box" size="0.62749999999999995 0.14499999999999999 0.050000000000000003" rgba="0.84999999999999998 0.55000000000000004 0.14999999999999999 1"/>
+        <site name="vessel_8/co" size="0.02"/>
       </body>
     </body>
   </worldbody>
   <actuator>
-    <motor name="vessel_1/tau_X" class="vessel_1/" ctrllimited="false" gear="1 0 0 0 0 0" site="vessel_1/co"/>
-    <motor name="vessel_1/tau_Y" class="vessel_1/" ctrllimited="false" gear="0 1 0 0 0 0" site="vessel_1/co"/>
-    <motor name="vessel_1/tau_N" class="vessel_1/" ctrllimited="false" gear="0 0 0 0 0 1" site="vessel_1/co"/>
-    <motor name="vessel_2/tau_X" class="vessel_2/" ctrllimited="false" gear="1 0 0 0 0 0" site="vessel_2/co"/>
-    <motor name="vessel_2/tau_Y" class="vessel_2/" ctrllimited="false" gear="0 1 0 0 0 0" site="vessel_2/co"/>
-    <motor name="vessel_2/tau_N" class="vessel_2/" ctrllimited="false" gear="0 0 0 0 0 1" site="vessel_2/co"/>
-    <motor name="vessel_3/tau_X" class="vessel_3/" ctrllimited="false" gear="1 0 0 0 0 0" site="vessel_3/co"/>
-    <motor name="vessel_3/tau_Y" class="vessel_3/" ctrllimited="false" gear="0 1 0 0 0 0" site="vessel_3/co"/>
-    <motor name="vessel_3/tau_N" class="vessel_3/" ctrllimited="false" gear="0 0 0 0 0 1" site="vessel_3/co"/>
-    <motor name="vessel_4/tau_X" class="vessel_4/" ctrllimited="false" gear="1 0 0 0 0 0" site="vessel_4/co"/>
-    <motor name="vessel_4/tau_Y" class="vessel_4/" ctrllimited="false" gear="0 1 0 0 0 0" site="vessel_4/co"/>
-    <motor name="vessel_4/tau_N" class="vessel_4/" ctrllimited="false" gear="0 0 0 0 0 1" site="vessel_4/co"/>
-    <motor name="vessel_5/tau_X" class="vessel_5/" ctrllimited="false" gear="1 0 0 0 0 0" site="vessel_5/co"/>
-    <motor name="vessel_5/tau_Y" class="vessel_5/" ctrllimited="false" gear="0 1 0 0 0 0" site="vessel_5/co"/>
-    <motor name="vessel_5/tau_N" class="vessel_5/" ctrllimited="false" gear="0 0 0 0 0 1" site="vessel_5/co"/>
-    <motor name="vessel_6/tau_X" class="vessel_6/" ctrllimited="false" gear="1 0 0 0 0 0" site="vessel_6/co"/>
-    <motor name="vessel_6/tau_Y" class="vessel_6/" ctrllimited="false" gear="0 1 0 0 0 0" site="vessel_6/co"/>
-    <motor name="vessel_6/tau_N" class="vessel_6/" ctrllimited="false" gear="0 0 0 0 0 1" site="vessel_6/co"/>
-    <motor name="vessel_7/tau_X" class="vessel_7/" ctrllimited="false" gear="1 0 0 0 0 0" site="vessel_7/co"/>
-    <motor name="vessel_7/tau_Y" class="vessel_7/" ctrllimited="false" gear="0 1 0 0 0 0" site="vessel_7/co"/>
-    <motor name="vessel_7/tau_N" class="vessel_7/" ctrllimited="false" gear="0 0 0 0 0 1" site="vessel_7/co"/>
-    <motor name="vessel_8/tau_X" class="vessel_8/" ctrllimited="false" gear="1 0 0 0 0 0" site="vessel_8/co"/>
-    <motor name="vessel_8/tau_Y" class="vessel_8/" ctrllimited="false" gear="0 1 0 0 0 0" site="vessel_8/co"/>
-    <motor name="vessel_8/tau_N" class="vessel_8/" ctrllimited="false" gear="0 0 0 0 0 1" site="vessel_8/co"/>
+    <motor name="vessel_1/tau_X" ctrllimited="false" gear="1 0 0 0 0 0" site="vessel_1/co"/>
+    <motor name="vessel_1/tau_Y" ctrllimited="false" gear="0 1 0 0 0 0" site="vessel_1/co"/>
+    <motor name="vessel_1/tau_N" ctrllimited="false" gear="0 0 0 0 0 1" site="vessel_1/co"/>
+    <motor name="vessel_2/tau_X" ctrllimited="false" gear="1 0 0 0 0 0" site="vessel_2/co"/>
+    <motor name="vessel_2/tau_Y" ctrllimited="false" gear="0 1 0 0 0 0" site="vessel_2/co"/>
+    <motor name="vessel_2/tau_N" ctrllimited="false" gear="0 0 0 0 0 1" site="vessel_2/co"/>
+    <motor name="vessel_3/tau_X" ctrllimited="false" gear="1 0 0 0 0 0" site="vessel_3/co"/>
+    <motor name="vessel_3/tau_Y" ctrllimited="false" gear="0 1 0 0 0 0" site="vessel_3/co"/>
+    <motor name="vessel_3/tau_N" ctrllimited="false" gear="0 0 0 0 0 1" site="vessel_3/co"/>
+    <motor name="vessel_4/tau_X" ctrllimited="false" gear="1 0 0 0 0 0" site="vessel_4/co"/>
+    <motor name="vessel_4/tau_Y" ctrllimited="false" gear="0 1 0 0 0 0" site="vessel_4/co"/>
+    <motor name="vessel_4/tau_N" ctrllimited="false" gear="0 0 0 0 0 1" site="vessel_4/co"/>
+    <motor name="vessel_5/tau_X" ctrllimited="false" gear="1 0 0 0 0 0" site="vessel_5/co"/>
+    <motor name="vessel_5/tau_Y" ctrllimited="false" gear="0 1 0 0 0 0" site="vessel_5/co"/>
+    <motor name="vessel_5/tau_N" ctrllimited="false" gear="0 0 0 0 0 1" site="vessel_5/co"/>
+    <motor name="vessel_6/tau_X" ctrllimited="false" gear="1 0 0 0 0 0" site="vessel_6/co"/>
+    <motor name="vessel_6/tau_Y" ctrllimited="false" gear="0 1 0 0 0 0" site="vessel_6/co"/>
+    <motor name="vessel_6/tau_N" ctrllimited="false" gear="0 0 0 0 0 1" site="vessel_6/co"/>
+    <motor name="vessel_7/tau_X" ctrllimited="false" gear="1 0 0 0 0 0" site="vessel_7/co"/>
+    <motor name="vessel_7/tau_Y" ctrllimited="false" gear="0 1 0 0 0 0" site="vessel_7/co"/>
+    <motor name="vessel_7/tau_N" ctrllimited="false" gear="0 0 0 0 0 1" site="vessel_7/co"/>
+    <motor name="vessel_8/tau_X" ctrllimited="false" gear="1 0 0 0 0 0" site="vessel_8/co"/>
+    <motor name="vessel_8/tau_Y" ctrllimited="false" gear="0 1 0 0 0 0" site="vessel_8/co"/>
+    <motor name="vessel_8/tau_N" ctrllimited="false" gear="0 0 0 0 0 1" site="vessel_8/co"/>
   </actuator>
   <keyframe>
     <key name="initial" qpos="-5 0 0 -3.5 2 0 -2.5 0 0 0 0 0 2.5 0 0 5 0 0 3.5 -2 0 3.5 -4.5 0" qvel="0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0"/>

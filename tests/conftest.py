@@ -13,20 +13,21 @@ for _var in ("XDG_CONFIG_HOME", "XDG_DATA_HOME", "XDG_CACHE_HOME"):
 
 import pytest  # noqa: E402
 
-from harness import runner  # noqa: E402
+from harness import physics, runner  # noqa: E402
+from harness.registry import make_controller  # noqa: E402
 
 
 @pytest.fixture(autouse=True)
 def no_mujoco_warnings(monkeypatch):
     """Fail any test in which a simulation raised a MuJoCo warning (as Menagerie's model tests do)."""
-    created: list[runner.Simulation] = []
-    original = runner.Simulation.__init__
+    created: list[physics.Simulation] = []
+    original = physics.Simulation.__init__
 
     def tracking_init(self, *args, **kwargs):
         original(self, *args, **kwargs)
         created.append(self)
 
-    monkeypatch.setattr(runner.Simulation, "__init__", tracking_init)
+    monkeypatch.setattr(physics.Simulation, "__init__", tracking_init)
     yield
     for sim in created:
         assert sim.warnings() == {}, f"MuJoCo warnings in {sim.scenario.name}: {sim.warnings()}"
@@ -44,7 +45,7 @@ def paper_result():
     from harness.scenario import load
 
     scenario = load(bundled_scenarios()["paper_2014"])
-    ctrl = runner.make_controller(scenario)
+    ctrl = make_controller(scenario).controller
     norms = []
     original = ctrl.act
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from harness import runner
+from harness import physics, runner
 from tests.reference import single_vessel_scenario
 
 A = single_vessel_scenario((0, 0, 0), (0, 0, 0), [(0.0, (2.0, 0.5, 0.3))], 5.0,
@@ -15,7 +15,7 @@ STEPS = 500
 
 
 def _alone(scenario):
-    sim = runner.Simulation(scenario)
+    sim = physics.Simulation(scenario)
     sim.apply(scenario.controller.params["segments"][0][1] * np.ones((1, 3)))
     states = []
     for _ in range(STEPS):
@@ -35,7 +35,7 @@ def test_two_simulations_run_one_after_the_other_match_each_run_alone():
 
 def test_two_simulations_interleaved_step_by_step_match_each_run_alone():
     a_alone, b_alone = _alone(A), _alone(B)
-    sims = [runner.Simulation(A), runner.Simulation(B)]
+    sims = [physics.Simulation(A), physics.Simulation(B)]
     for sim, sc in zip(sims, (A, B)):
         sim.apply(sc.controller.params["segments"][0][1] * np.ones((1, 3)))
     out = [[], []]

@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from harness import hydrodynamics, runner
+from harness import hydrodynamics, physics
 from harness.fleet import FLEET_FILE, PAPER_INITIAL_ETA, VESSEL_FILE, FleetIndex, generated_models
 from harness.params import CYBERSHIP2 as P
 from harness.resources import models_dir
@@ -129,7 +129,7 @@ def test_the_callback_touches_only_registered_simulations():
 def _one_vessel(psi, nu=(0.0, 0.0, 0.0), disturbance=None):
     dist = {"kind": "constant", "force": disturbance} if disturbance is not None else None
     scenario = single_vessel_scenario((0.0, 0.0, psi), tuple(nu), [(0.0, (0.0, 0.0, 0.0))], 1.0, disturbance=dist)
-    return runner.Simulation(scenario)
+    return physics.Simulation(scenario)
 
 
 def test_models_readme_gives_the_parameter_table_as_it_is():

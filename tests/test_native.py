@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from harness import native, runner
+from harness import native, physics, runner
 from tests.reference import single_vessel_scenario
 
 DISTURBANCES = {
@@ -40,7 +40,7 @@ def test_a_fleet_interleaved_with_a_numpy_simulation_matches_each_alone():
     a = _with_backend(single_vessel_scenario((0, 0, 0), (0, 0, 0), [(0.0, (2.0, 0.5, 0.3))], 2.0), "native")
     b = _with_backend(single_vessel_scenario((3, 1, 1.0), (0.4, 0.1, -0.1), [(0.0, (-1.0, 0.2, -0.2))], 2.0), "numpy")
     alone = [runner.run(s)[0].eta for s in (a, b)]
-    sims = [runner.Simulation(s) for s in (a, b)]
+    sims = [physics.Simulation(s) for s in (a, b)]
     for sim, s in zip(sims, (a, b)):
         sim.apply(np.array([s.controller.params["segments"][0][1]]))
     for _ in range(200):
@@ -61,7 +61,7 @@ def test_the_harness_falls_back_to_numpy_when_a_check_fails(monkeypatch):
 def test_the_time_offset_is_found_and_verified():
     import mujoco
 
-    sim = runner.Simulation(single_vessel_scenario((0, 0, 0), (0, 0, 0), [(0.0, (0.0, 0.0, 0.0))], 1.0))
+    sim = physics.Simulation(single_vessel_scenario((0, 0, 0), (0, 0, 0), [(0.0, (0.0, 0.0, 0.0))], 1.0))
     offset = native._find_time_offset(sim.data)
     assert offset is not None and offset % 8 == 0
     sim.data.time = 42.125

@@ -17,8 +17,10 @@ from controllers.potentials import fleet_potentials
 from harness import runner
 from harness.neighbours import InformationStructure
 from harness.recording import Recorder, hull_outline
+from harness.registry import make_controller
 from harness.resources import bundled_scenarios
 from harness.scenario import parse
+from harness.target import target_of
 
 
 @pytest.fixture(scope="module")
@@ -53,9 +55,9 @@ def test_logged_series_equal_the_runs_arrays(recorded):
     np.testing.assert_allclose(t, traj.t, atol=1e-9)  # the duration timeline is quantised to 1 ns
     np.testing.assert_array_equal(np.array(tau_x)[:, 0], traj.tau[:, 2, 0])
     # V1, recomputed here from the trajectory and the target, independently of the recorder
-    target = runner.make_target(scenario)
+    target = target_of(scenario)
     g = InformationStructure(scenario.fleet.initial_eta[:, :2], 3.0, 2.0).g_edges
-    ctrl_p = runner.make_controller(scenario).p
+    ctrl_p = make_controller(scenario).controller.p
     v1 = [fleet_potentials(ctrl_p, traj.eta[k], target.state(tk).eta_d, g)["V1"] for k, tk in enumerate(traj.t)]
     _, logged_v1 = _columns(path, "/potentials/V1")
     np.testing.assert_allclose(np.array(logged_v1)[:, 0], v1, rtol=1e-12)

@@ -13,16 +13,18 @@ from controllers.rbf import RBFNetwork, adapt
 from harness import runner
 from harness.neighbours import InformationStructure
 from harness.params import CYBERSHIP2
+from harness.registry import make_controller
 from harness.resources import bundled_scenarios
 from harness.scenario import load
+from harness.target import target_of
 
 PAPER = load(bundled_scenarios()["paper_2014"])
 
 
 def _setup(scenario=PAPER, seed=1):
-    ctrl = runner.make_controller(scenario)
+    ctrl = make_controller(scenario).controller
     ctrl.reset(scenario.fleet.n, scenario.physics.control_period)
-    target = runner.make_target(scenario)
+    target = target_of(scenario)
     info = InformationStructure(scenario.fleet.initial_eta[:, :2], scenario.fleet.communication_radius,
                                 scenario.fleet.danger_radius)
     rng = np.random.default_rng(seed)
@@ -108,8 +110,8 @@ def test_the_controller_knows_only_the_nominal_model():
     _, target, info, eta, nu = _setup()
     obs = info.observe(1.0, eta, nu, target.state(1.0))
     other_truth = CYBERSHIP2.replace(X_uuu=-50.0, Y_absv_v=-1.0, N_absr_r=-9.0, N_absv_v=0.0)
-    a = runner.make_controller(PAPER)
-    b = runner.make_controller(PAPER, params=other_truth)
+    a = make_controller(PAPER).controller
+    b = make_controller(PAPER, params=other_truth).controller
     for c in (a, b):
         c.reset(obs.n, 0.01)
     np.testing.assert_array_equal(a.act(obs), b.act(obs))

@@ -1,0 +1,164 @@
+"""The physics: one fleet in MuJoCo with the hydrodynamics of eq. (2), and the checks that its native callback is right.
+
+:class:`Simulation` owns an ``MjModel`` and ``MjData`` built from a scenario (:mod:`harness.fleet`), the hydrodynamics
+callback (:mod:`harness.hydrodynamics`, compiled in :mod:`harness.native`) and the disturbance. It reads the state
+as eta and nu (eq. (1)), takes body-frame tau, and steps. It knows nothing of controllers, verdicts or recordings:
+:class:`harness.env.FleetEnv` wraps it for them.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import mujoco
+import numpy as np
+
+from harness import hydrodynamics
+from harness.disturbances import make_disturbance
+from harness.fleet import FleetIndex, build_fleet, fleet_text
+from harness.params import MODELS, VesselParameters
+
+if TYPE_CHECKING:
+    from harness.scenario import Scenario
+
+
+def compile_model(scenario, params: VesselParameters | None = None) -> "mujoco.MjModel":
+    """The scenario's fleet as a compiled ``MjModel``: its vessels at their initial state (keyframe ``initial``), its
+    timestep and integrator, and contacts disabled when ``physics.contacts`` is false."""
+    params = params if params is not None else MODELS[scenario.fleet.model]
+    ph = scenario.physics
+    arena = build_fleet(scenario.fleet.initial_eta, scenario.fleet.initial_nu, params, timestep=ph.timestep,
+                        integrator=ph.integrator, actuators=ph.actuation == "actuators")
+    model = mujoco.MjModel.from_xml_string(fleet_text(arena))
+    if not ph.contacts:
+        model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+    return model
+
+
+class Simulation:
+    """One fleet in MuJoCo with the hydrodynamics of eq. (2): state access, forces in, steps.
+
+    ``params`` overrides the scenario's vessel table (used by tests for decoupled test vessels). ``model`` is a
+    compiled model of the same scenario to reuse (:func:`compile_model`); building one takes most of the start-up.
+    """
+
+    def __init__(self, scenario: Scenario, params: VesselParameters | None = None, *, model=None):
+        self.scenario = scenario
+        self.params = params if params is not None else MODELS[scenario.fleet.model]
+        ph = scenario.physics
+        self.model = model if model is not None else compile_model(scenario, self.params)
+        self.data = mujoco.MjData(self.model)
+        self.index = FleetIndex.from_model(self.model)
+        key = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_KEY, "initial")
+        mujoco.mj_resetDataKeyframe(self.model, self.data, key)
+        self.disturbance = make_disturbance(
+            scenario.disturbance.kind,
+            scenario.disturbance.params,
+            n=scenario.fleet.n,
+            seed=scenario.seed,
+            duration=scenario.duration,
+        )
+        self.hydrodynamics = hydrodynamics.Hydrodynamics(self.model, self.index, self.params, self.disturbance)
+        self.hydrodynamics.apply_tau = self.index.actuator is None
+        self._native = None
+        self.hydrodynamics_backend = "numpy"
+        if ph.hydrodynamics == "native":
+            self._native = _checked_native(self.model, self.data, self.hydrodynamics)
+            if self._native is not None:
+                self.hydrodynamics_backend = "native"
+        hydrodynamics.register(self.data, self.hydrodynamics)
+        self._warning_counts = self.data.warning.number  # a view: it follows the counts without a copy
+        self.forward()
+
+    @property
+    def n(self) -> int:
+        return self.index.n
+
+    @property
+    def time(self) -> float:
+        return float(self.data.time)
+
+    def eta(self) -> np.ndarray:
+        """(N, 3): x, y (m), psi (rad), earth frame. psi is continuous (not wrapped)."""
+        return self.data.qpos[self.index.qpos].copy()
+
+    def nu(self) -> np.ndarray:
+        """(N, 3): u, v (m/s), r (rad/s), body frame: nu = R(psi)^T eta_dot, eq. (1)."""
+        psi = self.data.qpos[self.index.qpos[:, 2]]
+        return hydrodynamics.body_velocity(np.cos(psi), np.sin(psi), self.data.qvel[self.index.dof])
+
+    def apply(self, tau: np.ndarray) -> None:
+        """Set the body-frame forces tau (N, 3) = [X, Y, N] (held until changed): on the motors, or, for a fleet built
+        without motors (``physics.actuation = "callback"``), in the buffer the hydrodynamics callback applies."""
+        if self.index.actuator is None:
+            self.hydrodynamics.tau[:] = tau  # in place: the native callback holds this buffer's address
+        else:
+            self.data.ctrl[self.index.actuator] = tau
+
+    def step(self, n: int = 1) -> None:
+        """Advance ``n`` physics steps, with the hydrodynamics callback installed."""
+        with hydrodynamics.installed(self._native):
+            mujoco.mj_step(self.model, self.data, nstep=n)
+
+    def forward(self) -> None:
+        """Recompute derived quantities (qacc included) for the current state, hydrodynamics included."""
+        with hydrodynamics.installed(self._native):
+            mujoco.mj_forward(self.model, self.data)
+
+    def hull_contacts(self) -> int:
+        """Number of active contacts (every geom is a hull, so every contact is between two vessels)."""
+        return int(self.data.ncon)
+
+    def contact_points(self) -> np.ndarray:
+        """(K, 2) positions of the active contacts, m."""
+        return self.data.contact.pos[: self.data.ncon, :2].copy()
+
+    def warned(self) -> bool:
+        """Whether MuJoCo has raised any warning so far: one read of a view on ``mjData.warning[].number``."""
+        return bool(self._warning_counts.any())
+
+    def warnings(self) -> dict[str, int]:
+        """MuJoCo warnings raised so far, by name (empty when there were none)."""
+        return {mujoco.mjtWarning(i).name: int(c) for i, c in enumerate(self._warning_counts) if c}
+
+    def close(self) -> None:
+        hydrodynamics.unregister(self.data)
+        if self._native is not None:
+            from harness import native
+
+            native.unregister(self.data)
+
+
+def _checked_native(model, data, hydro):
+    """The native callback for ``data``, after checking that it gives what the numpy path gives (else None).
+
+    Both paths run on a scratch MjData at a random moving state at t = 0.37 s; qfrc_passive and the mass matrix must
+    agree to 1e-12 (relative to their size) and qacc to 1e-10.
+    """
+    from harness import native
+
+    scratch = mujoco.MjData(model)
+    scratch.qpos[:] = data.qpos
+    rng = np.random.default_rng(12345)
+    scratch.qpos[hydro._psi] += rng.uniform(-np.pi, np.pi, len(hydro._psi))
+    scratch.qvel[:] = rng.uniform(-1.0, 1.0, model.nv)
+    scratch.time = 0.37
+    results = []
+    for use_native in (True, False):
+        cb = native.native_handler(model, scratch, hydro) if use_native else None
+        if use_native and cb is None:
+            return None
+        if not use_native:
+            hydrodynamics.register(scratch, hydro)
+        with hydrodynamics.installed(cb):
+            mujoco.mj_forward(model, scratch)
+        results.append((scratch.qfrc_passive.copy(), scratch.M.copy(), scratch.qacc.copy()))
+        native.unregister(scratch)
+        hydrodynamics.unregister(scratch)
+    (fa, Ma, aa), (fb, Mb, ab) = results
+    scale = 1.0 + max(np.abs(fb).max(), np.abs(Mb).max())
+    if max(np.abs(fa - fb).max(), np.abs(Ma - Mb).max()) > 1e-12 * scale:
+        return None
+    if not np.allclose(aa, ab, rtol=1e-10, atol=1e-12):
+        return None
+    return native.native_handler(model, data, hydro)

@@ -1,0 +1,192 @@
+"""The fleet as an environment: driven by hand, or through dm_env, it gives what ``cybership-harness run`` gives."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+
+import dm_env
+import numpy as np
+import pytest
+
+from controllers.base import Observations
+from harness.dm_env_adapter import TARGET_FIELDS, DmEnv, observations_from
+from harness.env import FleetEnv
+from harness.registry import make_controller
+from harness.resources import bundled_scenarios
+from harness.scenario import load, parse
+
+DURATION = "2"
+
+
+@pytest.fixture(scope="module")
+def cli_run(tmp_path_factory):
+    """``cybership-harness run paper_2014 --duration 2``, in its own process."""
+    out = tmp_path_factory.mktemp("cli") / "run"
+    result = subprocess.run([sys.executable, "-m", "harness.cli", "run", "paper_2014", "--duration", DURATION,
+                             "--out", str(out), "--no-recording"], capture_output=True, text=True, timeout=300,
+                            env=dict(os.environ, MUJOCO_GL="egl"))
+    assert result.returncode == 1, result.stderr  # region_tracking, judged at 2 s, fails: the run is too short
+    with np.load(out / "trajectory.npz") as npz:
+        return {k: npz[k] for k in npz.files}, json.loads((out / "summary.json").read_text())
+
+
+def _paper():
+    return load(bundled_scenarios()["paper_2014"]).with_duration(float(DURATION))
+
+
+def _assert_same(arrays: dict, trajectory) -> None:
+    mine = trajectory.arrays()
+    assert set(mine) == set(arrays)
+    for key, value in arrays.items():
+        np.testing.assert_array_equal(mine[key], value, err_msg=key)  # bit for bit: no tolerance
+
+
+def test_driving_fleet_env_by_hand_reproduces_the_cli_bit_for_bit(cli_run):
+    arrays, _ = cli_run
+    scenario = _paper()
+    ctrl = make_controller(scenario).controller
+    with FleetEnv(scenario) as env:
+        obs = env.reset()
+        ctrl.reset(env.n, env.control_period)
+        steps = 0
+        while not env.done:
+            assert isinstance(obs, Observations)
+            obs = env.step(ctrl.act(obs))
+            steps += 1
+        assert env.fault is None
+        assert steps == env.n_control + 1 == 201  # t = 0, 0.01, ..., 2.0: the last is judged, not integrated
+        _assert_same(arrays, env.trajectory())
+        assert env.time == 2.0
+
+
+def test_the_dm_env_adapter_reproduces_the_cli_bit_for_bit(cli_run):
+    arrays, summary = cli_run
+    scenario = _paper()
+    ctrl = make_controller(scenario).controller
+    env = DmEnv(scenario)
+    n = scenario.fleet.n
+    spec = env.observation_spec()
+    assert spec["eta"].shape == (n, 3) and spec["in_g"].shape == (n, n) and spec["target"].shape == (len(TARGET_FIELDS),)
+    assert env.action_spec().shape == (n, 3)
+    ts = env.reset()
+    assert ts.first() and ts.reward is None
+    for key, s in spec.items():
+        s.validate(ts.observation[key])
+    ctrl.reset(n, scenario.physics.control_period)
+    rewards = []
+    while not ts.last():
+        ts = env.step(ctrl.act(observations_from(ts.observation)))
+        rewards.append(ts.reward)
+    assert ts.step_type == dm_env.StepType.LAST and ts.discount == 1.0  # the duration ran out: a truncation
+    _assert_same(arrays, env.env.trajectory())
+    # the reward is the smallest margin the verdicts would have if the run ended there: at the end, the summary's
+    margins = [v["margin"] for v in summary["verdicts"].values()]
+    assert rewards[-1] == min(margins) and len(set(rewards)) > 100
+    after = env.step(np.zeros((n, 3)))  # after the last step, dm_env starts a new episode
+    assert after.first()
+    env.close()
+
+
+def test_observations_survive_the_dm_env_packing_exactly():
+    env = FleetEnv(_paper())
+    obs = env.reset()
+    packed = DmEnv.__new__(DmEnv)._pack(obs)
+    again = observations_from(packed)
+    for name in ("eta", "nu", "edge_i", "edge_j", "edge_eta", "edge_nu", "edge_in_g", "edge_in_h"):
+        np.testing.assert_array_equal(getattr(again, name), getattr(obs, name), err_msg=name)
+    for f in ("t", "q0", "dq0", "ddq0", "dddq0", "psi_d", "dpsi_d", "ddpsi_d", "radius"):
+        np.testing.assert_array_equal(getattr(again.target, f), getattr(obs.target, f), err_msg=f)
+    assert len(obs.edge_i) > 0
+    env.close()
+
+
+def test_a_fault_ends_the_dm_env_episode_as_a_termination():
+    scenario = _paper()
+    env = DmEnv(scenario)
+    env.reset()
+    ts = env.step(np.full((scenario.fleet.n, 3), np.nan))
+    assert ts.last() and ts.discount == 0.0 and env.env.fault.kind == "non_finite_tau"
+    assert ts.reward == -math.inf  # bounded fails
+    env.close()
+
+
+def test_the_environment_hands_out_copies_never_the_simulators_memory():
+    env = FleetEnv(_paper())
+    obs = env.reset()
+    data = env.simulation.data
+    for array in (obs.eta, obs.nu, obs.edge_eta, obs.edge_nu):
+        assert not np.shares_memory(array, data.qpos) and not np.shares_memory(array, data.qvel)
+    obs.eta[:] = 1e6  # a controller scribbling on its observation changes nothing of the physics
+    nxt = env.step(np.zeros((env.n, 3)))
+    assert np.all(np.abs(nxt.eta[:, :2]) < 10)
+    env.close()
+
+
+def test_steps_outside_an_episode_and_malformed_tau_are_refused():
+    env = FleetEnv(_paper().with_duration(0.02))
+    with pytest.raises(RuntimeError, match=r"reset\(\)"):
+        env.step(np.zeros((8, 3)))
+    env.reset()
+    with pytest.raises(ValueError, match=r"tau of shape \(8, 2\), expected \(8, 3\)"):
+        env.step(np.zeros((8, 2)))
+    for _ in range(3):
+        env.step(np.zeros((8, 3)))
+    assert env.done
+    with pytest.raises(RuntimeError, match=r"the episode has ended at t = 0.02 s"):
+        env.step(np.zeros((8, 3)))
+    env.close()
+
+
+def _gauss_markov():
+    doc = {
+        "duration": 1.0, "seed": 1,
+        "physics": {"timestep": 0.01},
+        "fleet": {"initial_eta": [[0.0, 0.0, 0.0], [3.0, 0.0, 0.0]]},
+        "controller": {"kind": "open_loop", "segments": [{"start": 0.0, "tau": [1.0, 0.0, 0.0]}]},
+        "disturbance": {"kind": "gauss_markov", "sigma": [2.0, 2.0, 0.2], "time_constant": 1.0},
+    }
+    return parse(doc)
+
+
+def test_reset_repeats_an_episode_and_a_seed_changes_it():
+    env = FleetEnv(_gauss_markov())
+
+    def episode(**kw):
+        env.reset(**kw)
+        while not env.done:
+            env.step(np.tile([1.0, 0.0, 0.0], (2, 1)))
+        return env.trajectory().eta.copy()
+
+    first, again, other, same_seed = episode(), episode(), episode(seed=2), episode(seed=1)
+    np.testing.assert_array_equal(first, again)
+    np.testing.assert_array_equal(first, same_seed)  # the scenario's own seed is 1
+    assert not np.array_equal(first, other)
+    env.close()
+
+
+def test_observers_see_every_step_before_the_physics_advances():
+    class Watch:
+        def __init__(self):
+            self.steps = []
+
+        def on_step(self, step):
+            self.steps.append((step.k, step.t, step.eta.copy(), step.tau.copy(), step.recorded, step.final))
+
+    scenario = _gauss_markov().with_duration(0.25)
+    watch = Watch()
+    env = FleetEnv(scenario, observers=[watch])
+    obs = env.reset()
+    tau = np.tile([1.0, 0.5, 0.0], (2, 1))
+    while not env.done:
+        before = obs.eta.copy()
+        obs = env.step(tau)
+        assert np.array_equal(watch.steps[-1][2], before)  # the state at t, with the tau applied from t
+    assert [s[0] for s in watch.steps] == list(range(26))
+    assert [s[1] for s in watch.steps if s[4]] == pytest.approx([0.0, 0.1, 0.2, 0.25])
+    np.testing.assert_array_equal(env.trajectory().t, [s[1] for s in watch.steps if s[4]])
+    assert [s[5] for s in watch.steps] == [False] * 25 + [True]
+    env.close()

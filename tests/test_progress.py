@@ -1,0 +1,64 @@
+"""Progress of a long run: a redrawn line on a terminal, a line at intervals elsewhere, with honest arithmetic."""
+
+from __future__ import annotations
+
+import io
+import os
+import subprocess
+import sys
+from types import SimpleNamespace
+
+from harness.progress import Progress
+
+
+class Clock:
+    def __init__(self):
+        self.now = 100.0
+
+    def __call__(self):
+        return self.now
+
+
+class Terminal(io.StringIO):
+    def isatty(self):
+        return True
+
+
+def _steps(progress, clock, times, wall_per_step):
+    for k, t in enumerate(times):
+        progress.on_step(SimpleNamespace(t=t, final=k == len(times) - 1))
+        clock.now += wall_per_step
+
+
+def test_the_line_gives_simulated_time_real_time_factor_and_eta():
+    p = Progress(120.0, stream=io.StringIO())
+    assert p.line(30.0, 10.0) == "t = 30.0 / 120 s (25 %)  3.0x real time  ETA 30 s"
+    assert p.line(60.0, 300.0) == "t = 60.0 / 120 s (50 %)  0.2x real time  ETA 5 min 00 s"
+    assert p.line(0.0, 0.0) == "t = 0.0 / 120 s (0 %)"
+
+
+def test_without_a_terminal_it_prints_a_line_at_intervals_and_leaves_the_end_to_the_summary():
+    clock, out = Clock(), io.StringIO()
+    p = Progress(10.0, stream=out, interval=10.0, clock=clock)
+    _steps(p, clock, [0.01 * k for k in range(1001)], 0.125)  # 125 s of wall time for 10 s simulated
+    lines = out.getvalue().splitlines()
+    assert len(lines) == 12, lines  # at 10, 20, ..., 120 s of wall time; the final step prints nothing
+    assert lines[0] == "t = 0.8 / 10 s (8 %)  0.1x real time  ETA 1 min 55 s"  # 0.08x: 9.2 s left take 115 s
+    assert "\r" not in out.getvalue()
+
+
+def test_on_a_terminal_it_redraws_one_line_and_clears_it_at_the_end():
+    clock, out = Clock(), Terminal()
+    p = Progress(1.0, stream=out, refresh=0.25, clock=clock)
+    _steps(p, clock, [0.01 * k for k in range(101)], 1 / 64)
+    text = out.getvalue()
+    assert "\n" not in text and text.count("\r\033[K") >= 4
+    assert text.endswith("\r\033[K")  # cleared: the run's own output starts on a clean line
+
+
+def test_a_run_without_a_terminal_prints_no_glfw_warning_and_no_progress_noise(tmp_path):
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY", "MUJOCO_GL")}
+    result = subprocess.run([sys.executable, "-m", "harness.cli", "run", "turning", "--duration", "1", "--out",
+                             str(tmp_path / "r"), "--no-recording"], capture_output=True, text=True, env=env, timeout=300)
+    assert result.returncode == 0, result.stderr
+    assert result.stderr == "", result.stderr  # no GLFW warning about DISPLAY, and a 1 s run needs no progress line
