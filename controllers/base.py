@@ -21,6 +21,28 @@ from typing import Protocol
 import numpy as np
 
 
+def to_earth(c, s, v: np.ndarray) -> np.ndarray:
+    """R(psi) v of eq. (1) for body-frame v (..., 2 or 3), with c, s = cos, sin of psi: x, y rotated, yaw as it is."""
+    x, y = v[..., 0], v[..., 1]
+    out = np.empty(np.broadcast(c, x).shape + (v.shape[-1],))
+    out[..., 0] = c * x - s * y
+    out[..., 1] = s * x + c * y
+    if v.shape[-1] == 3:
+        out[..., 2] = v[..., 2]
+    return out
+
+
+def to_body(c, s, v: np.ndarray) -> np.ndarray:
+    """R(psi)^T v for earth-frame v (..., 2 or 3): the inverse of :func:`to_earth`."""
+    x, y = v[..., 0], v[..., 1]
+    out = np.empty(np.broadcast(c, x).shape + (v.shape[-1],))
+    out[..., 0] = c * x + s * y
+    out[..., 1] = -s * x + c * y
+    if v.shape[-1] == 3:
+        out[..., 2] = v[..., 2]
+    return out
+
+
 @dataclass(frozen=True)
 class TargetState:
     """The moving target region as every vessel is told it (Section II-A): centre q0(t) and its derivatives.

@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from controllers.base import ControllerContext, NominalModel, Observations
+from controllers.base import ControllerContext, NominalModel, Observations, to_body, to_earth
 from controllers.potentials import (
     PotentialParams,
     collision_potential,
@@ -101,7 +101,7 @@ class RegionTracking:
         eta, nu, tgt = obs.eta, obs.nu, obs.target
         psi = eta[:, 2]
         c, s = np.cos(psi), np.sin(psi)
-        eta_dot = np.stack([c * nu[:, 0] - s * nu[:, 1], s * nu[:, 0] + c * nu[:, 1], nu[:, 2]], axis=1)  # eq. (1)
+        eta_dot = to_earth(c, s, nu)  # eq. (1)
         deta_d, ddeta_d = tgt.deta_d, tgt.ddeta_d
         _, grad, H0 = target_potential(self.p, eta[:, :2] - tgt.q0, psi - tgt.psi_d)
         grad = grad.copy()
@@ -110,8 +110,7 @@ class RegionTracking:
             ei = obs.edge_i
             q_ij = eta[ei, :2] - obs.edge_eta[:, :2]
             psi_j = obs.edge_eta[:, 2]
-            cj, sj = np.cos(psi_j), np.sin(psi_j)
-            qd_j = np.stack([cj * obs.edge_nu[:, 0] - sj * obs.edge_nu[:, 1], sj * obs.edge_nu[:, 0] + cj * obs.edge_nu[:, 1]], axis=1)
+            qd_j = to_earth(np.cos(psi_j), np.sin(psi_j), obs.edge_nu[:, :2])
             qd_ij = eta_dot[ei, :2] - qd_j
             sq = np.einsum("ei,ei->e", q_ij, q_ij)
             _, dP, ddP = collision_potential(self.p, sq)
@@ -123,12 +122,11 @@ class RegionTracking:
         k1 = self.gains.k1
         w = -k1 * grad + deta_d
         wdot = -k1 * dgrad + ddeta_d
-        alpha = np.stack([c * w[:, 0] + s * w[:, 1], -s * w[:, 0] + c * w[:, 1], w[:, 2]], axis=1)  # R^T w
+        alpha = to_body(c, s, w)
         r = nu[:, 2]
-        alpha_dot = np.stack(
-            [r * alpha[:, 1] + c * wdot[:, 0] + s * wdot[:, 1], -r * alpha[:, 0] - s * wdot[:, 0] + c * wdot[:, 1], wdot[:, 2]],
-            axis=1,
-        )  # -S(r) alpha + R^T w_dot
+        alpha_dot = to_body(c, s, wdot)  # -S(r) alpha + R^T w_dot, with S(r) alpha = [-r alpha_v, r alpha_u, 0]
+        alpha_dot[:, 0] += r * alpha[:, 1]
+        alpha_dot[:, 1] -= r * alpha[:, 0]
         return alpha, alpha_dot, grad
 
     def act(self, obs: Observations) -> np.ndarray:
@@ -144,8 +142,7 @@ class RegionTracking:
         else:
             alpha_used = alpha
         psi = obs.eta[:, 2]
-        c, s = np.cos(psi), np.sin(psi)
-        body_grad = np.stack([c * grad[:, 0] + s * grad[:, 1], -s * grad[:, 0] + c * grad[:, 1], grad[:, 2]], axis=1)
+        body_grad = to_body(np.cos(psi), np.sin(psi), grad)
         z2 = nu - alpha_used  # eq. (22)
         y = z2 @ self.Minv.T  # M^-1 z2
         tau = (

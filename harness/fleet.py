@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from harness.kinematics import to_earth
 from harness.params import CYBERSHIP2, VesselParameters
 from harness.resources import models_dir
 
@@ -94,9 +95,7 @@ def _as_rows(values, n: int | None = None) -> np.ndarray:
 def initial_qvel(initial_eta: np.ndarray, initial_nu: np.ndarray) -> np.ndarray:
     """MuJoCo qvel (world-frame x_dot, y_dot, r) for body-frame nu at heading psi: eq. (1), eta_dot = R(psi) nu."""
     psi = initial_eta[:, 2]
-    c, s = np.cos(psi), np.sin(psi)
-    u, v, r = initial_nu.T
-    return np.stack([c * u - s * v, s * u + c * v, r], axis=1)
+    return to_earth(np.cos(psi), np.sin(psi), initial_nu)
 
 
 def build_fleet(

@@ -36,6 +36,7 @@ from typing import Callable, Protocol
 import mujoco
 import numpy as np
 
+from harness.kinematics import to_body, to_earth
 from harness.params import VesselParameters
 
 
@@ -57,15 +58,6 @@ def _csr_position(model, row: int, col: int) -> int:
             "(is the body 'simple'?), so the added mass cannot be applied exactly"
         )
     return int(start + hits[0])
-
-
-def body_velocity(c: np.ndarray, s: np.ndarray, qvel: np.ndarray) -> np.ndarray:
-    """nu = R(psi)^T eta_dot (eq. (1)) for each vessel: c, s = cos, sin of psi (N,), qvel (N, 3) world x_dot, y_dot, r."""
-    nu = np.empty_like(qvel)
-    nu[:, 0] = c * qvel[:, 0] + s * qvel[:, 1]
-    nu[:, 1] = -s * qvel[:, 0] + c * qvel[:, 1]
-    nu[:, 2] = qvel[:, 2]
-    return nu
 
 
 #: The velocity features that every term of f is linear in (see :func:`force_coefficients`).
@@ -156,14 +148,11 @@ class Hydrodynamics:
     def __call__(self, m, d) -> None:
         psi = d.qpos[self._psi]
         c, s = np.cos(psi), np.sin(psi)
-        nu = body_velocity(c, s, d.qvel[self._dof])
+        nu = to_body(c, s, d.qvel[self._dof])  # eq. (1): qvel = eta_dot = R nu
         f = self.body_force(nu)
         if self.apply_tau:
             f = f + self.tau
-        gen = np.empty_like(f)
-        gen[:, 0] = c * f[:, 0] - s * f[:, 1]
-        gen[:, 1] = s * f[:, 0] + c * f[:, 1]
-        gen[:, 2] = f[:, 2]
+        gen = to_earth(c, s, f)  # the generalised force R f of the body-frame force f
         if self.disturbance is not None:
             dist = self.disturbance.force(d.time)
             if dist is not None:

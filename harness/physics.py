@@ -16,6 +16,7 @@ import numpy as np
 from harness import hydrodynamics
 from harness.disturbances import make_disturbance
 from harness.fleet import FleetIndex, build_fleet, fleet_text
+from harness.kinematics import to_body
 from harness.params import MODELS, VesselParameters
 
 if TYPE_CHECKING:
@@ -85,7 +86,7 @@ class Simulation:
     def nu(self) -> np.ndarray:
         """(N, 3): u, v (m/s), r (rad/s), body frame: nu = R(psi)^T eta_dot, eq. (1)."""
         psi = self.data.qpos[self.index.qpos[:, 2]]
-        return hydrodynamics.body_velocity(np.cos(psi), np.sin(psi), self.data.qvel[self.index.dof])
+        return to_body(np.cos(psi), np.sin(psi), self.data.qvel[self.index.dof])
 
     def apply(self, tau: np.ndarray) -> None:
         """Set the body-frame forces tau (N, 3) = [X, Y, N] (held until changed): on the motors, or, for a fleet built

@@ -15,6 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
+from harness.kinematics import to_earth
+
 
 class PlotError(Exception):
     """A run folder that cannot be plotted (missing files, or matplotlib not installed)."""
@@ -102,8 +104,7 @@ def plot_run(run_dir) -> list[Path]:
             for i, j in pots["g_edges"]:
                 ax.plot(eta[k, [i, j], 0], eta[k, [i, j], 1], color="0.6", lw=0.6)
         for i in range(n):
-            c, s = np.cos(eta[k, i, 2]), np.sin(eta[k, i, 2])
-            hull = outline @ np.array([[c, s], [-s, c]]) + eta[k, i, :2]
+            hull = to_earth(np.cos(eta[k, i, 2]), np.sin(eta[k, i, 2]), outline) + eta[k, i, :2]
             ax.fill(hull[:, 0], hull[:, 1], color=colours[i])
             danger = circle(scenario.fleet.danger_radius) + eta[k, i, :2]
             ax.plot(danger[:, 0], danger[:, 1], color=colours[i], lw=0.4, alpha=0.5)

@@ -22,6 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
+from harness.kinematics import to_earth
+
 APP_ID = "cybership-harness"
 TIMELINE = "sim_time"
 PALETTE = np.array([
@@ -155,9 +157,8 @@ class Recorder:
         for i in range(n):
             col = vessel_colour(i)
             base = f"map/vessels/{i + 1}"
-            x = c[:, i, None] * outline[None, :, 0] - s[:, i, None] * outline[None, :, 1] + eta[:, i, None, 0]
-            y = s[:, i, None] * outline[None, :, 0] + c[:, i, None] * outline[None, :, 1] + eta[:, i, None, 1]
-            rec.send_columns(f"{base}/hull", indexes=times, columns=rr.LineStrips2D.columns(strips=np.stack([x, y], axis=2)))
+            hull = to_earth(c[:, i, None], s[:, i, None], outline[None]) + eta[:, i, None, :2]  # (T, 6, 2)
+            rec.send_columns(f"{base}/hull", indexes=times, columns=rr.LineStrips2D.columns(strips=hull))
             rec.log(f"{base}/hull", rr.LineStrips2D.from_fields(colors=col, radii=0.03, labels=str(i + 1), show_labels=True), static=True)
             rec.send_columns(f"{base}/danger", indexes=times,
                              columns=rr.LineStrips2D.columns(strips=ring[None] + eta[:, i, None, :2]))

@@ -26,6 +26,26 @@ def test_committed_model_files_are_what_the_builder_writes_today(name):
     assert committed == generated_models()[name], f"models/{name} is stale: run 'cybership-harness models --write'"
 
 
+def test_the_generated_fleet_has_no_empty_default_classes_and_compiles_to_the_same_model(tmp_path):
+    """PyMJCF leaves an empty <default class="vessel_k/"/> per attached vessel; the generated text drops them, and
+    the compiled model is byte for byte the one PyMJCF's own text gives."""
+    from harness.fleet import build_fleet, fleet_text
+
+    arena = build_fleet(PAPER_INITIAL_ETA)
+    raw = arena.to_xml_string(precision=17)
+    assert raw.count("<default class=") == 9  # what is being removed: "/" and one per vessel
+    text = fleet_text(arena)
+    assert "<default" not in text and "class=" not in text
+    assert "<default" not in (models_dir() / FLEET_FILE).read_text()
+
+    def mjb(xml: str) -> bytes:
+        path = tmp_path / "m.mjb"
+        mujoco.mj_saveModel(mujoco.MjModel.from_xml_string(xml), str(path), None)
+        return path.read_bytes()
+
+    assert mjb(text) == mjb(raw)
+
+
 def test_compiled_mass_and_inertia_equal_the_parameter_table(fleet_model):
     index = FleetIndex.from_model(fleet_model)
     assert index.n == len(PAPER_INITIAL_ETA) == 8
