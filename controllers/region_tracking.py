@@ -124,9 +124,12 @@ class RegionTracking:
         wdot = -k1 * dgrad + ddeta_d
         alpha = to_body(c, s, w)
         r = nu[:, 2]
-        alpha_dot = to_body(c, s, wdot)  # -S(r) alpha + R^T w_dot, with S(r) alpha = [-r alpha_v, r alpha_u, 0]
-        alpha_dot[:, 0] += r * alpha[:, 1]
-        alpha_dot[:, 1] -= r * alpha[:, 0]
+        # -S(r) alpha + R^T w_dot, with S(r) alpha = [-r alpha_v, r alpha_u, 0], in one expression: summed in another
+        # order the result differs in the last bit, and the saturated scenario, chaotic under contact, ends 2 m away.
+        alpha_dot = np.stack(
+            [r * alpha[:, 1] + c * wdot[:, 0] + s * wdot[:, 1], -r * alpha[:, 0] - s * wdot[:, 0] + c * wdot[:, 1], wdot[:, 2]],
+            axis=1,
+        )
         return alpha, alpha_dot, grad
 
     def act(self, obs: Observations) -> np.ndarray:

@@ -150,10 +150,10 @@ def make_controller(scenario, params: VesselParameters | None = None) -> Made:
     try:
         controller = factory(context, **spec.params)
     except Exception as exc:  # noqa: BLE001 - a factory that raises is bad input, not a crash
-        raise ScenarioError([f"{key}: the factory of {name} raised {_one_line(exc)}"], source) from None
+        raise ScenarioError([f"{key}: {name} raised {_one_line(exc)}"], source) from None
     missing = [m for m in ("reset", "act") if not callable(getattr(controller, m, None))]
     if missing:
-        raise ScenarioError([f"{key}: the factory of {name} returned {type(controller).__name__!r}, which has no "
+        raise ScenarioError([f"{key}: {name} returned {type(controller).__name__!r}, which has no "
                              f"{' and no '.join(m + '()' for m in missing)} method (see controllers.base.Controller)"],
                             source)
     return Made(controller, spec.kind, path, dict(spec.params), *dist)
