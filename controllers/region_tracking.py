@@ -192,6 +192,11 @@ def _make(context: ControllerContext, *, network: bool, potentials: str = "smoot
         raise ValueError("the region-tracking law needs a target region ([target])")
     if known_damping not in ("linear", "none"):
         raise ValueError(f"known_damping must be 'linear' or 'none', got {known_damping!r}")
+    unknown = sorted(set(keywords) - set(POTENTIAL_KEYWORDS) - set(Gains.__dataclass_fields__))
+    if unknown:
+        known = sorted(set(POTENTIAL_KEYWORDS) | set(Gains.__dataclass_fields__) - {"network"})
+        raise TypeError(f"unknown keyword(s) {', '.join(unknown)}; it takes potentials, target_gain, known_damping, "
+                        f"{', '.join(known)}")
     shape = {k: keywords.pop(k) for k in POTENTIAL_KEYWORDS if k in keywords}
     potentials_params = PotentialParams(
         r0=context.target_radius, L=context.collision_distance, r=context.danger_radius,

@@ -15,7 +15,6 @@ from pathlib import Path
 DEFAULT_SCENARIO = "paper_2014"
 EXIT_OK, EXIT_FAILED, EXIT_INVALID = 0, 1, 2
 RESULT_FILES = ("trajectory.npz", "summary.json", "timing.json", "recording.rrd", "scenario.toml")
-_BUNDLED = ("open_loop", "region_tracking", "backstepping")  # no need to name this project's own distribution
 
 
 class InputError(Exception):
@@ -103,6 +102,7 @@ def _output_dir(out: Path | None, name: str, overwrite: bool) -> Path:
 
 def _cmd_run(args) -> int:
     from harness import scenario as scenario_mod
+    from harness.scenario import BUNDLED_KINDS
 
     if args.check_steps is not None and args.check_steps < 1:
         raise InputError(f"--check-steps: expected an integer >= 1, got {args.check_steps}")
@@ -126,7 +126,7 @@ def _cmd_run(args) -> int:
     from harness.progress import Progress
     from harness.verdicts import table
 
-    origin = f" ({made.distribution} {made.version})" if made.distribution and made.kind not in _BUNDLED else ""
+    origin = f" ({made.distribution} {made.version})" if made.distribution and made.kind not in BUNDLED_KINDS else ""
     name = made.kind if made.kind != registry.PYTHON else made.factory
     print(f"scenario {scenario.name}: {scenario.fleet.n} vessels, {scenario.duration:g} s, "
           f"controller {name}{origin}, disturbance {scenario.disturbance.kind}")
@@ -142,7 +142,7 @@ def _cmd_run(args) -> int:
                             check_information_structure=steps,
                             on_start=lambda: print("running (Ctrl-C stops the run and keeps its results)", flush=True))
     with atomic_path(out / "scenario.toml") as tmp:  # the run folder describes itself (and `plot` reads it)
-        tmp.write_text(_scenario_copy(scenario, args.controller))
+        tmp.write_text(_scenario_copy(scenario, args.controller, made.folder))
     result.trajectory.save(out / "trajectory.npz")
     write_json_atomic(out / "summary.json", result.summary())
     write_json_atomic(out / "timing.json", result.timing)
@@ -159,6 +159,8 @@ def _cmd_run(args) -> int:
         print(f"STOPPED at t = {f.time:.3f} s{where}: {f.message}; the files hold the run up to there")
     print()
     print(table(result.verdicts))
+    if "information_structure" in m:
+        print(f"information_structure: {m['information_structure']}")
     print()
     written = ["trajectory.npz", "summary.json", "timing.json"] + ([] if args.no_recording else ["recording.rrd"])
     print(f"{'PASSED' if result.passed else 'FAILED'}: wrote {', '.join(f'{out}/{w}' for w in written)}")
@@ -167,10 +169,12 @@ def _cmd_run(args) -> int:
     return EXIT_OK if result.passed else EXIT_FAILED
 
 
-def _scenario_copy(scenario, controller: str | None = None) -> str:
+def _scenario_copy(scenario, controller: str | None = None, folder: Path | None = None) -> str:
     """The scenario file as run: the --vessels, --duration and --seed overrides replace their lines (or add one), and
-    --controller replaces the [controller] section. The text is checked by reading it back: when it does not give
-    the document that ran (an unusual layout), the whole document is written out instead, without the comments."""
+    --controller replaces the [controller] section. A python factory's module found beside the scenario file or in
+    the current folder gets that folder, absolute, in ``controller.path``, so that the copy runs from anywhere. The
+    text is checked by reading it back: when it does not give the document that ran (an unusual layout), the whole
+    document is written out instead, without the comments."""
     import re
     import tomllib
 
@@ -197,7 +201,11 @@ def _scenario_copy(scenario, controller: str | None = None) -> str:
             text = line + "\n" + text
     if controller is not None:
         document = with_controller(document, controller)
-        text = _replace_table(text, "controller", "# set by cybership-harness run --controller\n"
+    if folder is not None:
+        document["controller"] = {**document["controller"], "path": [str(folder)]}
+    if controller is not None or folder is not None:
+        why = "--controller" if controller is not None else "run (controller.path: where the factory was found)"
+        text = _replace_table(text, "controller", f"# set by cybership-harness {why}\n"
                               + tomli_w.dumps({"controller": document["controller"]}))
     try:
         if tomllib.loads(text) == document:

@@ -12,11 +12,16 @@ vessel i, calls a fresh copy with the same observation except that every vessel 
 different, plausible state: moved 1-3 m (staying farther than r from vessel i, so that it is still not in H_i),
 turned by 0.3-1.5 rad, with its velocities changed, consistently in ``eta``, ``nu`` and every other vessel's
 edge rows. tau_i must come out bit-identical. The controller itself is never called with a perturbed observation,
-so the run is the same with or without the check.
+so the run is the same with or without the check: each probe gets its own copy of the observation as the controller
+received it (a controller may change its observation in place), and the process-wide random generators (numpy's
+legacy one and ``random``) are set for each probe to what they were before the controller acted, then put back to
+what the controller left.
 
 A violation fails the verdict ``information_structure``; its detail names the vessel, the time and a
-non-neighbour whose state changed tau_i (found by bisecting the non-neighbours). The margin counts checks: +K N
-when every check passed, minus the number of failed checks otherwise (-inf when the controller cannot be copied).
+non-neighbour whose state changed tau_i (found by bisecting the non-neighbours). The margin counts checks, one per
+vessel that has a non-neighbour at a sampled step: their number when all passed, minus the number that failed
+otherwise (-inf when the controller cannot be copied). It costs, per sampled step, N + 1 deep copies of the
+controller and N calls of ``act`` (more on a violation, to bisect).
 """
 
 from __future__ import annotations
@@ -24,6 +29,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
+import random
 import time
 
 import numpy as np
@@ -59,28 +65,36 @@ class InformationStructureCheck:
     def act(self, observations: Observations):
         k = self._k
         self._k += 1
-        snapshot = None
-        if k in self._sampled and self.error is None:
-            c0 = time.perf_counter()
-            try:
-                snapshot = copy.deepcopy(self.controller)
-            except Exception as exc:  # noqa: BLE001 - a result of the check, not a crash
-                self.error = f"the controller cannot be deep-copied ({type(exc).__name__}: {exc}), so it cannot be checked"
+        if k not in self._sampled or self.error is not None:
+            return self.controller.act(observations)
+        c0 = time.perf_counter()
+        try:
+            snapshot = copy.deepcopy(self.controller)
+        except Exception as exc:  # noqa: BLE001 - a result of the check, not a crash
+            self.error = f"the controller cannot be deep-copied ({type(exc).__name__}: {exc}), so it cannot be checked"
             self.spent += time.perf_counter() - c0
+            return self.controller.act(observations)
+        seen = copy.deepcopy(observations)  # as the controller got it: it may change its observation in place
+        before = _global_random_state()  # and draw from the global generators, which a copy does not carry
+        self.spent += time.perf_counter() - c0
         tau = self.controller.act(observations)
-        if snapshot is not None:
-            c0 = time.perf_counter()
-            self._probe(snapshot, observations, np.asarray(tau, dtype=float), k)
-            self.spent += time.perf_counter() - c0
+        c0 = time.perf_counter()
+        after = _global_random_state()
+        try:
+            self._probe(snapshot, seen, np.asarray(tau, dtype=float), k, before)
+        finally:
+            _set_global_random_state(after)  # the run goes on as if nothing had been probed
+        self.spent += time.perf_counter() - c0
         return tau
 
     # --- the probes -------------------------------------------------------------------------------------------------
 
-    def _probe(self, snapshot, obs: Observations, tau: np.ndarray, k: int) -> None:
+    def _probe(self, snapshot, obs: Observations, tau: np.ndarray, k: int, random_state) -> None:
         n = obs.n
         if tau.shape != (n, 3):
             return  # the harness reports a malformed tau itself
         self.checked_steps.append(obs.t)
+        self._random_state = random_state
         for i in range(n):
             known = {i, *obs.edge_j[obs.edge_i == i].tolist()}
             others = [j for j in range(n) if j not in known]
@@ -119,10 +133,12 @@ class InformationStructureCheck:
         """Whether tau_i changes when the vessels ``subset`` take their perturbed states (and the probe's tau_i)."""
         eta_p, nu_p = obs.eta.copy(), obs.nu.copy()
         eta_p[subset], nu_p[subset] = eta[subset], nu[subset]
-        perturbed = dataclasses.replace(obs, eta=eta_p, nu=nu_p, edge_eta=eta_p[obs.edge_j], edge_nu=nu_p[obs.edge_j])
+        perturbed = dataclasses.replace(copy.deepcopy(obs), eta=eta_p, nu=nu_p, edge_eta=eta_p[obs.edge_j],
+                                        edge_nu=nu_p[obs.edge_j])
+        _set_global_random_state(self._random_state)  # the draws the controller itself had before it acted
         try:
             probe = np.asarray(copy.deepcopy(snapshot).act(perturbed), dtype=float)
-        except Exception as exc:  # noqa: BLE001 - it cannot act on an observation it could receive: a violation
+        except (Exception, SystemExit) as exc:  # noqa: BLE001 - it cannot act on what it could receive: a violation
             return True, f"raised {type(exc).__name__}: {exc}"
         if probe.shape != tau.shape:
             return True, f"returned tau of shape {probe.shape}"
@@ -172,3 +188,13 @@ class InformationStructureCheck:
         return Verdict("information_structure", False, -float(self.violations), "checks", detail,
                        f"vessel {v['vessel']} at t = {v['time']:.2f} s: tau_{v['vessel']} changed when {who} changed; "
                        f"{self.violations} of {self.checks} checks failed")
+
+
+def _global_random_state():
+    """The state of the process-wide generators a controller might draw from (numpy's legacy one and ``random``)."""
+    return np.random.get_state(), random.getstate()
+
+
+def _set_global_random_state(state) -> None:
+    np.random.set_state(state[0])
+    random.setstate(state[1])

@@ -31,13 +31,16 @@ class DmEnv(dm_env.Environment):
     * **Reward**: the smallest verdict margin as it would stand if the episode ended at this step
       (:meth:`harness.verdicts.Monitor.margins`, each margin in its own unit: metres, or decades for ``bounded``):
       positive while every claim holds. ``None`` at the first step, as ``dm_env`` has it; at the last step it is the
-      smallest margin of the run's verdicts.
+      smallest margin of the run's verdicts. V1 (in ``bounded``) is taken with ``controller``'s potentials when it
+      offers them, as ``cybership-harness run`` does (:func:`harness.verdicts.potentials_for`), else with the
+      scenario's geometry and the default gains.
     * **Episode end**: at the scenario's duration, a truncation (discount 1); on a fault, a termination (discount 0).
       ``step`` after the last step starts a new episode.
     """
 
-    def __init__(self, scenario, *, params: VesselParameters | None = None):
+    def __init__(self, scenario, *, params: VesselParameters | None = None, controller=None):
         self.env = FleetEnv(scenario, params=params)
+        self._potentials_of = controller
         self._monitor = None
         self._needs_reset = True
 
@@ -45,7 +48,7 @@ class DmEnv(dm_env.Environment):
         from harness.verdicts import Monitor, potentials_for
 
         env = self.env
-        self._monitor = Monitor.for_scenario(env.scenario, env.links, potentials_for(env.scenario, None))
+        self._monitor = Monitor.for_scenario(env.scenario, env.links, potentials_for(env.scenario, self._potentials_of))
         env.observers = [self._monitor]
         obs = env.reset()
         self._needs_reset = False
@@ -89,6 +92,10 @@ class DmEnv(dm_env.Environment):
 
     def discount_spec(self):
         return specs.BoundedArray((), np.float64, 0.0, 1.0, name="discount")
+
+    def verdicts(self) -> dict:
+        """The verdicts of the episode so far, as :func:`harness.runner.execute` reports them at the end of a run."""
+        return self._monitor.verdicts()
 
     def close(self) -> None:
         self.env.close()

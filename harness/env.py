@@ -148,6 +148,7 @@ class FleetEnv:
         self._target = target_of(self.scenario)
         self._model = None
         self._sim = None
+        self._k = 0
         self.done = True
         self.fault: Fault | None = None
         self.timing: dict[str, float] = {}
@@ -203,8 +204,7 @@ class FleetEnv:
     def step(self, tau) -> Observations:
         """Apply tau (N, 3) from the current time for one control period (see the module docstring); return the
         observations at the next control time, or the current ones when the episode has ended."""
-        if self._sim is None:
-            raise RuntimeError("call reset() before step()")
+        self._started()
         if self.done:
             raise RuntimeError(f"the episode has ended at t = {self.time:g} s; call reset() to start another")
         tau = np.array(tau, dtype=float)  # a copy: the controller may reuse its array
@@ -276,12 +276,13 @@ class FleetEnv:
 
     def trajectory(self) -> Trajectory:
         """The samples of the episode so far (every ``physics.record_period`` and the final time)."""
+        self._started()
         return self._traj.first(self._row) if self._row < len(self._record_steps) else self._traj
 
     def metrics(self) -> dict:
         """Facts of the episode for ``summary.json``: steps, the hydrodynamics backend, MuJoCo's warnings, the
         largest |tau| recorded and how often tau was saturated."""
-        traj = self.trajectory()
+        traj = self.trajectory()  # (and refuses before reset())
         return {
             "vessels": self.n,
             "duration_s": self.scenario.duration,
@@ -292,6 +293,10 @@ class FleetEnv:
             "max_abs_tau": np.abs(traj.tau).max(axis=(0, 1)).tolist() if len(traj.t) else None,
             "saturated_fraction": self._saturated / max(1, (self.n_control + 1) * self.n),
         }
+
+    def _started(self) -> None:
+        if self._sim is None:
+            raise RuntimeError("no episode yet: call reset() first")
 
     def close(self) -> None:
         """Release the physics of the current episode (its callback registrations)."""

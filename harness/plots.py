@@ -43,14 +43,16 @@ def potentials_over_time(scenario, arrays):
     from controllers.potentials import fleet_potentials
     from harness.neighbours import InformationStructure
     from harness.registry import make_controller
-    from harness.scenario import ScenarioError
+    from harness.scenario import BUNDLED_KINDS, ScenarioError
     from harness.target import target_of
     from harness.verdicts import potentials_for
 
-    try:
-        controller = make_controller(scenario).controller if scenario.controller.closed_loop else None
-    except ScenarioError as exc:
-        raise PlotError(str(exc).splitlines()[0]) from None
+    controller = None
+    if scenario.controller.closed_loop and scenario.controller.kind in BUNDLED_KINDS:  # their potentials, as judged
+        try:
+            controller = make_controller(scenario).controller
+        except ScenarioError as exc:
+            raise PlotError(str(exc).splitlines()[0]) from None
     p = potentials_for(scenario, controller)
     target = target_of(scenario)
     if p is None:

@@ -9,7 +9,8 @@ Factories are found in one of two ways:
   The bundled ``open_loop``, ``region_tracking`` and ``backstepping`` are registered the same way, in this
   project's ``pyproject.toml``, so the path a plugin takes is the path the bundled controllers take;
 * **by import path**, without packaging: ``kind = "python"`` with ``factory = "package.module:callable"``. The
-  module is imported from the installed packages, else the scenario file's folder, else the current folder.
+  module is imported from the installed packages, else the folders of ``controller.path``, else the scenario file's
+  folder, else the current folder (:func:`search_folders`).
 
 Everything that can go wrong before the run starts (an unknown kind, a factory that cannot be imported, keywords it
 does not take, a factory that raises or returns no controller) is a :class:`harness.schema.ScenarioError` of one line
@@ -22,7 +23,6 @@ import functools
 import importlib
 import importlib.metadata
 import inspect
-import os
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -100,6 +100,7 @@ class Made:
     params: dict = field(default_factory=dict)
     distribution: str | None = None  # the installed distribution that provides the factory, when known
     version: str | None = None
+    folder: Path | None = None  # where a python factory's module was found, when not among the installed packages
 
     def describe(self) -> dict:
         """As JSON data: tuples and arrays as lists, TOML dates and times as ISO 8601 text."""
@@ -123,40 +124,45 @@ def _as_json(value):
 
 def make_controller(scenario, params: VesselParameters | None = None) -> Made:
     """Make the controller of a scenario's ``[controller]`` section (see the module docstring). Raises
-    :class:`ScenarioError` with one line naming the key when it cannot."""
+    :class:`ScenarioError` with one line naming the key (or ``--controller``, for the override) when it cannot."""
     spec = scenario.controller
-    source = scenario.source
+    source = None if spec.origin else scenario.source  # an option's problem is not the file's
+    folder = None
     if spec.kind == PYTHON:
-        key, path = "controller.factory", spec.factory
-        factory = _import(path, scenario, key)
-        dist = _distribution_of(path.partition(":")[0])
+        key, path = spec.origin or "controller.factory", spec.factory
+        factory, folder = _import(path, scenario, key, source)
+        dist = _distribution_of(path.partition(":")[0]) if folder is None else (None, None)
         name = f"factory {path!r}"
     else:
-        key = "controller.kind"
+        key = spec.origin or "controller.kind"
         ep = _entry_points().get(spec.kind)
         if ep is None:
-            raise ScenarioError([f"controller.kind: no controller named {spec.kind!r} is registered"
+            raise ScenarioError([f"{key}: no controller named {spec.kind!r} is registered"
                                  f"{suggest(spec.kind, list(kinds()))}; registered: {', '.join(kinds())}"], source)
         path = ep.value
         name = f"kind {spec.kind!r} ({path})"
         try:
             factory = ep.load()
-        except Exception as exc:  # noqa: BLE001 - the plugin's import failed: report it, in one line
-            raise ScenarioError([f"controller.kind: cannot load {name}: {_one_line(exc)}"], source) from None
+        except BaseException as exc:  # noqa: BLE001 - the plugin's import failed (SystemExit too): one line
+            if isinstance(exc, KeyboardInterrupt):
+                raise
+            raise ScenarioError([f"{key}: cannot load {name}: {_one_line(exc)}"], source) from None
         dist = (ep.dist.name, ep.dist.version) if ep.dist else (None, None)
     prefix = "controller" if spec.factory is None and _takes_keys_directly(spec.kind) else "controller.params"
     _check_keywords(factory, spec.params, name, prefix, source)
     context = context_for(scenario, params)
     try:
         controller = factory(context, **spec.params)
-    except Exception as exc:  # noqa: BLE001 - a factory that raises is bad input, not a crash
+    except BaseException as exc:  # noqa: BLE001 - a factory that raises is bad input, not a crash
+        if isinstance(exc, KeyboardInterrupt):
+            raise
         raise ScenarioError([f"{key}: {name} raised {_one_line(exc)}"], source) from None
     missing = [m for m in ("reset", "act") if not callable(getattr(controller, m, None))]
     if missing:
         raise ScenarioError([f"{key}: {name} returned {type(controller).__name__!r}, which has no "
                              f"{' and no '.join(m + '()' for m in missing)} method (see controllers.base.Controller)"],
                             source)
-    return Made(controller, spec.kind, path, dict(spec.params), *dist)
+    return Made(controller, spec.kind, path, dict(spec.params), *dist, folder=folder)
 
 
 def _takes_keys_directly(kind: str) -> bool:
@@ -170,27 +176,42 @@ def _one_line(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text[0]}" if text else type(exc).__name__
 
 
-def _import(path: str, scenario, key: str):
-    """The object at ``package.module:callable``. The scenario's folder and the current folder are searched after
-    the installed packages (they are appended to ``sys.path``)."""
+def search_folders(scenario) -> list[Path]:
+    """Where a ``python`` factory's module is looked for after the installed packages: the folders of
+    ``controller.path`` (relative to the scenario file), the scenario file's folder, the current folder."""
+    base = Path(scenario.source).resolve().parent if scenario.source else Path.cwd()
+    return [(base / p).resolve() for p in scenario.controller.path] + [base, Path.cwd().resolve()]
+
+
+def _import(path: str, scenario, key: str, source):
+    """The object at ``package.module:callable``, and the folder of :func:`search_folders` its module came from
+    (None when it came from the installed packages). The folders are appended to ``sys.path``."""
     module_name, _, attribute = path.partition(":")
-    for folder in (Path(scenario.source).resolve().parent if scenario.source else None, Path.cwd()):
-        if folder is not None and str(folder) not in sys.path and os.fspath(folder) not in sys.path:
+    folders = search_folders(scenario)
+    for folder in folders:
+        if str(folder) not in sys.path:
             sys.path.append(str(folder))
     try:
         obj = importlib.import_module(module_name)
     except BaseException as exc:  # noqa: BLE001 - including SystemExit from the module's top level
         if isinstance(exc, KeyboardInterrupt):
             raise
-        raise ScenarioError([f"{key}: cannot import {path!r}: {_one_line(exc)}"], scenario.source) from None
+        raise ScenarioError([f"{key}: cannot import {path!r}: {_one_line(exc)}"], source) from None
     for part in attribute.split("."):
         if not hasattr(obj, part):
             raise ScenarioError([f"{key}: cannot import {path!r}: module {module_name!r} has no attribute "
-                                 f"{attribute!r}"], scenario.source)
+                                 f"{attribute!r}"], source)
         obj = getattr(obj, part)
     if not callable(obj):
-        raise ScenarioError([f"{key}: {path!r} is a {type(obj).__name__}, not a callable factory"], scenario.source)
-    return obj
+        raise ScenarioError([f"{key}: {path!r} is of type {type(obj).__name__}, not a callable factory"], source)
+    top = sys.modules.get(module_name.split(".")[0])
+    file = getattr(top, "__file__", None)
+    found = None
+    if file is not None:
+        where = Path(file).resolve().parent
+        where = where.parent if Path(file).name == "__init__.py" else where
+        found = next((f for f in folders if f == where), None)
+    return obj, found
 
 
 def _distribution_of(module_name: str) -> tuple[str | None, str | None]:

@@ -100,18 +100,34 @@ class NullRecorder:
 
 class _RecorderFeed:
     """The observer that feeds a recorder its samples: the state and tau of each recorded step, the terms of V1 the
-    monitor computed, and ||W_hat|| when the controller offers it (``controller.diagnostics.w_norm``)."""
+    monitor computed, and ||W_hat|| per vessel when the controller offers it as ``controller.diagnostics.w_norm``
+    (N numbers; the bundled region-tracking law does). Whether it does is settled at the first sample: a later
+    sample without a valid one records NaN, so a controller's diagnostics can never break the recording."""
 
     timing_key = "recording"
 
     def __init__(self, recorder, monitor: Monitor, controller):
         self.recorder, self.monitor, self.controller = recorder, monitor, controller
+        self._has_w_norm = None
 
     def on_step(self, step) -> None:
-        if step.recorded:
-            diag = getattr(self.controller, "diagnostics", None)
-            self.recorder.sample(step.t, step.eta, step.nu, step.tau, None if step.target is None else step.target.q0,
-                                 self.monitor.last_potentials, getattr(diag, "w_norm", None), step.contact_points)
+        if not step.recorded:
+            return
+        w_norm = self._w_norm(len(step.eta))
+        if self._has_w_norm is None:
+            self._has_w_norm = w_norm is not None
+        if self._has_w_norm and w_norm is None:
+            w_norm = np.full(len(step.eta), np.nan)
+        self.recorder.sample(step.t, step.eta, step.nu, step.tau, None if step.target is None else step.target.q0,
+                             self.monitor.last_potentials, w_norm if self._has_w_norm else None, step.contact_points)
+
+    def _w_norm(self, n: int):
+        value = getattr(getattr(self.controller, "diagnostics", None), "w_norm", None)
+        try:
+            value = np.array(value, dtype=float)
+        except (TypeError, ValueError):
+            return None
+        return value if value.shape == (n,) else None
 
 
 def execute(scenario: Scenario, controller=None, *, params: VesselParameters | None = None, recorder=None,
@@ -149,7 +165,10 @@ def execute(scenario: Scenario, controller=None, *, params: VesselParameters | N
     try:
         obs = env.reset()
         recorder.start(scenario, env.links, potentials)
-        actor.reset(env.n, env.control_period)
+        try:
+            actor.reset(env.n, env.control_period)
+        except (Exception, SystemExit) as exc:  # the controller under test failed: a result, not a crash
+            env.stop(Fault("controller_exception", 0.0, [], f"the controller's reset raised {type(exc).__name__}: {exc}"))
         loop_start = clock()
         if on_start is not None:
             on_start()
@@ -161,7 +180,7 @@ def execute(scenario: Scenario, controller=None, *, params: VesselParameters | N
                 c0 = clock()
                 try:
                     tau = np.asarray(actor.act(obs), dtype=float)
-                except Exception as exc:  # the controller under test failed: a result, not a crash of the harness
+                except (Exception, SystemExit) as exc:  # the controller under test failed: a result, not a crash
                     env.stop(Fault("controller_exception", env.time, [],
                                    f"the controller raised {type(exc).__name__}: {exc}"))
                     break
@@ -173,10 +192,14 @@ def execute(scenario: Scenario, controller=None, *, params: VesselParameters | N
                 obs = env.step(tau)
         loop = clock() - loop_start
         verdicts = monitor.verdicts()
+        not_checked = None
         if actor is not ctrl:
             verdict = actor.verdict()
             if verdict is not None:
                 verdicts[verdict.name] = verdict
+            else:  # left out, as a verdict that does not apply is; but the run says why
+                not_checked = ("not applicable: no vessel had a non-neighbour at the control steps checked (every "
+                               "vessel knew every other), so nothing could be checked")
         c0 = clock()
         recorder.finish(verdicts)
         spent = {"physics": env.timing["physics"], "observations": env.timing["observations"],
@@ -195,6 +218,8 @@ def execute(scenario: Scenario, controller=None, *, params: VesselParameters | N
             metrics["final_distance_to_q0"] = dist.tolist()
         if env.fault is not None:
             metrics["stopped_at_s"] = env.fault.time
+        if not_checked is not None:
+            metrics["information_structure"] = not_checked
         timing = {"wall_time_s": round(wall, 3), "time_breakdown_s": {k: round(v, 3) for k, v in spent.items()}}
         return RunResult(scenario, trajectory, env.simulation, verdicts, metrics, env.fault, timing, described)
     finally:

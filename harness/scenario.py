@@ -25,7 +25,7 @@ from controllers.potentials import VARIANTS, PotentialParams
 from controllers.region_tracking import DEFAULT_TARGET_GAIN, Gains
 from harness import conditions
 from harness.params import MODELS
-from harness.schema import REQUIRED, AnyKindBut, Field, ScenarioError, check_multiple, read
+from harness.schema import REQUIRED, AnyKindBut, Field, ScenarioError, check_multiple, read, suggest
 from harness.schema import fields_markdown as _markdown
 from harness.target import PATHS
 
@@ -118,6 +118,10 @@ FIELDS: tuple[Field, ...] = (
     Field("controller.factory", "factory", REQUIRED, "",
           "package.module:callable, called as factory(context, **params) -> controller; imported from the installed "
           "packages, else the scenario file's folder, else the current folder", when=("controller.kind", ("python",))),
+    Field("controller.path", "paths", None, "",
+          "folders to import the factory's module from (after the installed packages, before the scenario file's "
+          "folder and the current folder), relative to the scenario file", when=("controller.kind", ("python",)),
+          default_doc="none"),
     Field("controller.params", "table", None, "",
           "keyword arguments of the factory (any TOML values; the bundled kinds take theirs directly under "
           "[controller])", when=_PLUGIN, default_doc="{}"),
@@ -220,6 +224,8 @@ class ControllerSpec:
     kind: str
     params: dict = field(default_factory=dict)
     factory: str | None = None  # "package.module:callable", for kind = "python"
+    path: tuple[str, ...] = ()  # folders to import the factory's module from, for kind = "python"
+    origin: str | None = None  # "--controller" when the command line chose it (problems are reported under it)
 
     @property
     def closed_loop(self) -> bool:
@@ -378,7 +384,8 @@ def _controller(v: dict) -> ControllerSpec:
     if kind in BUNDLED_KINDS:
         keys = [f for f in FIELDS if f.section == "controller" and f.name != "kind" and f.key in v]
         return ControllerSpec(kind, {f.name: _plain(v[f.key]) for f in keys})
-    return ControllerSpec(kind, dict(v.get("controller.params") or {}), v.get("controller.factory"))
+    return ControllerSpec(kind, dict(v.get("controller.params") or {}), v.get("controller.factory"),
+                          tuple(v.get("controller.path") or ()))
 
 
 def _plain(value):
@@ -403,24 +410,30 @@ def with_vessels(document: dict, count: int, source: str | None = None) -> dict:
     return document
 
 
-def with_controller(document: dict, controller: str, source: str | None = None) -> dict:
-    """The document with its controller replaced (``--controller``): ``package.module:callable`` or a registered
-    plugin's name. The file's ``[controller.params]`` are kept; the bundled kinds' own keys are not (they are that
-    kind's gains)."""
+def with_controller(document: dict, controller: str) -> dict:
+    """The document with its controller replaced (``--controller``): ``package.module:callable`` (kind python) or a
+    registered name. The file's ``[controller.params]`` go to a plugin; a bundled kind keeps those of the file's
+    bundled keys that it takes too (``region_tracking`` to ``backstepping`` keeps the gains of the law)."""
     from harness.schema import FACTORY
 
-    table = document.get("controller")
-    params = table.get("params") if isinstance(table, dict) and table.get("kind") not in BUNDLED_KINDS else None
+    table = document.get("controller") if isinstance(document.get("controller"), dict) else {}
+    old_bundled = table.get("kind") in BUNDLED_KINDS
     if FACTORY.fullmatch(controller):
         new = {"kind": "python", "factory": controller}
-    elif controller in BUNDLED_KINDS or controller == "python" or controller not in _registered_kinds():
-        raise ScenarioError([f"--controller: expected 'package.module:callable' or an installed plugin's name "
-                             f"({', '.join(k for k in _registered_kinds() if k not in BUNDLED_KINDS + ('python',)) or 'none installed'}), "
-                             f"got {controller!r}"], source)
-    else:
+    elif controller in _registered_kinds() and controller != "python":
         new = {"kind": controller}
-    if params is not None:
-        new["params"] = params
+    else:
+        plugins = [k for k in _registered_kinds() if k not in BUNDLED_KINDS + ("python",)]
+        raise ScenarioError([f"--controller: expected 'package.module:callable' or a registered name "
+                             f"({', '.join(k for k in _registered_kinds() if k != 'python')}), got {controller!r}"
+                             + (suggest(controller, plugins + list(BUNDLED_KINDS)))])
+    if new["kind"] in BUNDLED_KINDS:
+        if old_bundled:
+            takes = {f.name for f in FIELDS if f.section == "controller" and f.name != "kind"
+                     and (f.when is None or new["kind"] in f.when[1])}
+            new.update({k: v for k, v in table.items() if k in takes})
+    elif not old_bundled and "params" in table:
+        new["params"] = table["params"]
     return {**document, "controller": new}
 
 
@@ -449,9 +462,10 @@ def load(path, *, vessels: int | None = None, controller: str | None = None) -> 
     document, source = read_document(path)
     if vessels is not None:
         document = with_vessels(document, vessels, source)
-    if controller is not None:
-        document = with_controller(document, controller, source)
-    return parse(document, source=source, default_name=Path(path).stem)
+    if controller is None:
+        return parse(document, source=source, default_name=Path(path).stem)
+    scenario = parse(with_controller(document, controller), source=source, default_name=Path(path).stem)
+    return dataclasses.replace(scenario, controller=dataclasses.replace(scenario.controller, origin="--controller"))
 
 
 def fields_markdown() -> str:

@@ -53,7 +53,7 @@ class Field:
 
     key: str
     type: str  # float | int | str | bool | vec2 | vec3 | rows3 | vec3_or_rows3 | segments | components | lattice
-    #            | radius | table | factory
+    #            | radius | table | factory | paths
     default: Any = REQUIRED
     unit: str = ""
     doc: str = ""
@@ -167,6 +167,11 @@ def _convert(f: Field, value, path: str, problems: list[str]):
         return _components(value, path, problems)
     elif t == "table":
         return _keywords(value, path, problems)
+    elif t == "paths":
+        if not isinstance(value, list) or not all(isinstance(x, str) and x for x in value):
+            problems.append(f"{path}: expected a list of folder names, got {_show(value)}")
+            return None
+        return tuple(value)
     elif t == "factory":
         if not isinstance(value, str) or not FACTORY.fullmatch(value):
             problems.append(f"{path}: expected 'package.module:callable', got {_show(value)}")

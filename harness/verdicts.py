@@ -42,12 +42,14 @@ def _json_number(x: float):
 
 
 def potentials_for(scenario, controller):
-    """The potentials V1 is judged and recorded with: the controller's own, else the scenario's geometry with the
-    default (smooth) gains. None without a target."""
+    """The potentials V1 is judged and recorded with: the controller's own when it offers them as ``controller.p``, a
+    :class:`controllers.potentials.PotentialParams` (the bundled region-tracking law does), else the scenario's
+    geometry with the default (smooth) gains. None without a target. (Anything else called ``p``, a gain say, is
+    not potentials and is ignored.)"""
     if scenario.target is None:
         return None
     p = getattr(controller, "p", None)
-    if p is not None:
+    if isinstance(p, PotentialParams):
         return p
     f = scenario.fleet
     return PotentialParams(r0=scenario.target.params["radius"], L=f.collision_distance, r=f.danger_radius,
@@ -228,7 +230,8 @@ def table(verdicts: dict[str, Verdict]) -> str:
     """The verdicts as a text table, for the terminal."""
     rows = [("verdict", "result", "margin", "detail")]
     for v in verdicts.values():
-        m = f"{v.margin:+.3f} {v.unit}" if math.isfinite(v.margin) else f"{v.margin} {v.unit}"
+        digits = 0 if v.unit == "checks" else 3  # a count
+        m = f"{v.margin:+.{digits}f} {v.unit}" if math.isfinite(v.margin) else f"{v.margin} {v.unit}"
         rows.append((v.name, "PASS" if v.passed else "FAIL", m, v.summary))
     widths = [max(len(r[k]) for r in rows) for k in range(3)]
     return "\n".join(f"{r[0]:<{widths[0]}}  {r[1]:<{widths[1]}}  {r[2]:>{widths[2]}}  {r[3]}" for r in rows)

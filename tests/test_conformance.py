@@ -137,3 +137,42 @@ def test_the_cli_flag_adds_the_verdict_to_the_table_and_the_summary(tmp_path):
     refused = subprocess.run([sys.executable, "-m", "harness.cli", "run", "turning", "--check-steps", "5", "--out",
                               str(tmp_path / "x")], capture_output=True, text=True, timeout=60)
     assert refused.returncode == 2 and "--check-steps: only with --check-information-structure" in refused.stderr
+
+
+class InPlace(Honest):
+    """Honest, but works on its observation in place (centres it on q0), as some controllers do."""
+
+    def act(self, obs):
+        obs.eta[:, :2] -= obs.target.q0
+        tau = np.zeros((obs.n, 3))
+        tau[:, :2] = -5.0 * obs.eta[:, :2] - 10.0 * obs.nu[:, :2]
+        d = obs.eta[obs.edge_i, :2] - (obs.edge_eta[:, :2] - obs.target.q0)
+        np.add.at(tau[:, :2], obs.edge_i, 2.0 * d)
+        return tau
+
+
+class Noisy(Honest):
+    """Honest, with noise drawn from numpy's global generator (seeded in reset)."""
+
+    def reset(self, n_vessels, control_period):
+        np.random.seed(0)
+
+    def act(self, obs):
+        return super().act(obs) + np.random.normal(0.0, 0.1, (obs.n, 3))
+
+
+def test_controllers_that_change_their_observation_or_draw_global_random_numbers_are_judged_fairly():
+    assert _run(InPlace()).verdicts["information_structure"].passed
+    plain = runner.execute(PAPER, Noisy())
+    checked = _run(Noisy())
+    assert checked.verdicts["information_structure"].passed
+    np.testing.assert_array_equal(checked.trajectory.eta, plain.trajectory.eta)  # the probes drew nothing of its noise
+
+
+def test_a_fleet_where_everyone_knows_everyone_is_not_checked_and_says_so():
+    document = tomllib.loads(bundled_scenarios()["paper_2014"].read_text())
+    document["fleet"]["initial_eta"] = [[0.0, 0.0, 0.0], [1.5, 0.0, 0.0], [0.0, 1.5, 0.0]]
+    document["duration"] = 0.5
+    result = _run(Honest(), scenario=parse(document))
+    assert "information_structure" not in result.verdicts
+    assert result.metrics["information_structure"].startswith("not applicable: no vessel had a non-neighbour")

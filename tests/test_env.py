@@ -7,6 +7,7 @@ import math
 import os
 import subprocess
 import sys
+import tomllib
 
 import dm_env
 import numpy as np
@@ -128,8 +129,9 @@ def test_the_environment_hands_out_copies_never_the_simulators_memory():
 
 def test_steps_outside_an_episode_and_malformed_tau_are_refused():
     env = FleetEnv(_paper().with_duration(0.02))
-    with pytest.raises(RuntimeError, match=r"reset\(\)"):
-        env.step(np.zeros((8, 3)))
+    for call in (lambda: env.step(np.zeros((8, 3))), env.trajectory, env.metrics):
+        with pytest.raises(RuntimeError, match=r"no episode yet: call reset\(\) first"):
+            call()
     env.reset()
     with pytest.raises(ValueError, match=r"tau of shape \(8, 2\), expected \(8, 3\)"):
         env.step(np.zeros((8, 2)))
@@ -190,3 +192,56 @@ def test_observers_see_every_step_before_the_physics_advances():
     np.testing.assert_array_equal(env.trajectory().t, [s[1] for s in watch.steps if s[4]])
     assert [s[5] for s in watch.steps] == [False] * 25 + [True]
     env.close()
+
+
+def test_a_seeded_episode_reproduces_run_seed_bit_for_bit(tmp_path):
+    """The Gauss-Markov disturbance is the one random process: reset(seed=3) is `run --seed 3`."""
+    out = tmp_path / "seed3"
+    result = subprocess.run([sys.executable, "-m", "harness.cli", "run", "zigzag_gauss_markov", "--duration", "3",
+                             "--seed", "3", "--out", str(out), "--no-recording"], capture_output=True, text=True,
+                            timeout=300, env=dict(os.environ, MUJOCO_GL="egl"))
+    assert result.returncode == 0, result.stderr
+    scenario = load(bundled_scenarios()["zigzag_gauss_markov"]).with_duration(3.0)
+    ctrl = make_controller(scenario).controller
+    with FleetEnv(scenario) as env:
+        obs = env.reset(seed=3)
+        ctrl.reset(env.n, env.control_period)
+        while not env.done:
+            obs = env.step(ctrl.act(obs))
+        with np.load(out / "trajectory.npz") as npz:
+            _assert_same({k: npz[k] for k in npz.files}, env.trajectory())
+        obs = env.reset()  # the scenario's own seed: another disturbance, another run
+        ctrl.reset(env.n, env.control_period)
+        while not env.done:
+            obs = env.step(ctrl.act(obs))
+        with np.load(out / "trajectory.npz") as npz:
+            assert not np.array_equal(env.trajectory().eta, npz["eta"])
+
+
+def test_the_dm_env_reward_judges_v1_with_the_controllers_potentials_as_a_run_does():
+    from harness import runner
+
+    document = tomllib.loads(bundled_scenarios()["paper_2014"].read_text())
+    document["controller"]["target_gain"] = 5.0  # not the default: V1 differs from the default potentials' V1
+    document["duration"] = 0.5
+    scenario = parse(document)
+    run = runner.execute(scenario)
+
+    def episode(controller):
+        ctrl = make_controller(scenario).controller
+        env = DmEnv(scenario, controller=ctrl if controller else None)
+        ts = env.reset()
+        ctrl.reset(scenario.fleet.n, scenario.physics.control_period)
+        while not ts.last():
+            ts = env.step(ctrl.act(observations_from(ts.observation)))
+        np.testing.assert_array_equal(env.env.trajectory().eta, run.trajectory.eta)
+        verdicts = env.verdicts()
+        env.close()
+        return ts.reward, verdicts
+
+    reward, verdicts = episode(controller=True)
+    assert reward == min(v.margin for v in run.verdicts.values())
+    assert {k: (v.passed, v.margin, v.detail) for k, v in verdicts.items()} == \
+        {k: (v.passed, v.margin, v.detail) for k, v in run.verdicts.items()}
+    _, default = episode(controller=False)
+    assert default["bounded"].detail["max_V1"] != run.verdicts["bounded"].detail["max_V1"]

@@ -113,3 +113,49 @@ def test_an_error_inside_mujoco_is_a_reported_fault_not_a_crash(monkeypatch):
                                     "mj_instantiateContact")
     assert not result.verdicts["bounded"].passed
     assert result.trajectory.t[-1] <= result.fault.time and np.all(np.isfinite(result.trajectory.eta))
+
+
+class Plain:
+    """Drives straight ahead; subclasses misbehave in one way each."""
+
+    def reset(self, n, period):
+        self.n = n
+
+    def act(self, obs):
+        return np.tile([1.0, 0.0, 0.0], (obs.n, 1))
+
+
+def test_a_reset_that_raises_or_an_act_that_exits_is_a_fault_not_a_crash():
+    class BadReset(Plain):
+        def reset(self, n, period):
+            raise RuntimeError("no weights file")
+
+    class Exits(Plain):
+        def act(self, obs):
+            raise SystemExit("the controller called sys.exit")
+
+    result = runner.execute(SCENARIO, BadReset())
+    assert result.fault.kind == "controller_exception" and result.fault.time == 0.0
+    assert result.fault.message == "the controller's reset raised RuntimeError: no weights file"
+    assert len(result.trajectory.t) == 0 and not result.passed
+    result = runner.execute(SCENARIO, Exits())
+    assert result.fault.kind == "controller_exception" and "SystemExit" in result.fault.message
+
+
+def test_what_a_controller_calls_p_or_diagnostics_cannot_break_the_judge_or_the_recording(tmp_path):
+    """A P gain named ``p`` is not potentials, and diagnostics of the wrong shape are not recorded as ||W_hat||."""
+    from harness.recording import Recorder
+    from harness.resources import bundled_scenarios
+    from harness.scenario import load
+    from types import SimpleNamespace
+
+    class Odd(Plain):
+        def __init__(self):
+            self.p = 0.5
+            self.diagnostics = SimpleNamespace(w_norm=1.0)
+
+    scenario = load(bundled_scenarios()["paper_2014"]).with_duration(0.5)
+    result = runner.execute(scenario, Odd(), recorder=Recorder(tmp_path / "r.rrd"))
+    assert result.fault is None and result.verdicts["bounded"].detail["max_V1"] > 0  # judged with the default potentials
+    paths = {str(chunk.entity_path) for chunk in RrdReader(tmp_path / "r.rrd").stream().to_chunks()}
+    assert any(p.startswith("/potentials/V1") for p in paths) and not any(p.startswith("/network") for p in paths)

@@ -196,7 +196,61 @@ def test_a_bad_controller_exits_2_with_one_line_and_writes_nothing(tmp_path):
         "ModuleNotFoundError: No module named 'nowhere_to_be_found'"]
     assert not (tmp_path / "out").exists()
     bad = _cli("run", "turning", "--controller", "not a factory", "--out", str(tmp_path / "out"))
-    assert bad.returncode == 2 and bad.stderr.startswith(f"error: {bundled_scenarios()['turning']}: --controller: expected")
+    assert bad.returncode == 2 and bad.stderr.startswith("error: --controller: expected 'package.module:callable' or a")
+    missing = _cli("run", "paper_2014", "--controller", "nowhere_to_be_found:make", "--out", str(tmp_path / "out"))
+    assert missing.stderr.strip().splitlines() == [
+        "error: --controller: cannot import 'nowhere_to_be_found:make': ModuleNotFoundError: No module named "
+        "'nowhere_to_be_found'"]
+    assert not (tmp_path / "out").exists()
+
+
+def test_controller_override_by_a_bundled_name_keeps_the_gains_that_kind_takes():
+    from harness.scenario import BUNDLED_KINDS
+
+    scenario = load(bundled_scenarios()["paper_2014"], controller="backstepping")
+    assert scenario.controller.kind == "backstepping" and scenario.controller.origin == "--controller"
+    assert scenario.controller.params["k1"] == 0.5 and "adaptation_gain" not in scenario.controller.params
+    made = registry.make_controller(scenario)
+    assert not made.controller.gains.network and "backstepping" in BUNDLED_KINDS
+
+
+def test_a_factory_found_beside_the_scenario_is_written_into_the_run_folders_copy(tmp_path):
+    """The run folder's scenario.toml runs from anywhere: it names the folder the factory's module came from."""
+    import tomllib
+
+    folder = tmp_path / "study"
+    folder.mkdir()
+    (folder / "found_here.py").write_text(FACTORY_MODULE)
+    (folder / "s.toml").write_text(_toml(_doc({"kind": "python", "factory": "found_here:make", "params": {"gain": 2.0}})))
+    first = _cli("run", str(folder / "s.toml"), "--out", str(tmp_path / "a"), "--no-recording", cwd=tmp_path)
+    assert first.returncode == 0, first.stderr
+    copy = tomllib.loads((tmp_path / "a" / "scenario.toml").read_text())
+    assert copy["controller"]["path"] == [str(folder.resolve())]
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    again = _cli("run", str(tmp_path / "a" / "scenario.toml"), "--out", str(tmp_path / "b"), "--no-recording",
+                 cwd=elsewhere)
+    assert again.returncode == 0, again.stderr
+    with np.load(tmp_path / "a" / "trajectory.npz") as a, np.load(tmp_path / "b" / "trajectory.npz") as b:
+        np.testing.assert_array_equal(a["eta"], b["eta"])
+
+
+def test_a_plugin_that_cannot_be_loaded_is_one_line_naming_the_kind(tmp_path):
+    """A real distribution (a hand-made dist-info on the path) whose entry point fails at import, with SystemExit."""
+    site = tmp_path / "site"
+    (site / "broken_plugin").mkdir(parents=True)
+    (site / "broken_plugin" / "__init__.py").write_text("import sys\nsys.exit('bye')\n")
+    info = site / "broken_plugin-1.0.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: broken-plugin\nVersion: 1.0\n")
+    (info / "entry_points.txt").write_text("[cybership_harness.controllers]\nbroken = broken_plugin:make\n")
+    doc = _doc({"kind": "broken"})
+    (tmp_path / "s.toml").write_text(_toml(doc))
+    run = _cli("run", str(tmp_path / "s.toml"), "--out", str(tmp_path / "out"), pythonpath=site)
+    assert run.returncode == 2, run.stdout + run.stderr
+    assert run.stderr.strip().splitlines() == [
+        f"error: {tmp_path / 's.toml'}: controller.kind: cannot load kind 'broken' (broken_plugin:make): SystemExit: bye"]
+    assert not (tmp_path / "out").exists()
 
 
 # --- a real plugin package, installed from outside this repository ----------------------------------------------
