@@ -158,6 +158,25 @@ class Controller(Protocol):
     def act(self, observations: Observations) -> np.ndarray: ...
 
 
+@dataclass
+class Diagnostics:
+    """What a controller may offer for inspection, as its attribute ``diagnostics``, read after every ``act``.
+
+    Every field is optional (None: not offered). The harness records what it finds, under ``controller/`` in the
+    recording, labelled as the controller's own; it judges nothing by it (the verdicts rest on what the harness
+    measures). Shapes: N vessels, M unordered pairs, K unordered links.
+    """
+
+    alpha: np.ndarray | None = None  # (N, 3) the virtual control alpha_i (Step 1, eq. (21)), body frame
+    w_norm: np.ndarray | None = None  # (N,) ||W_hat_i||, the size of an adaptive weight matrix
+    P_i0: np.ndarray | None = None  # (N,) target potentials (eq. (8))
+    pairs: np.ndarray | None = None  # (M, 2) pairs i < j (0-based) whose collision potential is listed
+    P_ij: np.ndarray | None = None  # (M,) collision potentials (eq. (9))
+    links: np.ndarray | None = None  # (K, 2) links i < j (0-based) whose connectivity potential is listed
+    Q_ij: np.ndarray | None = None  # (K,) connectivity potentials (eq. (10))
+    V1: float | None = None  # the Lyapunov function of Step 1: sum P_i0 + ordered sums of P_ij and Q_ij
+
+
 @dataclass(frozen=True)
 class ControllerContext:
     """What the harness tells a controller factory about the scenario it will run in.

@@ -32,11 +32,11 @@ nonlinear damping or the disturbance.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
-from controllers.base import ControllerContext, NominalModel, Observations, to_body, to_earth
+from controllers.base import ControllerContext, Diagnostics, NominalModel, Observations, to_body, to_earth
 from controllers.potentials import (
     PotentialParams,
     collision_potential,
@@ -65,16 +65,6 @@ class Gains:
     filter_time_constant: float = 0.05  # s
 
 
-@dataclass
-class Diagnostics:
-    """What the last control step computed, per vessel, for recording."""
-
-    alpha: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
-    z2: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
-    grad_v1: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
-    w_norm: np.ndarray = field(default_factory=lambda: np.zeros(0))
-
-
 class RegionTracking:
     """Eqs. (21)-(35) for every vessel, vectorised over vessels; each row uses only that vessel's observation."""
 
@@ -87,6 +77,7 @@ class RegionTracking:
         self.net = RBFNetwork.grid(gains.rbf_per_axis, gains.rbf_width, gains.velocity_scale)
         self.eps_star = np.asarray(gains.robust_bound, float)
         self.diagnostics = Diagnostics()
+        self.potentials: dict = {}
         self.W = np.zeros((0, self.net.size, 3))
         self._alpha_f = None
         self._h = 0.0
@@ -97,15 +88,18 @@ class RegionTracking:
         self._h = float(control_period)
 
     def virtual_control(self, obs: Observations):
-        """alpha_i, analytic alpha_dot_i and grad_{eta_i} V1 for every vessel (Step 1, and alpha_dot of Step 2)."""
+        """alpha_i, analytic alpha_dot_i and grad_{eta_i} V1 for every vessel (Step 1, and alpha_dot of Step 2).
+
+        The potentials' values of this observation are kept in ``self.potentials`` (for the diagnostics)."""
         eta, nu, tgt = obs.eta, obs.nu, obs.target
         psi = eta[:, 2]
         c, s = np.cos(psi), np.sin(psi)
         eta_dot = to_earth(c, s, nu)  # eq. (1)
         deta_d, ddeta_d = tgt.deta_d, tgt.ddeta_d
-        _, grad, H0 = target_potential(self.p, eta[:, :2] - tgt.q0, psi - tgt.psi_d)
+        P0, grad, H0 = target_potential(self.p, eta[:, :2] - tgt.q0, psi - tgt.psi_d)
         grad = grad.copy()
         dgrad = np.einsum("nij,nj->ni", H0, eta_dot - deta_d)
+        self.potentials = {"P_i0": P0, "V1": float(P0.sum())}
         if len(obs.edge_i):
             ei = obs.edge_i
             q_ij = eta[ei, :2] - obs.edge_eta[:, :2]
@@ -113,9 +107,15 @@ class RegionTracking:
             qd_j = to_earth(np.cos(psi_j), np.sin(psi_j), obs.edge_nu[:, :2])
             qd_ij = eta_dot[ei, :2] - qd_j
             sq = np.einsum("ei,ei->e", q_ij, q_ij)
-            _, dP, ddP = collision_potential(self.p, sq)
-            _, dQ, ddQ = connectivity_potential(self.p, sq)
+            P, dP, ddP = collision_potential(self.p, sq)
+            Q, dQ, ddQ = connectivity_potential(self.p, sq)
             h, g = obs.edge_in_h.astype(float), obs.edge_in_g.astype(float)
+            once = ei < obs.edge_j  # each unordered pair once (the edges list both directions)
+            in_h, in_g = once & obs.edge_in_h, once & obs.edge_in_g
+            self.potentials.update(  # V1 with ordered sums: every unordered pair counts twice
+                pairs=np.stack([ei[in_h], obs.edge_j[in_h]], axis=1), P_ij=P[in_h],
+                links=np.stack([ei[in_g], obs.edge_j[in_g]], axis=1), Q_ij=Q[in_g],
+                V1=self.potentials["V1"] + float((h * P + g * Q).sum()))
             gE, HE = pair_gradient_hessian(h * dP + g * dQ, h * ddP + g * ddQ, q_ij)
             np.add.at(grad[:, :2], ei, 2.0 * gE)  # the factor 2 of grad V1 after eq. (20)
             np.add.at(dgrad[:, :2], ei, 2.0 * np.einsum("eij,ej->ei", HE, qd_ij))
@@ -162,7 +162,9 @@ class RegionTracking:
             adapt(self.W, S, y, gains.adaptation_gain, gains.sigma, self._h, out=self.W)  # eq. (35), for the next step
         if gains.alpha_dot == "filter":
             self._alpha_f = alpha + (self._alpha_f - alpha) * np.exp(-self._h / gains.filter_time_constant)
-        self.diagnostics = Diagnostics(alpha_used.copy(), z2, grad, np.sqrt(np.einsum("nlk,nlk->n", self.W, self.W)))
+        self.diagnostics = Diagnostics(
+            alpha=alpha_used.copy(), w_norm=np.sqrt(np.einsum("nlk,nlk->n", self.W, self.W)) if gains.network else None,
+            **self.potentials)
         return tau
 
 

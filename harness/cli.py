@@ -159,8 +159,8 @@ def _cmd_run(args) -> int:
         print(f"STOPPED at t = {f.time:.3f} s{where}: {f.message}; the files hold the run up to there")
     print()
     print(table(result.verdicts))
-    if "information_structure" in m:
-        print(f"information_structure: {m['information_structure']}")
+    for name, why in result.not_judged.items():
+        print(f"{name}: not judged: {why}")
     print()
     written = ["trajectory.npz", "summary.json", "timing.json"] + ([] if args.no_recording else ["recording.rrd"])
     print(f"{'PASSED' if result.passed else 'FAILED'}: wrote {', '.join(f'{out}/{w}' for w in written)}")

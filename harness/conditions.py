@@ -33,7 +33,7 @@ def _pair_key(lattice, i: int, j: int) -> str:
 
 def initial_spacing(eta: np.ndarray, L: float, lattice) -> list[str]:
     """Every pair must start more than L apart (eq. (9)): a pair within L has collided before the run begins."""
-    from harness.neighbours import pairs_within
+    from harness.geometry import pairs_within
 
     q = eta[:, :2]
     pairs = pairs_within(q, L)
@@ -54,7 +54,7 @@ def _vessel_list(group: list[int]) -> str:
 
 def initial_graph(eta: np.ndarray, R: float, lattice) -> list[str]:
     """The initial communication graph G(0), edges ||q_i - q_j|| <= R (eq. (5)), must be connected (Assumption 2)."""
-    from harness.neighbours import components, pairs_within
+    from harness.geometry import components, pairs_within
 
     q = eta[:, :2]
     links = pairs_within(q, R)

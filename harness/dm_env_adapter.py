@@ -31,24 +31,22 @@ class DmEnv(dm_env.Environment):
     * **Reward**: the smallest verdict margin as it would stand if the episode ended at this step
       (:meth:`harness.verdicts.Monitor.margins`, each margin in its own unit: metres, or decades for ``bounded``):
       positive while every claim holds. ``None`` at the first step, as ``dm_env`` has it; at the last step it is the
-      smallest margin of the run's verdicts. V1 (in ``bounded``) is taken with ``controller``'s potentials when it
-      offers them, as ``cybership-harness run`` does (:func:`harness.verdicts.potentials_for`), else with the
-      scenario's geometry and the default gains.
+      smallest margin of the run's verdicts; ``None`` too while no verdict applies yet (a single vessel without a
+      target, before the settled window).
     * **Episode end**: at the scenario's duration, a truncation (discount 1); on a fault, a termination (discount 0).
       ``step`` after the last step starts a new episode.
     """
 
-    def __init__(self, scenario, *, params: VesselParameters | None = None, controller=None):
+    def __init__(self, scenario, *, params: VesselParameters | None = None):
         self.env = FleetEnv(scenario, params=params)
-        self._potentials_of = controller
         self._monitor = None
         self._needs_reset = True
 
     def reset(self):
-        from harness.verdicts import Monitor, potentials_for
+        from harness.verdicts import Monitor
 
         env = self.env
-        self._monitor = Monitor.for_scenario(env.scenario, env.links, potentials_for(env.scenario, self._potentials_of))
+        self._monitor = Monitor.for_scenario(env.scenario, env.links)
         env.observers = [self._monitor]
         obs = env.reset()
         self._needs_reset = False
@@ -58,7 +56,8 @@ class DmEnv(dm_env.Environment):
         if self._needs_reset:
             return self.reset()
         obs = self.env.step(action)
-        reward = float(min(self._monitor.margins().values()))
+        margins = self._monitor.margins()
+        reward = float(min(margins.values())) if margins else None
         packed = self._pack(obs)
         if not self.env.done:
             return dm_env.transition(reward, packed)

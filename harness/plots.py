@@ -39,27 +39,29 @@ def _load(run_dir: Path):
 
 
 def potentials_over_time(scenario, arrays):
-    """P_i0 (T, N), P_ij (T, pairs), Q_ij (T, K), V1 (T,) recomputed from the trajectory, and the pairs."""
-    from controllers.potentials import fleet_potentials
+    """P_i0 (T, N), P_ij (T, pairs), Q_ij (T, K), V1 (T,) of the paper's potentials (eqs. (8)-(10)) recomputed from
+    the trajectory, and the pairs: a figure of the controller's design, not a verdict. The bundled region-tracking
+    kinds' own potentials, else the scenario's geometry with the default gains. None without a target."""
+    from controllers.potentials import PotentialParams, fleet_potentials
     from harness.neighbours import InformationStructure
     from harness.registry import make_controller
-    from harness.scenario import BUNDLED_KINDS, ScenarioError
+    from harness.scenario import NEEDS_TARGET, ScenarioError
     from harness.target import target_of
-    from harness.verdicts import potentials_for
 
-    controller = None
-    if scenario.controller.closed_loop and scenario.controller.kind in BUNDLED_KINDS:  # their potentials, as judged
+    if scenario.target is None:
+        return None
+    f = scenario.fleet
+    p = PotentialParams(r0=scenario.target.params["radius"], L=f.collision_distance, r=f.danger_radius,
+                        R=f.communication_radius)
+    if scenario.controller.kind in NEEDS_TARGET:
         try:
-            controller = make_controller(scenario).controller
+            p = make_controller(scenario).controller.p
         except ScenarioError as exc:
             raise PlotError(str(exc).splitlines()[0]) from None
-    p = potentials_for(scenario, controller)
     target = target_of(scenario)
-    if p is None:
-        return None
     g = InformationStructure(scenario.fleet.initial_eta[:, :2], scenario.fleet.communication_radius,
                              scenario.fleet.danger_radius).g_edges
-    from harness.neighbours import pairs_within
+    from harness.geometry import pairs_within
     from harness.recording import _pair_series
 
     rows = [fleet_potentials(p, arrays["eta"][k], target.state(t).eta_d, g, pairs=pairs_within(arrays["eta"][k, :, :2], p.r))

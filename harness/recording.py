@@ -7,9 +7,13 @@ Entities (vessels numbered from 1, as in the paper):
   ``map/vessels/<i>/danger``: the danger circle of radius r;
 * ``map/links``: the initial communication links G, coloured from green (short) to red (||q_ij|| = R);
 * ``map/contacts``: MuJoCo hull contacts;
-* ``potentials/P_i0/<i>``, ``potentials/P_ij/<i>-<j>`` (pairs that ever come within r), ``potentials/Q_ij/<i>-<j>``,
-  ``potentials/V1``; ``tau/<i>/X|Y|N``; ``network/W_norm/<i>``; ``verdicts/<name>``: the margins so far, sampled at
-  the record period (``summary.json`` holds the exact ones, judged every control step).
+* ``tau/<i>/X|Y|N``: the tau applied;
+* ``verdicts/<name>``: each verdict's margin as the judge (:class:`harness.verdicts.Monitor`) has it at that time,
+  judged on every control step and sampled at the record period: the last sample is ``summary.json``'s margin;
+* ``controller/...``: **the controller's own diagnostics** (:class:`controllers.base.Diagnostics`), when it offers
+  them, recorded as it reports them and judged by nothing: ``controller/potentials/P_i0/<i>``,
+  ``controller/potentials/P_ij/<i>-<j>``, ``controller/potentials/Q_ij/<i>-<j>``, ``controller/potentials/V1``,
+  ``controller/W_norm/<i>`` and ``controller/alpha/<i>/u|v|r``.
 
 Samples are buffered at the record period and sent in columns (``send_columns``) when the run ends, so recording
 costs a fraction of the run (``benchmarks/recording.py``).
@@ -17,7 +21,6 @@ costs a fraction of the run (``benchmarks/recording.py``).
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
@@ -48,28 +51,71 @@ def circle(radius: float, n: int = 48) -> np.ndarray:
 
 
 def blueprint():
-    """The default layout: the map (Figs. 4-5) beside the potentials (Fig. 6), tau, ||W_hat|| and the margins."""
+    """The default layout: the map (Figs. 4-5) beside the verdict margins, the controller's own potentials (Fig. 6),
+    and tabs for tau, ||W_hat|| and alpha."""
     import rerun.blueprint as rrb
 
+    own = "/controller/potentials"
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Spatial2DView(origin="/map", name="Fleet and target region (Figs. 4-5)"),
             rrb.Vertical(
-                rrb.TimeSeriesView(origin="/potentials/P_i0", name="P_i0: target tracking (Fig. 6)"),
-                rrb.TimeSeriesView(origin="/potentials", contents=["/potentials/P_ij/**", "/potentials/Q_ij/**"],
-                                   name="P_ij and Q_ij: collision and connectivity (Fig. 6)"),
-                rrb.TimeSeriesView(origin="/potentials/V1", name="V1"),
+                rrb.TimeSeriesView(origin="/verdicts", name="verdict margins (the judge)"),
+                rrb.TimeSeriesView(origin=f"{own}/P_i0", name="P_i0, target tracking (the controller's own, Fig. 6)"),
+                rrb.TimeSeriesView(origin=own, contents=[f"{own}/P_ij/**", f"{own}/Q_ij/**"],
+                                   name="P_ij and Q_ij (the controller's own, Fig. 6)"),
                 rrb.Tabs(
-                    rrb.TimeSeriesView(origin="/verdicts", name="verdict margins"),
+                    rrb.TimeSeriesView(origin=f"{own}/V1", name="V1 (the controller's own)"),
                     rrb.TimeSeriesView(origin="/tau", name="tau"),
-                    rrb.TimeSeriesView(origin="/network", name="||W_hat||"),
+                    rrb.TimeSeriesView(origin="/controller/W_norm", name="||W_hat|| (the controller's own)"),
+                    rrb.TimeSeriesView(origin="/controller/alpha", name="alpha (the controller's own)"),
                 ),
-                row_shares=[2, 2, 1, 2],
+                row_shares=[2, 2, 2, 2],
             ),
             column_shares=[3, 2],
         ),
         collapse_panels=False,
     )
+
+
+#: The fields of :class:`controllers.base.Diagnostics` the recorder takes, with their shapes (N: vessels).
+PER_VESSEL = {"alpha": (3,), "w_norm": (), "P_i0": ()}
+PAIRED = {"pairs": "P_ij", "links": "Q_ij"}
+
+
+def diagnostics_of(controller, n: int) -> dict:
+    """What a controller offers as ``controller.diagnostics`` (:class:`controllers.base.Diagnostics`), checked: each
+    field of the right shape, as float arrays (pairs as valid 0-based index pairs); anything else is dropped, so that
+    a controller's diagnostics can never break the recording."""
+    d = getattr(controller, "diagnostics", None)
+    out = {}
+    if d is None:
+        return out
+    for name, tail in PER_VESSEL.items():
+        value = _floats(getattr(d, name, None))
+        if value is not None and value.shape == (n, *tail):
+            out[name] = value
+    v1 = _floats(getattr(d, "V1", None))
+    if v1 is not None and v1.shape == ():
+        out["V1"] = float(v1)
+    for index, values in PAIRED.items():
+        pairs, vals = getattr(d, index, None), _floats(getattr(d, values, None))
+        try:
+            pairs = np.array(pairs, dtype=int).reshape(-1, 2)
+        except (TypeError, ValueError):
+            continue
+        if vals is not None and vals.shape == (len(pairs),) and np.all((pairs >= 0) & (pairs < n)):
+            out[index], out[values] = pairs, vals
+    return out
+
+
+def _floats(value):
+    if value is None:
+        return None
+    try:
+        return np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        return None
 
 
 class Recorder:
@@ -83,17 +129,17 @@ class Recorder:
 
     # --- the runner's interface (see harness.runner.NullRecorder) ---------------------------------------------------
 
-    def start(self, scenario, g_edges: np.ndarray, potentials) -> None:
+    def start(self, scenario, g_edges: np.ndarray) -> None:
         self.scenario = scenario
         self.g_edges = np.asarray(g_edges, dtype=int).reshape(-1, 2)
-        self.potentials = potentials
 
-    def sample(self, t, eta, nu, tau, q0, pots, w_norm, contacts) -> None:
-        self.rows.append((
-            float(t), eta.copy(), tau.copy(), None if q0 is None else np.array(q0, float),
-            None if pots is None else {k: np.array(pots[k]) for k in ("P0", "P_pairs", "pairs", "Q", "V1")},
-            None if w_norm is None else np.array(w_norm, float), np.array(contacts, float).reshape(-1, 2),
-        ))
+    def sample(self, t, eta, nu, tau, q0, margins: dict, diagnostics: dict, contacts) -> None:
+        """One recorded step: the state, the tau applied, the judge's margins so far (:meth:`Monitor.margins`), the
+        controller's checked diagnostics (:func:`diagnostics_of`) and the contact points (K, 2)."""
+        self.rows.append({
+            "t": float(t), "eta": eta.copy(), "tau": tau.copy(), "q0": None if q0 is None else np.array(q0, float),
+            "margins": dict(margins), "diagnostics": diagnostics, "contacts": np.array(contacts, float).reshape(-1, 2),
+        })
 
     def finish(self, verdicts: dict) -> None:
         import rerun as rr
@@ -118,18 +164,26 @@ class Recorder:
     # --- the content --------------------------------------------------------------------------------------------------
 
     def arrays(self) -> dict:
-        """The buffered samples as arrays (what is logged)."""
-        t = np.array([r[0] for r in self.rows])
-        out = {"t": t, "eta": np.array([r[1] for r in self.rows]), "tau": np.array([r[2] for r in self.rows])}
-        if self.rows and self.rows[0][3] is not None:
-            out["q0"] = np.array([r[3] for r in self.rows])
-        if self.rows and self.rows[0][4] is not None:
-            for k in ("P0", "Q"):
-                out[k] = np.array([r[4][k] for r in self.rows])
-            out["V1"] = np.array([float(r[4]["V1"]) for r in self.rows])
-            out["pairs"], out["P_pairs"] = _pair_series([r[4]["pairs"] for r in self.rows], [r[4]["P_pairs"] for r in self.rows])
-        if self.rows and self.rows[0][5] is not None:
-            out["w_norm"] = np.array([r[5] for r in self.rows])
+        """The buffered samples as arrays (what is logged): t, eta, tau, q0; ``margins`` {verdict: (T,)} with NaN
+        before a verdict applies; and the diagnostics any sample offered, NaN (or no pairs) where one did not."""
+        rows = self.rows
+        t = np.array([r["t"] for r in rows])
+        n = rows[0]["eta"].shape[0] if rows else 0
+        out = {"t": t, "eta": np.array([r["eta"] for r in rows]), "tau": np.array([r["tau"] for r in rows])}
+        if rows and rows[0]["q0"] is not None:
+            out["q0"] = np.array([r["q0"] for r in rows])
+        names = list(dict.fromkeys(k for r in rows for k in r["margins"]))
+        out["margins"] = {k: np.array([r["margins"].get(k, np.nan) for r in rows], float) for k in names}
+        offered = {k for r in rows for k in r["diagnostics"]}
+        for name, tail in PER_VESSEL.items():
+            if name in offered:
+                out[name] = np.array([r["diagnostics"].get(name, np.full((n, *tail), np.nan)) for r in rows])
+        if "V1" in offered:
+            out["V1"] = np.array([r["diagnostics"].get("V1", np.nan) for r in rows])
+        for index, values in PAIRED.items():
+            if index in offered:
+                out[index], out[values] = _pair_series([r["diagnostics"].get(index, np.zeros((0, 2))) for r in rows],
+                                                       [r["diagnostics"].get(values, np.zeros(0)) for r in rows])
         return out
 
     def _send(self, rec, verdicts: dict) -> None:
@@ -139,7 +193,7 @@ class Recorder:
         t, eta, tau = a["t"], a["eta"], a["tau"]
         T, n = eta.shape[:2]
         sc = self.scenario
-        L, r, R = sc.fleet.collision_distance, sc.fleet.danger_radius, sc.fleet.communication_radius
+        r, R = sc.fleet.danger_radius, sc.fleet.communication_radius
         times = [rr.TimeColumn(TIMELINE, duration=t)]
 
         def series(path: str, values: np.ndarray, colour=None, name=None) -> None:
@@ -176,7 +230,7 @@ class Recorder:
             K = len(self.g_edges)
             rec.send_columns("map/links", indexes=times, columns=rr.LineStrips2D.columns(
                 strips=ends.reshape(-1, 2, 2), colors=colours).partition([K] * T))
-        contacts = [row[6] for row in self.rows]
+        contacts = [row["contacts"] for row in self.rows]
         counts = [len(cp) for cp in contacts]
         if sum(counts):
             rec.send_columns("map/contacts", indexes=times, columns=rr.Points2D.columns(
@@ -188,43 +242,32 @@ class Recorder:
             rec.send_columns("map/target/region", indexes=times,
                              columns=rr.LineStrips2D.columns(strips=circle(r0, 96)[None] + a["q0"][:, None, :]))
             rec.log("map/target/region", rr.LineStrips2D.from_fields(colors=[0, 0, 0], radii=0.04), static=True)
-        if "V1" in a:
+        for name, values in a["margins"].items():  # the judge's, as summary.json has them, from when they apply
+            applies = ~np.isnan(values)
+            rec.send_columns(f"verdicts/{name}", indexes=[rr.TimeColumn(TIMELINE, duration=t[applies])],
+                             columns=rr.Scalars.columns(scalars=values[applies]))
+            rec.log(f"verdicts/{name}", rr.SeriesLines(names=f"{name} margin"), static=True)
+        own = "controller/potentials"  # the controller's own diagnostics, as it reports them
+        if "P_i0" in a:
             for i in range(n):
-                series(f"potentials/P_i0/{i + 1}", a["P0"][:, i], vessel_colour(i), f"P_{i + 1},0")
-            for k in np.flatnonzero(np.any(a["P_pairs"] > 0, axis=0)):
+                series(f"{own}/P_i0/{i + 1}", a["P_i0"][:, i], vessel_colour(i), f"P_{i + 1},0")
+        if "pairs" in a:
+            for k in np.flatnonzero(np.any(a["P_ij"] > 0, axis=0)):
                 i, j = a["pairs"][k]
-                series(f"potentials/P_ij/{i + 1}-{j + 1}", a["P_pairs"][:, k], None, f"P_{i + 1},{j + 1}")
-            for k, (i, j) in enumerate(self.g_edges):
-                series(f"potentials/Q_ij/{i + 1}-{j + 1}", a["Q"][:, k], None, f"Q_{i + 1},{j + 1}")
-            series("potentials/V1", a["V1"], [0, 0, 0], "V1")
+                series(f"{own}/P_ij/{i + 1}-{j + 1}", a["P_ij"][:, k], None, f"P_{i + 1},{j + 1}")
+        if "links" in a:
+            for k, (i, j) in enumerate(a["links"]):
+                series(f"{own}/Q_ij/{i + 1}-{j + 1}", a["Q_ij"][:, k], None, f"Q_{i + 1},{j + 1}")
+        if "V1" in a:
+            series(f"{own}/V1", a["V1"], [0, 0, 0], "V1 (the controller's)")
         if "w_norm" in a:
             for i in range(n):
-                series(f"network/W_norm/{i + 1}", a["w_norm"][:, i], vessel_colour(i), f"||W_{i + 1}||")
-        for name, values in self._running_margins(a, L, R).items():
-            series(f"verdicts/{name}", values, None, f"{name} margin")
-
-    def _running_margins(self, a: dict, L: float, R: float | None) -> dict:
-        """Each verdict's margin over [0, t], at the record samples."""
-        eta, t = a["eta"], a["t"]
-        n = eta.shape[1]
-        q = eta[:, :, :2]
-        out = {}
-        if n > 1:
-            from harness.neighbours import closest_pair
-
-            d = np.array([closest_pair(qk)[0] if np.all(np.isfinite(qk)) else np.nan for qk in q])
-            out["no_collision"] = np.fmin.accumulate(d) - L
-        if R is not None and len(self.g_edges):
-            dl = np.linalg.norm(q[:, self.g_edges[:, 0]] - q[:, self.g_edges[:, 1]], axis=2).max(axis=1)
-            out["connectivity"] = R - np.maximum.accumulate(dl)
-        if "q0" in a:
-            v = self.scenario.verdicts
-            dist = np.linalg.norm(q - a["q0"][:, None, :], axis=2).max(axis=1)
-            dist = np.where(t >= v["settle_time"] - 1e-9, dist, -math.inf)
-            running = np.maximum.accumulate(dist)
-            out["region_tracking"] = np.where(np.isfinite(running), self.scenario.target.params["radius"]
-                                              + v["region_tolerance"] - running, np.nan)
-        return out
+                series(f"controller/W_norm/{i + 1}", a["w_norm"][:, i], vessel_colour(i), f"||W_{i + 1}||")
+        if "alpha" in a:
+            for i in range(n):
+                for k, axis in enumerate("uvr"):
+                    series(f"controller/alpha/{i + 1}/{axis}", a["alpha"][:, i, k], vessel_colour(i),
+                           f"alpha_{axis} {i + 1}")
 
 
 def _pair_series(pairs_per_sample: list, values_per_sample: list) -> tuple[np.ndarray, np.ndarray]:

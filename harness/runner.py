@@ -25,7 +25,7 @@ from harness.env import Fault, FleetEnv, Trajectory
 from harness.params import VesselParameters
 from harness.registry import Made, make_controller
 from harness.scenario import Scenario
-from harness.verdicts import Monitor, potentials_for
+from harness.verdicts import Monitor
 
 __all__ = ["execute", "run", "RunResult", "Fault", "Trajectory", "NullRecorder", "sigint_flag"]
 
@@ -42,6 +42,7 @@ class RunResult:
     fault: Fault | None = None
     timing: dict = field(default_factory=dict)  # wall time and its breakdown (timing.json): not repeatable
     controller: dict = field(default_factory=dict)  # which controller ran (summary.json)
+    not_judged: dict = field(default_factory=dict)  # verdict -> why it was left out of this run (summary.json)
 
     @property
     def passed(self) -> bool:
@@ -57,6 +58,7 @@ class RunResult:
             "interrupted": self.fault is not None and self.fault.kind == "interrupted",
             "fault": None if self.fault is None else self.fault.as_dict(),
             "verdicts": {name: v.as_dict() for name, v in self.verdicts.items()},
+            "not_judged": self.not_judged,
             "metrics": self.metrics,
         }
 
@@ -91,43 +93,30 @@ def sigint_flag():
 class NullRecorder:
     """The recorder interface, recording nothing (see :mod:`harness.recording`)."""
 
-    def start(self, scenario: Scenario, g_edges: np.ndarray, potentials) -> None: ...
+    def start(self, scenario: Scenario, g_edges: np.ndarray) -> None: ...
 
-    def sample(self, t: float, eta, nu, tau, q0, pots, w_norm, contacts: np.ndarray) -> None: ...
+    def sample(self, t: float, eta, nu, tau, q0, margins: dict, diagnostics: dict, contacts: np.ndarray) -> None: ...
 
     def finish(self, verdicts: dict) -> None: ...
 
 
 class _RecorderFeed:
-    """The observer that feeds a recorder its samples: the state and tau of each recorded step, the terms of V1 the
-    monitor computed, and ||W_hat|| per vessel when the controller offers it as ``controller.diagnostics.w_norm``
-    (N numbers; the bundled region-tracking law does). Whether it does is settled at the first sample: a later
-    sample without a valid one records NaN, so a controller's diagnostics can never break the recording."""
+    """The observer that feeds a recorder its samples: the state and tau of each recorded step, the judge's margins
+    so far, and the controller's own diagnostics (:func:`harness.recording.diagnostics_of`, checked)."""
 
     timing_key = "recording"
 
     def __init__(self, recorder, monitor: Monitor, controller):
         self.recorder, self.monitor, self.controller = recorder, monitor, controller
-        self._has_w_norm = None
 
     def on_step(self, step) -> None:
         if not step.recorded:
             return
-        w_norm = self._w_norm(len(step.eta))
-        if self._has_w_norm is None:
-            self._has_w_norm = w_norm is not None
-        if self._has_w_norm and w_norm is None:
-            w_norm = np.full(len(step.eta), np.nan)
-        self.recorder.sample(step.t, step.eta, step.nu, step.tau, None if step.target is None else step.target.q0,
-                             self.monitor.last_potentials, w_norm if self._has_w_norm else None, step.contact_points)
+        from harness.recording import diagnostics_of
 
-    def _w_norm(self, n: int):
-        value = getattr(getattr(self.controller, "diagnostics", None), "w_norm", None)
-        try:
-            value = np.array(value, dtype=float)
-        except (TypeError, ValueError):
-            return None
-        return value if value.shape == (n,) else None
+        self.recorder.sample(step.t, step.eta, step.nu, step.tau, None if step.target is None else step.target.q0,
+                             self.monitor.margins(), diagnostics_of(self.controller, len(step.eta)),
+                             step.contact_points)
 
 
 def execute(scenario: Scenario, controller=None, *, params: VesselParameters | None = None, recorder=None,
@@ -151,8 +140,7 @@ def execute(scenario: Scenario, controller=None, *, params: VesselParameters | N
         "class": f"{type(ctrl).__module__}.{type(ctrl).__qualname__}"}
     recorder = recorder if recorder is not None else NullRecorder()
     env = FleetEnv(scenario, params=params)
-    potentials = potentials_for(scenario, ctrl)
-    monitor = Monitor.for_scenario(scenario, env.links, potentials)
+    monitor = Monitor.for_scenario(scenario, env.links)
     env.observers = [monitor, _RecorderFeed(recorder, monitor, ctrl)] + ([progress] if progress is not None else [])
     actor = ctrl
     if check_information_structure:
@@ -164,7 +152,7 @@ def execute(scenario: Scenario, controller=None, *, params: VesselParameters | N
     spent_controller = 0.0
     try:
         obs = env.reset()
-        recorder.start(scenario, env.links, potentials)
+        recorder.start(scenario, env.links)
         try:
             actor.reset(env.n, env.control_period)
         except (Exception, SystemExit) as exc:  # the controller under test failed: a result, not a crash
@@ -192,14 +180,14 @@ def execute(scenario: Scenario, controller=None, *, params: VesselParameters | N
                 obs = env.step(tau)
         loop = clock() - loop_start
         verdicts = monitor.verdicts()
-        not_checked = None
+        not_judged = monitor.not_judged()
         if actor is not ctrl:
             verdict = actor.verdict()
             if verdict is not None:
                 verdicts[verdict.name] = verdict
             else:  # left out, as a verdict that does not apply is; but the run says why
-                not_checked = ("not applicable: no vessel had a non-neighbour at the control steps checked (every "
-                               "vessel knew every other), so nothing could be checked")
+                not_judged["information_structure"] = ("no vessel had a non-neighbour at the control steps checked "
+                                                       "(every vessel knew every other): nothing could be checked")
         c0 = clock()
         recorder.finish(verdicts)
         spent = {"physics": env.timing["physics"], "observations": env.timing["observations"],
@@ -218,10 +206,8 @@ def execute(scenario: Scenario, controller=None, *, params: VesselParameters | N
             metrics["final_distance_to_q0"] = dist.tolist()
         if env.fault is not None:
             metrics["stopped_at_s"] = env.fault.time
-        if not_checked is not None:
-            metrics["information_structure"] = not_checked
         timing = {"wall_time_s": round(wall, 3), "time_breakdown_s": {k: round(v, 3) for k, v in spent.items()}}
-        return RunResult(scenario, trajectory, env.simulation, verdicts, metrics, env.fault, timing, described)
+        return RunResult(scenario, trajectory, env.simulation, verdicts, metrics, env.fault, timing, described, not_judged)
     finally:
         env.close()
 

@@ -156,9 +156,13 @@ FIELDS: tuple[Field, ...] = (
     Field("controller.velocity_scale", "vec3", _G.velocity_scale, "m/s, m/s, rad/s",
           "normalisation of the network input Z = nu / velocity_scale", when=_NN),
     Field("verdicts.settle_time", "float", 30.0, "s",
-          "region_tracking is judged from this time on (from the final time if the run is shorter)", nonnegative=True),
+          "region_tracking and bounded are judged from this time on; a run that ends before it leaves region_tracking "
+          "out", nonnegative=True),
     Field("verdicts.region_tolerance", "float", 0.1, "m", "region_tracking passes within r0 + this", nonnegative=True),
-    Field("verdicts.bound", "float", 1e9, "-", "bounded: states, tau and V1 must stay below this in magnitude",
+    Field("verdicts.growth_factor", "float", 2.0, "-",
+          "bounded: over the second half of [settle_time, duration], the envelope of each component of nu and tau may "
+          "be at most this times that over the first half", positive=True),
+    Field("verdicts.bound", "float", 1e9, "-", "bounded: states and tau must stay below this in magnitude",
           positive=True),
     Field("disturbance.kind", "str", "none", "", "none, constant, sinusoidal, gauss_markov (earth frame)",
           choices=DISTURBANCE_KINDS),
@@ -244,7 +248,8 @@ class Scenario:
     target: Section | None  # kind = the path; params include radius
     controller: ControllerSpec
     disturbance: Section
-    verdicts: dict = field(default_factory=lambda: {"settle_time": 30.0, "region_tolerance": 0.1, "bound": 1e9})
+    verdicts: dict = field(default_factory=lambda: {"settle_time": 30.0, "region_tolerance": 0.1, "bound": 1e9,
+                                                    "growth_factor": 2.0})
     source: str | None = None
     warnings: tuple[str, ...] = ()  # problems that do not stop a run (Assumption 5 at the danger radius)
 
@@ -373,7 +378,7 @@ def _assemble(values: dict, problems: list[str], source, default_name) -> Scenar
         target=section("target", "path") if has_target else None,
         controller=_controller(v),
         disturbance=section("disturbance"),
-        verdicts={k: v[f"verdicts.{k}"] for k in ("settle_time", "region_tolerance", "bound")},
+        verdicts={k: v[f"verdicts.{k}"] for k in ("settle_time", "region_tolerance", "bound", "growth_factor")},
         source=source,
         warnings=tuple(warnings),
     )

@@ -1,16 +1,28 @@
 """Verdicts: the four claims of Theorem 1 of Sun & Ge (2014), judged on every control step, each with a signed margin.
 
 A margin is a robustness value in the sense of signal temporal logic: positive when the claim held, by that much;
-negative when it failed, by that much. A verdict that does not apply to a scenario is left out, never passed.
+negative when it failed, by that much. A verdict that does not apply to a run is left out, never passed, and the
+run says why (``Monitor.not_judged``).
 
-* ``no_collision`` (m): min over pairs and control steps of ||q_i - q_j|| - L; it also fails when MuJoCo reports
-  any hull contact.
+The judge rests only on what the harness measures: the states eta and nu, the tau applied, MuJoCo's hull contacts
+and the target. It imports nothing of the code under test (``controllers/``; a test checks it): a bug in the
+controller's potentials cannot bias its own verdict.
+
+* ``no_collision`` (m): min over pairs and control steps of ||q_i - q_j|| - L; it also fails on any hull contact
+  MuJoCo reports (two hulls can touch corner to corner with their centres up to 1.288 m apart, more than L).
 * ``connectivity`` (m): R - max over the initial links G (eq. (5)) and control steps of ||q_i - q_j||. Left out
   without a communication radius or without links.
 * ``region_tracking`` (m): r0 + region_tolerance - max over vessels and control steps with t >= settle_time of
-  ||q_i - q0||. Also reports when each vessel first entered the region. Left out without a target.
-* ``bounded`` (orders of magnitude): log10(bound / largest magnitude) over states, tau and V1, and -inf when any was
-  not finite. Also reports the maximum of V1.
+  ||q_i - q0||. Also reports when each vessel first entered the region. Left out without a target, and when the run
+  ends before settle_time (one sample says nothing of convergence).
+* ``bounded`` (a growth factor): the paper's signals are *ultimately* bounded, so over the settled window
+  [settle_time, T] they must not keep growing. The window is cut in two halves of equal length; for every vessel
+  and every component of nu and tau, the envelope (the largest magnitude) over the second half, plus a floor, is
+  divided by that over the first half, plus the same floor. The growth g is the largest such ratio, and the margin
+  is ``growth_factor - g`` (default 2: the envelope may not double). The floors (:data:`FLOORS`: 0.01 m/s, 0.01 m/s,
+  0.01 rad/s, 0.1 N, 0.1 N, 0.1 N m) keep signals that are all but zero from making a ratio of noise. It fails with
+  -inf when anything was not finite, a fault of divergence stopped the run, or a magnitude exceeded ``bound``; it is
+  left out when the run ends before the second half begins (unless it failed so).
 """
 
 from __future__ import annotations
@@ -20,8 +32,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from controllers.potentials import PotentialParams, fleet_potentials
-from harness.neighbours import closest_pair, pairs_within
+from harness.geometry import closest_pair
+
+#: Floors of the growth ratio of ``bounded``, per component of nu (u, v, r) then tau (X, Y, N).
+FLOORS = np.array([0.01, 0.01, 0.01, 0.1, 0.1, 0.1])
+SIGNALS = ("u", "v", "r", "X", "Y", "N")
+SIGNAL_UNITS = ("m/s", "m/s", "rad/s", "N", "N", "N m")
+DIVERGENCE = ("non_finite_state", "non_finite_tau", "mujoco_warning", "mujoco_error")
 
 
 @dataclass
@@ -41,74 +58,62 @@ def _json_number(x: float):
     return x if math.isfinite(x) else ("inf" if x > 0 else "-inf" if x < 0 else "nan")
 
 
-def potentials_for(scenario, controller):
-    """The potentials V1 is judged and recorded with: the controller's own when it offers them as ``controller.p``, a
-    :class:`controllers.potentials.PotentialParams` (the bundled region-tracking law does), else the scenario's
-    geometry with the default (smooth) gains. None without a target. (Anything else called ``p``, a gain say, is
-    not potentials and is ignored.)"""
-    if scenario.target is None:
-        return None
-    p = getattr(controller, "p", None)
-    if isinstance(p, PotentialParams):
-        return p
-    f = scenario.fleet
-    return PotentialParams(r0=scenario.target.params["radius"], L=f.collision_distance, r=f.danger_radius,
-                           R=f.communication_radius)
-
-
 class Monitor:
     """Accumulates what the verdicts need, one control step at a time (vessels are numbered from 1 in reports).
 
     An observer of :class:`harness.env.FleetEnv`: :meth:`on_step` judges each step, :meth:`on_fault` a fault.
+    ``duration`` (s) places the two halves of the settled window of ``bounded``.
     """
 
     timing_key = "verdicts"
 
     @classmethod
-    def for_scenario(cls, scenario, g_edges: np.ndarray, potentials: PotentialParams | None) -> "Monitor":
-        """The monitor of a scenario's claims, with its initial links G (eq. (5)) and the potentials of V1."""
+    def for_scenario(cls, scenario, g_edges: np.ndarray) -> "Monitor":
+        """The monitor of a scenario's claims, with its initial links G (eq. (5))."""
         fleet = scenario.fleet
         return cls(n=fleet.n, L=fleet.collision_distance, g_edges=g_edges, R=fleet.communication_radius,
-                   r0=None if scenario.target is None else scenario.target.params["radius"], potentials=potentials,
-                   **scenario.verdicts)
+                   r0=None if scenario.target is None else scenario.target.params["radius"],
+                   duration=scenario.duration, **scenario.verdicts)
 
-    def __init__(self, *, n: int, L: float, g_edges: np.ndarray, R: float | None, r0: float | None,
-                 settle_time: float, region_tolerance: float, bound: float, potentials: PotentialParams | None):
+    def __init__(self, *, n: int, L: float, g_edges: np.ndarray, R: float | None, r0: float | None, duration: float,
+                 settle_time: float, region_tolerance: float, bound: float, growth_factor: float = 2.0):
         self.n, self.L, self.R, self.r0 = n, L, R, r0
         self.g_edges = np.asarray(g_edges, dtype=int).reshape(-1, 2)
         self.settle_time, self.region_tolerance, self.bound = settle_time, region_tolerance, bound
-        self.potentials = potentials
+        self.growth_factor = growth_factor
+        self.duration = duration
+        self.split = settle_time + (duration - settle_time) / 2.0  # where the second half of the settled window begins
         self.min_gap = (math.inf, None, None)  # (distance, pair, t)
         self.max_link = (-math.inf, None, None)
         self.contacts = 0
         self.first_contact = None
         self.first_entry = [None] * n
         self.max_dist_settled = np.full(n, -math.inf)
-        self.last_dist = None
         self.last_t = None
         self.settled_steps = 0
         self.largest = 0.0
         self.finite = True
         self.first_nonfinite = None
-        self.max_v1 = -math.inf
+        self.envelopes = np.zeros((2, n, 6))  # the largest |nu|, |tau| of each vessel in each half of the window
+        self.half_steps = [0, 0]
         self.steps = 0
         self.fault_detail = None
         self.first_collision = None  # (t, pair): the first step with ||q_i - q_j|| <= L (P_ij's domain left)
         self.first_break = None  # (t, link): the first step with a link >= R (Q_ij's domain left)
-        self.last_potentials = None  # the terms of V1 at the last step judged (for the recorder)
+
+    # --- the observer -----------------------------------------------------------------------------------------------
 
     def on_step(self, step) -> None:
         """Judge a :class:`harness.env.Step`."""
-        target = step.target
-        self.last_potentials = self.update(step.t, step.eta, step.nu, step.tau, None if target is None else target.q0,
-                                           None if target is None else target.eta_d, step.contacts)
+        self.update(step.t, step.eta, step.nu, step.tau, None if step.target is None else step.target.q0,
+                    step.contacts)
 
     def on_fault(self, fault) -> None:
         self.fault(fault)
 
     def update(self, t: float, eta: np.ndarray, nu: np.ndarray, tau: np.ndarray, q0: np.ndarray | None,
-               eta_d: np.ndarray | None, contacts: int) -> dict | None:
-        """Judge one control step. Returns the potentials of this step (or None), for the recorder."""
+               contacts: int) -> None:
+        """Judge one control step: the state at t, the tau applied from t, the hull contacts MuJoCo reported."""
         self.steps += 1
         self.last_t = t
         q = eta[:, :2]
@@ -130,57 +135,82 @@ class Monitor:
             self.contacts += contacts
             if self.first_contact is None:
                 self.first_contact = t
-        pots = None
+        settled = t >= self.settle_time - 1e-9
         if q0 is not None:
             dist = np.sqrt(((q - q0) ** 2).sum(axis=1))
-            self.last_dist = dist
             for i in np.flatnonzero(dist <= self.r0):
                 if self.first_entry[i] is None:
                     self.first_entry[i] = t
-            if t >= self.settle_time - 1e-9:
+            if settled:
                 self.max_dist_settled = np.maximum(self.max_dist_settled, dist)
                 self.settled_steps += 1
-            if self.potentials is not None:
-                pots = fleet_potentials(self.potentials, eta, eta_d, self.g_edges,
-                                        pairs=pairs_within(q, self.potentials.r) if finite else None,
-                                        gradient=False)
-                finite &= bool(np.isfinite(pots["V1"]))
-                if np.isfinite(pots["V1"]):
-                    self.max_v1 = max(self.max_v1, float(pots["V1"]))
-        if finite:
-            mags = [np.abs(eta[:, :2]).max(), np.abs(nu).max(), np.abs(tau).max()]
-            self.largest = max(self.largest, *map(float, mags), self.max_v1 if self.max_v1 > -math.inf else 0.0)
-        elif self.finite:
-            self.finite = False
-            self.first_nonfinite = t
-        return pots
+        if not finite:
+            if self.finite:
+                self.finite = False
+                self.first_nonfinite = t
+            return
+        self.largest = max(self.largest, float(np.abs(eta[:, :2]).max()), float(np.abs(nu).max()),
+                           float(np.abs(tau).max()))
+        if settled:
+            half = 1 if t >= self.split - 1e-9 else 0
+            env = self.envelopes[half]
+            np.maximum(env[:, :3], np.abs(nu), out=env[:, :3])
+            np.maximum(env[:, 3:], np.abs(tau), out=env[:, 3:])
+            self.half_steps[half] += 1
 
     def fault(self, fault) -> None:
         """A run stopped by a fault: divergence (non-finite state or tau, a MuJoCo warning or error) fails ``bounded``."""
-        if fault.kind in ("non_finite_state", "non_finite_tau", "mujoco_warning", "mujoco_error") and self.finite:
+        if fault.kind in DIVERGENCE and self.finite:
             self.finite = False
             self.first_nonfinite = fault.time
             self.fault_detail = fault.as_dict()
 
+    # --- the verdicts -----------------------------------------------------------------------------------------------
+
+    def _growth(self):
+        """(g, vessel, component) of ``bounded``: the largest ratio of the envelopes of the two halves."""
+        ratio = (self.envelopes[1] + FLOORS) / (self.envelopes[0] + FLOORS)
+        i, c = np.unravel_index(int(np.argmax(ratio)), ratio.shape)
+        return float(ratio[i, c]), int(i), int(c)
+
+    def _diverged(self) -> bool:
+        return not self.finite or self.largest > self.bound
+
     def margins(self) -> dict[str, float]:
         """The margin of every verdict that applies, as :meth:`verdicts` would give it if the run ended now (without
-        the details): before ``settle_time``, region_tracking is judged at the last step, as for a short run."""
+        the details). The recording's margin series are these, sampled at the record period."""
         out = {}
         if self.n > 1 and self.min_gap[1] is not None:
             out["no_collision"] = self.min_gap[0] - self.L
         if self.R is not None and len(self.g_edges) and self.max_link[1] is not None:
             out["connectivity"] = self.R - self.max_link[0]
-        if self.r0 is not None and self.last_dist is not None:
-            worst = self.max_dist_settled if self.settled_steps else self.last_dist
-            out["region_tracking"] = self.r0 + self.region_tolerance - float(worst.max())
-        out["bounded"] = math.log10(self.bound / max(self.largest, 1e-300)) if self.finite else -math.inf
+        if self.r0 is not None and self.settled_steps:
+            out["region_tracking"] = self.r0 + self.region_tolerance - float(self.max_dist_settled.max())
+        if self._diverged():
+            out["bounded"] = -math.inf
+        elif self.half_steps[0] and self.half_steps[1]:
+            out["bounded"] = self.growth_factor - self._growth()[0]
+        return out
+
+    def not_judged(self) -> dict[str, str]:
+        """Why a verdict that could apply to this scenario was left out of this run."""
+        out = {}
+        ended = self.last_t if self.last_t is not None else 0.0
+        if self.r0 is not None and not self.settled_steps:
+            out["region_tracking"] = (f"the run ended at t = {ended:g} s, before settle_time = {self.settle_time:g} s: "
+                                      "convergence cannot be judged on the transient")
+        if not self._diverged() and not (self.half_steps[0] and self.half_steps[1]):
+            out["bounded"] = (f"the run ended at t = {ended:g} s, before the second half of the settled window "
+                              f"[{self.settle_time:g}, {self.duration:g}] s (from {self.split:g} s): growth cannot be "
+                              "judged; nothing diverged")
         return out
 
     def verdicts(self) -> dict[str, Verdict]:
         out: dict[str, Verdict] = {}
-        if self.n > 1 and self.min_gap[1] is not None:
+        margins = self.margins()
+        if "no_collision" in margins:
             dmin, pair, t = self.min_gap
-            margin = dmin - self.L
+            margin = margins["no_collision"]
             passed = margin > 0 and self.contacts == 0
             out["no_collision"] = Verdict(
                 "no_collision", passed, margin, "m",
@@ -190,40 +220,51 @@ class Monitor:
                  {"time": self.first_collision[0], "pair": self.first_collision[1]}},
                 f"closest vessels {pair[0]}-{pair[1]}: {dmin:.3f} m at t = {t:.2f} s; {self.contacts} hull contacts",
             )
-        if self.R is not None and len(self.g_edges) and self.max_link[1] is not None:
+        if "connectivity" in margins:
             dmax, pair, t = self.max_link
             out["connectivity"] = Verdict(
-                "connectivity", self.R - dmax > 0, self.R - dmax, "m",
+                "connectivity", margins["connectivity"] > 0, margins["connectivity"], "m",
                 {"max_link_distance": dmax, "link": list(pair), "time": t, "R": self.R, "links": len(self.g_edges),
                  "first_violation": None if self.first_break is None else
                  {"time": self.first_break[0], "link": self.first_break[1]}},
                 f"longest link {pair[0]}-{pair[1]}: {dmax:.3f} m at t = {t:.2f} s (R = {self.R:g} m, "
                 f"{len(self.g_edges)} links)",
             )
-        if self.r0 is not None and self.last_dist is not None:
-            worst = self.max_dist_settled if self.settled_steps else self.last_dist
-            judged_from = self.settle_time if self.settled_steps else self.last_t
+        if "region_tracking" in margins:
+            worst = self.max_dist_settled
             k = int(np.argmax(worst))
-            margin = self.r0 + self.region_tolerance - float(worst[k])
+            margin = margins["region_tracking"]
             entry = [None if e is None else float(e) for e in self.first_entry]
             out["region_tracking"] = Verdict(
                 "region_tracking", margin > 0, margin, "m",
-                {"max_distance": float(worst[k]), "vessel": k + 1, "judged_from": judged_from, "r0": self.r0,
+                {"max_distance": float(worst[k]), "vessel": k + 1, "judged_from": self.settle_time, "r0": self.r0,
                  "region_tolerance": self.region_tolerance, "first_entry_time": entry},
-                f"farthest from q0 after {judged_from:g} s: vessel {k + 1} at {worst[k]:.3f} m "
+                f"farthest from q0 after {self.settle_time:g} s: vessel {k + 1} at {worst[k]:.3f} m "
                 f"(r0 = {self.r0:g} m + {self.region_tolerance:g} m)",
             )
-        margin = math.log10(self.bound / max(self.largest, 1e-300)) if self.finite else -math.inf
-        out["bounded"] = Verdict(
-            "bounded", self.finite and margin > 0, margin, "decades",
-            {"finite": self.finite, "first_nonfinite_time": self.first_nonfinite, "largest_magnitude": self.largest,
-             "bound": self.bound, "max_V1": self.max_v1 if self.max_v1 > -math.inf else None,
-             "fault": self.fault_detail},
-            ("all finite" if self.finite else f"diverged at t = {self.first_nonfinite:.3f} s"
-             + (f": {self.fault_detail['message']}" if self.fault_detail else ""))
-            + (f"; max V1 = {self.max_v1:.4g}" if self.max_v1 > -math.inf else ""),
-        )
+        if "bounded" in margins:
+            out["bounded"] = self._bounded(margins["bounded"])
         return out
+
+    def _bounded(self, margin: float) -> Verdict:
+        detail = {"finite": self.finite, "first_nonfinite_time": self.first_nonfinite, "largest_magnitude": self.largest,
+                  "bound": self.bound, "growth_factor": self.growth_factor, "fault": self.fault_detail,
+                  "windows": [[self.settle_time, self.split], [self.split, self.duration]], "growth": None}
+        if not self.finite:
+            summary = f"diverged at t = {self.first_nonfinite:.3f} s" + (
+                f": {self.fault_detail['message']}" if self.fault_detail else "")
+            return Verdict("bounded", False, margin, "x", detail, summary)
+        if self.largest > self.bound:
+            return Verdict("bounded", False, margin, "x", detail,
+                           f"a magnitude reached {self.largest:.4g}, beyond bound = {self.bound:g}")
+        g, i, c = self._growth()
+        e1, e2 = float(self.envelopes[0, i, c]), float(self.envelopes[1, i, c])
+        detail["growth"] = {"ratio": g, "vessel": i + 1, "signal": SIGNALS[c], "unit": SIGNAL_UNITS[c],
+                            "first_half_envelope": e1, "second_half_envelope": e2, "floor": float(FLOORS[c])}
+        summary = (f"envelope growth {g:.3f}x (allowed {self.growth_factor:g}x): vessel {i + 1} {SIGNALS[c]} "
+                   f"{e1:.3g} -> {e2:.3g} {SIGNAL_UNITS[c]} from [{self.settle_time:g}, {self.split:g}) to "
+                   f"[{self.split:g}, {self.duration:g}] s")
+        return Verdict("bounded", margin > 0, margin, "x", detail, summary)
 
 
 def table(verdicts: dict[str, Verdict]) -> str:

@@ -25,7 +25,7 @@ def golden_view(summary: dict) -> dict:
         "passed": summary["passed"],
         "verdicts": {k: {"passed": v["passed"], "margin": v["margin"]} for k, v in summary["verdicts"].items()},
         "metrics": {
-            "max_V1": summary["verdicts"]["bounded"]["detail"]["max_V1"],
+            "growth": summary["verdicts"]["bounded"]["detail"]["growth"]["ratio"],
             "min_distance": summary["verdicts"]["no_collision"]["detail"]["min_distance"],
             "max_link_distance": summary["verdicts"]["connectivity"]["detail"]["max_link_distance"],
             "final_distance_to_q0": summary["metrics"]["final_distance_to_q0"],

@@ -34,3 +34,17 @@ def test_importing_every_controller_loads_no_simulator_module():
     )
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=CONTROLLERS.parent)
     assert result.returncode == 0, result.stdout + result.stderr
+
+
+def test_the_judge_imports_nothing_of_the_code_under_test():
+    """harness/verdicts.py rests on what the harness measures: importing it loads no module of controllers/."""
+    judge = CONTROLLERS.parent / "harness" / "verdicts.py"
+    for node in ast.walk(ast.parse(judge.read_text())):
+        if isinstance(node, ast.ImportFrom) and node.level == 0:
+            assert not (node.module or "").startswith("controllers"), f"verdicts.py:{node.lineno}: {node.module}"
+        if isinstance(node, ast.Import):
+            assert not any(a.name.startswith("controllers") for a in node.names), f"verdicts.py:{node.lineno}"
+    code = ("import sys, harness.verdicts\nbad = sorted(m for m in sys.modules if m.split('.')[0] == 'controllers')\n"
+            "assert not bad, bad\n")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=CONTROLLERS.parent)
+    assert result.returncode == 0, result.stdout + result.stderr

@@ -85,7 +85,8 @@ def test_a_run_writes_all_its_files_and_exits_by_its_verdicts(tmp_path):
                                                "scenario.toml"}
     summary = json.loads((out / "summary.json").read_text())
     assert summary["scenario"] == "turning" and summary["passed"] is True
-    assert set(summary["verdicts"]) == {"no_collision", "bounded"}  # no target, no links: those are left out
+    assert set(summary["verdicts"]) == {"no_collision"}  # no target, no links: those are left out; and 2 s of 30
+    assert set(summary["not_judged"]) == {"bounded"}  # are too short to judge growth
     for v in summary["verdicts"].values():
         assert set(v) >= {"passed", "margin", "detail"}
     assert "no_collision" in result.stdout and "PASS" in result.stdout

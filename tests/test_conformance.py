@@ -116,7 +116,7 @@ def test_a_controller_that_cannot_be_copied_fails_the_check_with_a_clear_reason_
     assert not v.passed and v.margin == -np.inf
     assert v.summary.startswith("the controller cannot be deep-copied (TypeError: cannot pickle '_thread.lock' object)")
     assert result.fault is None and result.trajectory.t[-1] == 3.0  # the run itself went on to its end
-    assert set(result.verdicts) == {"no_collision", "connectivity", "region_tracking", "bounded", "information_structure"}
+    assert set(result.verdicts) == {"no_collision", "connectivity", "information_structure"}  # 3 s: the rest not judged
 
 
 def test_the_sampled_steps_are_spread_over_the_run_first_and_last_included():
@@ -130,7 +130,7 @@ def test_the_cli_flag_adds_the_verdict_to_the_table_and_the_summary(tmp_path):
     result = subprocess.run([sys.executable, "-m", "harness.cli", "run", "paper_2014", "--duration", "1", "--out",
                              str(out), "--no-recording", "--check-information-structure", "--check-steps", "5"],
                             capture_output=True, text=True, timeout=300, env=dict(os.environ, MUJOCO_GL="egl"))
-    assert result.returncode == 1, result.stderr  # region_tracking fails after 1 s: judged at the final time
+    assert result.returncode == 0, result.stderr
     assert "information_structure  PASS" in result.stdout
     verdict = json.loads((out / "summary.json").read_text())["verdicts"]["information_structure"]
     assert verdict["passed"] and verdict["detail"]["checks"] == 5 * 8 and verdict["unit"] == "checks"
@@ -175,4 +175,4 @@ def test_a_fleet_where_everyone_knows_everyone_is_not_checked_and_says_so():
     document["duration"] = 0.5
     result = _run(Honest(), scenario=parse(document))
     assert "information_structure" not in result.verdicts
-    assert result.metrics["information_structure"].startswith("not applicable: no vessel had a non-neighbour")
+    assert result.not_judged["information_structure"].startswith("no vessel had a non-neighbour")

@@ -30,7 +30,7 @@ def cli_run(tmp_path_factory):
     result = subprocess.run([sys.executable, "-m", "harness.cli", "run", "paper_2014", "--duration", DURATION,
                              "--out", str(out), "--no-recording"], capture_output=True, text=True, timeout=300,
                             env=dict(os.environ, MUJOCO_GL="egl"))
-    assert result.returncode == 1, result.stderr  # region_tracking, judged at 2 s, fails: the run is too short
+    assert result.returncode == 0, result.stderr  # 2 s: region_tracking and bounded are not judged yet
     with np.load(out / "trajectory.npz") as npz:
         return {k: npz[k] for k in npz.files}, json.loads((out / "summary.json").read_text())
 
@@ -86,7 +86,8 @@ def test_the_dm_env_adapter_reproduces_the_cli_bit_for_bit(cli_run):
     _assert_same(arrays, env.env.trajectory())
     # the reward is the smallest margin the verdicts would have if the run ended there: at the end, the summary's
     margins = [v["margin"] for v in summary["verdicts"].values()]
-    assert rewards[-1] == min(margins) and len(set(rewards)) > 100
+    assert rewards[-1] == min(margins)
+    assert all(b <= a for a, b in zip(rewards, rewards[1:]))  # these margins are running extrema: they never rise
     after = env.step(np.zeros((n, 3)))  # after the last step, dm_env starts a new episode
     assert after.first()
     env.close()
@@ -218,30 +219,33 @@ def test_a_seeded_episode_reproduces_run_seed_bit_for_bit(tmp_path):
             assert not np.array_equal(env.trajectory().eta, npz["eta"])
 
 
-def test_the_dm_env_reward_judges_v1_with_the_controllers_potentials_as_a_run_does():
+def test_the_dm_env_verdicts_and_reward_are_the_runs():
     from harness import runner
 
     document = tomllib.loads(bundled_scenarios()["paper_2014"].read_text())
-    document["controller"]["target_gain"] = 5.0  # not the default: V1 differs from the default potentials' V1
-    document["duration"] = 0.5
+    document["duration"] = 1.0
+    document.setdefault("verdicts", {})["settle_time"] = 0.2  # every verdict applies within the second
     scenario = parse(document)
     run = runner.execute(scenario)
-
-    def episode(controller):
-        ctrl = make_controller(scenario).controller
-        env = DmEnv(scenario, controller=ctrl if controller else None)
-        ts = env.reset()
-        ctrl.reset(scenario.fleet.n, scenario.physics.control_period)
-        while not ts.last():
-            ts = env.step(ctrl.act(observations_from(ts.observation)))
-        np.testing.assert_array_equal(env.env.trajectory().eta, run.trajectory.eta)
-        verdicts = env.verdicts()
-        env.close()
-        return ts.reward, verdicts
-
-    reward, verdicts = episode(controller=True)
-    assert reward == min(v.margin for v in run.verdicts.values())
-    assert {k: (v.passed, v.margin, v.detail) for k, v in verdicts.items()} == \
+    assert set(run.verdicts) == {"no_collision", "connectivity", "region_tracking", "bounded"}
+    ctrl = make_controller(scenario).controller
+    env = DmEnv(scenario)
+    ts = env.reset()
+    ctrl.reset(scenario.fleet.n, scenario.physics.control_period)
+    while not ts.last():
+        ts = env.step(ctrl.act(observations_from(ts.observation)))
+    np.testing.assert_array_equal(env.env.trajectory().eta, run.trajectory.eta)
+    assert ts.reward == min(v.margin for v in run.verdicts.values())
+    assert {k: (v.passed, v.margin, v.detail) for k, v in env.verdicts().items()} == \
         {k: (v.passed, v.margin, v.detail) for k, v in run.verdicts.items()}
-    _, default = episode(controller=False)
-    assert default["bounded"].detail["max_V1"] != run.verdicts["bounded"].detail["max_V1"]
+    env.close()
+
+
+def test_the_dm_env_reward_is_none_while_no_verdict_applies():
+    document = {"duration": 0.5, "physics": {"timestep": 0.01},
+                "fleet": {"initial_eta": [[0.0, 0.0, 0.0]]},
+                "controller": {"kind": "open_loop", "segments": [{"start": 0.0, "tau": [1.0, 0.0, 0.0]}]}}
+    env = DmEnv(parse(document))  # one vessel, no target, 0.5 s of a 30 s settle time: nothing to judge yet
+    env.reset()
+    assert env.step(np.array([[1.0, 0.0, 0.0]])).reward is None
+    env.close()

@@ -91,7 +91,7 @@ def test_ctrl_c_leaves_a_readable_recording_a_partial_trajectory_and_an_interrup
         t = npz["t"]
     assert 0.0 < t[-1] < 120.0
     chunks = RrdReader(out_dir / "recording.rrd").stream().to_chunks()
-    assert any(c.entity_path == "/potentials/V1" for c in chunks)
+    assert any(c.entity_path == "/controller/potentials/V1" for c in chunks)
 
 
 def test_an_error_inside_mujoco_is_a_reported_fault_not_a_crash(monkeypatch):
@@ -143,7 +143,7 @@ def test_a_reset_that_raises_or_an_act_that_exits_is_a_fault_not_a_crash():
 
 
 def test_what_a_controller_calls_p_or_diagnostics_cannot_break_the_judge_or_the_recording(tmp_path):
-    """A P gain named ``p`` is not potentials, and diagnostics of the wrong shape are not recorded as ||W_hat||."""
+    """A gain named ``p`` means nothing to the judge, and diagnostics of the wrong shape are not recorded."""
     from harness.recording import Recorder
     from harness.resources import bundled_scenarios
     from harness.scenario import load
@@ -156,6 +156,6 @@ def test_what_a_controller_calls_p_or_diagnostics_cannot_break_the_judge_or_the_
 
     scenario = load(bundled_scenarios()["paper_2014"]).with_duration(0.5)
     result = runner.execute(scenario, Odd(), recorder=Recorder(tmp_path / "r.rrd"))
-    assert result.fault is None and result.verdicts["bounded"].detail["max_V1"] > 0  # judged with the default potentials
+    assert result.fault is None and result.verdicts["no_collision"].passed
     paths = {str(chunk.entity_path) for chunk in RrdReader(tmp_path / "r.rrd").stream().to_chunks()}
-    assert any(p.startswith("/potentials/V1") for p in paths) and not any(p.startswith("/network") for p in paths)
+    assert "/verdicts/no_collision" in paths and not any(p.startswith("/controller") for p in paths)

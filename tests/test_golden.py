@@ -15,9 +15,9 @@ from tests.regenerate_golden import GOLDEN, golden_view
 
 # Tolerances: the run is deterministic on one machine; these absorb floating-point differences between machines
 # and library builds, and are far below what a regression of the controller or the physics moves.
-MARGIN_TOLERANCE = {"no_collision": 0.01, "connectivity": 0.01, "region_tracking": 0.02, "bounded": 0.05}  # m, decades
+MARGIN_TOLERANCE = {"no_collision": 0.01, "connectivity": 0.01, "region_tracking": 0.02, "bounded": 0.02}  # m, m, m, x
 DISTANCE_TOLERANCE = 0.02  # m
-V1_RELATIVE_TOLERANCE = 0.01
+GROWTH_TOLERANCE = 0.02  # the envelope ratio of bounded
 ENTRY_TIME_TOLERANCE = 0.5  # s
 
 
@@ -46,12 +46,14 @@ def test_margins_stay_within_tolerance(current, golden, name):
 
 def test_key_metrics_stay_within_tolerance(current, golden):
     c, g = current["metrics"], golden["metrics"]
-    assert c["max_V1"] == pytest.approx(g["max_V1"], rel=V1_RELATIVE_TOLERANCE)
+    assert c["growth"] == pytest.approx(g["growth"], abs=GROWTH_TOLERANCE)
     for key in ("min_distance", "max_link_distance"):
         assert c[key] == pytest.approx(g[key], abs=DISTANCE_TOLERANCE), key
     np.testing.assert_allclose(c["final_distance_to_q0"], g["final_distance_to_q0"], atol=DISTANCE_TOLERANCE)
     np.testing.assert_allclose(c["first_entry_time"], g["first_entry_time"], atol=ENTRY_TIME_TOLERANCE)
 
 
-def test_the_paper_scenario_passes_every_verdict(golden):
-    assert golden["passed"] and all(v["passed"] for v in golden["verdicts"].values())
+def test_the_paper_scenario_passes_every_verdict(current):
+    """Today's run, not the committed file: the paper's four claims hold on the full physics."""
+    assert current["passed"] and set(current["verdicts"]) == {"no_collision", "connectivity", "region_tracking", "bounded"}
+    assert all(v["passed"] for v in current["verdicts"].values())

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 import shutil
 import subprocess
@@ -13,11 +14,8 @@ import numpy as np
 import pytest
 from rerun.chunk import RrdReader
 
-from controllers.potentials import fleet_potentials
 from harness import runner
-from harness.neighbours import InformationStructure
 from harness.recording import Recorder, hull_outline
-from harness.registry import make_controller
 from harness.resources import bundled_scenarios
 from harness.scenario import parse
 from harness.target import target_of
@@ -28,6 +26,7 @@ def recorded(tmp_path_factory):
     doc = tomllib.loads(bundled_scenarios()["paper_2014"].read_text())
     doc["duration"] = 12.0
     doc["physics"]["timestep"] = 0.01
+    doc.setdefault("verdicts", {})["settle_time"] = 4.0  # every verdict applies within the 12 s
     scenario = parse(doc)
     path = tmp_path_factory.mktemp("rec") / "recording.rrd"
     result = runner.execute(scenario, recorder=Recorder(path))
@@ -48,21 +47,54 @@ def _columns(path: Path, entity: str) -> tuple[np.ndarray, list]:
     return np.concatenate(times)[order], [rows[k] for k in order]
 
 
+def _smooth_v1(eta, eta_d, links, r0, L=1.255, r=2.0, R=3.0, delta=0.5):
+    """V1 of the smooth potentials with the default gains, written out from their definitions with plain loops: a
+    reference apart from controllers/potentials.py. P_i0 = (1/2) e^3 / (e + delta) outside the region (e the distance
+    beyond r0) + (1 - cos(psi - psi_d)); P_ij = (ln((r^2 - L^2) / (d^2 - L^2)))^3 within r; Q_ij = (ln(R^2 /
+    (R^2 - d^2)))^2 on the initial links; V1 = sum P_i0 + 2 sum P_ij + 2 sum Q_ij (ordered sums)."""
+    v1 = 0.0
+    n = len(eta)
+    for i in range(n):
+        e = math.hypot(eta[i, 0] - eta_d[0], eta[i, 1] - eta_d[1]) - r0
+        v1 += (0.5 * e**3 / (e + delta) if e > 0 else 0.0) + (1.0 - math.cos(eta[i, 2] - eta_d[2]))
+        for j in range(i + 1, n):
+            d2 = (eta[i, 0] - eta[j, 0]) ** 2 + (eta[i, 1] - eta[j, 1]) ** 2
+            if d2 <= r * r:
+                v1 += 2.0 * math.log((r * r - L * L) / (d2 - L * L)) ** 3
+    for i, j in links:
+        d2 = (eta[i, 0] - eta[j, 0]) ** 2 + (eta[i, 1] - eta[j, 1]) ** 2
+        v1 += 2.0 * math.log(R * R / (R * R - d2)) ** 2
+    return v1
+
+
 def test_logged_series_equal_the_runs_arrays(recorded):
     scenario, result, path = recorded
     traj = result.trajectory
     t, tau_x = _columns(path, "/tau/3/X")
     np.testing.assert_allclose(t, traj.t, atol=1e-9)  # the duration timeline is quantised to 1 ns
     np.testing.assert_array_equal(np.array(tau_x)[:, 0], traj.tau[:, 2, 0])
-    # V1, recomputed here from the trajectory and the target, independently of the recorder
+    # the controller's own V1, as it reported it, against the reference written out above
     target = target_of(scenario)
-    g = InformationStructure(scenario.fleet.initial_eta[:, :2], 3.0, 2.0).g_edges
-    ctrl_p = make_controller(scenario).controller.p
-    v1 = [fleet_potentials(ctrl_p, traj.eta[k], target.state(tk).eta_d, g)["V1"] for k, tk in enumerate(traj.t)]
-    _, logged_v1 = _columns(path, "/potentials/V1")
-    np.testing.assert_allclose(np.array(logged_v1)[:, 0], v1, rtol=1e-12)
-    _, p80 = _columns(path, "/potentials/P_i0/8")
+    q = scenario.fleet.initial_eta
+    links = [(i, j) for i in range(8) for j in range(i + 1, 8) if math.dist(q[i, :2], q[j, :2]) <= 3.0]  # eq. (5)
+    assert len(links) == 9
+    v1 = [_smooth_v1(traj.eta[k], target.state(tk).eta_d, links, r0=5.0) for k, tk in enumerate(traj.t)]
+    _, logged_v1 = _columns(path, "/controller/potentials/V1")
+    np.testing.assert_allclose(np.array(logged_v1)[:, 0], v1, rtol=1e-9)
+    _, p80 = _columns(path, "/controller/potentials/P_i0/8")
     assert np.array(p80)[0, 0] > 0  # vessel 8 starts outside the region
+
+
+def test_the_recorded_margins_are_the_judges_and_end_at_the_summarys(recorded):
+    scenario, result, path = recorded
+    summary = result.summary()["verdicts"]
+    assert set(summary) == {"no_collision", "connectivity", "region_tracking", "bounded"}
+    for name, verdict in summary.items():
+        t, margins = _columns(path, f"/verdicts/{name}")
+        assert np.array(margins)[-1, 0] == verdict["margin"], name  # exactly: one implementation of each margin
+        assert t[-1] == pytest.approx(result.trajectory.t[-1], abs=1e-9)
+    t, region = _columns(path, "/verdicts/region_tracking")
+    assert t[0] == pytest.approx(scenario.verdicts["settle_time"], abs=1e-9)  # none before it applies
 
 
 def test_hull_outlines_are_posed_at_eta(recorded):
@@ -80,8 +112,6 @@ def test_links_verdicts_and_region_are_recorded(recorded):
     scenario, result, path = recorded
     _, links = _columns(path, "/map/links")
     assert len(links[0]) == 9  # the paper's nine initial links
-    t, margins = _columns(path, "/verdicts/no_collision")
-    assert np.array(margins)[-1, 0] == pytest.approx(result.verdicts["no_collision"].margin, abs=0.05)
     _, region = _columns(path, "/map/target/region")
     np.testing.assert_allclose(np.mean(region[0][0][:-1], axis=0), [0.0, 0.0], atol=1e-6)  # centred on q0(0)
 

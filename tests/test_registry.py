@@ -118,7 +118,8 @@ def test_a_python_factory_drives_the_run_with_its_keywords(module):
         result = runner.execute(parse(_doc({"kind": "python", "factory": f"{module}:make", "params": {"gain": gain}})))
         np.testing.assert_allclose(result.trajectory.tau[0, :, 0], [0.0, -2.5 * gain])  # gain (q0 - q_i)
         assert result.summary()["controller"]["params"] == {"gain": gain}
-        assert set(result.verdicts) == {"no_collision", "connectivity", "region_tracking", "bounded"}
+        assert set(result.verdicts) == {"no_collision", "connectivity"}  # judged like any: 0.5 s is before settling
+        assert set(result.not_judged) == {"region_tracking", "bounded"}
 
 
 @pytest.mark.parametrize(
@@ -296,7 +297,8 @@ def test_an_installed_plugin_runs_by_its_entry_point_name_and_by_module_callable
     assert summary["controller"] == {"kind": "pd_formation", "factory": "pd_formation:make",
                                      "params": {"kp": 0.4, "kd": 1.3, "repulsion": 1.0},
                                      "distribution": "cybership-pd-formation", "version": "0.1.0"}
-    assert set(summary["verdicts"]) == {"no_collision", "connectivity", "region_tracking", "bounded"}
+    assert set(summary["verdicts"]) == {"no_collision", "connectivity"}  # and, after 5 s of 60, not yet the others
+    assert set(summary["not_judged"]) == {"region_tracking", "bounded"}
 
     # the same factory by import path, from a scenario file and from the command line: the same run, bit for bit
     document = __import__("tomllib").loads((EXAMPLE / "pd_formation.toml").read_text())

@@ -163,7 +163,7 @@ def test_readme_documents_every_field_with_unit_and_default():
 def test_the_lattice_family_is_sized_on_the_command_line_and_its_region_scales():
     import math
 
-    from harness.neighbours import components, pairs_within
+    from harness.geometry import components, pairs_within
 
     s = load(bundled_scenarios()["lattice"], vessels=100)
     assert s.fleet.n == 100

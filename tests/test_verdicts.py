@@ -78,12 +78,86 @@ def test_region_tracking_margin_and_entry_times_on_a_stationary_region():
     assert v.passed == (dist[settled].max() < 5.0)
 
 
-def test_bounded_fails_on_a_non_finite_state_and_reports_max_v1():
-    m = Monitor(n=2, L=1.0, g_edges=np.zeros((0, 2)), R=None, r0=None, settle_time=0.0, region_tolerance=0.1,
-                bound=1e9, potentials=None)
+class Tau:
+    """An open-loop controller: tau(t) on vessel 1, nothing on the others."""
+
+    def __init__(self, f):
+        self.f = f
+
+    def reset(self, n, period):
+        self.n = n
+
+    def act(self, obs):
+        tau = np.zeros((obs.n, 3))
+        tau[0] = self.f(obs.t)
+        return tau
+
+
+def _single(duration=60.0, **verdicts):
+    return parse({
+        "name": "growth", "duration": duration,
+        "physics": {"timestep": 0.01, "control_period": 0.01, "record_period": 0.01},  # every control step recorded
+        "fleet": {"initial_eta": [[0.0, 0.0, 0.0]]},
+        "controller": {"kind": "open_loop", "segments": [{"start": 0.0, "tau": [0.0, 0.0, 0.0]}]},
+        "verdicts": {"settle_time": 30.0, **verdicts},
+    })
+
+
+def _growth_of(traj, settle=30.0, duration=60.0):
+    """The growth of ``bounded``, computed from the recorded samples on its own: envelopes of |u|, |v|, |r|, |X|,
+    |Y|, |N| over [settle, split) and [split, T], floors added, the largest ratio."""
+    split = settle + (duration - settle) / 2
+    signals = np.concatenate([traj.nu, traj.tau], axis=2)  # (T, N, 6)
+    first = np.abs(signals[(traj.t >= settle) & (traj.t < split)]).max(axis=0)
+    second = np.abs(signals[traj.t >= split]).max(axis=0)
+    floors = np.array([0.01, 0.01, 0.01, 0.1, 0.1, 0.1])
+    return ((second + floors) / (first + floors)).max()
+
+
+def test_bounded_fails_on_signals_that_stay_finite_but_grow():
+    """The issue's case: tau = [0.05 e^(t/12) sin t, 0, 0] on one vessel for 60 s, settle_time 30 s. Every value is
+    modest (tau reaches 7.4 N), but its envelope grows e-fold every 12 s, 3.5-fold from one half to the next."""
+    result = runner.execute(_single(), Tau(lambda t: [0.05 * math.exp(t / 12.0) * math.sin(t), 0.0, 0.0]))
+    b = result.verdicts["bounded"]
+    g = _growth_of(result.trajectory)
+    assert 3.0 < g < 3.6 and np.abs(result.trajectory.tau).max() < 8.0
+    assert not b.passed and b.margin == pytest.approx(2.0 - g, abs=1e-12)
+    assert b.detail["growth"]["vessel"] == 1 and b.detail["growth"]["signal"] == "X"
+    assert result.fault is None  # nothing diverged: it is the growth that fails
+
+
+def test_bounded_passes_a_steady_oscillation_with_its_margin():
+    result = runner.execute(_single(), Tau(lambda t: [2.0 * math.sin(t), 0.0, 0.5 * math.cos(0.7 * t)]))
+    b = result.verdicts["bounded"]
+    g = _growth_of(result.trajectory)
+    assert b.passed and g < 1.1 and b.margin == pytest.approx(2.0 - g, abs=1e-12)
+    stricter = runner.execute(_single(growth_factor=0.9), Tau(lambda t: [2.0 * math.sin(t), 0.0, 0.0]))
+    assert not stricter.verdicts["bounded"].passed  # the factor is what it is judged against
+
+
+def test_bounded_fails_on_a_non_finite_state_or_a_magnitude_beyond_bound():
+    m = Monitor(n=2, L=1.0, g_edges=np.zeros((0, 2)), R=None, r0=None, duration=1.0, settle_time=0.0,
+                region_tolerance=0.1, bound=1e9)
     eta = np.array([[0.0, 0.0, 0.0], [3.0, 0.0, 0.0]])
-    m.update(0.0, eta, np.zeros((2, 3)), np.ones((2, 3)), None, None, 0)
-    assert m.verdicts()["bounded"].passed and m.verdicts()["bounded"].margin == pytest.approx(9 - math.log10(3.0))
-    m.update(0.01, eta, np.full((2, 3), np.nan), np.ones((2, 3)), None, None, 0)
+    m.update(0.0, eta, np.zeros((2, 3)), np.ones((2, 3)), None, 0)
+    m.update(0.6, eta, np.zeros((2, 3)), np.ones((2, 3)), None, 0)
+    assert m.verdicts()["bounded"].passed
+    m.update(0.7, eta, np.full((2, 3), np.nan), np.ones((2, 3)), None, 0)
     b = m.verdicts()["bounded"]
-    assert not b.passed and b.margin == -math.inf and b.detail["first_nonfinite_time"] == 0.01
+    assert not b.passed and b.margin == -math.inf and b.detail["first_nonfinite_time"] == 0.7
+    huge = Monitor(n=1, L=1.0, g_edges=np.zeros((0, 2)), R=None, r0=None, duration=100.0, settle_time=30.0,
+                   region_tolerance=0.1, bound=1e3)
+    huge.update(0.0, eta[:1], np.zeros((1, 3)), np.full((1, 3), 2e3), None, 0)  # before the settled window, even
+    b = huge.verdicts()["bounded"]
+    assert not b.passed and b.margin == -math.inf and "beyond bound" in b.summary
+    assert "bounded" not in huge.not_judged()
+
+
+def test_a_run_shorter_than_settle_time_leaves_region_tracking_and_bounded_out_and_says_why():
+    result = _open_loop([[0.0, 0.0, 0.0], [-8.0, 0.0, 0.0]], [2.0, 0.0, 0.0], 2.0,
+                        target={"radius": 5.0, "path": "stationary", "start": [2.0, 0.0]})
+    assert "region_tracking" not in result.verdicts and "bounded" not in result.verdicts
+    why = result.summary()["not_judged"]
+    assert why["region_tracking"].startswith("the run ended at t = 2 s, before settle_time = 30 s")
+    assert why["bounded"].startswith("the run ended at t = 2 s, before the second half of the settled window")
+    assert result.verdicts["no_collision"].passed

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from scipy.spatial.distance import pdist, squareform
 
-from harness import neighbours
-from harness.neighbours import DIRECT_BELOW, closest_pair, components, pairs_within
+from harness import geometry
+from harness.geometry import DIRECT_BELOW, closest_pair, components, pairs_within
 
 
 def _reference_pairs(q, radius):
@@ -34,7 +34,7 @@ def test_the_two_paths_agree_where_they_meet(monkeypatch):
     rng = np.random.default_rng(3)
     q = rng.uniform(-6, 6, size=(DIRECT_BELOW - 1, 2))  # the direct path
     direct = pairs_within(q, 2.0), closest_pair(q)
-    monkeypatch.setattr(neighbours, "DIRECT_BELOW", 2)  # force the KD-tree
+    monkeypatch.setattr(geometry, "DIRECT_BELOW", 2)  # force the KD-tree
     tree = pairs_within(q, 2.0), closest_pair(q)
     np.testing.assert_array_equal(direct[0], tree[0])
     assert direct[1][1:] == tree[1][1:] and direct[1][0] == pytest.approx(tree[1][0], rel=1e-14)
