@@ -22,8 +22,10 @@ H_i(t), built by :class:`harness.neighbours.InformationStructure`), never a MuJo
 
 **Observers** watch every step from outside (dm_control's ``Environment`` and Gymnasium's wrappers keep the loop
 this small): each object in ``env.observers`` has ``on_step(step)`` called with the :class:`Step` (the state at t_k
-and the tau applied from t_k) before the physics advances, and ``on_fault(fault)``, if it has one, when the episode
-ends on a fault. The verdict monitor and the recorder are observers (:mod:`harness.runner`).
+and the tau applied from t_k) before the physics advances; ``on_contacts(rows)``, if it has one, with the hull
+contacts of every integrator stage of the physics steps just taken (:meth:`harness.physics.Simulation.take_contacts`,
+at reset those of the initial state); and ``on_fault(fault)``, if it has one, when the episode ends on a fault. The
+verdict monitor and the recorder are observers (:mod:`harness.runner`).
 
 **Faults** end the episode early (``env.done``, ``env.fault``): a NaN or inf in tau (``non_finite_tau``) or in the
 state (``non_finite_state``), a MuJoCo warning (``mujoco_warning``: MuJoCo resets the state after a bad acceleration,
@@ -114,8 +116,7 @@ class Step:
     nu: np.ndarray  # (N, 3) u, v (m/s), r (rad/s), body frame
     tau: np.ndarray  # (N, 3) X, Y (N), N (N m), body frame, after thrust limits
     target: TargetState | None
-    contacts: int  # active hull contacts MuJoCo reported after the previous control period (0 at t = 0)
-    contact_points: np.ndarray  # (K, 2) m, where those contacts are
+    contact_points: np.ndarray  # (K, 2) m, where the hull contacts of the state at t are
     recorded: bool  # a sample of trajectory.npz (every physics.record_period, and the final time)
     final: bool  # the final time: the physics does not advance after it
 
@@ -196,8 +197,8 @@ class FleetEnv:
         self._saturated = 0
         self.done, self.fault = False, None
         self.timing = {"physics": 0.0, "observations": 0.0}
-        self._contacts = 0
         self._points = self._sim.contact_points() if self._sim.hull_contacts() else _NO_POINTS
+        self._contacts(self._sim.take_contacts())
         self._read_state(0.0)
         return self._obs
 
@@ -222,7 +223,7 @@ class FleetEnv:
             tau = clipped
         final = k == self.n_control
         recorded = self._row < len(self._record_steps) and self._record_steps[self._row] == k
-        step = Step(k, t, self._eta, self._nu, tau, self._tstate, self._contacts, self._points, recorded, final)
+        step = Step(k, t, self._eta, self._nu, tau, self._tstate, self._points, recorded, final)
         if recorded:
             tr, row = self._traj, self._row
             tr.t[row], tr.eta[row], tr.nu[row], tr.tau[row] = t, self._eta, self._nu, tau
@@ -251,8 +252,8 @@ class FleetEnv:
             return self._obs
         finally:
             self.timing["physics"] += clock() - c0
-        self._contacts = sim.hull_contacts()
-        self._points = sim.contact_points() if self._contacts else _NO_POINTS
+            self._contacts(sim.take_contacts())  # the stages' contacts, also of a period that ends in a fault
+        self._points = sim.contact_points() if sim.hull_contacts() else _NO_POINTS
         if sim.warned():  # MuJoCo resets the state on a bad acceleration: what follows is not the physics
             self.stop(Fault("mujoco_warning", t_next, [], "MuJoCo warned: " + ", ".join(sim.warnings())))
             return self._obs
@@ -264,6 +265,11 @@ class FleetEnv:
             return self._obs
         self._read_state(t_next, eta, nu)
         return self._obs
+
+    def _contacts(self, rows: np.ndarray) -> None:
+        for observer in self.observers:
+            if hasattr(observer, "on_contacts"):
+                observer.on_contacts(rows)
 
     def stop(self, fault: Fault) -> None:
         """End the episode now, because of ``fault``; observers with ``on_fault`` are told."""
@@ -292,6 +298,7 @@ class FleetEnv:
             "mujoco_warnings": self._sim.warnings(),
             "max_abs_tau": np.abs(traj.tau).max(axis=(0, 1)).tolist() if len(traj.t) else None,
             "saturated_fraction": self._saturated / max(1, (self.n_control + 1) * self.n),
+            **({"contact_rows_lost": self._sim.contacts_lost} if self._sim.contacts_lost else {}),
         }
 
     def _started(self) -> None:

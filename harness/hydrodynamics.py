@@ -3,9 +3,12 @@
 MuJoCo's rigid body (mass m at x_g, I_z about CO; see :mod:`harness.fleet`) already gives the rigid-body part of
 eq. (2), ``M_RB nu_dot + C_RB(nu) nu``. This module adds everything else in eq. (2) of Sun & Ge (2014):
 
-* the added mass M_A = M - M_RB, applied **exactly**: ``R M_A R^T`` is added to the vessel's 3x3 block of MuJoCo's
-  mass matrix ``d.M`` and the matrix is refactored (``mj_factorM``), so qacc solves the full system
-  ``(M_RB + M_A) nu_dot = ...`` of the current step. No lagged accelerations are used;
+* the added mass M_A = M - M_RB, applied **exactly**: the vessel's 3x3 block of MuJoCo's mass matrix ``d.M`` is set
+  to ``R M R^T``, M the whole of eq. (2)'s (MuJoCo's own block there is ``R M_RB R^T``), and the matrix is refactored
+  (``mj_factorM``), so qacc solves the full system ``(M_RB + M_A) nu_dot = ...`` of the current step. The block is
+  assigned, not added to, so the callback gives the same M however often MuJoCo calls it on one state (finite
+  differencing, ``mjd_transitionFD``, runs the velocity stage without the position stage). No lagged accelerations
+  are used;
 * the added-mass Coriolis terms ``C_A(nu) nu = C(nu) nu - C_RB(nu) nu`` (C of eq. (2), C_RB of the rigid body);
 * the full nonlinear damping ``D(nu) nu`` with every coefficient of :class:`harness.params.VesselParameters`;
 * the environmental force ``R(psi)^T d(t)``, with d in the earth frame (:mod:`harness.disturbances`).
@@ -15,7 +18,14 @@ The body-frame force MuJoCo lacks is f = -M_A nu_dot - C_A(nu) nu - D(nu) nu + R
 
     (M_mujoco + R M_A R^T) qacc = ... + R [M_A S(r) nu - C_A(nu) nu - D(nu) nu] + d.
 
-The matrix part goes into ``d.M``, the rest into ``d.qfrc_passive``.
+The matrix part goes into ``d.M`` (as ``R M R^T``, the rigid body's part included), the rest into
+``d.qfrc_passive``.
+
+**Contacts at every integrator stage.** MuJoCo detects contacts in the position stage, before the passive
+callback, so the callback sees the contacts of every stage of every physics step (RK4: four). It logs each one,
+(time, geom1, geom2, dist), in :attr:`Hydrodynamics.contact_log` (dist < 0 is a penetration); the simulation
+drains the log every control period (:meth:`harness.physics.Simulation.take_contacts`). Logging costs nothing while
+no hull touches another: one read of ``ncon``.
 
 MuJoCo's passive callback is global to the process. One dispatcher looks the ``MjData`` up in a registry
 (:func:`register`), so several simulations, run one after another or interleaved, each get their own hydrodynamics
@@ -24,7 +34,10 @@ any). The dispatcher is installed only while the harness steps (:func:`installed
 
 Known limitation: MuJoCo projects contact constraints (``efc_AR``, used for constraint softness) in its position
 stage, before the passive callback runs, so during a vessel-vessel contact the constraint regulariser is computed
-from the rigid-body inertia; the contact dynamics themselves use the full mass matrix.
+from the rigid-body inertia; the contact dynamics themselves use the full mass matrix with the Newton and CG
+solvers. The PGS solver and noslip iterations work on that regulariser alone, so under them contacts would ignore
+the added mass: :class:`harness.physics.Simulation` refuses them, and the option flags under which MuJoCo would
+not call the callback at all.
 """
 
 from __future__ import annotations
@@ -59,6 +72,9 @@ def _csr_position(model, row: int, col: int) -> int:
         )
     return int(start + hits[0])
 
+
+#: Rows of the contact log between two drains (a control period): a pile of hulls overflows it, which is reported.
+CONTACT_CAPACITY = 65536
 
 #: The velocity features that every term of f is linear in (see :func:`force_coefficients`).
 FEATURES = ("u", "|u|u", "u^3", "v", "|v|v", "|r|v", "r", "|v|r", "|r|r", "vr", "rr", "ur", "uv")
@@ -111,11 +127,15 @@ class Hydrodynamics:
             [[_csr_position(model, dofs[a], dofs[b]) for a, b in pairs] for dofs in index.dof]
         ).T.copy()  # (6, N), all distinct
         self._block = np.empty(self._mpos.shape)
-        ma = params.added_mass_matrix
-        self._a11, self._a22, self._a23, self._a33 = ma[0, 0], ma[1, 1], ma[1, 2], ma[2, 2]
+        M = params.mass_matrix  # M = M^T (checked by the parameter table)
+        self._m11, self._m22, self._m23, self._m33 = M[0, 0], M[1, 1], M[1, 2], M[2, 2]
         self._W = force_coefficients(params)
         self._phi = np.empty((len(self._psi), len(FEATURES)))
-        self._block[5] = self._a33
+        self._block[5] = self._m33
+        # Contacts of every stage: rows (time, geom1, geom2, dist), ``contact_count[0]`` of them (it may exceed the
+        # capacity: the rows beyond are lost, and the count says how many there were).
+        self.contact_log = np.zeros((CONTACT_CAPACITY, 4))
+        self.contact_count = np.zeros(1, dtype=np.int64)
         # Body-frame tau applied here when the fleet has no motors (actuation = "callback"): the generalised force
         # R(psi) tau, exactly what the site transmission of the motors gives, at every integrator stage.
         self.tau = np.zeros((len(self._psi), 3))
@@ -158,17 +178,32 @@ class Hydrodynamics:
             if dist is not None:
                 gen += dist  # R (R^T d) = d: an earth-frame force enters the world-frame joints as it is
         d.qfrc_passive[self._dof] += gen
-        # R M_A R^T, lower triangle (0,0) (1,0) (1,1) (2,0) (2,1) (2,2); M_A = [[a11,0,0],[0,a22,a23],[0,a23,a33]].
-        a11, a22, a23 = self._a11, self._a22, self._a23
+        # R M R^T, lower triangle (0,0) (1,0) (1,1) (2,0) (2,1) (2,2); M = [[m11,0,0],[0,m22,m23],[0,m23,m33]].
+        m11, m22, m23 = self._m11, self._m22, self._m23
         cc, ss = c * c, s * s
         blk = self._block
-        blk[0] = a11 * cc + a22 * ss
-        blk[1] = (a11 - a22) * c * s
-        blk[2] = a11 * ss + a22 * cc
-        blk[3] = -a23 * s
-        blk[4] = a23 * c  # blk[5] = a33, set once
-        d.M[self._mpos] += blk
+        blk[0] = m11 * cc + m22 * ss
+        blk[1] = (m11 - m22) * c * s
+        blk[2] = m11 * ss + m22 * cc
+        blk[3] = -m23 * s
+        blk[4] = m23 * c  # blk[5] = m33, set once
+        d.M[self._mpos] = blk
         mujoco.mj_factorM(m, d)
+        if d.ncon:
+            self.log_contacts(d)
+
+    def log_contacts(self, d) -> None:
+        """Append this stage's contacts to :attr:`contact_log`."""
+        con = d.contact
+        k, n = int(self.contact_count[0]), int(d.ncon)
+        room = max(0, min(n, CONTACT_CAPACITY - k))
+        if room:
+            rows = self.contact_log[k:k + room]
+            rows[:, 0] = d.time
+            rows[:, 1] = con.geom1[:room]
+            rows[:, 2] = con.geom2[:room]
+            rows[:, 3] = con.dist[:room]
+        self.contact_count[0] = k + n
 
 
 # --- the process-wide callback -----------------------------------------------------------------------------------

@@ -31,12 +31,15 @@ NI, NF = 24, 8  # int and float slots per registered simulation
 _IREG = np.zeros((MAX_SIMS, NI), dtype=np.int64)
 _FREG = np.zeros((MAX_SIMS, NF), dtype=np.float64)
 _KEEP: dict[int, list] = {}  # arrays whose addresses are in the registry, kept alive while registered
+_LAYOUT = np.full(6, -1, dtype=np.int64)  # offsets of mjData's contacts, found by _find_contact_layout
 _compiled = None
 _time_offset = None
 
 # int slots
 D_PTR, N, QPOS, QVEL, QFRC, MBUF, PSI, DOF, MPOS, COEF, TIME_OFF, DKIND, DA, DB, DC, DD, DK = range(17)
+CLOG, CCOUNT = 22, 23  # (after DK + 1..3: nq, nv, len(M)) addresses of the contact log (CAPACITY, 4) and its count (see harness.hydrodynamics)
 TAU = 21  # address of the body-frame tau (N, 3) applied in the callback, or 0
+NCON_OFF, CON_OFF, CON_SIZE, CON_G1, CON_G2, CON_DIST = 0, 1, 2, 3, 4, 5  # where mjData keeps its contacts
 # float slots
 PERIOD = 0
 KINDS = {"none": 0, "constant": 1, "sinusoidal": 2, "gauss_markov": 3}
@@ -58,11 +61,13 @@ def _build():
 
         return sig, codegen
 
+    from harness.hydrodynamics import CONTACT_CAPACITY
+
     lib = ctypes.CDLL(str(next(Path(mujoco.__file__).parent.glob("libmujoco.so*"))))
     factor_m = lib.mj_factorM
     factor_m.argtypes = (ctypes.c_ssize_t, ctypes.c_ssize_t)
     factor_m.restype = None
-    ireg_addr, freg_addr = _IREG.ctypes.data, _FREG.ctypes.data
+    ireg_addr, freg_addr, layout_addr = _IREG.ctypes.data, _FREG.ctypes.data, _LAYOUT.ctypes.data
 
     @njit(cache=False, fastmath=False)
     def apply(m, d):
@@ -86,7 +91,7 @@ def _build():
         coef = carray(as_pointer(ireg[e, COEF]), (43,), np.float64)  # W (13 x 3), a11, a22, a23, a33
         t = carray(as_pointer(d + ireg[e, TIME_OFF]), (1,), np.float64)[0]
         kind = ireg[e, DKIND]
-        a11, a22, a23, a33 = coef[39], coef[40], coef[41], coef[42]
+        m11, m22, m23, m33 = coef[39], coef[40], coef[41], coef[42]
         phi = np.empty(13)
         for i in range(n):
             psi = qpos[psi_idx[i]]
@@ -159,13 +164,28 @@ def _build():
             qfrc[dof[i, 1]] += g1
             qfrc[dof[i, 2]] += g2
             cc, ss = c * c, s * s
-            M[mpos[0, i]] += a11 * cc + a22 * ss
-            M[mpos[1, i]] += (a11 - a22) * c * s
-            M[mpos[2, i]] += a11 * ss + a22 * cc
-            M[mpos[3, i]] += -a23 * s
-            M[mpos[4, i]] += a23 * c
-            M[mpos[5, i]] += a33
+            M[mpos[0, i]] = m11 * cc + m22 * ss  # R M R^T, assigned (see harness.hydrodynamics)
+            M[mpos[1, i]] = (m11 - m22) * c * s
+            M[mpos[2, i]] = m11 * ss + m22 * cc
+            M[mpos[3, i]] = -m23 * s
+            M[mpos[4, i]] = m23 * c
+            M[mpos[5, i]] = m33
         factor_m(m, d)
+        layout = carray(as_pointer(layout_addr), (6,), np.int64)
+        ncon = carray(as_pointer(d + layout[NCON_OFF]), (1,), np.int32)[0]
+        if ncon > 0:
+            log = carray(as_pointer(ireg[e, CLOG]), (CONTACT_CAPACITY, 4), np.float64)
+            count = carray(as_pointer(ireg[e, CCOUNT]), (1,), np.int64)
+            base = carray(as_pointer(d + layout[CON_OFF]), (1,), np.int64)[0]
+            k0 = count[0]
+            for k in range(ncon):
+                if k0 + k < CONTACT_CAPACITY:
+                    rec = base + k * layout[CON_SIZE]
+                    log[k0 + k, 0] = t
+                    log[k0 + k, 1] = carray(as_pointer(rec + layout[CON_G1]), (1,), np.int32)[0]
+                    log[k0 + k, 2] = carray(as_pointer(rec + layout[CON_G2]), (1,), np.int32)[0]
+                    log[k0 + k, 3] = carray(as_pointer(rec + layout[CON_DIST]), (1,), np.float64)[0]
+            count[0] = k0 + ncon
 
     @cfunc(types.void(types.intp, types.intp))
     def passive(m, d):
@@ -202,6 +222,76 @@ def _find_time_offset(data) -> int | None:
         data.time = saved
 
 
+_PROBE_XML = """<mujoco><option gravity="0 0 0"/><worldbody>
+  <body><freejoint/><geom type="box" size=".5 .1 .05"/></body>
+  <body pos="3 0 0"><freejoint/><geom type="box" size=".5 .1 .05"/></body>
+  <body pos="6 0 0"><freejoint/><geom type="sphere" size=".2"/></body>
+  <body pos="9 0 0"><freejoint/><geom type="sphere" size=".2"/></body>
+</worldbody></mujoco>"""
+
+
+TAIL = 1536  # bytes of mjData after ``time`` searched for the contact pointer (it sits 840 bytes in, in MuJoCo 4.0.1)
+
+
+def _find_contact_layout(time_offset: int) -> bool:
+    """Locate, in the mjData struct, ``ncon`` and the pointer to the contact array, and the fields of one mjContact.
+
+    Nothing is assumed: on a probe model whose bodies are placed to give several contact counts (0 to 5), ``ncon``
+    is the one int32 offset (before ``time``) that holds each count; the contact pointer is an 8-byte field after
+    ``time`` that holds the address of the array the bindings show (``data.contact``), in two MjData; the last such
+    field is taken (``contact`` is declared after ``arena``, which points there too). The size of an mjContact and
+    the offsets of geom1, geom2 and dist in it come from the strides of the bindings' views. Then the contacts read
+    through these offsets must equal the bindings' for every configuration. False (use numpy) if anything fails.
+    """
+    import mujoco
+
+    model = mujoco.MjModel.from_xml_string(_PROBE_XML)
+    datas = [mujoco.MjData(model), mujoco.MjData(model)]
+    layout = np.full(6, -1, dtype=np.int64)
+    ncon_candidates, ptr_candidates = None, None
+    configs = [(0.9, 9.3), (3.0, 9.3), (0.9, 12.0), (3.0, 12.0), (0.95, 9.35)]
+    for data in datas:
+        for box, sphere in configs:
+            data.qpos[:] = 0.0
+            data.qpos[3::7] = 1.0
+            data.qpos[7], data.qpos[14], data.qpos[21] = box, 6.0, sphere
+            mujoco.mj_forward(model, data)
+            head = np.frombuffer(ctypes.string_at(data._address, time_offset), dtype=np.int32)
+            hits = set((np.flatnonzero(head == data.ncon) * 4).tolist())
+            ncon_candidates = hits if ncon_candidates is None else ncon_candidates & hits
+            if data.ncon:
+                tail = np.frombuffer(ctypes.string_at(data._address + time_offset, TAIL), dtype=np.uint64)
+                start = data.contact.dist.ctypes.data
+                hits = set((np.flatnonzero(tail == start) * 8 + time_offset).tolist())
+                ptr_candidates = hits if ptr_candidates is None else ptr_candidates & hits
+    if not ncon_candidates or len(ncon_candidates) != 1 or not ptr_candidates:
+        return False
+    con = datas[0].contact
+    layout[NCON_OFF], layout[CON_OFF] = ncon_candidates.pop(), max(ptr_candidates)
+    layout[CON_SIZE] = con.dist.strides[0]
+    base = con.dist.ctypes.data
+    layout[CON_DIST], layout[CON_G1], layout[CON_G2] = 0, con.geom1.ctypes.data - base, con.geom2.ctypes.data - base
+    at = [int(x) for x in layout]
+    for data in datas:  # read back through the offsets, as the callback will
+        for box, sphere in configs:
+            data.qpos[:] = 0.0
+            data.qpos[3::7] = 1.0
+            data.qpos[7], data.qpos[14], data.qpos[21] = box, 6.0, sphere
+            mujoco.mj_forward(model, data)
+            n = struct.unpack("<i", ctypes.string_at(data._address + at[NCON_OFF], 4))[0]
+            if n != data.ncon:
+                return False
+            ptr = struct.unpack("<Q", ctypes.string_at(data._address + at[CON_OFF], 8))[0]
+            for k in range(n):
+                rec = ptr + k * at[CON_SIZE]
+                g1, g2 = struct.unpack("<ii", ctypes.string_at(rec + at[CON_G1], 4) + ctypes.string_at(rec + at[CON_G2], 4))
+                dist = struct.unpack("<d", ctypes.string_at(rec + at[CON_DIST], 8))[0]
+                if (g1, g2, dist) != (data.contact.geom1[k], data.contact.geom2[k], data.contact.dist[k]):
+                    return False
+    _LAYOUT[:] = layout
+    return True
+
+
 def native_handler(model, data, hydro) -> object | None:
     """Register ``data`` for the native callback. Returns the ctypes callback to install, or None (use numpy)."""
     global _compiled, _time_offset
@@ -211,6 +301,8 @@ def native_handler(model, data, hydro) -> object | None:
         if _time_offset is None:
             _time_offset = _find_time_offset(data)
         if _time_offset is None:
+            return None
+        if _LAYOUT[0] < 0 and not _find_contact_layout(_time_offset):
             return None
     except Exception:  # numba missing or failing to compile: the numpy path stays
         return None
@@ -229,7 +321,7 @@ def native_handler(model, data, hydro) -> object | None:
         np.ascontiguousarray(hydro._psi, dtype=np.int64),
         np.ascontiguousarray(hydro._dof, dtype=np.int64),
         np.ascontiguousarray(hydro._mpos, dtype=np.int64),
-        np.concatenate([hydro._W.ravel(), [hydro._a11, hydro._a22, hydro._a23, hydro._a33]]).astype(np.float64),
+        np.concatenate([hydro._W.ravel(), [hydro._m11, hydro._m22, hydro._m23, hydro._m33]]).astype(np.float64),
     ]
     row = np.zeros(NI, dtype=np.int64)
     row[N] = n
@@ -237,6 +329,7 @@ def native_handler(model, data, hydro) -> object | None:
                                                   data.qfrc_passive.ctypes.data, data.M.ctypes.data)
     row[PSI], row[DOF], row[MPOS], row[COEF] = (a.ctypes.data for a in keep)
     row[TIME_OFF] = _time_offset
+    row[CLOG], row[CCOUNT] = hydro.contact_log.ctypes.data, hydro.contact_count.ctypes.data
     row[DKIND] = kind
     row[DK + 1], row[DK + 2], row[DK + 3] = model.nq, model.nv, len(data.M)
     if hydro.apply_tau:

@@ -23,6 +23,31 @@ if TYPE_CHECKING:
     from harness.scenario import Scenario
 
 
+def check_options(model) -> None:
+    """Refuse the MuJoCo options under which the hydrodynamics would not be what eq. (2) says (ValueError):
+
+    * springs and dampers both disabled: ``mj_passive`` then returns before calling the passive callback, and the
+      added mass, Coriolis, damping and disturbance all vanish without a word;
+    * the PGS solver, or noslip iterations: they work on the contact regulariser, which MuJoCo computes in the
+      position stage from the rigid-body inertia, before the callback adds the added mass, so contacts would act on
+      the wrong inertia. Newton (the default) and CG use the full mass matrix.
+    """
+    problems = []
+    off = model.opt.disableflags
+    both = int(mujoco.mjtDisableBit.mjDSBL_SPRING) | int(mujoco.mjtDisableBit.mjDSBL_DAMPER)
+    if off & both == both:
+        problems.append("springs and dampers are both disabled (mjDSBL_SPRING | mjDSBL_DAMPER): MuJoCo would never call "
+                        "the passive callback, and the hydrodynamics would vanish")
+    if model.opt.solver == int(mujoco.mjtSolver.mjSOL_PGS):
+        problems.append("the PGS solver works on a contact regulariser computed from the rigid-body inertia, before the "
+                        "callback adds the added mass: use Newton (the default) or CG")
+    if model.opt.noslip_iterations > 0:
+        problems.append(f"noslip_iterations = {model.opt.noslip_iterations}: noslip works on the rigid-body contact "
+                        "regulariser, without the added mass; use 0")
+    if problems:
+        raise ValueError("this model's options would break the hydrodynamics of eq. (2): " + "; ".join(problems))
+
+
 def compile_model(scenario, params: VesselParameters | None = None) -> "mujoco.MjModel":
     """The scenario's fleet as a compiled ``MjModel``: its vessels at their initial state (keyframe ``initial``), its
     timestep and integrator, and contacts disabled when ``physics.contacts`` is false."""
@@ -48,6 +73,7 @@ class Simulation:
         self.params = params if params is not None else MODELS[scenario.fleet.model]
         ph = scenario.physics
         self.model = model if model is not None else compile_model(scenario, self.params)
+        check_options(self.model)
         self.data = mujoco.MjData(self.model)
         self.index = FleetIndex.from_model(self.model)
         key = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_KEY, "initial")
@@ -69,6 +95,10 @@ class Simulation:
                 self.hydrodynamics_backend = "native"
         hydrodynamics.register(self.data, self.hydrodynamics)
         self._warning_counts = self.data.warning.number  # a view: it follows the counts without a copy
+        self._vessel_of_geom = np.full(self.model.ngeom, -1)
+        self._vessel_of_geom[self.index.geom] = np.arange(self.index.n)
+        self.contacts_lost = 0
+        self.take_contacts()  # the native check's scratch states are not this run's contacts
         self.forward()
 
     @property
@@ -107,8 +137,56 @@ class Simulation:
             mujoco.mj_forward(self.model, self.data)
 
     def hull_contacts(self) -> int:
-        """Number of active contacts (every geom is a hull, so every contact is between two vessels)."""
+        """Number of active contacts now (every geom is a hull, so every contact is between two vessels)."""
         return int(self.data.ncon)
+
+    def take_contacts(self) -> np.ndarray:
+        """The hull contacts of every integrator stage since the last call, and forget them: (K, 4) rows
+        (time (s), vessel i, vessel j (0-based, i < j), dist (m; < 0 a penetration)), in the order MuJoCo found them.
+
+        A pile of hulls that overflows the log (:data:`harness.hydrodynamics.CONTACT_CAPACITY` rows a control period)
+        gives the rows that fit; :attr:`contacts_lost` counts the others."""
+        hydro = self.hydrodynamics
+        count = int(hydro.contact_count[0])
+        kept = min(count, len(hydro.contact_log))
+        rows = hydro.contact_log[:kept].copy()
+        hydro.contact_count[0] = 0
+        self.contacts_lost += count - kept
+        if kept:
+            pair = np.sort(self._vessel_of_geom[rows[:, 1:3].astype(int)], axis=1)
+            rows[:, 1:3] = pair
+        return rows
+
+    def linearise(self, eps: float = 1e-6, centered: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """The linearisation of eqs. (1)-(2), hydrodynamics included, at the current state and tau, for control
+        design: d(dx)/dt = A dx + B du, continuous time.
+
+        x = [qpos, qvel] = [eta, eta_dot] of every vessel, in MuJoCo's coordinates (eta_dot = R(psi) nu, eq. (1));
+        u = the motors' ctrl, the body-frame tau = [X, Y, N] of every vessel. A is (6N, 6N) and B (6N, 3N); with
+        ``physics.actuation = "callback"`` the fleet has no motors and B has no columns.
+
+        How: MuJoCo's finite differences (``mjd_transitionFD``, which does not difference RK4) of one semi-implicit
+        Euler step of length h, v+ = v + h a(x, u), q+ = q + h v+; so da/dx = (dv+/dx - [0 I]) / h and
+        da/du = (dv+/du) / h, and A = [[0, I], [da/dq, da/dv]], B = [[0], [da/du]]. The integrator is set back, and
+        the state and time are left as they were.
+        """
+        m, d = self.model, self.data
+        nv, nx = m.nv, 2 * m.nv + m.na
+        Ad, Bd = np.zeros((nx, nx)), np.zeros((nx, m.nu))
+        saved = m.opt.integrator
+        m.opt.integrator = int(mujoco.mjtIntegrator.mjINT_EULER)
+        try:
+            with hydrodynamics.installed(self._native):
+                mujoco.mjd_transitionFD(m, d, eps, centered, Ad, Bd, None, None)
+        finally:
+            m.opt.integrator = saved
+        self.take_contacts()  # the perturbed states are not the run's
+        h = m.opt.timestep
+        A, B = np.zeros((nx, nx)), np.zeros((nx, m.nu))
+        A[:nv, nv:] = np.eye(nv)
+        A[nv:] = (Ad[nv:] - np.hstack([np.zeros((nv, nv)), np.eye(nv)])) / h
+        B[nv:] = Bd[nv:] / h
+        return A, B
 
     def contact_points(self) -> np.ndarray:
         """(K, 2) positions of the active contacts, m."""

@@ -9,7 +9,10 @@ and the target. It imports nothing of the code under test (``controllers/``; a t
 controller's potentials cannot bias its own verdict.
 
 * ``no_collision`` (m): min over pairs and control steps of ||q_i - q_j|| - L; it also fails on any hull contact
-  MuJoCo reports (two hulls can touch corner to corner with their centres up to 1.288 m apart, more than L).
+  MuJoCo reports at any integrator stage of any physics step (two hulls can touch corner to corner with their centres
+  up to 1.288 m apart, more than L, and a graze can begin and end within one control period). Contacts are counted
+  as events: a pair's stretch of contact without a gap of more than one physics step is one event. It reports the
+  first event's time and pair, and the deepest penetration.
 * ``connectivity`` (m): R - max over the initial links G (eq. (5)) and control steps of ||q_i - q_j||. Left out
   without a communication radius or without links.
 * ``region_tracking`` (m): r0 + region_tolerance - max over vessels and control steps with t >= settle_time of
@@ -73,20 +76,24 @@ class Monitor:
         fleet = scenario.fleet
         return cls(n=fleet.n, L=fleet.collision_distance, g_edges=g_edges, R=fleet.communication_radius,
                    r0=None if scenario.target is None else scenario.target.params["radius"],
-                   duration=scenario.duration, **scenario.verdicts)
+                   duration=scenario.duration, timestep=scenario.physics.timestep, **scenario.verdicts)
 
     def __init__(self, *, n: int, L: float, g_edges: np.ndarray, R: float | None, r0: float | None, duration: float,
-                 settle_time: float, region_tolerance: float, bound: float, growth_factor: float = 2.0):
+                 settle_time: float, region_tolerance: float, bound: float, growth_factor: float = 2.0,
+                 timestep: float = 0.01):
         self.n, self.L, self.R, self.r0 = n, L, R, r0
         self.g_edges = np.asarray(g_edges, dtype=int).reshape(-1, 2)
         self.settle_time, self.region_tolerance, self.bound = settle_time, region_tolerance, bound
         self.growth_factor = growth_factor
         self.duration = duration
         self.split = settle_time + (duration - settle_time) / 2.0  # where the second half of the settled window begins
+        self.timestep = timestep
         self.min_gap = (math.inf, None, None)  # (distance, pair, t)
         self.max_link = (-math.inf, None, None)
-        self.contacts = 0
-        self.first_contact = None
+        self.contact_events = 0
+        self.first_contact = None  # (t, pair) of the first event
+        self.deepest = (0.0, None, None)  # (penetration depth, pair, t)
+        self._touching: dict[tuple[int, int], float] = {}  # pair -> the last time it was seen in contact
         self.first_entry = [None] * n
         self.max_dist_settled = np.full(n, -math.inf)
         self.last_t = None
@@ -105,15 +112,29 @@ class Monitor:
 
     def on_step(self, step) -> None:
         """Judge a :class:`harness.env.Step`."""
-        self.update(step.t, step.eta, step.nu, step.tau, None if step.target is None else step.target.q0,
-                    step.contacts)
+        self.update(step.t, step.eta, step.nu, step.tau, None if step.target is None else step.target.q0)
+
+    def on_contacts(self, rows: np.ndarray) -> None:
+        """Count the contact events in rows (time, vessel i, vessel j, dist) of every integrator stage."""
+        if not len(rows):
+            return
+        rows = rows[np.lexsort((rows[:, 0], rows[:, 2], rows[:, 1]))]  # by pair, then time
+        for t, i, j, dist in rows:
+            pair = (int(i), int(j))
+            last = self._touching.get(pair)
+            if last is None or t - last > self.timestep * (1.0 + 1e-9):  # a gap of more than a physics step
+                self.contact_events += 1
+                if self.first_contact is None or t < self.first_contact[0]:
+                    self.first_contact = (float(t), [pair[0] + 1, pair[1] + 1])
+            self._touching[pair] = float(t) if last is None else max(last, float(t))
+            if -dist > self.deepest[0]:
+                self.deepest = (float(-dist), [pair[0] + 1, pair[1] + 1], float(t))
 
     def on_fault(self, fault) -> None:
         self.fault(fault)
 
-    def update(self, t: float, eta: np.ndarray, nu: np.ndarray, tau: np.ndarray, q0: np.ndarray | None,
-               contacts: int) -> None:
-        """Judge one control step: the state at t, the tau applied from t, the hull contacts MuJoCo reported."""
+    def update(self, t: float, eta: np.ndarray, nu: np.ndarray, tau: np.ndarray, q0: np.ndarray | None) -> None:
+        """Judge one control step: the state at t and the tau applied from t (contacts come by :meth:`on_contacts`)."""
         self.steps += 1
         self.last_t = t
         q = eta[:, :2]
@@ -131,10 +152,6 @@ class Monitor:
                 self.max_link = (float(dl[k]), (int(self.g_edges[k, 0]) + 1, int(self.g_edges[k, 1]) + 1), t)
             if self.R is not None and dl[k] >= self.R and self.first_break is None:
                 self.first_break = (t, [int(self.g_edges[k, 0]) + 1, int(self.g_edges[k, 1]) + 1])
-        if contacts:
-            self.contacts += contacts
-            if self.first_contact is None:
-                self.first_contact = t
         settled = t >= self.settle_time - 1e-9
         if q0 is not None:
             dist = np.sqrt(((q - q0) ** 2).sum(axis=1))
@@ -211,14 +228,22 @@ class Monitor:
         if "no_collision" in margins:
             dmin, pair, t = self.min_gap
             margin = margins["no_collision"]
-            passed = margin > 0 and self.contacts == 0
+            passed = margin > 0 and self.contact_events == 0
+            first = self.first_contact
+            contact = ("no hull contact" if first is None else
+                       f"{self.contact_events} contact event{'s' if self.contact_events > 1 else ''}, the first at "
+                       f"t = {first[0]:.3f} s (vessels {first[1][0]}-{first[1][1]}), deepest penetration "
+                       f"{1000 * self.deepest[0]:.1f} mm")
             out["no_collision"] = Verdict(
                 "no_collision", passed, margin, "m",
-                {"min_distance": dmin, "pair": list(pair), "time": t, "L": self.L, "hull_contacts": self.contacts,
-                 "first_contact_time": self.first_contact,
+                {"min_distance": dmin, "pair": list(pair), "time": t, "L": self.L,
+                 "contact_events": self.contact_events,
+                 "first_contact": None if first is None else {"time": first[0], "pair": first[1]},
+                 "deepest_penetration": None if self.deepest[1] is None else
+                 {"depth": self.deepest[0], "pair": self.deepest[1], "time": self.deepest[2]},
                  "first_violation": None if self.first_collision is None else
                  {"time": self.first_collision[0], "pair": self.first_collision[1]}},
-                f"closest vessels {pair[0]}-{pair[1]}: {dmin:.3f} m at t = {t:.2f} s; {self.contacts} hull contacts",
+                f"closest vessels {pair[0]}-{pair[1]}: {dmin:.3f} m at t = {t:.2f} s; {contact}",
             )
         if "connectivity" in margins:
             dmax, pair, t = self.max_link

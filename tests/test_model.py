@@ -157,3 +157,54 @@ def test_models_readme_gives_the_parameter_table_as_it_is():
 
     text = (models_dir() / "README.md").read_text() if (models_dir() / "README.md").exists() else ""
     assert parameter_markdown() in text, "models/README.md's table is stale: paste harness.params.parameter_markdown()"
+
+
+@pytest.mark.parametrize("backend", ["native", "numpy"])
+def test_the_callback_sets_the_mass_matrix_so_a_second_call_changes_nothing(backend):
+    """MuJoCo may run the velocity stage again without the position stage (mjd_transitionFD does): the vessel's block
+    of d.M must still be R M R^T, not R (M + M_A) R^T."""
+    import dataclasses
+
+    sim = _one_vessel(0.7, (0.4, -0.1, 0.2))
+    if backend == "numpy":
+        scenario = dataclasses.replace(sim.scenario, physics=dataclasses.replace(sim.scenario.physics, hydrodynamics="numpy"))
+        sim.close()
+        sim = physics.Simulation(scenario)
+    assert sim.hydrodynamics_backend == backend
+    m, d = sim.model, sim.data
+    with hydrodynamics.installed(sim._native):
+        mujoco.mj_forward(m, d)
+        once = d.M.copy()
+        mujoco.mj_fwdVelocity(m, d)  # the callback again, on the same positions
+        mujoco.mj_fwdVelocity(m, d)
+    np.testing.assert_array_equal(d.M, once)
+    full = np.zeros((3, 3))
+    mujoco.mj_fullM(m, d, full)
+    R = rotation(0.7)
+    np.testing.assert_allclose(full, R @ P.mass_matrix @ R.T, rtol=1e-14, atol=1e-12)
+    sim.close()
+
+
+@pytest.mark.parametrize("option, value, message", [
+    ("disableflags", int(mujoco.mjtDisableBit.mjDSBL_SPRING) | int(mujoco.mjtDisableBit.mjDSBL_DAMPER),
+     "springs and dampers are both disabled"),
+    ("solver", int(mujoco.mjtSolver.mjSOL_PGS), "the PGS solver"),
+    ("noslip_iterations", 5, "noslip_iterations = 5"),
+])
+def test_options_under_which_the_hydrodynamics_would_not_hold_are_refused(option, value, message):
+    """With springs and dampers disabled MuJoCo never calls the passive callback (checked here too); PGS and noslip
+    act on the rigid-body inertia. Each is refused with its reason."""
+    scenario = single_vessel_scenario((0.0, 0.0, 0.0), (0.5, 0.0, 0.0), [(0.0, (0.0, 0.0, 0.0))], 1.0)
+    model = physics.compile_model(scenario)
+    setattr(model.opt, option, value)
+    with pytest.raises(ValueError, match=message):
+        physics.Simulation(scenario, model=model)
+    if option == "disableflags":  # the hazard itself: the callback is not called
+        calls = []
+        data = mujoco.MjData(model)
+        mujoco.set_mjcb_passive(lambda m, d: calls.append(1))
+        try:
+            mujoco.mj_step(model, data)
+        finally:
+            mujoco.set_mjcb_passive(None)
+        assert calls == []

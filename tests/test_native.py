@@ -87,3 +87,30 @@ def test_tau_applied_in_the_callback_equals_the_site_transmission_motors(backend
     assert sim_a.model.nu == 3 and sim_b.model.nu == 0 and sim_b.hydrodynamics_backend == backend
     np.testing.assert_allclose(b.eta, a.eta, rtol=0, atol=1e-12)
     np.testing.assert_allclose(b.nu, a.nu, rtol=0, atol=1e-12)
+
+
+def test_both_paths_log_the_same_contacts_at_every_stage():
+    """A head-on bump of two hulls: the native callback reads mjData's contacts through the offsets it located, the
+    numpy one through the bindings; the logs (time, geoms, dist of every contact at every RK4 stage) are the same."""
+    import math
+
+    from harness.scenario import parse
+
+    doc = {"name": "bump", "duration": 10.0, "physics": {"timestep": 0.01},
+           "fleet": {"initial_eta": [[0.0, 0.0, 0.0], [5.0, 0.0, math.pi]]},
+           "controller": {"kind": "open_loop", "segments": [{"start": 0.0, "tau": [2.0, 0.0, 0.0]}]}}
+    logs = {}
+    for backend in ("native", "numpy"):
+        sim = physics.Simulation(_with_backend(parse(doc), backend))
+        assert sim.hydrodynamics_backend == backend
+        sim.apply(np.tile([2.0, 0.0, 0.0], (2, 1)))
+        rows = []
+        for _ in range(1000):
+            sim.step(1)
+            rows.append(sim.take_contacts())
+        logs[backend] = np.vstack(rows)
+        sim.close()
+    assert len(logs["native"]) > 20  # the bump was logged
+    np.testing.assert_allclose(logs["native"], logs["numpy"], rtol=0, atol=1e-12)
+    times = np.unique(logs["native"][:, 0])
+    assert np.any(np.isclose((times / 0.005) % 2, 1.0))  # half-step stage times: every RK4 stage is seen

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
-from harness import runner
+from harness import physics, runner
 from harness.params import CYBERSHIP2
 from tests.reference import integrate, single_vessel_scenario
 
@@ -119,3 +120,38 @@ def test_other_integrators_converge_to_the_same_motion(integrator):
     traj = _run(case, duration=10.0, timestep=0.001, integrator=integrator)
     ref = _reference(case, duration=10.0)
     assert np.hypot(*(traj.eta[-1, 0, :2] - ref[:2])) < 1e-3
+
+
+@pytest.mark.parametrize("backend", ["native", "numpy"])
+def test_the_linearisation_is_that_of_the_independent_equations(backend):
+    """Simulation.linearise (mjd_transitionFD through the hydrodynamics) against central differences of eqs. (1)-(2)
+    written out in tests/reference.py, in MuJoCo's state x = [eta, eta_dot] and input tau, at a moving, turned state."""
+    import dataclasses
+
+    from tests.reference import rhs, rotation
+
+    eta0, nu0, tau0 = np.array([1.0, 2.0, 0.7]), np.array([0.4, -0.1, 0.2]), np.array([3.0, 1.0, 0.5])
+    scenario = single_vessel_scenario(tuple(eta0), tuple(nu0), [(0.0, tuple(tau0))], 1.0, timestep=0.001)
+    scenario = dataclasses.replace(scenario, physics=dataclasses.replace(scenario.physics, hydrodynamics=backend))
+    sim = physics.Simulation(scenario)
+    assert sim.hydrodynamics_backend == backend
+    sim.apply(tau0[None])
+    A, B = sim.linearise(eps=1e-6)
+
+    def f(x, u):  # d/dt [eta, eta_dot]: eta_ddot = R (nu_dot + S(r) nu), S(r) nu = [-r v, r u, 0]
+        eta, qdot = x[:3], x[3:]
+        R = rotation(eta[2])
+        nu = R.T @ qdot
+        nu_dot = rhs(0.0, np.concatenate([eta, nu]), lambda _t: u, lambda _t: np.zeros(3), CYBERSHIP2)[3:]
+        return np.concatenate([qdot, R @ (nu_dot + np.array([-nu[2] * nu[1], nu[2] * nu[0], 0.0]))])
+
+    x0 = np.concatenate([eta0, rotation(eta0[2]) @ nu0])
+    h = 1e-6
+    A_ref = np.column_stack([(f(x0 + h * e, tau0) - f(x0 - h * e, tau0)) / (2 * h) for e in np.eye(6)])
+    B_ref = np.column_stack([(f(x0, tau0 + h * e) - f(x0, tau0 - h * e)) / (2 * h) for e in np.eye(3)])
+    # measured: 4e-8 of the largest entry, for both A and B
+    np.testing.assert_allclose(A, A_ref, rtol=0, atol=1e-6 * np.abs(A_ref).max())
+    np.testing.assert_allclose(B, B_ref, rtol=0, atol=1e-6 * np.abs(B_ref).max())
+    np.testing.assert_array_equal(sim.eta()[0], eta0)  # the state is left as it was
+    assert sim.model.opt.integrator == int(__import__("mujoco").mjtIntegrator.mjINT_RK4)
+    sim.close()

@@ -36,7 +36,7 @@ def test_a_head_on_open_loop_run_fails_no_collision_with_the_right_margin():
     assert not v.passed and not result.passed
     assert v.margin == pytest.approx(d.min() - 1.255, abs=1e-12)
     assert -0.05 < v.margin < 0  # bows touching: the soft contact lets them in by millimetres
-    assert v.detail["hull_contacts"] > 0 and v.detail["pair"] == [1, 2]
+    assert v.detail["contact_events"] > 0 and v.detail["pair"] == [1, 2]
     assert "connectivity" not in result.verdicts and "region_tracking" not in result.verdicts  # do not apply
 
 
@@ -45,11 +45,11 @@ def test_hull_contacts_alone_fail_no_collision():
     result = _open_loop([[0.0, 0.0, 0.0], [0.0, 0.6, 0.0]], [0.0, 0.0, 0.0], 0.5,
                         fleet={"collision_distance": 0.2, "danger_radius": 1.0})
     v = result.verdicts["no_collision"]
-    assert v.margin > 0 and v.detail["hull_contacts"] == 0 and v.passed  # 0.6 m apart, beams 0.29: no contact
+    assert v.margin > 0 and v.detail["contact_events"] == 0 and v.passed  # 0.6 m apart, beams 0.29: no contact
     touching = _open_loop([[0.0, 0.0, 0.0], [0.0, 0.6, 0.0]], [0.0, 0.0, 0.0], 3.0,
                           fleet={"collision_distance": 0.2, "danger_radius": 1.0, "initial_nu": [[0, 0.3, 0], [0, -0.3, 0]]})
     v = touching.verdicts["no_collision"]
-    assert v.margin > 0 and v.detail["hull_contacts"] > 0 and not v.passed
+    assert v.margin > 0 and v.detail["contact_events"] > 0 and not v.passed
 
 
 def test_a_run_that_stretches_a_link_fails_connectivity_with_the_right_margin():
@@ -139,15 +139,15 @@ def test_bounded_fails_on_a_non_finite_state_or_a_magnitude_beyond_bound():
     m = Monitor(n=2, L=1.0, g_edges=np.zeros((0, 2)), R=None, r0=None, duration=1.0, settle_time=0.0,
                 region_tolerance=0.1, bound=1e9)
     eta = np.array([[0.0, 0.0, 0.0], [3.0, 0.0, 0.0]])
-    m.update(0.0, eta, np.zeros((2, 3)), np.ones((2, 3)), None, 0)
-    m.update(0.6, eta, np.zeros((2, 3)), np.ones((2, 3)), None, 0)
+    m.update(0.0, eta, np.zeros((2, 3)), np.ones((2, 3)), None)
+    m.update(0.6, eta, np.zeros((2, 3)), np.ones((2, 3)), None)
     assert m.verdicts()["bounded"].passed
-    m.update(0.7, eta, np.full((2, 3), np.nan), np.ones((2, 3)), None, 0)
+    m.update(0.7, eta, np.full((2, 3), np.nan), np.ones((2, 3)), None)
     b = m.verdicts()["bounded"]
     assert not b.passed and b.margin == -math.inf and b.detail["first_nonfinite_time"] == 0.7
     huge = Monitor(n=1, L=1.0, g_edges=np.zeros((0, 2)), R=None, r0=None, duration=100.0, settle_time=30.0,
                    region_tolerance=0.1, bound=1e3)
-    huge.update(0.0, eta[:1], np.zeros((1, 3)), np.full((1, 3), 2e3), None, 0)  # before the settled window, even
+    huge.update(0.0, eta[:1], np.zeros((1, 3)), np.full((1, 3), 2e3), None)  # before the settled window, even
     b = huge.verdicts()["bounded"]
     assert not b.passed and b.margin == -math.inf and "beyond bound" in b.summary
     assert "bounded" not in huge.not_judged()
@@ -161,3 +161,70 @@ def test_a_run_shorter_than_settle_time_leaves_region_tracking_and_bounded_out_a
     assert why["region_tracking"].startswith("the run ended at t = 2 s, before settle_time = 30 s")
     assert why["bounded"].startswith("the run ended at t = 2 s, before the second half of the settled window")
     assert result.verdicts["no_collision"].passed
+
+
+class ContactsAtControlSteps:
+    """An observer counting the hull contacts present at the control steps themselves (what used to be read)."""
+
+    def __init__(self):
+        self.seen = 0
+
+    def on_step(self, step):
+        self.seen += len(step.contact_points)
+
+
+def test_a_graze_shorter_than_a_control_period_fails_no_collision():
+    """Vessel 2, bow first at 3 m/s, sweeps past vessel 1's bow with 2 mm of overlap: the hulls touch for about half
+    a second, all of it between two control steps 2 s apart. At the control steps themselves nothing touches."""
+    from harness.env import FleetEnv
+
+    doc = {"name": "graze", "duration": 4.0, "physics": {"timestep": 0.01, "control_period": 2.0, "record_period": 2.0},
+           "fleet": {"initial_eta": [[0.0, 0.0, 0.0], [0.6275 + 0.145 - 0.002, -0.8225, math.pi / 2]],
+                     "initial_nu": [[0.0, 0.0, 0.0], [3.0, 0.0, 0.0]],
+                     "collision_distance": 0.5, "danger_radius": 1.0},  # the centres are no test here: contact is
+           "controller": {"kind": "open_loop", "segments": [{"start": 0.0, "tau": [0.0, 0.0, 0.0]}]}}
+    scenario = parse(doc)
+    result = runner.execute(scenario)
+    v = result.verdicts["no_collision"]
+    assert v.margin > 0 and not v.passed and v.detail["contact_events"] >= 1
+    first = v.detail["first_contact"]
+    assert 0.0 < first["time"] < 1.0 and first["pair"] == [1, 2]
+    assert 0.0 < v.detail["deepest_penetration"]["depth"] < 0.01
+    watch = ContactsAtControlSteps()
+    env = FleetEnv(scenario, observers=[watch])
+    env.reset()
+    while not env.done:
+        env.step(np.zeros((2, 3)))
+    env.close()
+    assert watch.seen == 0  # read once per control period, this contact was never seen
+
+
+def test_hulls_touching_corner_to_corner_with_centres_beyond_L_fail_no_collision():
+    """Both hulls turned by atan(beam / length) = 13 deg, so that their corners face each other along x: they touch
+    with their centres 2 sqrt(0.6275^2 + 0.145^2) = 1.288 m apart, more than L = 1.255 m."""
+    a, half = math.atan2(0.145, 0.6275), math.hypot(0.6275, 0.145)
+    doc = {"name": "corners", "duration": 0.5, "physics": {"timestep": 0.01, "control_period": 0.01},
+           "fleet": {"initial_eta": [[0.0, 0.0, -a], [2 * half + 0.004, 0.0, -a]],
+                     "initial_nu": [[0.0, 0.0, 0.0], [-0.02 * math.cos(a), -0.02 * math.sin(a), 0.0]]},  # closing
+           "controller": {"kind": "open_loop", "segments": [{"start": 0.0, "tau": [0.0, 0.0, 0.0]}]}}
+    result = runner.execute(parse(doc))
+    v = result.verdicts["no_collision"]
+    d = _pair_distance(result.trajectory)
+    assert d.min() > 1.255 + 0.02 and v.margin == pytest.approx(d.min() - 1.255, abs=1e-12)  # far from L all along
+    assert not v.passed and v.detail["contact_events"] == 1 and 0.1 < v.detail["first_contact"]["time"] < 0.4
+
+
+def test_contact_events_count_stretches_not_samples():
+    m = Monitor(n=3, L=1.0, g_edges=np.zeros((0, 2)), R=None, r0=None, duration=10.0, settle_time=5.0,
+                region_tolerance=0.1, bound=1e9, timestep=0.01)
+    stages = [0.0, 0.005, 0.005, 0.01]  # RK4's four stages of a step at t = 0
+    rows = [(t0 + s, 0, 1, -0.001) for t0 in (1.00, 1.01, 1.02) for s in stages]  # pair 1-2, three steps running
+    rows += [(1.05, 0, 1, -0.003)]  # after two steps without contact: a second event
+    rows += [(1.01, 1, 2, -0.0005)]  # another pair
+    m.on_contacts(np.array(rows[:6]))
+    m.on_contacts(np.array(rows[6:]))  # an event may span two control periods
+    m.update(0.0, np.array([[0.0, 0, 0], [3.0, 0, 0], [6.0, 0, 0]]), np.zeros((3, 3)), np.zeros((3, 3)), None)
+    v = m.verdicts()["no_collision"]
+    assert v.detail["contact_events"] == 3 and not v.passed
+    assert v.detail["first_contact"] == {"time": 1.0, "pair": [1, 2]}
+    assert v.detail["deepest_penetration"] == {"depth": 0.003, "pair": [1, 2], "time": 1.05}
