@@ -8,7 +8,7 @@ Its rooms (the README's Layout table has them all):
 * scenarios: :mod:`harness.schema` (the engine), :mod:`harness.scenario` (the fields), :mod:`harness.conditions`
   (the paper's conditions across fields);
 * controllers: :mod:`harness.registry`;
-* the loop: :mod:`harness.neighbours` (the information structure), :mod:`harness.env` and
+* the loop: :mod:`harness.neighbours` (the information structure), :mod:`harness.geometry`, :mod:`harness.env` and
   :mod:`harness.dm_env_adapter` (the fleet as an environment), :mod:`harness.runner` (the closed loop);
 * the judge: :mod:`harness.verdicts`, :mod:`harness.conformance`;
 * outputs: :mod:`harness.recording`, :mod:`harness.plots`, :mod:`harness.progress`; and :mod:`harness.cli`.

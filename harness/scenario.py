@@ -162,6 +162,9 @@ FIELDS: tuple[Field, ...] = (
     Field("verdicts.growth_factor", "float", 2.0, "-",
           "bounded: over the second half of [settle_time, duration], the envelope of each component of nu and tau may "
           "be at most this times that over the first half", positive=True),
+    Field("verdicts.growth_window", "float", 30.0, "s",
+          "bounded: growth is judged only over a settled window [settle_time, duration] at least this long",
+          nonnegative=True),
     Field("verdicts.bound", "float", 1e9, "-", "bounded: states and tau must stay below this in magnitude",
           positive=True),
     Field("disturbance.kind", "str", "none", "", "none, constant, sinusoidal, gauss_markov (earth frame)",
@@ -249,7 +252,7 @@ class Scenario:
     controller: ControllerSpec
     disturbance: Section
     verdicts: dict = field(default_factory=lambda: {"settle_time": 30.0, "region_tolerance": 0.1, "bound": 1e9,
-                                                    "growth_factor": 2.0})
+                                                    "growth_factor": 2.0, "growth_window": 30.0})
     source: str | None = None
     warnings: tuple[str, ...] = ()  # problems that do not stop a run (Assumption 5 at the danger radius)
 
@@ -378,7 +381,8 @@ def _assemble(values: dict, problems: list[str], source, default_name) -> Scenar
         target=section("target", "path") if has_target else None,
         controller=_controller(v),
         disturbance=section("disturbance"),
-        verdicts={k: v[f"verdicts.{k}"] for k in ("settle_time", "region_tolerance", "bound", "growth_factor")},
+        verdicts={k: v[f"verdicts.{k}"] for k in ("settle_time", "region_tolerance", "bound", "growth_factor",
+                                                   "growth_window")},
         source=source,
         warnings=tuple(warnings),
     )

@@ -25,7 +25,10 @@ controller's potentials cannot bias its own verdict.
   is ``growth_factor - g`` (default 2: the envelope may not double). The floors (:data:`FLOORS`: 0.01 m/s, 0.01 m/s,
   0.01 rad/s, 0.1 N, 0.1 N, 0.1 N m) keep signals that are all but zero from making a ratio of noise. It fails with
   -inf when anything was not finite, a fault of divergence stopped the run, or a magnitude exceeded ``bound``; it is
-  left out when the run ends before the second half begins (unless it failed so).
+  left out (unless it failed so) when the run ends before the second half begins, or when the settled window is
+  shorter than ``growth_window`` (30 s): over a short window the task's own manoeuvres move the envelopes (the
+  paper's target turns, and over [30, 40] s the yaw moment of one vessel grows 14-fold with nothing diverging; from
+  a 30 s window on, the paper's growth stays below 1.42).
 """
 
 from __future__ import annotations
@@ -80,11 +83,13 @@ class Monitor:
 
     def __init__(self, *, n: int, L: float, g_edges: np.ndarray, R: float | None, r0: float | None, duration: float,
                  settle_time: float, region_tolerance: float, bound: float, growth_factor: float = 2.0,
-                 timestep: float = 0.01):
+                 growth_window: float = 30.0, timestep: float = 0.01):
         self.n, self.L, self.R, self.r0 = n, L, R, r0
         self.g_edges = np.asarray(g_edges, dtype=int).reshape(-1, 2)
         self.settle_time, self.region_tolerance, self.bound = settle_time, region_tolerance, bound
         self.growth_factor = growth_factor
+        self.growth_window = growth_window
+        self._window_ok = duration - settle_time >= growth_window - 1e-9
         self.duration = duration
         self.split = settle_time + (duration - settle_time) / 2.0  # where the second half of the settled window begins
         self.timestep = timestep
@@ -205,7 +210,7 @@ class Monitor:
             out["region_tracking"] = self.r0 + self.region_tolerance - float(self.max_dist_settled.max())
         if self._diverged():
             out["bounded"] = -math.inf
-        elif self.half_steps[0] and self.half_steps[1]:
+        elif self._window_ok and self.half_steps[0] and self.half_steps[1]:
             out["bounded"] = self.growth_factor - self._growth()[0]
         return out
 
@@ -216,7 +221,16 @@ class Monitor:
         if self.r0 is not None and not self.settled_steps:
             out["region_tracking"] = (f"the run ended at t = {ended:g} s, before settle_time = {self.settle_time:g} s: "
                                       "convergence cannot be judged on the transient")
-        if not self._diverged() and not (self.half_steps[0] and self.half_steps[1]):
+        if self._diverged():
+            pass
+        elif self.duration <= self.settle_time + 1e-9:
+            out["bounded"] = (f"the run ends at t = {self.duration:g} s, before settle_time = {self.settle_time:g} s: "
+                              "there is no settled window to judge growth on; nothing diverged")
+        elif not self._window_ok:
+            out["bounded"] = (f"the settled window [{self.settle_time:g}, {self.duration:g}] s is shorter than "
+                              f"growth_window = {self.growth_window:g} s: over so short a window the task's own "
+                              "manoeuvres move the envelopes; nothing diverged")
+        elif not (self.half_steps[0] and self.half_steps[1]):
             out["bounded"] = (f"the run ended at t = {ended:g} s, before the second half of the settled window "
                               f"[{self.settle_time:g}, {self.duration:g}] s (from {self.split:g} s): growth cannot be "
                               "judged; nothing diverged")

@@ -224,7 +224,7 @@ def test_the_dm_env_verdicts_and_reward_are_the_runs():
 
     document = tomllib.loads(bundled_scenarios()["paper_2014"].read_text())
     document["duration"] = 1.0
-    document.setdefault("verdicts", {})["settle_time"] = 0.2  # every verdict applies within the second
+    document.setdefault("verdicts", {}).update(settle_time=0.2, growth_window=0.5)  # every verdict applies within 1 s
     scenario = parse(document)
     run = runner.execute(scenario)
     assert set(run.verdicts) == {"no_collision", "connectivity", "region_tracking", "bounded"}

@@ -26,7 +26,7 @@ def recorded(tmp_path_factory):
     doc = tomllib.loads(bundled_scenarios()["paper_2014"].read_text())
     doc["duration"] = 12.0
     doc["physics"]["timestep"] = 0.01
-    doc.setdefault("verdicts", {})["settle_time"] = 4.0  # every verdict applies within the 12 s
+    doc.setdefault("verdicts", {}).update(settle_time=4.0, growth_window=4.0)  # every verdict applies within the 12 s
     scenario = parse(doc)
     path = tmp_path_factory.mktemp("rec") / "recording.rrd"
     result = runner.execute(scenario, recorder=Recorder(path))

@@ -137,7 +137,7 @@ def test_bounded_passes_a_steady_oscillation_with_its_margin():
 
 def test_bounded_fails_on_a_non_finite_state_or_a_magnitude_beyond_bound():
     m = Monitor(n=2, L=1.0, g_edges=np.zeros((0, 2)), R=None, r0=None, duration=1.0, settle_time=0.0,
-                region_tolerance=0.1, bound=1e9)
+                region_tolerance=0.1, bound=1e9, growth_window=0.0)
     eta = np.array([[0.0, 0.0, 0.0], [3.0, 0.0, 0.0]])
     m.update(0.0, eta, np.zeros((2, 3)), np.ones((2, 3)), None)
     m.update(0.6, eta, np.zeros((2, 3)), np.ones((2, 3)), None)
@@ -153,13 +153,26 @@ def test_bounded_fails_on_a_non_finite_state_or_a_magnitude_beyond_bound():
     assert "bounded" not in huge.not_judged()
 
 
+def test_a_settled_window_shorter_than_growth_window_leaves_bounded_out_and_says_why():
+    """The growing tau over 40 s: a 10 s window, a third of growth_window, is not judged (over so short a window the
+    paper's own target manoeuvres grow an envelope 14-fold); with growth_window = 10 s it is, over [30, 35) and
+    [35, 40] s."""
+    grow = lambda t: [0.05 * math.exp(t / 12.0) * math.sin(t), 0.0, 0.0]  # noqa: E731
+    short = runner.execute(_single(duration=40.0), Tau(grow))
+    assert "bounded" not in short.verdicts
+    assert short.not_judged["bounded"].startswith("the settled window [30, 40] s is shorter than growth_window = 30 s")
+    judged = runner.execute(_single(duration=40.0, growth_window=10.0), Tau(grow))
+    g = _growth_of(judged.trajectory, duration=40.0)
+    assert judged.verdicts["bounded"].margin == pytest.approx(2.0 - g, abs=1e-12)
+
+
 def test_a_run_shorter_than_settle_time_leaves_region_tracking_and_bounded_out_and_says_why():
     result = _open_loop([[0.0, 0.0, 0.0], [-8.0, 0.0, 0.0]], [2.0, 0.0, 0.0], 2.0,
                         target={"radius": 5.0, "path": "stationary", "start": [2.0, 0.0]})
     assert "region_tracking" not in result.verdicts and "bounded" not in result.verdicts
     why = result.summary()["not_judged"]
     assert why["region_tracking"].startswith("the run ended at t = 2 s, before settle_time = 30 s")
-    assert why["bounded"].startswith("the run ended at t = 2 s, before the second half of the settled window")
+    assert why["bounded"].startswith("the run ends at t = 2 s, before settle_time = 30 s")
     assert result.verdicts["no_collision"].passed
 
 
