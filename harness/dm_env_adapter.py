@@ -29,7 +29,7 @@ class DmEnv(dm_env.Environment):
       scenario has a target. :func:`observations_from` turns it back into the ``Observations`` a controller takes,
       exactly (the same edges in the same order). The matrices are N x N: fine for tens or hundreds of vessels.
     * **Reward**: the smallest verdict margin as it would stand if the episode ended at this step
-      (:meth:`harness.verdicts.Monitor.margins`, each margin in its own unit: metres, or decades for ``bounded``):
+      (:meth:`harness.verdicts.Monitor.margins`, each margin in its own unit: metres, or x for ``bounded``):
       positive while every claim holds. ``None`` at the first step, as ``dm_env`` has it; at the last step it is the
       smallest margin of the run's verdicts; ``None`` too while no verdict applies yet (a single vessel without a
       target, before the settled window).

@@ -116,7 +116,7 @@ class Step:
     nu: np.ndarray  # (N, 3) u, v (m/s), r (rad/s), body frame
     tau: np.ndarray  # (N, 3) X, Y (N), N (N m), body frame, after thrust limits
     target: TargetState | None
-    contact_points: np.ndarray  # (K, 2) m, where the hull contacts of the state at t are
+    contact_points: np.ndarray  # (K, 2) m, where MuJoCo's last evaluation (an integrator stage) found hull contacts
     recorded: bool  # a sample of trajectory.npz (every physics.record_period, and the final time)
     final: bool  # the final time: the physics does not advance after it
 
@@ -258,6 +258,9 @@ class FleetEnv:
             self.stop(Fault("mujoco_warning", t_next, [], "MuJoCo warned: " + ", ".join(sim.warnings())))
             return self._obs
         self._k = k + 1
+        if self._k == self.n_control:  # the final state, evaluated once, so that its contacts are judged too
+            sim.forward()
+            self._contacts(sim.take_contacts())
         eta, nu = sim.eta(), sim.nu()
         bad = np.flatnonzero(~(np.all(np.isfinite(eta), axis=1) & np.all(np.isfinite(nu), axis=1)))
         if len(bad):

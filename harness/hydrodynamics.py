@@ -224,7 +224,12 @@ def register(data, handler: Callable) -> None:
     """Run ``handler(m, d)`` in the passive stage of ``data``'s steps taken inside :func:`installed`."""
     address = data._address
     _HANDLERS[address] = handler
-    weakref.finalize(data, _HANDLERS.pop, address, None)
+    weakref.finalize(data, _drop, address, handler)  # an MjData dropped without unregister takes its handler along
+
+
+def _drop(address: int, handler) -> None:
+    if _HANDLERS.get(address) is handler:  # not a handler registered since for a new MjData at the same address
+        del _HANDLERS[address]
 
 
 def unregister(data) -> None:

@@ -21,7 +21,9 @@ If numba is missing or any check fails, :func:`native_handler` returns None and 
 from __future__ import annotations
 
 import ctypes
+import itertools
 import struct
+import weakref
 from pathlib import Path
 
 import numpy as np
@@ -30,7 +32,8 @@ MAX_SIMS = 256
 NI, NF = 24, 8  # int and float slots per registered simulation
 _IREG = np.zeros((MAX_SIMS, NI), dtype=np.int64)
 _FREG = np.zeros((MAX_SIMS, NF), dtype=np.float64)
-_KEEP: dict[int, list] = {}  # arrays whose addresses are in the registry, kept alive while registered
+_KEEP: dict[int, tuple] = {}  # address -> (token, the arrays its row points into), kept alive while registered
+_TOKENS = itertools.count(1)
 _LAYOUT = np.full(6, -1, dtype=np.int64)  # offsets of mjData's contacts, found by _find_contact_layout
 _compiled = None
 _time_offset = None
@@ -230,16 +233,18 @@ _PROBE_XML = """<mujoco><option gravity="0 0 0"/><worldbody>
 </worldbody></mujoco>"""
 
 
-TAIL = 1536  # bytes of mjData after ``time`` searched for the contact pointer (it sits 840 bytes in, in MuJoCo 4.0.1)
+TAIL = 1024  # bytes of mjData after ``time`` searched for pointers: qvel sits 48 in, contact 840 (the struct ends at
+# 1472 in MuJoCo 4.0.1); a layout beyond this is not found, and the numpy path is used
 
 
 def _find_contact_layout(time_offset: int) -> bool:
     """Locate, in the mjData struct, ``ncon`` and the pointer to the contact array, and the fields of one mjContact.
 
     Nothing is assumed: on a probe model whose bodies are placed to give several contact counts (0 to 5), ``ncon``
-    is the one int32 offset (before ``time``) that holds each count; the contact pointer is an 8-byte field after
-    ``time`` that holds the address of the array the bindings show (``data.contact``), in two MjData; the last such
-    field is taken (``contact`` is declared after ``arena``, which points there too). The size of an mjContact and
+    is the one int32 offset (before ``time``) that holds each count; the contact pointer is the one 8-byte field after
+    ``time`` and after the ``qvel`` pointer (found the same way; ``qpos`` shares its address with ``buffer``) that holds
+    the address of the array the bindings show (``data.contact``), in two MjData (``arena``, declared before the state
+    arrays, points there too). The size of an mjContact and
     the offsets of geom1, geom2 and dist in it come from the strides of the bindings' views. Then the contacts read
     through these offsets must equal the bindings' for every configuration. False (use numpy) if anything fails.
     """
@@ -248,7 +253,7 @@ def _find_contact_layout(time_offset: int) -> bool:
     model = mujoco.MjModel.from_xml_string(_PROBE_XML)
     datas = [mujoco.MjData(model), mujoco.MjData(model)]
     layout = np.full(6, -1, dtype=np.int64)
-    ncon_candidates, ptr_candidates = None, None
+    ncon_candidates, ptr_candidates, qpos_candidates = None, None, None
     configs = [(0.9, 9.3), (3.0, 9.3), (0.9, 12.0), (3.0, 12.0), (0.95, 9.35)]
     for data in datas:
         for box, sphere in configs:
@@ -259,15 +264,20 @@ def _find_contact_layout(time_offset: int) -> bool:
             head = np.frombuffer(ctypes.string_at(data._address, time_offset), dtype=np.int32)
             hits = set((np.flatnonzero(head == data.ncon) * 4).tolist())
             ncon_candidates = hits if ncon_candidates is None else ncon_candidates & hits
+            tail = np.frombuffer(ctypes.string_at(data._address + time_offset, TAIL), dtype=np.uint64)
+            hits = set((np.flatnonzero(tail == data.qvel.ctypes.data) * 8 + time_offset).tolist())
+            qpos_candidates = hits if qpos_candidates is None else qpos_candidates & hits  # (the qvel pointer)
             if data.ncon:
-                tail = np.frombuffer(ctypes.string_at(data._address + time_offset, TAIL), dtype=np.uint64)
-                start = data.contact.dist.ctypes.data
-                hits = set((np.flatnonzero(tail == start) * 8 + time_offset).tolist())
+                hits = set((np.flatnonzero(tail == data.contact.dist.ctypes.data) * 8 + time_offset).tolist())
                 ptr_candidates = hits if ptr_candidates is None else ptr_candidates & hits
-    if not ncon_candidates or len(ncon_candidates) != 1 or not ptr_candidates:
+    if not ncon_candidates or len(ncon_candidates) != 1 or not qpos_candidates or len(qpos_candidates) != 1:
+        return False
+    qpos_field = qpos_candidates.pop()
+    ptr_candidates = {c for c in (ptr_candidates or ()) if c > qpos_field}
+    if len(ptr_candidates) != 1:
         return False
     con = datas[0].contact
-    layout[NCON_OFF], layout[CON_OFF] = ncon_candidates.pop(), max(ptr_candidates)
+    layout[NCON_OFF], layout[CON_OFF] = ncon_candidates.pop(), ptr_candidates.pop()
     layout[CON_SIZE] = con.dist.strides[0]
     base = con.dist.ctypes.data
     layout[CON_DIST], layout[CON_G1], layout[CON_G2] = 0, con.geom1.ctypes.data - base, con.geom2.ctypes.data - base
@@ -312,6 +322,7 @@ def native_handler(model, data, hydro) -> object | None:
         kind_name, 0 if dist is None else -1)
     if kind < 0:
         return None
+    _forget(data._address)  # a row left by an MjData that was dropped unclosed at this address: stale
     free = np.flatnonzero(_IREG[:, D_PTR] == 0)
     if len(free) == 0:
         return None
@@ -322,12 +333,13 @@ def native_handler(model, data, hydro) -> object | None:
         np.ascontiguousarray(hydro._dof, dtype=np.int64),
         np.ascontiguousarray(hydro._mpos, dtype=np.int64),
         np.concatenate([hydro._W.ravel(), [hydro._m11, hydro._m22, hydro._m23, hydro._m33]]).astype(np.float64),
+        hydro,  # its tau and contact log are written through their addresses
     ]
     row = np.zeros(NI, dtype=np.int64)
     row[N] = n
     row[QPOS], row[QVEL], row[QFRC], row[MBUF] = (data.qpos.ctypes.data, data.qvel.ctypes.data,
                                                   data.qfrc_passive.ctypes.data, data.M.ctypes.data)
-    row[PSI], row[DOF], row[MPOS], row[COEF] = (a.ctypes.data for a in keep)
+    row[PSI], row[DOF], row[MPOS], row[COEF] = (a.ctypes.data for a in keep[:4])
     row[TIME_OFF] = _time_offset
     row[CLOG], row[CCOUNT] = hydro.contact_log.ctypes.data, hydro.contact_count.ctypes.data
     row[DKIND] = kind
@@ -349,11 +361,20 @@ def native_handler(model, data, hydro) -> object | None:
         _FREG[e, PERIOD] = dist.period
     row[D_PTR] = data._address  # last: the row becomes visible to the callback only when complete
     _IREG[e] = row
-    _KEEP[data._address] = keep
+    token = next(_TOKENS)
+    _KEEP[data._address] = (token, keep)
+    weakref.finalize(data, _forget, data._address, token)  # an MjData dropped without close() takes its row along
     return _compiled.ctypes
 
 
+def _forget(address: int, token: int | None = None) -> None:
+    """Clear the row of ``address`` (only if it is still registration ``token``, when one is given)."""
+    kept = _KEEP.get(address)
+    if token is not None and (kept is None or kept[0] != token):
+        return  # the address was registered again since: that row is not ours to clear
+    _IREG[_IREG[:, D_PTR] == address] = 0
+    _KEEP.pop(address, None)
+
+
 def unregister(data) -> None:
-    rows = np.flatnonzero(_IREG[:, D_PTR] == data._address)
-    _IREG[rows] = 0
-    _KEEP.pop(data._address, None)
+    _forget(data._address)

@@ -168,19 +168,20 @@ class Simulation:
         How: MuJoCo's finite differences (``mjd_transitionFD``, which does not difference RK4) of one semi-implicit
         Euler step of length h, v+ = v + h a(x, u), q+ = q + h v+; so da/dx = (dv+/dx - [0 I]) / h and
         da/du = (dv+/du) / h, and A = [[0, I], [da/dq, da/dv]], B = [[0], [da/du]]. The integrator is set back, and
-        the state and time are left as they were.
+        the state, time and derived quantities are left as they were, and so is the run's contact log.
         """
         m, d = self.model, self.data
         nv, nx = m.nv, 2 * m.nv + m.na
         Ad, Bd = np.zeros((nx, nx)), np.zeros((nx, m.nu))
-        saved = m.opt.integrator
+        saved, pending = m.opt.integrator, int(self.hydrodynamics.contact_count[0])
         m.opt.integrator = int(mujoco.mjtIntegrator.mjINT_EULER)
         try:
             with hydrodynamics.installed(self._native):
                 mujoco.mjd_transitionFD(m, d, eps, centered, Ad, Bd, None, None)
+                mujoco.mj_forward(m, d)  # the derived quantities (M, qacc, contacts) of the state itself again
         finally:
             m.opt.integrator = saved
-        self.take_contacts()  # the perturbed states are not the run's
+            self.hydrodynamics.contact_count[0] = pending  # the perturbed states' contacts are not the run's
         h = m.opt.timestep
         A, B = np.zeros((nx, nx)), np.zeros((nx, m.nu))
         A[:nv, nv:] = np.eye(nv)

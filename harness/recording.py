@@ -85,9 +85,15 @@ PAIRED = {"pairs": "P_ij", "links": "Q_ij"}
 
 def diagnostics_of(controller, n: int) -> dict:
     """What a controller offers as ``controller.diagnostics`` (:class:`controllers.base.Diagnostics`), checked: each
-    field of the right shape, as float arrays (pairs as valid 0-based index pairs); anything else is dropped, so that
-    a controller's diagnostics can never break the recording."""
-    d = getattr(controller, "diagnostics", None)
+    field of the right shape, as float arrays (pairs as valid 0-based integer index pairs); anything else, and any
+    exception on the way, is dropped, so that a controller's diagnostics can never break the run or its recording."""
+    try:
+        return _diagnostics(getattr(controller, "diagnostics", None), n)
+    except Exception:  # noqa: BLE001 - a diagnostics property that raises, an array that will not convert
+        return {}
+
+
+def _diagnostics(d, n: int) -> dict:
     out = {}
     if d is None:
         return out
@@ -100,10 +106,10 @@ def diagnostics_of(controller, n: int) -> dict:
         out["V1"] = float(v1)
     for index, values in PAIRED.items():
         pairs, vals = getattr(d, index, None), _floats(getattr(d, values, None))
-        try:
-            pairs = np.array(pairs, dtype=int).reshape(-1, 2)
-        except (TypeError, ValueError):
-            continue
+        raw = np.asarray(pairs) if pairs is not None else None
+        if raw is None or raw.dtype.kind not in "iu" or raw.size % 2:
+            continue  # pairs of vessel indices are integers
+        pairs = raw.astype(int).reshape(-1, 2)
         if vals is not None and vals.shape == (len(pairs),) and np.all((pairs >= 0) & (pairs < n)):
             out[index], out[values] = pairs, vals
     return out
@@ -112,10 +118,10 @@ def diagnostics_of(controller, n: int) -> dict:
 def _floats(value):
     if value is None:
         return None
-    try:
-        return np.array(value, dtype=float)
-    except (TypeError, ValueError):
+    array = np.asarray(value)
+    if array.dtype.kind not in "biuf":  # complex, object, text: not a real number
         return None
+    return array.astype(float)
 
 
 class Recorder:
@@ -124,8 +130,10 @@ class Recorder:
     def __init__(self, path: Path | None = None, *, spawn: bool = False):
         self.path = Path(path) if path is not None else None
         self.spawn = spawn
-        self.rows: list[tuple] = []
+        self.rows: list[dict] = []
         self.scenario = None
+        self.final: dict = {}  # the verdicts' margins at the end (finish)
+        self.t_end = None
 
     # --- the runner's interface (see harness.runner.NullRecorder) ---------------------------------------------------
 
@@ -141,8 +149,14 @@ class Recorder:
             "margins": dict(margins), "diagnostics": diagnostics, "contacts": np.array(contacts, float).reshape(-1, 2),
         })
 
-    def finish(self, verdicts: dict) -> None:
+    def finish(self, verdicts: dict, t_end: float | None = None) -> None:
+        """Write the recording. ``verdicts`` are the run's, as of ``t_end`` (its last time, or the fault's): each
+        margin series ends with the verdict's margin there, so that it ends where ``summary.json`` does even when a
+        fault or the steps after the last sample moved it."""
         import rerun as rr
+
+        self.final = {name: v.margin for name, v in verdicts.items()}
+        self.t_end = t_end
 
         rec = rr.RecordingStream(APP_ID)
         bp = blueprint()
@@ -242,10 +256,16 @@ class Recorder:
             rec.send_columns("map/target/region", indexes=times,
                              columns=rr.LineStrips2D.columns(strips=circle(r0, 96)[None] + a["q0"][:, None, :]))
             rec.log("map/target/region", rr.LineStrips2D.from_fields(colors=[0, 0, 0], radii=0.04), static=True)
-        for name, values in a["margins"].items():  # the judge's, as summary.json has them, from when they apply
-            applies = ~np.isnan(values)
-            rec.send_columns(f"verdicts/{name}", indexes=[rr.TimeColumn(TIMELINE, duration=t[applies])],
-                             columns=rr.Scalars.columns(scalars=values[applies]))
+        final = self.final
+        t_end = t[-1] if self.t_end is None else self.t_end
+        for name in list(dict.fromkeys([*a["margins"], *final])):  # the judge's, from when they apply
+            values = a["margins"].get(name, np.full(len(t), np.nan))
+            when, values = t[~np.isnan(values)], values[~np.isnan(values)]
+            if name in final:  # and at the end, summary.json's
+                keep = when < t_end - 1e-9
+                when, values = np.append(when[keep], t_end), np.append(values[keep], final[name])
+            rec.send_columns(f"verdicts/{name}", indexes=[rr.TimeColumn(TIMELINE, duration=when)],
+                             columns=rr.Scalars.columns(scalars=values))
             rec.log(f"verdicts/{name}", rr.SeriesLines(names=f"{name} margin"), static=True)
         own = "controller/potentials"  # the controller's own diagnostics, as it reports them
         if "P_i0" in a:

@@ -97,7 +97,7 @@ class NullRecorder:
 
     def sample(self, t: float, eta, nu, tau, q0, margins: dict, diagnostics: dict, contacts: np.ndarray) -> None: ...
 
-    def finish(self, verdicts: dict) -> None: ...
+    def finish(self, verdicts: dict, t_end: float) -> None: ...
 
 
 class _RecorderFeed:
@@ -110,7 +110,7 @@ class _RecorderFeed:
         self.recorder, self.monitor, self.controller = recorder, monitor, controller
 
     def on_step(self, step) -> None:
-        if not step.recorded:
+        if not step.recorded or isinstance(self.recorder, NullRecorder):
             return
         from harness.recording import diagnostics_of
 
@@ -189,7 +189,7 @@ def execute(scenario: Scenario, controller=None, *, params: VesselParameters | N
                 not_judged["information_structure"] = ("no vessel had a non-neighbour at the control steps checked "
                                                        "(every vessel knew every other): nothing could be checked")
         c0 = clock()
-        recorder.finish(verdicts)
+        recorder.finish(verdicts, env.fault.time if env.fault is not None else scenario.duration)
         spent = {"physics": env.timing["physics"], "observations": env.timing["observations"],
                  "controller": spent_controller - getattr(actor, "spent", 0.0),
                  "verdicts": env.timing.get("verdicts", 0.0),

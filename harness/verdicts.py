@@ -10,9 +10,11 @@ controller's potentials cannot bias its own verdict.
 
 * ``no_collision`` (m): min over pairs and control steps of ||q_i - q_j|| - L; it also fails on any hull contact
   MuJoCo reports at any integrator stage of any physics step (two hulls can touch corner to corner with their centres
-  up to 1.288 m apart, more than L, and a graze can begin and end within one control period). Contacts are counted
-  as events: a pair's stretch of contact without a gap of more than one physics step is one event. It reports the
-  first event's time and pair, and the deepest penetration.
+  up to 1.288 m apart, more than L, and a graze can begin and end within one control period), and then its margin
+  is at most minus the deepest penetration (so at most 0: a positive margin always means the claim held). Contacts
+  are counted as events: a pair's stretch of contact over consecutive evaluations (the integrator's stages: h/2
+  apart for RK4, h for the others) is one event. It reports the first event's time and pair, and the deepest
+  penetration. Without contact detection (``physics.contacts = false``) it says so: only the distance is judged.
 * ``connectivity`` (m): R - max over the initial links G (eq. (5)) and control steps of ||q_i - q_j||. Left out
   without a communication radius or without links.
 * ``region_tracking`` (m): r0 + region_tolerance - max over vessels and control steps with t >= settle_time of
@@ -79,11 +81,13 @@ class Monitor:
         fleet = scenario.fleet
         return cls(n=fleet.n, L=fleet.collision_distance, g_edges=g_edges, R=fleet.communication_radius,
                    r0=None if scenario.target is None else scenario.target.params["radius"],
-                   duration=scenario.duration, timestep=scenario.physics.timestep, **scenario.verdicts)
+                   duration=scenario.duration, contacts=scenario.physics.contacts,
+                   stage_spacing=scenario.physics.timestep / (2.0 if scenario.physics.integrator == "RK4" else 1.0),
+                   **scenario.verdicts)
 
     def __init__(self, *, n: int, L: float, g_edges: np.ndarray, R: float | None, r0: float | None, duration: float,
                  settle_time: float, region_tolerance: float, bound: float, growth_factor: float = 2.0,
-                 growth_window: float = 30.0, timestep: float = 0.01):
+                 growth_window: float = 30.0, stage_spacing: float = 0.005, contacts: bool = True):
         self.n, self.L, self.R, self.r0 = n, L, R, r0
         self.g_edges = np.asarray(g_edges, dtype=int).reshape(-1, 2)
         self.settle_time, self.region_tolerance, self.bound = settle_time, region_tolerance, bound
@@ -92,7 +96,8 @@ class Monitor:
         self._window_ok = duration - settle_time >= growth_window - 1e-9
         self.duration = duration
         self.split = settle_time + (duration - settle_time) / 2.0  # where the second half of the settled window begins
-        self.timestep = timestep
+        self.stage_spacing = stage_spacing  # s between the integrator's evaluations (where contacts are found)
+        self.contacts_detected = contacts
         self.min_gap = (math.inf, None, None)  # (distance, pair, t)
         self.max_link = (-math.inf, None, None)
         self.contact_events = 0
@@ -123,11 +128,14 @@ class Monitor:
         """Count the contact events in rows (time, vessel i, vessel j, dist) of every integrator stage."""
         if not len(rows):
             return
-        rows = rows[np.lexsort((rows[:, 0], rows[:, 2], rows[:, 1]))]  # by pair, then time
-        for t, i, j, dist in rows:
+        order = np.lexsort((rows[:, 3], rows[:, 0], rows[:, 2], rows[:, 1]))  # by pair, time, then the deepest
+        rows = rows[order]
+        first = np.ones(len(rows), dtype=bool)  # one row per pair and time (a box pair gives up to 4 points)
+        first[1:] = np.any(rows[1:, :3] != rows[:-1, :3], axis=1)
+        for t, i, j, dist in rows[first]:
             pair = (int(i), int(j))
             last = self._touching.get(pair)
-            if last is None or t - last > self.timestep * (1.0 + 1e-9):  # a gap of more than a physics step
+            if last is None or t - last > self.stage_spacing * (1.0 + 1e-6):  # an evaluation without contact between
                 self.contact_events += 1
                 if self.first_contact is None or t < self.first_contact[0]:
                     self.first_contact = (float(t), [pair[0] + 1, pair[1] + 1])
@@ -204,6 +212,8 @@ class Monitor:
         out = {}
         if self.n > 1 and self.min_gap[1] is not None:
             out["no_collision"] = self.min_gap[0] - self.L
+            if self.contact_events:  # touching is colliding: at most minus the deepest penetration
+                out["no_collision"] = min(out["no_collision"], -self.deepest[0])
         if self.R is not None and len(self.g_edges) and self.max_link[1] is not None:
             out["connectivity"] = self.R - self.max_link[0]
         if self.r0 is not None and self.settled_steps:
@@ -244,14 +254,15 @@ class Monitor:
             margin = margins["no_collision"]
             passed = margin > 0 and self.contact_events == 0
             first = self.first_contact
-            contact = ("no hull contact" if first is None else
+            contact = (("no hull contact" if self.contacts_detected else "hull contacts not detected "
+                        "(physics.contacts = false): the distance alone is judged") if first is None else
                        f"{self.contact_events} contact event{'s' if self.contact_events > 1 else ''}, the first at "
                        f"t = {first[0]:.3f} s (vessels {first[1][0]}-{first[1][1]}), deepest penetration "
                        f"{1000 * self.deepest[0]:.1f} mm")
             out["no_collision"] = Verdict(
                 "no_collision", passed, margin, "m",
                 {"min_distance": dmin, "pair": list(pair), "time": t, "L": self.L,
-                 "contact_events": self.contact_events,
+                 "contacts_detected": self.contacts_detected, "contact_events": self.contact_events,
                  "first_contact": None if first is None else {"time": first[0], "pair": first[1]},
                  "deepest_penetration": None if self.deepest[1] is None else
                  {"depth": self.deepest[0], "pair": self.deepest[1], "time": self.deepest[2]},

@@ -152,10 +152,18 @@ def test_what_a_controller_calls_p_or_diagnostics_cannot_break_the_judge_or_the_
     class Odd(Plain):
         def __init__(self):
             self.p = 0.5
-            self.diagnostics = SimpleNamespace(w_norm=1.0)
+            self.diagnostics = SimpleNamespace(w_norm=1.0, V1="high", pairs=[[0.5, 1.5]], P_ij=[1.0])
+
+    class Raises(Plain):
+        @property
+        def diagnostics(self):
+            raise RuntimeError("not on this device")
 
     scenario = load(bundled_scenarios()["paper_2014"]).with_duration(0.5)
     result = runner.execute(scenario, Odd(), recorder=Recorder(tmp_path / "r.rrd"))
     assert result.fault is None and result.verdicts["no_collision"].passed
     paths = {str(chunk.entity_path) for chunk in RrdReader(tmp_path / "r.rrd").stream().to_chunks()}
     assert "/verdicts/no_collision" in paths and not any(p.startswith("/controller") for p in paths)
+    for recorder in (Recorder(tmp_path / "raises.rrd"), None):  # with a recording and without
+        result = runner.execute(scenario, Raises(), recorder=recorder)
+        assert result.fault is None and result.trajectory.t[-1] == 0.5

@@ -136,7 +136,12 @@ def test_the_linearisation_is_that_of_the_independent_equations(backend):
     sim = physics.Simulation(scenario)
     assert sim.hydrodynamics_backend == backend
     sim.apply(tau0[None])
+    sim.forward()
+    sim.hydrodynamics.contact_count[0] = 3  # as if three contact rows of the run were waiting to be drained
+    qacc = sim.data.qacc.copy()
     A, B = sim.linearise(eps=1e-6)
+    assert sim.hydrodynamics.contact_count[0] == 3  # the run's contact log is untouched
+    np.testing.assert_allclose(sim.data.qacc, qacc, rtol=1e-12, atol=1e-12)  # derived quantities of the state again
 
     def f(x, u):  # d/dt [eta, eta_dot]: eta_ddot = R (nu_dot + S(r) nu), S(r) nu = [-r v, r u, 0]
         eta, qdot = x[:3], x[3:]
@@ -153,5 +158,7 @@ def test_the_linearisation_is_that_of_the_independent_equations(backend):
     np.testing.assert_allclose(A, A_ref, rtol=0, atol=1e-6 * np.abs(A_ref).max())
     np.testing.assert_allclose(B, B_ref, rtol=0, atol=1e-6 * np.abs(B_ref).max())
     np.testing.assert_array_equal(sim.eta()[0], eta0)  # the state is left as it was
+    np.testing.assert_allclose(sim.nu()[0], nu0, rtol=0, atol=1e-15)
+    assert sim.time == 0.0
     assert sim.model.opt.integrator == int(__import__("mujoco").mjtIntegrator.mjINT_RK4)
     sim.close()

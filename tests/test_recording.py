@@ -142,3 +142,31 @@ def test_contacts_are_recorded_in_a_collision(tmp_path):
     _, points = _columns(path, "/map/contacts")
     touching = [p for p in points if p]
     assert touching and abs(touching[-1][0][0] - 2.5) < 0.2  # where the bows meet, half-way
+
+
+def test_a_run_stopped_by_a_fault_ends_every_margin_series_at_summarys(tmp_path):
+    """NaN from the controller at t = 2.05 s, between two samples: bounded goes to -inf after the last sample; the
+    recording's series still end where summary.json does."""
+    import math as _math
+
+    class NanLater:
+        def reset(self, n, period):
+            pass
+
+        def act(self, obs):
+            tau = np.zeros((obs.n, 3))
+            tau[:, 0] = 1.0 if obs.t < 2.05 - 1e-9 else _math.nan
+            return tau
+
+    doc = {"duration": 4.0, "physics": {"timestep": 0.01, "record_period": 0.1},
+           "fleet": {"initial_eta": [[0.0, 0.0, 0.0], [3.0, 0.0, 0.0]]},
+           "controller": {"kind": "open_loop", "segments": [{"start": 0.0, "tau": [0.0, 0.0, 0.0]}]},
+           "verdicts": {"settle_time": 0.0, "growth_window": 0.0}}
+    path = tmp_path / "r.rrd"
+    result = runner.execute(parse(doc), NanLater(), recorder=Recorder(path))
+    assert result.fault.kind == "non_finite_tau" and result.fault.time == pytest.approx(2.05)
+    for name, verdict in result.summary()["verdicts"].items():
+        t, margins = _columns(path, f"/verdicts/{name}")
+        expected = -math.inf if verdict["margin"] == "-inf" else verdict["margin"]
+        assert np.array(margins)[-1, 0] == expected, name
+        assert t[-1] == pytest.approx(2.05, abs=1e-9)

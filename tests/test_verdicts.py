@@ -34,7 +34,8 @@ def test_a_head_on_open_loop_run_fails_no_collision_with_the_right_margin():
     v = result.verdicts["no_collision"]
     d = _pair_distance(result.trajectory)
     assert not v.passed and not result.passed
-    assert v.margin == pytest.approx(d.min() - 1.255, abs=1e-12)
+    depth = v.detail["deepest_penetration"]["depth"]
+    assert v.margin == pytest.approx(min(d.min() - 1.255, -depth), abs=1e-12)
     assert -0.05 < v.margin < 0  # bows touching: the soft contact lets them in by millimetres
     assert v.detail["contact_events"] > 0 and v.detail["pair"] == [1, 2]
     assert "connectivity" not in result.verdicts and "region_tracking" not in result.verdicts  # do not apply
@@ -49,7 +50,8 @@ def test_hull_contacts_alone_fail_no_collision():
     touching = _open_loop([[0.0, 0.0, 0.0], [0.0, 0.6, 0.0]], [0.0, 0.0, 0.0], 3.0,
                           fleet={"collision_distance": 0.2, "danger_radius": 1.0, "initial_nu": [[0, 0.3, 0], [0, -0.3, 0]]})
     v = touching.verdicts["no_collision"]
-    assert v.margin > 0 and v.detail["contact_events"] > 0 and not v.passed
+    assert v.detail["min_distance"] > 0.2 and v.detail["contact_events"] > 0 and not v.passed
+    assert v.margin == -v.detail["deepest_penetration"]["depth"] < 0
 
 
 def test_a_run_that_stretches_a_link_fails_connectivity_with_the_right_margin():
@@ -199,10 +201,12 @@ def test_a_graze_shorter_than_a_control_period_fails_no_collision():
     scenario = parse(doc)
     result = runner.execute(scenario)
     v = result.verdicts["no_collision"]
-    assert v.margin > 0 and not v.passed and v.detail["contact_events"] >= 1
+    assert v.detail["min_distance"] - 0.5 > 0.6  # the centres stay far apart
+    assert not v.passed and v.detail["contact_events"] >= 1
     first = v.detail["first_contact"]
     assert 0.0 < first["time"] < 1.0 and first["pair"] == [1, 2]
-    assert 0.0 < v.detail["deepest_penetration"]["depth"] < 0.01
+    depth = v.detail["deepest_penetration"]["depth"]
+    assert 0.0 < depth < 0.01 and v.margin == -depth  # touching is colliding: the margin is minus the penetration
     watch = ContactsAtControlSteps()
     env = FleetEnv(scenario, observers=[watch])
     env.reset()
@@ -223,21 +227,31 @@ def test_hulls_touching_corner_to_corner_with_centres_beyond_L_fail_no_collision
     result = runner.execute(parse(doc))
     v = result.verdicts["no_collision"]
     d = _pair_distance(result.trajectory)
-    assert d.min() > 1.255 + 0.02 and v.margin == pytest.approx(d.min() - 1.255, abs=1e-12)  # far from L all along
+    assert d.min() > 1.255 + 0.02 and v.detail["min_distance"] == pytest.approx(d.min(), abs=1e-12)  # beyond L
     assert not v.passed and v.detail["contact_events"] == 1 and 0.1 < v.detail["first_contact"]["time"] < 0.4
+    assert v.margin == -v.detail["deepest_penetration"]["depth"] <= 0
 
 
 def test_contact_events_count_stretches_not_samples():
     m = Monitor(n=3, L=1.0, g_edges=np.zeros((0, 2)), R=None, r0=None, duration=10.0, settle_time=5.0,
-                region_tolerance=0.1, bound=1e9, timestep=0.01)
+                region_tolerance=0.1, bound=1e9, stage_spacing=0.005)  # RK4 at 10 ms: stages 5 ms apart
     stages = [0.0, 0.005, 0.005, 0.01]  # RK4's four stages of a step at t = 0
     rows = [(t0 + s, 0, 1, -0.001) for t0 in (1.00, 1.01, 1.02) for s in stages]  # pair 1-2, three steps running
-    rows += [(1.05, 0, 1, -0.003)]  # after two steps without contact: a second event
-    rows += [(1.01, 1, 2, -0.0005)]  # another pair
+    rows += [(1.04, 0, 1, -0.003)]  # after a step without contact: a second event
+    rows += [(1.05, 0, 1, -0.002), (1.06, 0, 1, -0.002)]  # seen at 1.05 and 1.06 but not at 1.055: a third
+    rows += [(1.01, 1, 2, -0.0005), (1.01, 1, 2, -0.0004)]  # another pair, two contact points at once: one event
     m.on_contacts(np.array(rows[:6]))
     m.on_contacts(np.array(rows[6:]))  # an event may span two control periods
     m.update(0.0, np.array([[0.0, 0, 0], [3.0, 0, 0], [6.0, 0, 0]]), np.zeros((3, 3)), np.zeros((3, 3)), None)
     v = m.verdicts()["no_collision"]
-    assert v.detail["contact_events"] == 3 and not v.passed
+    assert v.detail["contact_events"] == 5 and not v.passed
     assert v.detail["first_contact"] == {"time": 1.0, "pair": [1, 2]}
-    assert v.detail["deepest_penetration"] == {"depth": 0.003, "pair": [1, 2], "time": 1.05}
+    assert v.detail["deepest_penetration"] == {"depth": 0.003, "pair": [1, 2], "time": 1.04}
+    assert v.margin == -0.003  # the distances are fine (2 m): the contact decides
+
+
+def test_without_contact_detection_no_collision_says_so():
+    result = _open_loop([[0.0, 0.0, 0.0], [3.0, 0.0, 0.0]], [0.0, 0.0, 0.0], 0.5, physics={
+        "timestep": 0.01, "control_period": 0.01, "record_period": 0.01, "contacts": False})
+    v = result.verdicts["no_collision"]
+    assert v.passed and v.detail["contacts_detected"] is False and "hull contacts not detected" in v.summary
