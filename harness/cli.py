@@ -53,6 +53,17 @@ def _parser() -> argparse.ArgumentParser:
                      help=f"control steps the information-structure check samples (default {_check_steps()})")
     plot = sub.add_parser("plot", help="write PNG figures of a run, like Figs. 4-6 of the paper (needs matplotlib)")
     plot.add_argument("run_dir", type=Path, help="the folder of a run (holds trajectory.npz and scenario.toml)")
+    conv = sub.add_parser("convergence", help="the timestep convergence study: a scenario at coarser timesteps "
+                          "against a fine reference, positions and margins compared at every recorded sample")
+    conv.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO, help="a scenario file, or a bundled name")
+    conv.add_argument("--reference", type=float, default=None, metavar="S",
+                      help="the reference timestep (s; default 0.0005)")
+    conv.add_argument("--timesteps", type=float, nargs="+", metavar="S",
+                      help="the candidates (s; default: the control period / 1, 2, 4, 5, 10)")
+    conv.add_argument("--tolerance", type=float, default=None, metavar="M",
+                      help="largest position difference (m) and margin difference allowed (default 1e-4)")
+    conv.add_argument("--duration", type=float, metavar="S", help="override the scenario's duration (s)")
+    conv.add_argument("--vessels", type=int, metavar="N", help="fleet size, for scenarios with a fleet.lattice")
     sub.add_parser("scenarios", help="list the bundled scenarios")
     sub.add_parser("controllers", help="list the registered controllers (entry-point group "
                    "cybership_harness.controllers)")
@@ -298,6 +309,32 @@ def _cmd_models(args) -> int:
     return EXIT_OK
 
 
+def _cmd_convergence(args) -> int:
+    from harness import convergence
+    from harness import scenario as scenario_mod
+
+    reference = convergence.REFERENCE if args.reference is None else args.reference
+    tolerance = convergence.TOLERANCE if args.tolerance is None else args.tolerance
+    for flag, value in (("--reference", reference), ("--tolerance", tolerance), *(("--timesteps", h) for h in
+                                                                                  args.timesteps or ())):
+        if not (value > 0 and value < float("inf")):
+            raise InputError(f"{flag}: expected a positive number, got {value!r}")
+    scenario = scenario_mod.load(resolve_scenario(args.scenario), vessels=args.vessels)
+    if args.duration is not None:
+        scenario = scenario.with_duration(args.duration)
+    print(f"scenario {scenario.name}: {scenario.duration:g} s, control period {scenario.physics.control_period:g} s, "
+          f"bundled timestep {scenario.physics.timestep:g} s; reference {reference:g} s, tolerance {tolerance:g}",
+          flush=True)
+    _, ref_fault, rows = convergence.study(scenario, args.timesteps, reference=reference,
+                                           progress=lambda line: print(line, flush=True))
+    if ref_fault is not None:
+        print(f"note: the reference run stopped on a fault ({ref_fault})")
+    print(convergence.table(rows, tolerance))
+    good = [r.timestep for r in rows if r.converged(tolerance)]
+    print(f"coarsest converged timestep: {max(good):g} s" if good else "no candidate converged")
+    return EXIT_OK
+
+
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
     if args.command == "run":
@@ -313,7 +350,8 @@ def _dispatch(args) -> int:
 
     try:
         return {"run": _cmd_run, "plot": _cmd_plot, "scenarios": _cmd_scenarios, "fields": _cmd_fields,
-                "models": _cmd_models, "controllers": _cmd_controllers}[
+                "models": _cmd_models, "controllers": _cmd_controllers,
+                "convergence": _cmd_convergence}[
             args.command
         ](args)
     except ScenarioError as exc:

@@ -266,6 +266,21 @@ class Scenario:
             raise ScenarioError(problems, self.source)
         return dataclasses.replace(self, duration=float(duration))
 
+    def with_timestep(self, timestep: float) -> "Scenario":
+        """The same scenario with another physics timestep (the convergence study), validated like the file's: the
+        control period and the disturbance's sampling period must stay multiples of it."""
+        problems = [] if math.isfinite(timestep) and timestep > 0 else [
+            f"physics.timestep: must be a positive number of seconds, got {timestep!r}"]
+        if not problems:
+            problems = check_multiple(self.physics.control_period, timestep, "physics.control_period",
+                                      "physics.timestep")
+            if "period" in self.disturbance.params:
+                problems += check_multiple(self.disturbance.params["period"], timestep, "disturbance.period",
+                                           "physics.timestep")
+        if problems:
+            raise ScenarioError(problems, self.source)
+        return dataclasses.replace(self, physics=dataclasses.replace(self.physics, timestep=float(timestep)))
+
     def with_seed(self, seed: int) -> "Scenario":
         """The same scenario with another seed (``--seed``), validated like the file's."""
         if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:

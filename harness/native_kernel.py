@@ -1,0 +1,212 @@
+"""The compiled body of the native hydrodynamics callback (see :mod:`harness.native`), cached on disk by numba.
+
+A module of its own so that importing :mod:`harness.native` does not import numba. Nothing in it depends on the
+process: the registry's addresses are read from the external symbol ``cybership_native_slots`` and MuJoCo's
+``mj_factorM`` is called by name, both resolved when the code is loaded (:func:`bind` sets the addresses), so numba's on-disk cache
+(``cache=True``) holds for every later process and a second run does not compile again.
+"""
+
+from __future__ import annotations
+
+import ctypes
+from pathlib import Path
+
+import numpy as np
+from llvmlite import binding as ll
+from llvmlite import ir
+from numba import carray, cfunc, njit, types
+from numba.core import cgutils
+from numba.extending import intrinsic
+
+from harness.hydrodynamics import CONTACT_CAPACITY
+from harness.native import (CCOUNT, CLOG, COEF, CON_DIST, CON_G1, CON_G2, CON_OFF, CON_SIZE, DA, DB, DC,
+                            DD, DK, DKIND, DOF, D_PTR, MAX_SIMS, MBUF, MPOS, N, NCON_OFF, NF, NI, PERIOD, PSI,
+                            QFRC, QPOS, QVEL, TAU, TIME_OFF)
+
+SLOTS = "cybership_native_slots"  # int64[3]: the addresses of the int registry, the float registry, the layout
+_slots = (ctypes.c_int64 * 3)()
+
+
+def _export() -> None:
+    """Make the external symbols resolvable before anything is compiled or loaded from the cache (the ``cfunc``
+    below is compiled, or loaded, when this module is imported)."""
+    import mujoco
+
+    ll.add_symbol(SLOTS, ctypes.addressof(_slots))
+    ll.load_library_permanently(str(next(Path(mujoco.__file__).parent.glob("libmujoco.so*"))))
+
+
+_export()
+
+
+def bind(ireg_addr: int, freg_addr: int, layout_addr: int) -> None:
+    """Point the compiled code at the registry (see :mod:`harness.native`)."""
+    _slots[0], _slots[1], _slots[2] = ireg_addr, freg_addr, layout_addr
+
+
+@intrinsic
+def as_pointer(typingctx, address):
+    sig = types.voidptr(address)
+
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], cgutils.voidptr_t)
+
+    return sig, codegen
+
+
+@intrinsic
+def _slot(typingctx, k):
+    """The k-th int64 of the external array ``cybership_native_slots``."""
+    sig = types.int64(k)
+
+    def codegen(context, builder, signature, args):
+        module = builder.module
+        ty = ir.ArrayType(ir.IntType(64), 3)
+        gv = module.globals.get(SLOTS)
+        if gv is None:
+            gv = ir.GlobalVariable(module, ty, name=SLOTS)
+            gv.linkage = "external"
+        ptr = builder.gep(gv, [ir.Constant(ir.IntType(32), 0), builder.trunc(args[0], ir.IntType(32))])
+        return builder.load(ptr)
+
+    return sig, codegen
+
+
+@intrinsic
+def _factor_m(typingctx, m, d):
+    """MuJoCo's ``mj_factorM(m, d)``, called by name (resolved in libmujoco when the code is loaded)."""
+    sig = types.void(m, d)
+
+    def codegen(context, builder, signature, args):
+        ptr = cgutils.voidptr_t
+        fnty = ir.FunctionType(ir.VoidType(), [ptr, ptr])
+        fn = cgutils.get_or_insert_function(builder.module, fnty, "mj_factorM")
+        builder.call(fn, [builder.inttoptr(args[0], ptr), builder.inttoptr(args[1], ptr)])
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@njit(cache=True, fastmath=False)
+def apply(m, d):
+    ireg = carray(as_pointer(_slot(0)), (MAX_SIMS, NI), np.int64)
+    freg = carray(as_pointer(_slot(1)), (MAX_SIMS, NF), np.float64)
+    e = -1
+    for k in range(MAX_SIMS):
+        if ireg[k, D_PTR] == d:
+            e = k
+            break
+    if e < 0:
+        return
+    n = ireg[e, N]
+    qpos = carray(as_pointer(ireg[e, QPOS]), (ireg[e, DK + 1],), np.float64)
+    qvel = carray(as_pointer(ireg[e, QVEL]), (ireg[e, DK + 2],), np.float64)
+    qfrc = carray(as_pointer(ireg[e, QFRC]), (ireg[e, DK + 2],), np.float64)
+    M = carray(as_pointer(ireg[e, MBUF]), (ireg[e, DK + 3],), np.float64)
+    psi_idx = carray(as_pointer(ireg[e, PSI]), (n,), np.int64)
+    dof = carray(as_pointer(ireg[e, DOF]), (n, 3), np.int64)
+    mpos = carray(as_pointer(ireg[e, MPOS]), (6, n), np.int64)
+    coef = carray(as_pointer(ireg[e, COEF]), (43,), np.float64)  # W (13 x 3), a11, a22, a23, a33
+    t = carray(as_pointer(d + ireg[e, TIME_OFF]), (1,), np.float64)[0]
+    kind = ireg[e, DKIND]
+    m11, m22, m23, m33 = coef[39], coef[40], coef[41], coef[42]
+    phi = np.empty(13)
+    for i in range(n):
+        psi = qpos[psi_idx[i]]
+        c, s = np.cos(psi), np.sin(psi)
+        xd, yd, r = qvel[dof[i, 0]], qvel[dof[i, 1]], qvel[dof[i, 2]]
+        u = c * xd + s * yd
+        v = -s * xd + c * yd
+        au, av, ar = abs(u), abs(v), abs(r)
+        phi[0] = u
+        phi[1] = au * u
+        phi[2] = u * u * u
+        phi[3] = v
+        phi[4] = av * v
+        phi[5] = ar * v
+        phi[6] = r
+        phi[7] = av * r
+        phi[8] = ar * r
+        phi[9] = v * r
+        phi[10] = r * r
+        phi[11] = u * r
+        phi[12] = u * v
+        f0 = 0.0
+        f1 = 0.0
+        f2 = 0.0
+        if ireg[e, TAU] != 0:
+            tau = carray(as_pointer(ireg[e, TAU]), (n, 3), np.float64)
+            f0 = tau[i, 0]
+            f1 = tau[i, 1]
+            f2 = tau[i, 2]
+        for k in range(13):
+            f0 += phi[k] * coef[3 * k]
+            f1 += phi[k] * coef[3 * k + 1]
+            f2 += phi[k] * coef[3 * k + 2]
+        g0 = c * f0 - s * f1
+        g1 = s * f0 + c * f1
+        g2 = f2
+        if kind == 1:
+            dist = carray(as_pointer(ireg[e, DA]), (n, 3), np.float64)
+            g0 += dist[i, 0]
+            g1 += dist[i, 1]
+            g2 += dist[i, 2]
+        elif kind == 2:
+            K = ireg[e, DK]
+            mean = carray(as_pointer(ireg[e, DA]), (n, 3), np.float64)
+            amp = carray(as_pointer(ireg[e, DB]), (K, n, 3), np.float64)
+            omega = carray(as_pointer(ireg[e, DC]), (K,), np.float64)
+            phase = carray(as_pointer(ireg[e, DD]), (K, n, 3), np.float64)
+            d0, d1, d2 = mean[i, 0], mean[i, 1], mean[i, 2]
+            for k in range(K):
+                d0 += amp[k, i, 0] * np.sin(omega[k] * t + phase[k, i, 0])
+                d1 += amp[k, i, 1] * np.sin(omega[k] * t + phase[k, i, 1])
+                d2 += amp[k, i, 2] * np.sin(omega[k] * t + phase[k, i, 2])
+            g0 += d0
+            g1 += d1
+            g2 += d2
+        elif kind == 3:
+            S = ireg[e, DK]
+            samples = carray(as_pointer(ireg[e, DA]), (S, n, 3), np.float64)
+            x = t / freg[e, PERIOD]
+            k = int(np.floor(x))
+            if k < 0:
+                k = 0
+            if k > S - 2:
+                k = S - 2
+            frac = x - k
+            g0 += samples[k, i, 0] + frac * (samples[k + 1, i, 0] - samples[k, i, 0])
+            g1 += samples[k, i, 1] + frac * (samples[k + 1, i, 1] - samples[k, i, 1])
+            g2 += samples[k, i, 2] + frac * (samples[k + 1, i, 2] - samples[k, i, 2])
+        qfrc[dof[i, 0]] += g0
+        qfrc[dof[i, 1]] += g1
+        qfrc[dof[i, 2]] += g2
+        cc, ss = c * c, s * s
+        M[mpos[0, i]] = m11 * cc + m22 * ss  # R M R^T, assigned (see harness.hydrodynamics)
+        M[mpos[1, i]] = (m11 - m22) * c * s
+        M[mpos[2, i]] = m11 * ss + m22 * cc
+        M[mpos[3, i]] = -m23 * s
+        M[mpos[4, i]] = m23 * c
+        M[mpos[5, i]] = m33
+    _factor_m(m, d)
+    layout = carray(as_pointer(_slot(2)), (6,), np.int64)
+    ncon = carray(as_pointer(d + layout[NCON_OFF]), (1,), np.int32)[0]
+    if ncon > 0:
+        log = carray(as_pointer(ireg[e, CLOG]), (CONTACT_CAPACITY, 4), np.float64)
+        count = carray(as_pointer(ireg[e, CCOUNT]), (1,), np.int64)
+        base = carray(as_pointer(d + layout[CON_OFF]), (1,), np.int64)[0]
+        k0 = count[0]
+        for k in range(ncon):
+            if k0 + k < CONTACT_CAPACITY:
+                rec = base + k * layout[CON_SIZE]
+                log[k0 + k, 0] = t
+                log[k0 + k, 1] = carray(as_pointer(rec + layout[CON_G1]), (1,), np.int32)[0]
+                log[k0 + k, 2] = carray(as_pointer(rec + layout[CON_G2]), (1,), np.int32)[0]
+                log[k0 + k, 3] = carray(as_pointer(rec + layout[CON_DIST]), (1,), np.float64)[0]
+        count[0] = k0 + ncon
+
+
+
+@cfunc(types.void(types.intp, types.intp), cache=True)
+def passive(m, d):
+    apply(m, d)
