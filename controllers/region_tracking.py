@@ -66,17 +66,26 @@ class Gains:
 
 
 class RegionTracking:
-    """Eqs. (21)-(35) for every vessel, vectorised over vessels; each row uses only that vessel's observation."""
+    """Eqs. (21)-(35) for every vessel; each row uses only that vessel's observation.
 
-    def __init__(self, potentials: PotentialParams, nominal: NominalModel, gains: Gains = Gains()):
+    ``act`` runs the compiled form (:mod:`controllers.region_tracking_kernel`, one numba call per control step);
+    :meth:`act_reference` is the readable numpy form, vectorised over vessels, kept as the reference the compiled
+    one is tested against (``compiled=False`` makes ``act`` use it).
+    """
+
+    def __init__(self, potentials: PotentialParams, nominal: NominalModel, gains: Gains = Gains(), *,
+                 compiled: bool = True):
         self.p = potentials
         self.nominal = nominal
         self.gains = gains
+        self.compiled = compiled
         self.M = np.asarray(nominal.mass_matrix, float)
         self.Minv = np.linalg.inv(self.M)
         self.net = RBFNetwork.grid(gains.rbf_per_axis, gains.rbf_width, gains.velocity_scale)
         self.eps_star = np.asarray(gains.robust_bound, float)
-        self.diagnostics = Diagnostics()
+        self._diagnostics = Diagnostics()
+        self._last = None  # the compiled step's outputs, for the diagnostics (assembled only when read)
+        self._packed_for = None
         self.potentials: dict = {}
         self.W = np.zeros((0, self.net.size, 3))
         self._alpha_f = None
@@ -86,6 +95,67 @@ class RegionTracking:
         self.W = np.zeros((n_vessels, self.net.size, 3))
         self._alpha_f = None
         self._h = float(control_period)
+        self._last = None
+        self._diagnostics = Diagnostics()
+
+    @property
+    def diagnostics(self) -> Diagnostics:
+        """What the last ``act`` offers for inspection (:class:`controllers.base.Diagnostics`)."""
+        if self._last is not None:
+            self._diagnostics = self._assemble(*self._last)
+            self._last = None
+        return self._diagnostics
+
+    def _assemble(self, obs, alpha, P0, Pe, Qe, wnorm, V1) -> Diagnostics:
+        once = obs.edge_i < obs.edge_j
+        in_h, in_g = once & obs.edge_in_h, once & obs.edge_in_g
+        return Diagnostics(alpha=alpha, w_norm=wnorm if self.gains.network else None, P_i0=P0,
+                           pairs=np.stack([obs.edge_i[in_h], obs.edge_j[in_h]], axis=1), P_ij=Pe[in_h],
+                           links=np.stack([obs.edge_i[in_g], obs.edge_j[in_g]], axis=1), Q_ij=Qe[in_g], V1=float(V1))
+
+    def _packed(self):
+        """The potentials' and gains' constants as the kernel takes them (rebuilt when ``p`` or ``gains`` change)."""
+        if self._packed_for is not None and self._packed_for[0] is self.p and self._packed_for[1] is self.gains:
+            return self._packed_for[2]
+        from controllers.potentials import GUARD
+
+        p, g = self.p, self.gains
+        pot = np.array([1.0 if p.variant == "paper" else 0.0, p.r0, p.L, p.r, -1.0 if p.R is None else p.R,
+                        p.target_gain, p.heading_gain, p.region_smoothing, p.collision_gain, p.connectivity_gain,
+                        GUARD])
+        gains = np.array([g.k1, g.k2, float(g.network), g.adaptation_gain, g.sigma, g.robust_epsilon, g.rbf_width,
+                          float(g.alpha_dot == "filter"), g.filter_time_constant, 0.0])
+        axis = self.net.axis if self.net.axis is not None else np.zeros(0)
+        packed = (pot, gains, np.asarray(g.robust_bound, float), np.ascontiguousarray(axis, dtype=float),
+                  np.asarray(g.velocity_scale, float), np.ascontiguousarray(self.M),
+                  np.ascontiguousarray(self.Minv), np.ascontiguousarray(self.nominal.linear_damping, dtype=float))
+        self._packed_for = (self.p, self.gains, packed)
+        return packed
+
+    def act(self, obs: Observations) -> np.ndarray:
+        if not self.compiled or self.net.axis is None:
+            return self.act_reference(obs)
+        from controllers.region_tracking_kernel import G_H, step
+
+        pot, gains, eps_star, axis, vscale, M, Minv, DL = self._packed()
+        gains[G_H] = self._h
+        n, tgt = obs.n, obs.target
+        have_f = self._alpha_f is not None
+        if not have_f:
+            self._alpha_f = np.zeros((n, 3))
+        tau, alpha, P0, wnorm = np.empty((n, 3)), np.empty((n, 3)), np.empty(n), np.zeros(n)
+        E = len(obs.edge_i)
+        Pe, Qe = np.empty(E), np.empty(E)
+        eta = np.ascontiguousarray(obs.eta, dtype=float)
+        nu = np.ascontiguousarray(obs.nu, dtype=float)
+        V1 = step(eta, nu, np.asarray(tgt.q0, float), np.array([tgt.dq0[0], tgt.dq0[1], tgt.dpsi_d]),
+                  np.array([tgt.ddq0[0], tgt.ddq0[1], tgt.ddpsi_d]), float(tgt.psi_d), obs.edge_i, obs.edge_j,
+                  obs.edge_eta, obs.edge_nu, obs.edge_in_g, obs.edge_in_h, pot, gains, eps_star, axis, vscale, M,
+                  Minv, DL, self.W, self._alpha_f, have_f, tau, alpha, P0, Pe, Qe, wnorm)
+        if self.gains.alpha_dot != "filter":
+            self._alpha_f = None
+        self._last = (obs, alpha, P0, Pe, Qe, wnorm, V1)
+        return tau
 
     def virtual_control(self, obs: Observations):
         """alpha_i, analytic alpha_dot_i and grad_{eta_i} V1 for every vessel (Step 1, and alpha_dot of Step 2).
@@ -132,7 +202,8 @@ class RegionTracking:
         )
         return alpha, alpha_dot, grad
 
-    def act(self, obs: Observations) -> np.ndarray:
+    def act_reference(self, obs: Observations) -> np.ndarray:
+        """Eqs. (21)-(35) in readable numpy, vectorised over vessels: the reference for the compiled ``act``."""
         gains, M = self.gains, self.M
         nu = obs.nu
         alpha, alpha_dot, grad = self.virtual_control(obs)
@@ -162,7 +233,8 @@ class RegionTracking:
             adapt(self.W, S, y, gains.adaptation_gain, gains.sigma, self._h, out=self.W)  # eq. (35), for the next step
         if gains.alpha_dot == "filter":
             self._alpha_f = alpha + (self._alpha_f - alpha) * np.exp(-self._h / gains.filter_time_constant)
-        self.diagnostics = Diagnostics(
+        self._last = None
+        self._diagnostics = Diagnostics(
             alpha=alpha_used.copy(), w_norm=np.sqrt(np.einsum("nlk,nlk->n", self.W, self.W)) if gains.network else None,
             **self.potentials)
         return tau
