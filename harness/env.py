@@ -147,6 +147,9 @@ class FleetEnv:
         fleet = self.scenario.fleet
         self._info = InformationStructure(fleet.initial_eta[:, :2], fleet.communication_radius, fleet.danger_radius)
         self._target = target_of(self.scenario)
+        # the target at every control time, computed at once: t_k = k h, as the steps have it
+        self._targets = None if self._target is None else self._target.table(
+            np.arange(self.n_control + 1) * ph.control_period)
         self._model = None
         self._sim = None
         self._k = 0
@@ -212,8 +215,8 @@ class FleetEnv:
         if tau.shape != (self.n, 3):
             raise ValueError(f"tau of shape {tau.shape}, expected ({self.n}, 3): one row [X, Y, N] per vessel")
         t, k = self.time, self._k
-        bad = np.flatnonzero(~np.all(np.isfinite(tau), axis=1))
-        if len(bad):
+        if not np.isfinite(tau).all():
+            bad = np.flatnonzero(~np.all(np.isfinite(tau), axis=1))
             self.stop(Fault("non_finite_tau", t, (bad + 1).tolist(), "the controller returned NaN or inf"))
             return self._obs
         limits = self.scenario.fleet.thrust_limits
@@ -231,11 +234,12 @@ class FleetEnv:
                 tr.q0[row] = self._tstate.q0
             self._row += 1
         clock = time.perf_counter
+        timing = self.timing
         for observer in self.observers:
             c0 = clock()
             observer.on_step(step)
-            key = getattr(observer, "timing_key", type(observer).__name__)
-            self.timing[key] = self.timing.get(key, 0.0) + clock() - c0
+            key = getattr(observer, "timing_key", None) or type(observer).__name__
+            timing[key] = timing.get(key, 0.0) + clock() - c0
         if final:
             self.done = True
             return self._obs
@@ -261,8 +265,7 @@ class FleetEnv:
         if self._k == self.n_control:  # the final state, evaluated once, so that its contacts are judged too
             sim.forward()
             self._contacts(sim.take_contacts())
-        eta, nu = sim.eta(), sim.nu()
-        bad = np.flatnonzero(~(np.all(np.isfinite(eta), axis=1) & np.all(np.isfinite(nu), axis=1)))
+        eta, nu, bad = sim.state()
         if len(bad):
             self.stop(Fault("non_finite_state", t_next, (bad + 1).tolist(), "the state became NaN or inf"))
             return self._obs
@@ -270,6 +273,8 @@ class FleetEnv:
         return self._obs
 
     def _contacts(self, rows: np.ndarray) -> None:
+        if not len(rows):
+            return
         for observer in self.observers:
             if hasattr(observer, "on_contacts"):
                 observer.on_contacts(rows)
@@ -323,7 +328,7 @@ class FleetEnv:
         sim = self._sim
         self._eta = sim.eta() if eta is None else eta
         self._nu = sim.nu() if nu is None else nu
-        self._tstate = self._target.state(t) if self._target is not None else None
+        self._tstate = self._targets.state(self._k) if self._target is not None else None
         c0 = time.perf_counter()
         self._obs = self._info.observe(t, self._eta, self._nu, self._tstate)
         self.timing["observations"] += time.perf_counter() - c0

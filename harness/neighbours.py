@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from controllers.base import Observations, TargetState
-from harness.geometry import pairs_within
+from harness.geometry import DIRECT_BELOW, pairs_within
 
 
 class InformationStructure:
@@ -24,21 +24,26 @@ class InformationStructure:
         self.g_edges = (
             pairs_within(initial_q, communication_radius) if communication_radius is not None else np.zeros((0, 2), int)
         )
+        self._g = np.ascontiguousarray(self.g_edges, dtype=np.int64)
 
     def observe(self, t: float, eta: np.ndarray, nu: np.ndarray, target: TargetState | None) -> Observations:
+        """Every vessel's observation at t from the full state (compiled: :func:`harness.kernels.observe_edges`)."""
+        from harness.kernels import observe_edges
+
         n = self.n
-        h_edges = pairs_within(eta[:, :2], self.danger_radius) if self.danger_radius is not None else np.zeros((0, 2), int)
-        keys_g = self.g_edges[:, 0] * n + self.g_edges[:, 1]
-        keys_h = h_edges[:, 0] * n + h_edges[:, 1]
-        keys = np.union1d(keys_g, keys_h)
-        if len(keys) == 0:
+        eta = np.ascontiguousarray(eta, dtype=float)
+        nu = np.ascontiguousarray(nu, dtype=float)
+        direct = n < DIRECT_BELOW
+        if direct or self.danger_radius is None:
+            h_pairs = _NO_PAIRS
+        else:
+            h_pairs = np.ascontiguousarray(pairs_within(eta[:, :2], self.danger_radius), dtype=np.int64)
+        radius = -1.0 if self.danger_radius is None else float(self.danger_radius)
+        ei, ej, e_eta, e_nu, in_g, in_h = observe_edges(eta, nu, self._g, h_pairs, n, radius, direct)
+        if len(ei) == 0:
             return Observations(t, eta.copy(), nu.copy(), target)
-        in_g, in_h = np.isin(keys, keys_g), np.isin(keys, keys_h)
-        i, j = keys // n, keys % n
-        ei = np.concatenate([i, j])  # both directions: i knows j, and j knows i
-        ej = np.concatenate([j, i])
-        return Observations(
-            t, eta.copy(), nu.copy(), target,
-            edge_i=ei, edge_j=ej, edge_eta=eta[ej].copy(), edge_nu=nu[ej].copy(),
-            edge_in_g=np.concatenate([in_g, in_g]), edge_in_h=np.concatenate([in_h, in_h]),
-        )
+        return Observations(t, eta.copy(), nu.copy(), target, edge_i=ei, edge_j=ej, edge_eta=e_eta, edge_nu=e_nu,
+                            edge_in_g=in_g, edge_in_h=in_h)
+
+
+_NO_PAIRS = np.zeros((0, 2), dtype=np.int64)

@@ -76,6 +76,8 @@ class Simulation:
         check_options(self.model)
         self.data = mujoco.MjData(self.model)
         self.index = FleetIndex.from_model(self.model)
+        self._qidx = np.ascontiguousarray(self.index.qpos, dtype=np.int64)
+        self._dof = np.ascontiguousarray(self.index.dof, dtype=np.int64)
         key = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_KEY, "initial")
         mujoco.mj_resetDataKeyframe(self.model, self.data, key)
         self.disturbance = make_disturbance(
@@ -117,6 +119,13 @@ class Simulation:
         """(N, 3): u, v (m/s), r (rad/s), body frame: nu = R(psi)^T eta_dot, eq. (1)."""
         psi = self.data.qpos[self.index.qpos[:, 2]]
         return to_body(np.cos(psi), np.sin(psi), self.data.qvel[self.index.dof])
+
+    def state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(eta, nu, bad): :meth:`eta` and :meth:`nu` in one compiled call, with the 0-based vessels whose state is
+        not finite (:func:`harness.kernels.fleet_state`)."""
+        from harness.kernels import fleet_state
+
+        return fleet_state(self.data.qpos, self.data.qvel, self._qidx, self._dof)
 
     def apply(self, tau: np.ndarray) -> None:
         """Set the body-frame forces tau (N, 3) = [X, Y, N] (held until changed): on the motors, or, for a fleet built

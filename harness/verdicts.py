@@ -40,13 +40,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from harness.geometry import closest_pair
+from harness.geometry import DIRECT_BELOW, closest_pair
 
 #: Floors of the growth ratio of ``bounded``, per component of nu (u, v, r) then tau (X, Y, N).
 FLOORS = np.array([0.01, 0.01, 0.01, 0.1, 0.1, 0.1])
 SIGNALS = ("u", "v", "r", "X", "Y", "N")
 SIGNAL_UNITS = ("m/s", "m/s", "rad/s", "N", "N", "N m")
 DIVERGENCE = ("non_finite_state", "non_finite_tau", "mujoco_warning", "mujoco_error")
+_NO_Q0 = np.zeros(2)
 
 
 @dataclass
@@ -90,6 +91,7 @@ class Monitor:
                  growth_window: float = 30.0, stage_spacing: float = 0.005, contacts: bool = True):
         self.n, self.L, self.R, self.r0 = n, L, R, r0
         self.g_edges = np.asarray(g_edges, dtype=int).reshape(-1, 2)
+        self._g = np.ascontiguousarray(self.g_edges, dtype=np.int64)
         self.settle_time, self.region_tolerance, self.bound = settle_time, region_tolerance, bound
         self.growth_factor = growth_factor
         self.growth_window = growth_window
@@ -104,7 +106,7 @@ class Monitor:
         self.first_contact = None  # (t, pair) of the first event
         self.deepest = (0.0, None, None)  # (penetration depth, pair, t)
         self._touching: dict[tuple[int, int], float] = {}  # pair -> the last time it was seen in contact
-        self.first_entry = [None] * n
+        self.first_entry = np.full(n, np.nan)  # s: when each vessel first came within r0 of q0 (NaN: not yet)
         self.max_dist_settled = np.full(n, -math.inf)
         self.last_t = None
         self.settled_steps = 0
@@ -147,45 +149,44 @@ class Monitor:
         self.fault(fault)
 
     def update(self, t: float, eta: np.ndarray, nu: np.ndarray, tau: np.ndarray, q0: np.ndarray | None) -> None:
-        """Judge one control step: the state at t and the tau applied from t (contacts come by :meth:`on_contacts`)."""
+        """Judge one control step: the state at t and the tau applied from t (contacts come by :meth:`on_contacts`).
+
+        The step's measures are compiled (:func:`harness.kernels.measure_step`); the closest pair of a large fleet
+        comes from a KD-tree (:func:`harness.geometry.closest_pair`)."""
+        from harness.kernels import measure_step
+
         self.steps += 1
         self.last_t = t
-        q = eta[:, :2]
-        finite = bool(np.all(np.isfinite(eta)) and np.all(np.isfinite(nu)) and np.all(np.isfinite(tau)))
+        settled = t >= self.settle_time - 1e-9
+        half = 1 if t >= self.split - 1e-9 else 0
+        direct = self.n < DIRECT_BELOW
+        has_q0 = q0 is not None
+        finite, dmin, i, j, link, k, largest = measure_step(
+            np.ascontiguousarray(eta, dtype=float), np.ascontiguousarray(nu, dtype=float),
+            np.ascontiguousarray(tau, dtype=float), q0 if has_q0 else _NO_Q0, has_q0, self._g, direct,
+            -1.0 if self.r0 is None else float(self.r0), settled, half, self.first_entry, float(t),
+            self.max_dist_settled, self.envelopes)
         if self.n > 1 and finite:
-            dmin, i, j = closest_pair(q)
+            if not direct:
+                dmin, i, j = closest_pair(eta[:, :2])
             if dmin < self.min_gap[0]:
                 self.min_gap = (dmin, (i + 1, j + 1), t)
             if dmin <= self.L and self.first_collision is None:
                 self.first_collision = (t, [i + 1, j + 1])
-        if len(self.g_edges):
-            dl = np.sqrt(((q[self.g_edges[:, 0]] - q[self.g_edges[:, 1]]) ** 2).sum(axis=1))
-            k = int(np.argmax(dl))
-            if dl[k] > self.max_link[0]:
-                self.max_link = (float(dl[k]), (int(self.g_edges[k, 0]) + 1, int(self.g_edges[k, 1]) + 1), t)
-            if self.R is not None and dl[k] >= self.R and self.first_break is None:
-                self.first_break = (t, [int(self.g_edges[k, 0]) + 1, int(self.g_edges[k, 1]) + 1])
-        settled = t >= self.settle_time - 1e-9
-        if q0 is not None:
-            dist = np.sqrt(((q - q0) ** 2).sum(axis=1))
-            for i in np.flatnonzero(dist <= self.r0):
-                if self.first_entry[i] is None:
-                    self.first_entry[i] = t
-            if settled:
-                self.max_dist_settled = np.maximum(self.max_dist_settled, dist)
-                self.settled_steps += 1
+        if k >= 0:
+            if link > self.max_link[0]:
+                self.max_link = (link, (int(self._g[k, 0]) + 1, int(self._g[k, 1]) + 1), t)
+            if self.R is not None and link >= self.R and self.first_break is None:
+                self.first_break = (t, [int(self._g[k, 0]) + 1, int(self._g[k, 1]) + 1])
+        if has_q0 and settled:
+            self.settled_steps += 1
         if not finite:
             if self.finite:
                 self.finite = False
                 self.first_nonfinite = t
             return
-        self.largest = max(self.largest, float(np.abs(eta[:, :2]).max()), float(np.abs(nu).max()),
-                           float(np.abs(tau).max()))
+        self.largest = max(self.largest, largest)
         if settled:
-            half = 1 if t >= self.split - 1e-9 else 0
-            env = self.envelopes[half]
-            np.maximum(env[:, :3], np.abs(nu), out=env[:, :3])
-            np.maximum(env[:, 3:], np.abs(tau), out=env[:, 3:])
             self.half_steps[half] += 1
 
     def fault(self, fault) -> None:
@@ -284,7 +285,7 @@ class Monitor:
             worst = self.max_dist_settled
             k = int(np.argmax(worst))
             margin = margins["region_tracking"]
-            entry = [None if e is None else float(e) for e in self.first_entry]
+            entry = [None if math.isnan(e) else float(e) for e in self.first_entry]
             out["region_tracking"] = Verdict(
                 "region_tracking", margin > 0, margin, "m",
                 {"max_distance": float(worst[k]), "vessel": k + 1, "judged_from": self.settle_time, "r0": self.r0,
