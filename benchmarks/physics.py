@@ -75,6 +75,28 @@ def main() -> None:
         print(f"{n:>5} {row['bare']:>13.1f} {row['native']:>15.1f} {row['numpy']:>14.1f} "
               f"{row['native'] / row['bare']:>12.2f} {row['numpy'] / row['bare']:>11.2f}")
 
+    print("\nthe motors' site transmissions (physics.actuation = \"actuators\", the default) against tau applied in the "
+          "callback (\"callback\"), native hydrodynamics, same integrator and timestep:")
+    print(f"{'N':>5} {'actuators us/step':>18} {'callback us/step':>17} {'actuators/callback':>19}")
+    for n in (8, 64):
+        sims = {}
+        for actuation in ("actuators", "callback"):
+            doc = {"duration": 1.0,
+                   "physics": {"timestep": args.timestep, "integrator": args.integrator, "actuation": actuation},
+                   "fleet": {"initial_eta": lattice(n)},
+                   "controller": {"kind": "open_loop", "segments": [{"start": 0.0, "tau": [2.0, 0.3, 0.2]}]}}
+            sims[actuation] = physics.Simulation(parse(doc))
+        row = dict.fromkeys(sims, float("inf"))
+        for _ in range(ROUNDS):
+            for actuation, sim in sims.items():
+                sim.apply(np.tile([2.0, 0.3, 0.2], (n, 1)))
+                start = time.perf_counter()
+                sim.step(args.steps)
+                row[actuation] = min(row[actuation], (time.perf_counter() - start) / args.steps * 1e6)
+        for sim in sims.values():
+            sim.close()
+        print(f"{n:>5} {row['actuators']:>18.1f} {row['callback']:>17.1f} {row['actuators'] / row['callback']:>19.2f}")
+
 
 if __name__ == "__main__":
     main()

@@ -1,12 +1,18 @@
 """Every performance figure of the README in one run: ``python benchmarks/run_all.py``.
 
-1. physics step: bare MuJoCo against native and numpy hydrodynamics, N = 8, 64 and 256 (ratios; goal <= 1.3);
-2. the paper scenario end to end with its recording (real-time factor; goal >= 100), with the breakdown;
-3. controller microseconds per control step for N = 8, 64, 512, 2048 (goal: linear in N);
-4. the lattice family at N = 1024 (real-time factor; goal >= 1);
-5. recording: the paper scenario with and without the recorder (goal: at most +20 %);
-6. start-up: ``cybership-harness run --help`` (goal < 1 s).
-Takes about six minutes. Figures are measured in this run, on this machine.
+1. the paper scenario end to end with its recording: ms per simulated second from the slope of two durations (30 s
+   and 120 s, so start-up cancels), the real-time factor (goal >= 100x) and the breakdown;
+2. an open-loop 8-vessel run (Euler, 1 ms, control 10 ms, no recording) against a bare ``mj_step`` of the same model
+   (goal: at most 1.5x);
+3. ``lattice --vessels 1024``, no recording (real-time factor; goal >= 1x);
+4. ``cybership-harness run`` of the paper scenario from the shell, cold (an empty numba cache) and warm (goal <= 3 s
+   warm), and ``run --help``;
+5. the physics step (benchmarks/physics.py): bare MuJoCo against native and numpy hydrodynamics, and the motors'
+   site transmissions against the callback actuation;
+6. the controller per control step for N = 8 ... 2048 (benchmarks/controller.py);
+7. the recording's cost (benchmarks/recording.py).
+
+Ratios are measured side by side in this run, on this machine (it is shared and drifts by up to 2x within an hour).
 """
 
 from __future__ import annotations
@@ -28,57 +34,125 @@ def section(title: str) -> None:
 
 def breakdown(result) -> str:
     b = result.timing["time_breakdown_s"]
-    return ", ".join(f"{k} {b[k]:.2f} s" for k in ("physics", "controller", "observations", "verdicts", "recording", "other"))
+    return ", ".join(f"{k} {b[k]:.2f} s" for k in ("physics", "controller", "observations", "verdicts", "recording",
+                                                    "other"))
 
 
-def main() -> None:
+def _timed(cmd, env=None) -> float:
+    start = time.perf_counter()
+    subprocess.run(cmd, check=True, capture_output=True, env=env)
+    return time.perf_counter() - start
+
+
+def paper_slope():
     from harness import runner
     from harness.recording import Recorder
     from harness.resources import bundled_scenarios
     from harness.scenario import load
 
-    section("1. physics step (benchmarks/physics.py)")
-    subprocess.run([sys.executable, str(HERE / "physics.py"), "--steps", "500"], check=True)
-
-    section("2. the paper scenario end to end, with its recording")
     scenario = load(bundled_scenarios()["paper_2014"])
-    runner.execute(scenario.with_duration(0.1))  # compile the native callback first: start-up is not the run
-    with tempfile.TemporaryDirectory() as tmp:
-        result = runner.execute(scenario, recorder=Recorder(Path(tmp) / "recording.rrd"))
-    loop = result.timing["time_breakdown_s"]["loop"] + result.timing["time_breakdown_s"]["recording"]
-    print(f"120 s simulated in {result.timing['wall_time_s']:.2f} s wall: {120 / result.timing['wall_time_s']:.1f}x "
-          f"real time (goal 100x); {breakdown(result)}")
-    print(f"hydrodynamics backend: {result.metrics['hydrodynamics_backend']}; loop and recording alone: "
-          f"{120 / loop:.1f}x real time")
+    runner.execute(scenario.with_duration(0.1))  # compile or load the kernels first
+    walls, results = {}, {}
+    for _ in range(2):  # interleaved, best of two
+        for duration in (30.0, 120.0):
+            with tempfile.TemporaryDirectory() as tmp:
+                start = time.perf_counter()
+                result = runner.execute(scenario.with_duration(duration), recorder=Recorder(Path(tmp) / "r.rrd"))
+                wall = time.perf_counter() - start
+            if wall < walls.get(duration, float("inf")):
+                walls[duration], results[duration] = wall, result
+    per_s = (walls[120.0] - walls[30.0]) / 90.0
+    print(f"timestep {scenario.physics.timestep * 1000:g} ms, control period {scenario.physics.control_period * 1000:g} "
+          f"ms, recording on: 30 s in {walls[30.0]:.2f} s, 120 s in {walls[120.0]:.2f} s wall")
+    print(f"slope {per_s * 1000:.1f} ms per simulated second: {1 / per_s:.1f}x real time (goal >= 100x)")
+    print(f"120 s breakdown: {breakdown(results[120.0])}")
+    steps = results[120.0].metrics["control_steps"]
+    b = results[120.0].timing["time_breakdown_s"]
+    print("per control step, us: " + ", ".join(f"{k} {b[k] / steps * 1e6:.1f}" for k in
+                                                ("physics", "controller", "observations", "verdicts", "recording")))
+    print(f"hydrodynamics backend: {results[120.0].metrics['hydrodynamics_backend']}")
 
-    section("3. controller per control step (benchmarks/controller.py)")
-    subprocess.run([sys.executable, str(HERE / "controller.py"), "--repeat", "10"], check=True)
 
-    section("4. the lattice family at N = 1024 (10 s simulated, no recording)")
-    big = load(bundled_scenarios()["lattice"], vessels=1024).with_duration(10.0)
+def open_loop_ratio():
+    import mujoco
+    import numpy as np
+
+    from harness import runner
+    from harness.physics import Simulation
+    from harness.scenario import parse
+
+    eta = [[2.5 * (i % 3), 2.5 * (i // 3), 0.0] for i in range(8)]
+    doc = {"duration": 20.0, "physics": {"timestep": 0.001, "integrator": "Euler", "control_period": 0.01},
+           "fleet": {"initial_eta": eta},
+           "controller": {"kind": "open_loop", "segments": [{"start": 0.0, "tau": [2.0, 0.3, 0.2]}]}}
+    scenario = parse(doc)
+    runner.execute(scenario.with_duration(0.1))
+    sim = Simulation(scenario)
+    m, d = sim.model, sim.data
+    best_h, best_b = float("inf"), float("inf")
+    for _ in range(3):  # interleaved, best of three
+        result = runner.execute(scenario)
+        best_h = min(best_h, result.timing["time_breakdown_s"]["loop"] / 20.0)
+        mujoco.mj_resetDataKeyframe(m, d, mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "initial"))
+        d.ctrl[:] = np.tile([2.0, 0.3, 0.2], 8)
+        start = time.perf_counter()
+        mujoco.mj_step(m, d, nstep=20000)  # no callback installed outside Simulation.step
+        best_b = min(best_b, (time.perf_counter() - start) / 20.0)
+    sim.close()
+    print(f"harness loop {best_h * 1000:.1f} ms, bare mj_step {best_b * 1000:.1f} ms per simulated second: "
+          f"{best_h / best_b:.2f}x (goal <= 1.5x); breakdown of the last run: {breakdown(result)}")
+
+
+def lattice_1024():
+    from harness import runner
+    from harness.resources import bundled_scenarios
+    from harness.scenario import load
+
     start = time.perf_counter()
+    big = load(bundled_scenarios()["lattice"], vessels=1024).with_duration(10.0)
     result = runner.execute(big)
     wall = time.perf_counter() - start
     b = result.timing["time_breakdown_s"]
     print(f"10 s simulated in {wall:.1f} s wall ({10 / wall:.2f}x real time; the loop alone {10 / b['loop']:.2f}x; "
           f"goal 1x); {breakdown(result)}")
+    steps = result.metrics["control_steps"]
+    print("per control step, ms: " + ", ".join(f"{k} {b[k] / steps * 1e3:.2f}" for k in
+                                                ("physics", "controller", "observations", "verdicts")))
     print("verdicts: " + ", ".join(f"{k} {'PASS' if v.passed else 'FAIL'} ({v.margin:+.3f} {v.unit})"
                                    for k, v in result.verdicts.items()))
     if result.fault is not None:
         print(f"stopped at t = {result.fault.time:.2f} s: {result.fault.message}")
 
-    section("5. recording (benchmarks/recording.py)")
+
+def start_up():
+    with tempfile.TemporaryDirectory() as tmp:
+        env = dict(os.environ, NUMBA_CACHE_DIR=str(Path(tmp) / "numba"))
+        cmd = [sys.executable, "-m", "harness.cli", "run", "paper_2014", "--out", str(Path(tmp) / "run"), "--overwrite"]
+        cold = _timed(cmd, env)
+        warm = min(_timed(cmd, env) for _ in range(2))
+        short = cmd + ["--duration", "0.1"]
+        warm_short = min(_timed(short, env) for _ in range(2))
+    helped = min(_timed([sys.executable, "-m", "harness.cli", "run", "--help"]) for _ in range(3))
+    print(f"cybership-harness run paper_2014 (120 s, recording on), prompt to prompt: cold {cold:.2f} s (an empty "
+          f"numba cache), warm {warm:.2f} s (goal <= 3 s)")
+    print(f"the same with --duration 0.1 (start-up alone), warm: {warm_short:.2f} s; run --help: {helped:.3f} s")
+
+
+def main() -> None:
+    section("1. the paper scenario end to end, with its recording")
+    paper_slope()
+    section("2. open loop, 8 vessels, Euler 1 ms, control 10 ms, no recording, against a bare mj_step")
+    open_loop_ratio()
+    section("3. the lattice family at N = 1024 (10 s simulated, no recording)")
+    lattice_1024()
+    section("4. start-up")
+    start_up()
+    section("5. physics step (benchmarks/physics.py)")
+    subprocess.run([sys.executable, str(HERE / "physics.py"), "--steps", "500"], check=True)
+    section("6. controller per control step (benchmarks/controller.py)")
+    subprocess.run([sys.executable, str(HERE / "controller.py"), "--repeat", "10"], check=True)
+    section("7. recording (benchmarks/recording.py)")
     subprocess.run([sys.executable, str(HERE / "recording.py")], check=True)
-
-    section("6. start-up")
-    best = min(_timed([sys.executable, "-m", "harness.cli", "run", "--help"]) for _ in range(3))
-    print(f"cybership-harness run --help: {best:.3f} s (goal < 1 s; interpreter start included)")
-
-
-def _timed(cmd) -> float:
-    start = time.perf_counter()
-    subprocess.run(cmd, check=True, capture_output=True)
-    return time.perf_counter() - start
 
 
 if __name__ == "__main__":

@@ -26,7 +26,6 @@ def observe_edges(eta, nu, g_edges, h_pairs, n, danger_radius, direct):
     """
     if direct:
         count = 0
-        r2 = danger_radius * danger_radius
         buf = np.empty((n * (n - 1) // 2, 2), dtype=np.int64)
         if danger_radius >= 0:
             for i in range(n):

@@ -24,7 +24,6 @@ import ctypes
 import itertools
 import struct
 import weakref
-from pathlib import Path
 
 import numpy as np
 

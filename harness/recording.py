@@ -3,7 +3,7 @@
 Entities (vessels numbered from 1, as in the paper):
 
 * ``map/target/path`` (static): the path of the region's centre q0(t); ``map/target/region``: the region's circle;
-* ``map/vessels/<i>/hull``: the posed hull outline; ``map/vessels/<i>/trail``: its track so far (1 s resolution);
+* ``map/vessels/<i>/hull``: the posed hull outline; ``map/vessels/<i>/trail``: its track so far (1 s resolution, updated every second);
   ``map/vessels/<i>/danger``: the danger circle of radius r;
 * ``map/links``: the initial communication links G, coloured from green (short) to red (||q_ij|| = R);
 * ``map/contacts``: MuJoCo hull contacts;
@@ -222,6 +222,9 @@ class Recorder:
         c, s = np.cos(eta[:, :, 2]), np.sin(eta[:, :, 2])
         ring = circle(r)
         stride = max(1, int(round(1.0 / sc.physics.record_period)))
+        # the trail changes once a second (and at the end), not at every sample: T / stride strips, not T
+        trail_rows = sorted(set(range(0, T, stride)) | {T - 1}) if T else []
+        trail_times = [rr.TimeColumn(TIMELINE, duration=t[trail_rows])]
         for i in range(n):
             col = vessel_colour(i)
             base = f"map/vessels/{i + 1}"
@@ -231,8 +234,8 @@ class Recorder:
             rec.send_columns(f"{base}/danger", indexes=times,
                              columns=rr.LineStrips2D.columns(strips=ring[None] + eta[:, i, None, :2]))
             rec.log(f"{base}/danger", rr.LineStrips2D.from_fields(colors=np.append(col, 90).astype(np.uint8), radii=0.01), static=True)
-            trail = [np.vstack([eta[0:k + 1:stride, i, :2], eta[k, i, :2]]) for k in range(T)]
-            rec.send_columns(f"{base}/trail", indexes=times, columns=rr.LineStrips2D.columns(strips=trail))
+            trail = [np.vstack([eta[0:k + 1:stride, i, :2], eta[k, i, :2]]) for k in trail_rows]
+            rec.send_columns(f"{base}/trail", indexes=trail_times, columns=rr.LineStrips2D.columns(strips=trail))
             rec.log(f"{base}/trail", rr.LineStrips2D.from_fields(colors=col, radii=0.02), static=True)
             for k, axis in enumerate("XYN"):
                 series(f"tau/{i + 1}/{axis}", tau[:, i, k], col, f"tau_{axis} {i + 1}")

@@ -76,11 +76,11 @@ def test_a_diverging_run_stops_with_its_files_and_no_traceback(tmp_path):
 
 def test_ctrl_c_leaves_a_readable_recording_a_partial_trajectory_and_an_interrupted_summary(tmp_path):
     out_dir = tmp_path / "r"
-    proc = _cli("run", "paper_2014", "--out", str(out_dir))
+    proc = _cli("run", "paper_2014", "--out", str(out_dir), "--duration", "1200")  # long: interrupted well before
     for line in proc.stdout:  # wait until the control loop is under way
         if line.startswith("running"):
             break
-    time.sleep(3.0)
+    time.sleep(2.0)
     proc.send_signal(signal.SIGINT)  # a real signal, as Ctrl-C sends
     out, err = proc.communicate(timeout=300)
     assert proc.returncode == 1, out + err

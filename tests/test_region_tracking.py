@@ -249,3 +249,58 @@ def test_the_adaptive_part_buys_region_tracking_that_the_baseline_lacks():
 def test_the_command_filter_option_also_tracks_the_region():
     worst, gap = _coarse(alpha_dot="filter")
     assert worst < PAPER.target.params["radius"] and gap > PAPER.fleet.collision_distance
+
+
+class _Both:
+    """Drives the run with the compiled law and feeds the numpy reference the same observations; records the largest
+    differences of tau, the diagnostics and W_hat at every control step."""
+
+    def __init__(self, scenario):
+        self.a = make_controller(scenario).controller
+        self.b = make_controller(scenario).controller
+        self.b.compiled = False
+        assert self.a.compiled
+        self.worst = {"tau": 0.0, "alpha": 0.0, "V1": 0.0, "P": 0.0, "W": 0.0}
+        self.steps = 0
+
+    def reset(self, n, h):
+        self.a.reset(n, h)
+        self.b.reset(n, h)
+
+    def act(self, obs):
+        ta, tb = self.a.act(obs), self.b.act(obs)
+        da, db = self.a.diagnostics, self.b.diagnostics
+        w = self.worst
+        w["tau"] = max(w["tau"], float(np.abs(ta - tb).max()))
+        w["alpha"] = max(w["alpha"], float(np.abs(da.alpha - db.alpha).max()))
+        w["V1"] = max(w["V1"], abs(da.V1 - db.V1))
+        assert np.array_equal(da.pairs, db.pairs) and np.array_equal(da.links, db.links)
+        w["P"] = max(w["P"], float(np.abs(da.P_i0 - db.P_i0).max()),
+                     float(np.abs(da.P_ij - db.P_ij).max(initial=0.0)), float(np.abs(da.Q_ij - db.Q_ij).max(initial=0.0)))
+        if self.a.gains.network:
+            w["W"] = max(w["W"], float(np.abs(self.a.W - self.b.W).max()),
+                         float(np.abs(da.w_norm - db.w_norm).max()))
+        self.steps += 1
+        return ta
+
+
+@pytest.mark.parametrize("name, keywords", [
+    ("paper_2014", {}),  # the smooth potentials, the network, analytic alpha_dot
+    ("paper_2014", {"alpha_dot": "filter"}),
+    ("stationary_2014_fleet", {"potentials": "paper"}),
+    ("paper_2014", {"kind": "backstepping"}),
+])
+def test_the_compiled_law_equals_the_numpy_reference_along_a_closed_loop_run(name, keywords):
+    """1e-12 at every control step of 40 s, with collision pairs inside the danger radius along the way."""
+    import dataclasses
+
+    scenario = load(bundled_scenarios()[name]).with_duration(40.0)
+    keywords = dict(keywords)
+    kind = keywords.pop("kind", scenario.controller.kind)
+    scenario = dataclasses.replace(scenario, controller=dataclasses.replace(
+        scenario.controller, kind=kind, params={**scenario.controller.params, **keywords}))
+    both = _Both(scenario)
+    result = runner.execute(scenario, both)
+    assert result.fault is None and both.steps == 4001
+    assert all(v <= 1e-12 for v in both.worst.values()), both.worst
+    assert both.a.p.variant == keywords.get("potentials", "smooth")

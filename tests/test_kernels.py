@@ -1,0 +1,116 @@
+"""The compiled per-step work (harness/kernels.py, harness/native_kernel.py) against independent computations, and
+numba's on-disk cache: a second process loads, it does not compile."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+from scipy.spatial.distance import pdist, squareform
+
+from harness.kernels import fleet_state, measure_step
+from harness.neighbours import InformationStructure
+
+
+@pytest.mark.parametrize("n", [1, 2, 8, 20, 40, 200])
+@pytest.mark.parametrize("R, r", [(3.0, 2.0), (None, 2.0), (3.0, None), (None, None)])
+def test_observations_hold_exactly_the_pairs_in_g_or_within_r(n, R, r):
+    """Against scipy's KD-tree and dense distances: the union of G (t = 0) and H(t), both directions, the
+    neighbour's own eta and nu, and the flags."""
+    rng = np.random.default_rng(n)
+    q0 = rng.uniform(0, 2 * np.sqrt(n), (n, 2))
+    info = InformationStructure(q0, R, r)
+    eta = np.c_[q0 + rng.normal(0, 0.5, (n, 2)), rng.uniform(-3, 3, n)]
+    nu = rng.normal(size=(n, 3))
+    obs = info.observe(1.0, eta, nu, None)
+    g = set() if R is None else {tuple(p) for p in cKDTree(q0).query_pairs(R)}
+    d = squareform(pdist(eta[:, :2])) if n > 1 else np.zeros((1, 1))
+    h = set() if r is None else {(i, j) for i in range(n) for j in range(i + 1, n) if d[i, j] <= r}
+    expected = {(i, j) for i, j in g | h} | {(j, i) for i, j in g | h}
+    got = set(zip(obs.edge_i.tolist(), obs.edge_j.tolist()))
+    assert got == expected and len(obs.edge_i) == len(expected)
+    for e, (i, j) in enumerate(zip(obs.edge_i, obs.edge_j)):
+        key = (min(i, j), max(i, j))
+        assert obs.edge_in_g[e] == (key in g) and obs.edge_in_h[e] == (key in h)
+        assert np.array_equal(obs.edge_eta[e], eta[j]) and np.array_equal(obs.edge_nu[e], nu[j])
+
+
+def test_the_judges_measures_equal_numpy():
+    rng = np.random.default_rng(3)
+    n = 9
+    eta, nu, tau = rng.normal(size=(n, 3)) * 4, rng.normal(size=(n, 3)), rng.normal(size=(n, 3)) * 50
+    q0 = np.array([0.5, -0.2])
+    g = np.array([[0, 1], [0, 4], [2, 7], [5, 8]])
+    first, far, env = np.full(n, np.nan), np.full(n, -np.inf), np.zeros((2, n, 6))
+    finite, dmin, i, j, link, k, largest = measure_step(eta, nu, tau, q0, True, g, True, 2.0, True, 1, first, 7.5,
+                                                         far, env)
+    d = squareform(pdist(eta[:, :2]))
+    np.fill_diagonal(d, np.inf)
+    assert finite and dmin == pytest.approx(d.min(), abs=1e-14) and d[i, j] == dmin and i < j
+    lengths = np.linalg.norm(eta[g[:, 0], :2] - eta[g[:, 1], :2], axis=1)
+    assert k == int(np.argmax(lengths)) and link == pytest.approx(lengths.max(), abs=1e-14)
+    dist = np.linalg.norm(eta[:, :2] - q0, axis=1)
+    np.testing.assert_allclose(far, dist, atol=1e-14)
+    np.testing.assert_array_equal(np.isnan(first), dist > 2.0)
+    assert np.all(first[dist <= 2.0] == 7.5)
+    assert largest == max(np.abs(eta[:, :2]).max(), np.abs(nu).max(), np.abs(tau).max())
+    np.testing.assert_array_equal(env[1], np.abs(np.c_[nu, tau]))
+    assert not env[0].any()  # the other half of the window untouched
+    tau[4, 1] = np.nan
+    assert not measure_step(eta, nu, tau, q0, True, g, True, 2.0, True, 1, first, 8.0, far, env)[0]
+
+
+def test_the_fleet_state_equals_the_rotation_of_eq_1():
+    rng = np.random.default_rng(5)
+    qpos, qvel = rng.normal(size=12), rng.normal(size=12)
+    idx = np.arange(12).reshape(4, 3)
+    eta, nu, bad = fleet_state(qpos, qvel, idx, idx)
+    psi = qpos[2::3]
+    c, s = np.cos(psi), np.sin(psi)
+    xd, yd = qvel[0::3], qvel[1::3]
+    np.testing.assert_allclose(nu, np.c_[c * xd + s * yd, -s * xd + c * yd, qvel[2::3]], atol=1e-15)
+    np.testing.assert_array_equal(eta, qpos.reshape(4, 3))
+    assert len(bad) == 0
+    qvel[4] = np.inf
+    assert fleet_state(qpos, qvel, idx, idx)[2].tolist() == [1]
+
+
+_PROBE = """
+import json, os
+os.environ["MUJOCO_GL"] = "disable"
+from harness import runner
+from harness.scenario import load
+from harness.resources import bundled_scenarios
+from harness import native_kernel, kernels
+from controllers import region_tracking_kernel
+result = runner.execute(load(bundled_scenarios()["paper_2014"]).with_duration(0.05))
+print(json.dumps({"backend": result.metrics["hydrodynamics_backend"],
+                  "callback_hits": native_kernel.passive.cache_hits,
+                  "hits": {f.__name__: sum(f.stats.cache_hits.values()) for f in
+                           (kernels.observe_edges, kernels.measure_step, kernels.fleet_state,
+                            region_tracking_kernel.step)},
+                  "misses": {f.__name__: sum(f.stats.cache_misses.values()) for f in
+                             (kernels.observe_edges, kernels.measure_step, region_tracking_kernel.step)}}))
+"""
+
+
+def test_a_second_process_loads_every_kernel_from_numbas_disk_cache(tmp_path):
+    """The first process with an empty cache compiles (misses); the second loads everything (hits, no misses). The
+    callback's cached object holds its body (``apply``), so the callback's own hit covers both."""
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"))
+
+    def probe():
+        out = subprocess.run([sys.executable, "-c", _PROBE], env=env, capture_output=True, text=True, timeout=600)
+        assert out.returncode == 0, out.stderr[-2000:]
+        return json.loads(out.stdout.strip().splitlines()[-1])
+
+    first, second = probe(), probe()
+    assert first["backend"] == second["backend"] == "native"
+    assert first["callback_hits"] == 0 and all(v >= 1 for v in first["misses"].values()), first
+    assert second["callback_hits"] == 1, second
+    assert all(v >= 1 for v in second["hits"].values()) and not any(second["misses"].values()), second
