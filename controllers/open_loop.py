@@ -32,7 +32,9 @@ class OpenLoop:
         return self._taus[k] if k >= 0 else np.zeros(3)
 
     def act(self, observations: Observations) -> np.ndarray:
-        return np.tile(self.tau_at(observations.t), (observations.n, 1))
+        tau = np.empty((observations.n, 3))
+        tau[:] = self.tau_at(observations.t)
+        return tau
 
 
 def open_loop(context, *, segments) -> OpenLoop:

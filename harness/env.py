@@ -106,9 +106,10 @@ class Fault:
         return {"kind": self.kind, "time": self.time, "vessels": self.vessels, "message": self.message}
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class Step:
-    """One control step as the observers see it: the state at t and the tau applied from t."""
+    """One control step as the observers see it: the state at t and the tau applied from t. Observers read it and
+    must not change it (not frozen only because a frozen dataclass costs microseconds a step to build)."""
 
     k: int  # control step, 0 .. n_control
     t: float  # s
@@ -122,6 +123,11 @@ class Step:
 
 
 _NO_POINTS = np.zeros((0, 2))
+
+
+def _timing_key(observer) -> str:
+    """Where an observer's time goes in the breakdown: its ``timing_key``, else its class name."""
+    return getattr(observer, "timing_key", None) or type(observer).__name__
 
 
 class FleetEnv:
@@ -238,7 +244,7 @@ class FleetEnv:
         for observer in self.observers:
             c0 = clock()
             observer.on_step(step)
-            key = getattr(observer, "timing_key", None) or type(observer).__name__
+            key = _timing_key(observer)
             timing[key] = timing.get(key, 0.0) + clock() - c0
         if final:
             self.done = True

@@ -43,7 +43,6 @@ not call the callback at all.
 from __future__ import annotations
 
 import weakref
-from contextlib import contextmanager
 from typing import Callable, Protocol
 
 import mujoco
@@ -240,26 +239,35 @@ def unregister(data) -> None:
 _active: list = [None]  # the callback this module has installed now, if any
 
 
-@contextmanager
-def installed(callback=None):
+class installed:
     """Install a passive callback for the duration of a block of steps: ``callback`` (a native one, see
-    :mod:`harness.native`) or, by default, the Python dispatcher.
+    :mod:`harness.native`) or, by default, the Python dispatcher. Used as ``with installed(callback): ...``.
 
     The callback is global to the process and, while a Python callable is installed, MuJoCo cannot compile a model
     (its compiler runs the callback on an internal MjData that has no Python wrapper, and compiling fails with
     "Python exception raised"). So it is installed only around stepping, and whatever was there before is restored.
+    (A class, not a generator: entered every control step, it must cost little.)
     """
-    wanted = callback if callback is not None else _dispatch
-    if _active[0] is wanted:  # nested
-        yield
-        return
-    current = mujoco.get_mjcb_passive()
-    _previous[0] = None if _active[0] is not None else current
-    mujoco.set_mjcb_passive(wanted)
-    outer, _active[0] = _active[0], wanted
-    try:
-        yield
-    finally:
-        mujoco.set_mjcb_passive(current if outer is None else outer)
-        _active[0] = outer
+
+    __slots__ = ("wanted", "current", "outer", "nested")
+
+    def __init__(self, callback=None):
+        self.wanted = callback if callback is not None else _dispatch
+
+    def __enter__(self):
+        self.nested = _active[0] is self.wanted
+        if self.nested:
+            return self
+        self.current = mujoco.get_mjcb_passive()
+        _previous[0] = None if _active[0] is not None else self.current
+        mujoco.set_mjcb_passive(self.wanted)
+        self.outer, _active[0] = _active[0], self.wanted
+        return self
+
+    def __exit__(self, *exc):
+        if self.nested:
+            return False
+        mujoco.set_mjcb_passive(self.current if self.outer is None else self.outer)
+        _active[0] = self.outer
         _previous[0] = None
+        return False

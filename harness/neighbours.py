@@ -41,9 +41,12 @@ class InformationStructure:
         radius = -1.0 if self.danger_radius is None else float(self.danger_radius)
         ei, ej, e_eta, e_nu, in_g, in_h = observe_edges(eta, nu, self._g, h_pairs, n, radius, direct)
         if len(ei) == 0:
-            return Observations(t, eta.copy(), nu.copy(), target)
+            return Observations(t, eta.copy(), nu.copy(), target, _NO_INT, _NO_INT, _NO_ROWS, _NO_ROWS, _NO_BOOL,
+                                _NO_BOOL)
         return Observations(t, eta.copy(), nu.copy(), target, edge_i=ei, edge_j=ej, edge_eta=e_eta, edge_nu=e_nu,
                             edge_in_g=in_g, edge_in_h=in_h)
 
 
 _NO_PAIRS = np.zeros((0, 2), dtype=np.int64)
+# empty, so never written: safe to share between observations
+_NO_INT, _NO_ROWS, _NO_BOOL = np.zeros(0, dtype=np.int64), np.zeros((0, 3)), np.zeros(0, dtype=bool)

@@ -15,7 +15,7 @@ import numpy as np
 
 from harness import hydrodynamics
 from harness.disturbances import make_disturbance
-from harness.fleet import FleetIndex, build_fleet, fleet_text
+from harness.fleet import FleetIndex, fleet_spec
 from harness.kinematics import to_body
 from harness.params import MODELS, VesselParameters
 
@@ -53,9 +53,8 @@ def compile_model(scenario, params: VesselParameters | None = None) -> "mujoco.M
     timestep and integrator, and contacts disabled when ``physics.contacts`` is false."""
     params = params if params is not None else MODELS[scenario.fleet.model]
     ph = scenario.physics
-    arena = build_fleet(scenario.fleet.initial_eta, scenario.fleet.initial_nu, params, timestep=ph.timestep,
-                        integrator=ph.integrator, actuators=ph.actuation == "actuators")
-    model = mujoco.MjModel.from_xml_string(fleet_text(arena))
+    model = fleet_spec(scenario.fleet.initial_eta, scenario.fleet.initial_nu, params, timestep=ph.timestep,
+                       integrator=ph.integrator, actuators=ph.actuation == "actuators").compile()
     if not ph.contacts:
         model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
     return model

@@ -46,6 +46,38 @@ def test_the_generated_fleet_has_no_empty_default_classes_and_compiles_to_the_sa
     assert mjb(text) == mjb(raw)
 
 
+@pytest.mark.parametrize("case", ["paper", "moving_no_motors_euler", "other_vessel"])
+def test_the_mjspec_fleet_a_run_compiles_is_the_pymjcf_fleet_byte_for_byte(tmp_path, case):
+    """harness.fleet.fleet_spec (what a run compiles) against build_fleet (what writes the generated files): the
+    same model, compared as MuJoCo's binary model files, names and keyframe included."""
+    import dataclasses
+
+    from harness.fleet import build_fleet, fleet_spec, fleet_text
+    from harness.params import CYBERSHIP2
+
+    rng = np.random.default_rng(2)
+    eta = np.array(PAPER_INITIAL_ETA, float)
+    kw, nu, params = {}, None, CYBERSHIP2
+    if case == "moving_no_motors_euler":
+        eta = np.c_[rng.uniform(-20, 20, (5, 2)), rng.uniform(-3, 3, 5)]
+        nu = rng.normal(size=(5, 3))
+        kw = {"timestep": 0.004, "integrator": "Euler", "actuators": False}
+    elif case == "other_vessel":
+        params = dataclasses.replace(CYBERSHIP2, m=30.0, x_g=0.05)
+
+    def mjb(model) -> bytes:
+        path = tmp_path / "m.mjb"
+        mujoco.mj_saveModel(model, str(path), None)
+        return path.read_bytes()
+
+    reference = mujoco.MjModel.from_xml_string(fleet_text(build_fleet(eta, nu, params, **kw)))
+    model = fleet_spec(eta, nu, params, **kw).compile()
+    assert model.nbody == reference.nbody and model.nu == reference.nu
+    assert mjb(model) == mjb(reference)
+    if case == "paper":
+        assert mjb(model) == mjb(mujoco.MjModel.from_xml_path(str(models_dir() / FLEET_FILE)))
+
+
 def test_compiled_mass_and_inertia_equal_the_parameter_table(fleet_model):
     index = FleetIndex.from_model(fleet_model)
     assert index.n == len(PAPER_INITIAL_ETA) == 8
