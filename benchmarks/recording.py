@@ -1,7 +1,7 @@
 """What recording costs: the paper scenario run with and without the rerun recorder, measured in one run.
 
-Prints wall times and their ratio (the goal: recording adds at most 20 %).
-Usage: python benchmarks/recording.py [--duration 30]
+Prints wall times and their ratio (the goal: recording adds at most 20 %), for the scenario's own 120 s by default.
+Usage: python benchmarks/recording.py [--duration 120]
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from harness.scenario import load  # noqa: E402
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--duration", type=float, default=30.0)
+    ap.add_argument("--duration", type=float, default=120.0)
     args = ap.parse_args()
     scenario = load(bundled_scenarios()["paper_2014"]).with_duration(args.duration)
     with tempfile.TemporaryDirectory() as tmp:

@@ -154,18 +154,21 @@ def fleet_spec(
 ):
     """The same fleet as :func:`build_fleet`, built with ``mujoco.MjSpec``: what a run compiles.
 
-    Each vessel is a copy of the same vessel MJCF, attached under a body ``vessel_<i>/`` (as PyMJCF's attachment
-    frame is), so the compiled model is the one :func:`build_fleet` gives, array for array and name for name
-    (``tests/test_model.py`` checks it); PyMJCF stays the writer of the generated files (it writes every number so
-    that it reads back exactly; ``MjSpec.to_xml`` rounds to 6 digits). 60 times faster at N = 8 (7 ms against
-    0.4 s) and no dm_control import; MjSpec's attach is itself O(N^2) (11-15 s at N = 1024, PyMJCF 10-28 s).
+    The vessel MJCF is parsed once; each vessel's bodies, joints, geoms, sites and motors are created from its
+    elements, with every attribute copied (:func:`_copy_attributes`) and names prefixed ``vessel_<i>/``, under a
+    body ``vessel_<i>/`` (where PyMJCF puts its attachment frame). So the compiled model is the one
+    :func:`build_fleet` gives, byte for byte (``tests/test_model.py`` compares MuJoCo's binary model files). PyMJCF
+    stays the writer of the generated files (it writes every number so that it reads back exactly;
+    ``MjSpec.to_xml`` rounds to 6 digits). Linear in N: 7 ms at N = 8 against 0.4 s with PyMJCF, and no
+    dm_control import (``MjSpec.attach``, which would copy the vessel whole, costs O(N^2): 11-15 s at N = 1024).
     Returns the ``mujoco.MjSpec``; ``.compile()`` gives the model.
     """
     import mujoco
 
     eta = _as_rows(initial_eta)
     nu = np.zeros_like(eta) if initial_nu is None else _as_rows(initial_nu, len(eta))
-    source = _vessel_source(params, vessel_source)
+    vessel = mujoco.MjSpec.from_string(_vessel_source(params, vessel_source))
+    _check_copyable(vessel)
     spec = mujoco.MjSpec()
     spec.modelname = model_name
     spec.compiler.degree = False
@@ -173,14 +176,60 @@ def fleet_spec(
     spec.option.integrator = getattr(mujoco.mjtIntegrator, f"mjINT_{integrator.upper()}")
     spec.option.gravity = [0.0, 0.0, 0.0]
     for i in range(len(eta)):
-        vessel = mujoco.MjSpec.from_string(source)
-        if not actuators:
-            for motor in list(vessel.actuators):
-                vessel.delete(motor)
-        frame = spec.worldbody.add_body(name=f"{vessel_name(i)}/").add_frame()
-        spec.attach(vessel, prefix=f"{vessel_name(i)}/", frame=frame)
+        prefix = f"{vessel_name(i)}/"
+        frame = spec.worldbody.add_body(name=prefix)
+        for body in vessel.worldbody.bodies:
+            _copy_body(body, frame, prefix)
+    if actuators:
+        for i in range(len(eta)):
+            prefix = f"{vessel_name(i)}/"
+            for motor in vessel.actuators:
+                _copy_attributes(motor, spec.add_actuator(name=prefix + motor.name, target=prefix + motor.target))
     spec.add_key(name="initial", qpos=eta.ravel(), qvel=initial_qvel(eta, nu).ravel())
     return spec
+
+
+#: Attributes of MjSpec elements that are not copied: names (prefixed instead), references to other elements or
+#: objects, and alternative orientations (the quaternions they set are copied).
+_NOT_COPIED = frozenset({"name", "classname", "info", "plugin", "alt", "ialt", "target", "userdata", "frame",
+                         "parent", "id", "signature", "compiler"})
+
+
+def _copy_attributes(source, target) -> None:
+    """Every writable attribute of one MjSpec element onto another of the same kind (but :data:`_NOT_COPIED`)."""
+    for key in dir(type(source)):
+        prop = getattr(type(source), key)
+        if key.startswith("_") or key in _NOT_COPIED or not isinstance(prop, property) or prop.fset is None:
+            continue
+        setattr(target, key, getattr(source, key))
+    if len(source.userdata):
+        target.userdata = source.userdata
+
+
+def _check_copyable(vessel) -> None:
+    """Refuse a vessel MJCF with elements :func:`fleet_spec` does not copy (rather than drop them unsaid)."""
+    lists = [(kind, getattr(vessel, kind)) for kind in ("sensors", "tendons", "equalities", "excludes", "pairs",
+                                                        "keys", "meshes", "materials", "textures")
+             if hasattr(vessel, kind)]
+    lists += [(f"body {b.name}: {kind}", getattr(b, kind)) for b in vessel.bodies
+              for kind in ("cameras", "lights", "frames")]
+    extra = [kind for kind, items in lists if len(items)]
+    if extra:
+        raise ValueError(f"the vessel MJCF has elements the fleet builder does not copy: {', '.join(extra)}")
+
+
+def _copy_body(body, parent, prefix: str) -> None:
+    """``body`` of a vessel spec, with its joints, geoms, sites and child bodies, as a child of ``parent``."""
+    copy = parent.add_body(name=prefix + body.name)
+    _copy_attributes(body, copy)
+    for joint in body.joints:
+        _copy_attributes(joint, copy.add_joint(name=prefix + joint.name))
+    for geom in body.geoms:
+        _copy_attributes(geom, copy.add_geom(name=prefix + geom.name))
+    for site in body.sites:
+        _copy_attributes(site, copy.add_site(name=prefix + site.name))
+    for child in body.bodies:
+        _copy_body(child, copy, prefix)
 
 
 def _vessel_source(params: VesselParameters, vessel_source: str | None) -> str:

@@ -3,7 +3,9 @@
 Entities (vessels numbered from 1, as in the paper):
 
 * ``map/target/path`` (static): the path of the region's centre q0(t); ``map/target/region``: the region's circle;
-* ``map/vessels/<i>/hull``: the posed hull outline; ``map/vessels/<i>/trail``: its track so far (1 s resolution, updated every second);
+* ``map/vessels/<i>/hull``: the hull outline (static, in the body frame), posed at every sample by a transform
+  (translation x, y and a rotation psi about z); ``map/vessels/<i>/trail``: its track so far (1 s resolution,
+  updated every second);
   ``map/vessels/<i>/danger``: the danger circle of radius r;
 * ``map/links``: the initial communication links G, coloured from green (short) to red (||q_ij|| = R);
 * ``map/contacts``: MuJoCo hull contacts;
@@ -25,7 +27,6 @@ from pathlib import Path
 
 import numpy as np
 
-from harness.kinematics import to_earth
 
 APP_ID = "cybership-harness"
 TIMELINE = "sim_time"
@@ -219,8 +220,8 @@ class Recorder:
 
         p = MODELS[sc.fleet.model]
         outline = hull_outline(p.length, p.beam)
-        c, s = np.cos(eta[:, :, 2]), np.sin(eta[:, :, 2])
         ring = circle(r)
+        zeros = np.zeros(T)
         stride = max(1, int(round(1.0 / sc.physics.record_period)))
         # the trail changes once a second (and at the end), not at every sample: T / stride strips, not T
         trail_rows = sorted(set(range(0, T, stride)) | {T - 1}) if T else []
@@ -228,12 +229,19 @@ class Recorder:
         for i in range(n):
             col = vessel_colour(i)
             base = f"map/vessels/{i + 1}"
-            hull = to_earth(c[:, i, None], s[:, i, None], outline[None]) + eta[:, i, None, :2]  # (T, 6, 2)
-            rec.send_columns(f"{base}/hull", indexes=times, columns=rr.LineStrips2D.columns(strips=hull))
-            rec.log(f"{base}/hull", rr.LineStrips2D.from_fields(colors=col, radii=0.03, labels=str(i + 1), show_labels=True), static=True)
-            rec.send_columns(f"{base}/danger", indexes=times,
-                             columns=rr.LineStrips2D.columns(strips=ring[None] + eta[:, i, None, :2]))
-            rec.log(f"{base}/danger", rr.LineStrips2D.from_fields(colors=np.append(col, 90).astype(np.uint8), radii=0.01), static=True)
+            # the hull outline once, in the body frame, posed by a transform per sample: eta_i = (x, y, psi), a
+            # rotation psi about z (eq. (1)); the danger circle by a translation. (Outlines per sample cost rerun a
+            # conversion each: most of a recording's time.)
+            position = np.stack([eta[:, i, 0], eta[:, i, 1], zeros], axis=1)
+            half = eta[:, i, 2] / 2.0
+            rotation = np.stack([zeros, zeros, np.sin(half), np.cos(half)], axis=1)  # quaternion x, y, z, w
+            rec.log(f"{base}/hull", rr.LineStrips2D([outline], colors=col, radii=0.03, labels=str(i + 1),
+                                                    show_labels=True), static=True)
+            rec.send_columns(f"{base}/hull", indexes=times,
+                             columns=rr.Transform3D.columns(translation=position, quaternion=rotation))
+            rec.log(f"{base}/danger", rr.LineStrips2D([ring], colors=np.append(col, 90).astype(np.uint8), radii=0.01),
+                    static=True)
+            rec.send_columns(f"{base}/danger", indexes=times, columns=rr.Transform3D.columns(translation=position))
             trail = [np.vstack([eta[0:k + 1:stride, i, :2], eta[k, i, :2]]) for k in trail_rows]
             rec.send_columns(f"{base}/trail", indexes=trail_times, columns=rr.LineStrips2D.columns(strips=trail))
             rec.log(f"{base}/trail", rr.LineStrips2D.from_fields(colors=col, radii=0.02), static=True)

@@ -97,15 +97,42 @@ def test_the_recorded_margins_are_the_judges_and_end_at_the_summarys(recorded):
     assert t[0] == pytest.approx(scenario.verdicts["settle_time"], abs=1e-9)  # none before it applies
 
 
+def _component(path: Path, entity: str, component: str, static: bool = False) -> tuple[np.ndarray, list]:
+    """(sim_time in s, rows) of one component (a column name ending in ``component``) of one entity."""
+    times, rows = [], []
+    for chunk in RrdReader(path).stream().to_chunks():
+        if chunk.entity_path != entity or chunk.is_static != static:
+            continue
+        batch = chunk.to_record_batch()
+        names = [n for n in batch.schema.names if n.endswith(component)]
+        if not names:
+            continue
+        times.append(batch.column("sim_time").cast("int64").to_numpy() / 1e9 if not static else np.zeros(batch.num_rows))
+        rows += batch.column(names[0]).to_pylist()
+    order = np.argsort(np.concatenate(times), kind="stable")
+    return np.concatenate(times)[order], [rows[k] for k in order]
+
+
 def test_hull_outlines_are_posed_at_eta(recorded):
+    """The static outline, moved by the sample's transform (rotation psi about z, then the translation to (x, y)),
+    is the hull posed at eta at every sample, as the viewer draws it."""
     scenario, result, path = recorded
     traj = result.trajectory
-    _, strips = _columns(path, "/map/vessels/2/hull")
-    k = len(traj.t) // 2
-    x, y, psi = traj.eta[k, 1]
-    c, s = np.cos(psi), np.sin(psi)
-    outline = hull_outline(1.255, 0.29) @ np.array([[c, s], [-s, c]]) + [x, y]
-    np.testing.assert_allclose(np.array(strips[k][0]), outline, atol=1e-5)  # float32 in the file
+    _, strips = _component(path, "/map/vessels/2/hull", "strips", static=True)
+    outline = np.array(strips[0][0])
+    np.testing.assert_allclose(outline, hull_outline(1.255, 0.29), atol=1e-6)
+    t, translation = _component(path, "/map/vessels/2/hull", "translation")
+    _, quaternion = _component(path, "/map/vessels/2/hull", "quaternion")
+    np.testing.assert_allclose(t, traj.t, atol=1e-9)
+    for k in (0, len(traj.t) // 2, len(traj.t) - 1):
+        x, y, psi = traj.eta[k, 1]
+        qx, qy, qz, qw = np.array(quaternion[k]).ravel()
+        angle = 2.0 * math.atan2(qz, qw)  # a rotation about z
+        assert abs(qx) < 1e-7 and abs(qy) < 1e-7
+        c, s = math.cos(angle), math.sin(angle)
+        drawn = outline @ np.array([[c, s], [-s, c]]) + np.array(translation[k]).ravel()[:2]
+        expected = hull_outline(1.255, 0.29) @ np.array([[math.cos(psi), math.sin(psi)], [-math.sin(psi), math.cos(psi)]]) + [x, y]
+        np.testing.assert_allclose(drawn, expected, atol=1e-5)  # float32 in the file
 
 
 def test_links_verdicts_and_region_are_recorded(recorded):
