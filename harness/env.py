@@ -44,6 +44,7 @@ from pathlib import Path
 import numpy as np
 
 from controllers.base import Observations, TargetState
+from harness.kernels import all_finite
 from harness.neighbours import InformationStructure
 from harness.params import VesselParameters
 from harness.target import target_of
@@ -221,7 +222,7 @@ class FleetEnv:
         if tau.shape != (self.n, 3):
             raise ValueError(f"tau of shape {tau.shape}, expected ({self.n}, 3): one row [X, Y, N] per vessel")
         t, k = self.time, self._k
-        if not np.isfinite(tau).all():
+        if not all_finite(tau):
             bad = np.flatnonzero(~np.all(np.isfinite(tau), axis=1))
             self.stop(Fault("non_finite_tau", t, (bad + 1).tolist(), "the controller returned NaN or inf"))
             return self._obs

@@ -38,23 +38,28 @@ def pairs_within(q: np.ndarray, radius: float) -> np.ndarray:
         return np.stack([i[keep], j[keep]], axis=1)
     from scipy.spatial import cKDTree
 
-    pairs = cKDTree(q).query_pairs(radius, output_type="ndarray").astype(int)
+    pairs = cKDTree(q).query_pairs(radius, output_type="ndarray")
     if len(pairs) == 0:
         return np.zeros((0, 2), dtype=int)
-    pairs.sort(axis=1)
-    return pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
+    i, j = np.minimum(pairs[:, 0], pairs[:, 1]).astype(np.int64), np.maximum(pairs[:, 0], pairs[:, 1]).astype(np.int64)
+    keys = np.sort(i * len(q) + j)  # lexicographic (i, j) as one integer sort
+    return np.stack([keys // len(q), keys % len(q)], axis=1)
 
 
-def closest_pair(q: np.ndarray) -> tuple[float, int, int]:
+def closest_pair(q: np.ndarray, bound: float | None = None) -> tuple[float, int, int]:
     """The smallest ||q_i - q_j|| and its pair (i < j): directly below :data:`DIRECT_BELOW` vessels, else by a
-    KD-tree nearest-neighbour query, O(N log N)."""
+    KD-tree nearest-neighbour query, O(N log N). ``bound`` (m), a guess at least the smallest distance, prunes the
+    KD-tree search (the answer is the same: when no pair is within it, the search is repeated without it)."""
     if len(q) < DIRECT_BELOW:
         i, j, dist = _every_pair(np.asarray(q, float))
         k = int(np.argmin(dist))
         return float(dist[k]), int(i[k]), int(j[k])
     from scipy.spatial import cKDTree
 
-    dist, idx = cKDTree(q).query(q, k=2)
+    tree = cKDTree(q)
+    dist, idx = tree.query(q, k=2, distance_upper_bound=bound) if bound is not None else (None, None)
+    if dist is None or not np.isfinite(dist[:, 1]).any():  # no bound, or none of the pairs within it
+        dist, idx = tree.query(q, k=2)
     i = int(np.argmin(dist[:, 1]))
     j = int(idx[i, 1])
     return float(dist[i, 1]), min(i, j), max(i, j)

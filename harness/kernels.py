@@ -15,14 +15,16 @@ from numba import njit
 
 
 @njit(cache=True)
-def observe_edges(eta, nu, g_edges, h_pairs, n, danger_radius, direct):
+def observe_edges(eta, nu, g_edges, h_pairs, n, danger_radius, direct, ei, ej, e_eta, e_nu, in_g, in_h):
     """The directed edges of every vessel's observation: the union of the links G (``g_edges``, (K, 2), i < j,
     lexicographic) and the pairs within the danger radius, each unordered pair listed as (i, j) then, after all of
     them, as (j, i), in increasing i n + j. With ``direct`` the pairs within ``danger_radius`` are found here, every
     pair checked (a small fleet); otherwise they are ``h_pairs`` ((M, 2), i < j, lexicographic), or none when
     ``danger_radius`` < 0.
 
-    Returns (edge_i, edge_j, edge_eta, edge_nu, edge_in_g, edge_in_h).
+    Writes the first 2U rows of the buffers edge_i, edge_j, edge_eta, edge_nu, edge_in_g, edge_in_h (sized for
+    every pair of G and H at once: 2 (K + N (N - 1) / 2) rows when ``direct``, else 2 (K + M)) and returns U, the
+    number of unordered pairs. (Buffers, because a numba function that returns new arrays costs microseconds each.)
     """
     if direct:
         count = 0
@@ -40,41 +42,29 @@ def observe_edges(eta, nu, g_edges, h_pairs, n, danger_radius, direct):
     else:
         h = h_pairs
     ng, nh = g_edges.shape[0], h.shape[0]
-    ui = np.empty(ng + nh, dtype=np.int64)
-    uj = np.empty(ng + nh, dtype=np.int64)
-    ug = np.empty(ng + nh, dtype=np.bool_)
-    uh = np.empty(ng + nh, dtype=np.bool_)
     a = b = u = 0
-    while a < ng or b < nh:  # merge two sorted lists of keys i n + j
+    while a < ng or b < nh:  # merge two sorted lists of keys i n + j; the first pass writes the (i, j) rows
         ka = g_edges[a, 0] * n + g_edges[a, 1] if a < ng else -1
         kb = h[b, 0] * n + h[b, 1] if b < nh else -1
         if kb < 0 or (ka >= 0 and ka < kb):
-            ui[u], uj[u], ug[u], uh[u] = g_edges[a, 0], g_edges[a, 1], True, False
+            ei[u], ej[u], in_g[u], in_h[u] = g_edges[a, 0], g_edges[a, 1], True, False
             a += 1
         elif ka < 0 or kb < ka:
-            ui[u], uj[u], ug[u], uh[u] = h[b, 0], h[b, 1], False, True
+            ei[u], ej[u], in_g[u], in_h[u] = h[b, 0], h[b, 1], False, True
             b += 1
         else:
-            ui[u], uj[u], ug[u], uh[u] = h[b, 0], h[b, 1], True, True
+            ei[u], ej[u], in_g[u], in_h[u] = h[b, 0], h[b, 1], True, True
             a += 1
             b += 1
         u += 1
-    ei = np.empty(2 * u, dtype=np.int64)
-    ej = np.empty(2 * u, dtype=np.int64)
-    e_eta = np.empty((2 * u, 3))
-    e_nu = np.empty((2 * u, 3))
-    in_g = np.empty(2 * u, dtype=np.bool_)
-    in_h = np.empty(2 * u, dtype=np.bool_)
-    for k in range(u):
-        for side in range(2):
-            e = k + side * u
-            i, j = (ui[k], uj[k]) if side == 0 else (uj[k], ui[k])
-            ei[e], ej[e] = i, j
-            for c in range(3):
-                e_eta[e, c] = eta[j, c]
-                e_nu[e, c] = nu[j, c]
-            in_g[e], in_h[e] = ug[k], uh[k]
-    return ei, ej, e_eta, e_nu, in_g, in_h
+    for k in range(u):  # then the (j, i) rows
+        ei[u + k], ej[u + k], in_g[u + k], in_h[u + k] = ej[k], ei[k], in_g[k], in_h[k]
+    for e in range(2 * u):
+        j = ej[e]
+        for c in range(3):
+            e_eta[e, c] = eta[j, c]
+            e_nu[e, c] = nu[j, c]
+    return u
 
 
 @njit(cache=True)
@@ -135,13 +125,12 @@ def measure_step(eta, nu, tau, q0, has_q0, g_edges, direct, r0, settled, half, f
 
 
 @njit(cache=True)
-def fleet_state(qpos, qvel, qidx, dof):
+def fleet_state(qpos, qvel, qidx, dof, eta, nu, bad):
     """eta (N, 3) and nu = R(psi)^T eta_dot (N, 3) (eq. (1)) from MuJoCo's qpos and qvel (the same formula as
-    :func:`harness.kinematics.to_body`), and the 0-based vessels whose eta or nu is not finite."""
+    :func:`harness.kinematics.to_body`), written into ``eta`` and ``nu``; the 0-based vessels whose eta or nu is not
+    finite go into ``bad``, and their number is returned."""
     n = qidx.shape[0]
-    eta = np.empty((n, 3))
-    nu = np.empty((n, 3))
-    bad = np.zeros(n, dtype=np.bool_)
+    count = 0
     for i in range(n):
         for c in range(3):
             eta[i, c] = qpos[qidx[i, c]]
@@ -151,7 +140,30 @@ def fleet_state(qpos, qvel, qidx, dof):
         nu[i, 0] = c_ * x + s_ * y
         nu[i, 1] = -s_ * x + c_ * y
         nu[i, 2] = qvel[dof[i, 2]]
+        finite = True
         for c in range(3):
             if not (math.isfinite(eta[i, c]) and math.isfinite(nu[i, c])):
-                bad[i] = True
-    return eta, nu, np.flatnonzero(bad)
+                finite = False
+        if not finite:
+            bad[count] = i
+            count += 1
+    return count
+
+
+@njit(cache=True)
+def all_finite(a):
+    """Whether every element of the 2-D array ``a`` is finite."""
+    for i in range(a.shape[0]):
+        for j in range(a.shape[1]):
+            if not math.isfinite(a[i, j]):
+                return False
+    return True
+
+
+@njit(cache=True)
+def any_nonzero(a):
+    """Whether any element of the 1-D array ``a`` is not zero (MuJoCo's warning counters)."""
+    for i in range(a.shape[0]):
+        if a[i] != 0:
+            return True
+    return False

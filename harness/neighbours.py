@@ -25,6 +25,7 @@ class InformationStructure:
             pairs_within(initial_q, communication_radius) if communication_radius is not None else np.zeros((0, 2), int)
         )
         self._g = np.ascontiguousarray(self.g_edges, dtype=np.int64)
+        self._buffers = None  # the kernel's output buffers, grown as needed
 
     def observe(self, t: float, eta: np.ndarray, nu: np.ndarray, target: TargetState | None) -> Observations:
         """Every vessel's observation at t from the full state (compiled: :func:`harness.kernels.observe_edges`)."""
@@ -39,12 +40,19 @@ class InformationStructure:
         else:
             h_pairs = np.ascontiguousarray(pairs_within(eta[:, :2], self.danger_radius), dtype=np.int64)
         radius = -1.0 if self.danger_radius is None else float(self.danger_radius)
-        ei, ej, e_eta, e_nu, in_g, in_h = observe_edges(eta, nu, self._g, h_pairs, n, radius, direct)
-        if len(ei) == 0:
+        size = 2 * (len(self._g) + (n * (n - 1) // 2 if direct else len(h_pairs)))
+        if self._buffers is None or len(self._buffers[0]) < size:
+            self._buffers = (np.empty(size, np.int64), np.empty(size, np.int64), np.empty((size, 3)),
+                             np.empty((size, 3)), np.empty(size, bool), np.empty(size, bool))
+        b = self._buffers
+        u = observe_edges(eta, nu, self._g, h_pairs, n, radius, direct, *b)
+        if u == 0:
             return Observations(t, eta.copy(), nu.copy(), target, _NO_INT, _NO_INT, _NO_ROWS, _NO_ROWS, _NO_BOOL,
                                 _NO_BOOL)
-        return Observations(t, eta.copy(), nu.copy(), target, edge_i=ei, edge_j=ej, edge_eta=e_eta, edge_nu=e_nu,
-                            edge_in_g=in_g, edge_in_h=in_h)
+        m = 2 * u  # copies: an observation never shares memory with the next one
+        return Observations(t, eta.copy(), nu.copy(), target, edge_i=b[0][:m].copy(), edge_j=b[1][:m].copy(),
+                            edge_eta=b[2][:m].copy(), edge_nu=b[3][:m].copy(), edge_in_g=b[4][:m].copy(),
+                            edge_in_h=b[5][:m].copy())
 
 
 _NO_PAIRS = np.zeros((0, 2), dtype=np.int64)

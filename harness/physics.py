@@ -23,6 +23,9 @@ if TYPE_CHECKING:
     from harness.scenario import Scenario
 
 
+_NO_CONTACTS = np.zeros((0, 4))  # empty, so never written: shared
+
+
 def check_options(model) -> None:
     """Refuse the MuJoCo options under which the hydrodynamics would not be what eq. (2) says (ValueError):
 
@@ -124,7 +127,10 @@ class Simulation:
         not finite (:func:`harness.kernels.fleet_state`)."""
         from harness.kernels import fleet_state
 
-        return fleet_state(self.data.qpos, self.data.qvel, self._qidx, self._dof)
+        n = len(self._qidx)
+        eta, nu, bad = np.empty((n, 3)), np.empty((n, 3)), np.empty(n, dtype=np.int64)
+        count = fleet_state(self.data.qpos, self.data.qvel, self._qidx, self._dof, eta, nu, bad)
+        return eta, nu, bad[:count]
 
     def apply(self, tau: np.ndarray) -> None:
         """Set the body-frame forces tau (N, 3) = [X, Y, N] (held until changed): on the motors, or, for a fleet built
@@ -156,6 +162,8 @@ class Simulation:
         gives the rows that fit; :attr:`contacts_lost` counts the others."""
         hydro = self.hydrodynamics
         count = int(hydro.contact_count[0])
+        if count == 0:
+            return _NO_CONTACTS
         kept = min(count, len(hydro.contact_log))
         rows = hydro.contact_log[:kept].copy()
         hydro.contact_count[0] = 0
@@ -203,7 +211,9 @@ class Simulation:
 
     def warned(self) -> bool:
         """Whether MuJoCo has raised any warning so far: one read of a view on ``mjData.warning[].number``."""
-        return bool(self._warning_counts.any())
+        from harness.kernels import any_nonzero
+
+        return any_nonzero(self._warning_counts)
 
     def warnings(self) -> dict[str, int]:
         """MuJoCo warnings raised so far, by name (empty when there were none)."""

@@ -101,6 +101,7 @@ class Monitor:
         self.stage_spacing = stage_spacing  # s between the integrator's evaluations (where contacts are found)
         self.contacts_detected = contacts
         self.min_gap = (math.inf, None, None)  # (distance, pair, t)
+        self._last_gap = None  # the closest distance at the last step (prunes the KD-tree search)
         self.max_link = (-math.inf, None, None)
         self.contact_events = 0
         self.first_contact = None  # (t, pair) of the first event
@@ -167,8 +168,10 @@ class Monitor:
             -1.0 if self.r0 is None else float(self.r0), settled, half, self.first_entry, float(t),
             self.max_dist_settled, self.envelopes)
         if self.n > 1 and finite:
-            if not direct:
-                dmin, i, j = closest_pair(eta[:, :2])
+            if not direct:  # a KD-tree, its search pruned just beyond the last step's closest distance
+                last = self._last_gap
+                dmin, i, j = closest_pair(eta[:, :2], bound=None if last is None else 1.05 * last + 1e-6)
+                self._last_gap = dmin
             if dmin < self.min_gap[0]:
                 self.min_gap = (dmin, (i + 1, j + 1), t)
             if dmin <= self.L and self.first_collision is None:

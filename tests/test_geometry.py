@@ -43,3 +43,21 @@ def test_the_two_paths_agree_where_they_meet(monkeypatch):
 def test_components():
     assert components(5, np.array([[0, 1], [3, 4]])) == [[0, 1], [2], [3, 4]]
     assert components(3, np.zeros((0, 2), int)) == [[0], [1], [2]]
+
+
+def test_a_bound_prunes_the_closest_pair_search_without_changing_the_answer():
+    """Any bound, below, at or above the smallest distance, gives scipy's pdist answer (the search is repeated
+    without it when no pair is within it)."""
+    from scipy.spatial.distance import pdist, squareform
+
+    from harness.geometry import closest_pair
+
+    rng = np.random.default_rng(11)
+    for _ in range(20):
+        n = int(rng.integers(33, 300))
+        q = rng.uniform(0, 30, (n, 2))
+        d = squareform(pdist(q))
+        np.fill_diagonal(d, np.inf)
+        for bound in (None, 0.01, d.min(), 1.05 * d.min(), 100.0):
+            dmin, i, j = closest_pair(q, bound=bound)
+            assert dmin == pytest.approx(d.min(), abs=1e-12) and d[i, j] == pytest.approx(d.min(), abs=1e-12) and i < j

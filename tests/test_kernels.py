@@ -13,7 +13,7 @@ import pytest
 from scipy.spatial import cKDTree
 from scipy.spatial.distance import pdist, squareform
 
-from harness.kernels import fleet_state, measure_step
+from harness.kernels import all_finite, any_nonzero, fleet_state, measure_step
 from harness.neighbours import InformationStructure
 
 
@@ -65,19 +65,28 @@ def test_the_judges_measures_equal_numpy():
     assert not measure_step(eta, nu, tau, q0, True, g, True, 2.0, True, 1, first, 8.0, far, env)[0]
 
 
-def test_the_fleet_state_equals_the_rotation_of_eq_1():
+def test_the_fleet_state_and_the_checks_of_a_step():
     rng = np.random.default_rng(5)
     qpos, qvel = rng.normal(size=12), rng.normal(size=12)
     idx = np.arange(12).reshape(4, 3)
-    eta, nu, bad = fleet_state(qpos, qvel, idx, idx)
+    eta, nu, bad = np.empty((4, 3)), np.empty((4, 3)), np.empty(4, dtype=np.int64)
+    count = fleet_state(qpos, qvel, idx, idx, eta, nu, bad)
     psi = qpos[2::3]
     c, s = np.cos(psi), np.sin(psi)
     xd, yd = qvel[0::3], qvel[1::3]
     np.testing.assert_allclose(nu, np.c_[c * xd + s * yd, -s * xd + c * yd, qvel[2::3]], atol=1e-15)
     np.testing.assert_array_equal(eta, qpos.reshape(4, 3))
-    assert len(bad) == 0
+    assert count == 0
     qvel[4] = np.inf
-    assert fleet_state(qpos, qvel, idx, idx)[2].tolist() == [1]
+    assert fleet_state(qpos, qvel, idx, idx, eta, nu, bad) == 1 and bad[0] == 1
+    tau = np.ones((3, 3))
+    assert all_finite(tau)
+    tau[2, 1] = -np.inf
+    assert not all_finite(tau)
+    counts = np.zeros(8, dtype=np.int32)
+    assert not any_nonzero(counts[::2])
+    counts[6] = 1
+    assert any_nonzero(counts[::2])
 
 
 _PROBE = """
