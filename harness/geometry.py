@@ -48,8 +48,9 @@ def pairs_within(q: np.ndarray, radius: float) -> np.ndarray:
 
 def closest_pair(q: np.ndarray, bound: float | None = None) -> tuple[float, int, int]:
     """The smallest ||q_i - q_j|| and its pair (i < j): directly below :data:`DIRECT_BELOW` vessels, else by a
-    KD-tree nearest-neighbour query, O(N log N). ``bound`` (m), a guess at least the smallest distance, prunes the
-    KD-tree search (the answer is the same: when no pair is within it, the search is repeated without it)."""
+    KD-tree nearest-neighbour query, O(N log N). ``bound`` (m), a guess at least the smallest distance, narrows the
+    search to the pairs within it (the answer is the same: when no pair is within it, every vessel's nearest
+    neighbour is queried)."""
     if len(q) < DIRECT_BELOW:
         i, j, dist = _every_pair(np.asarray(q, float))
         k = int(np.argmin(dist))
@@ -57,9 +58,15 @@ def closest_pair(q: np.ndarray, bound: float | None = None) -> tuple[float, int,
     from scipy.spatial import cKDTree
 
     tree = cKDTree(q)
-    dist, idx = tree.query(q, k=2, distance_upper_bound=bound) if bound is not None else (None, None)
-    if dist is None or not np.isfinite(dist[:, 1]).any():  # no bound, or none of the pairs within it
-        dist, idx = tree.query(q, k=2)
+    if bound is not None:  # the pairs within the bound (few, when it is just above the smallest distance)
+        pairs = tree.query_pairs(bound, output_type="ndarray")
+        if len(pairs):
+            d = q[pairs[:, 0]] - q[pairs[:, 1]]
+            dist = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
+            k = int(np.argmin(dist))
+            i, j = int(pairs[k, 0]), int(pairs[k, 1])
+            return float(dist[k]), min(i, j), max(i, j)
+    dist, idx = tree.query(q, k=2)  # no bound, or no pair within it
     i = int(np.argmin(dist[:, 1]))
     j = int(idx[i, 1])
     return float(dist[i, 1]), min(i, j), max(i, j)
