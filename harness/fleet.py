@@ -175,16 +175,19 @@ def fleet_spec(
     spec.option.timestep = timestep
     spec.option.integrator = getattr(mujoco.mjtIntegrator, f"mjINT_{integrator.upper()}")
     spec.option.gravity = [0.0, 0.0, 0.0]
+    memo: dict = {}
+    bodies, motors = list(vessel.worldbody.bodies), list(vessel.actuators)
     for i in range(len(eta)):
         prefix = f"{vessel_name(i)}/"
         frame = spec.worldbody.add_body(name=prefix)
-        for body in vessel.worldbody.bodies:
-            _copy_body(body, frame, prefix)
+        for body in bodies:
+            _copy_body(body, frame, prefix, memo)
     if actuators:
         for i in range(len(eta)):
             prefix = f"{vessel_name(i)}/"
-            for motor in vessel.actuators:
-                _copy_attributes(motor, spec.add_actuator(name=prefix + motor.name, target=prefix + motor.target))
+            for motor in motors:
+                _copy_attributes(motor, spec.add_actuator(name=prefix + motor.name, target=prefix + motor.target),
+                                 memo)
     spec.add_key(name="initial", qpos=eta.ravel(), qvel=initial_qvel(eta, nu).ravel())
     return spec
 
@@ -195,15 +198,23 @@ _NOT_COPIED = frozenset({"name", "classname", "info", "plugin", "alt", "ialt", "
                          "parent", "id", "signature", "compiler"})
 
 
-def _copy_attributes(source, target) -> None:
-    """Every writable attribute of one MjSpec element onto another of the same kind (but :data:`_NOT_COPIED`)."""
-    for key in dir(type(source)):
-        prop = getattr(type(source), key)
-        if key.startswith("_") or key in _NOT_COPIED or not isinstance(prop, property) or prop.fset is None:
-            continue
-        setattr(target, key, getattr(source, key))
-    if len(source.userdata):
-        target.userdata = source.userdata
+def _copy_attributes(source, target, memo: dict) -> None:
+    """Every writable attribute of one MjSpec element onto another of the same kind (but :data:`_NOT_COPIED`).
+    ``memo`` keeps each named source element's (attribute, value) list, by kind and name: the same vessel is copied
+    N times. (Not by ``id``: the bindings make a new wrapper object at each access.)"""
+    key = (type(source).__name__, source.name) if source.name else None
+    values = memo.get(key) if key is not None else None
+    if values is None:
+        kind = type(source)
+        values = [(key, getattr(source, key)) for key in dir(kind)
+                  if not key.startswith("_") and key not in _NOT_COPIED and isinstance(getattr(kind, key), property)
+                  and getattr(kind, key).fset is not None]
+        if len(source.userdata):
+            values.append(("userdata", source.userdata))
+        if key is not None:
+            memo[key] = values
+    for name, value in values:
+        setattr(target, name, value)
 
 
 def _check_copyable(vessel) -> None:
@@ -218,18 +229,18 @@ def _check_copyable(vessel) -> None:
         raise ValueError(f"the vessel MJCF has elements the fleet builder does not copy: {', '.join(extra)}")
 
 
-def _copy_body(body, parent, prefix: str) -> None:
+def _copy_body(body, parent, prefix: str, memo: dict) -> None:
     """``body`` of a vessel spec, with its joints, geoms, sites and child bodies, as a child of ``parent``."""
     copy = parent.add_body(name=prefix + body.name)
-    _copy_attributes(body, copy)
+    _copy_attributes(body, copy, memo)
     for joint in body.joints:
-        _copy_attributes(joint, copy.add_joint(name=prefix + joint.name))
+        _copy_attributes(joint, copy.add_joint(name=prefix + joint.name), memo)
     for geom in body.geoms:
-        _copy_attributes(geom, copy.add_geom(name=prefix + geom.name))
+        _copy_attributes(geom, copy.add_geom(name=prefix + geom.name), memo)
     for site in body.sites:
-        _copy_attributes(site, copy.add_site(name=prefix + site.name))
+        _copy_attributes(site, copy.add_site(name=prefix + site.name), memo)
     for child in body.bodies:
-        _copy_body(child, copy, prefix)
+        _copy_body(child, copy, prefix, memo)
 
 
 def _vessel_source(params: VesselParameters, vessel_source: str | None) -> str:
