@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import bisect
 from typing import Sequence
 
 import numpy as np
@@ -22,13 +23,14 @@ class OpenLoop:
         self._taus = np.array([np.asarray(tau, dtype=float) for _, tau in segments]).reshape(len(segments), 3)
         if np.any(np.diff(self._starts) <= 0):
             raise ValueError("segment starts must increase")
+        self._start_list = self._starts.tolist()
         self._n = 0
 
     def reset(self, n_vessels: int, control_period: float) -> None:
         self._n = n_vessels
 
     def tau_at(self, t: float) -> np.ndarray:
-        k = int(np.searchsorted(self._starts, t + 1e-9, side="right")) - 1  # 1e-9 s: starts on the control grid
+        k = bisect.bisect_right(self._start_list, t + 1e-9) - 1  # 1e-9 s: starts on the control grid
         return self._taus[k] if k >= 0 else np.zeros(3)
 
     def act(self, observations: Observations) -> np.ndarray:

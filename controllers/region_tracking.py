@@ -135,8 +135,7 @@ class RegionTracking:
     def act(self, obs: Observations) -> np.ndarray:
         if not self.compiled or self.net.axis is None:
             return self.act_reference(obs)
-        from controllers.region_tracking_kernel import G_H, step
-
+        G_H, step = _kernel()
         pot, gains, eps_star, axis, vscale, M, Minv, DL = self._packed()
         gains[G_H] = self._h
         n, tgt = obs.n, obs.target
@@ -238,6 +237,20 @@ class RegionTracking:
             alpha=alpha_used.copy(), w_norm=np.sqrt(np.einsum("nlk,nlk->n", self.W, self.W)) if gains.network else None,
             **self.potentials)
         return tau
+
+
+def _kernel():
+    """The compiled step (imported at first use: importing numba costs half a second, and validating a scenario
+    file does not need it)."""
+    global _KERNEL
+    if _KERNEL is None:
+        from controllers import region_tracking_kernel
+
+        _KERNEL = (region_tracking_kernel.G_H, region_tracking_kernel.step)
+    return _KERNEL
+
+
+_KERNEL = None
 
 
 # --- factories (registered as the kinds region_tracking and backstepping, see harness.registry) -----------------

@@ -13,6 +13,7 @@ import numpy as np
 
 from controllers.base import Observations, TargetState
 from harness.geometry import DIRECT_BELOW, pairs_within
+from harness.kernels import observe_edges
 
 
 class InformationStructure:
@@ -29,8 +30,6 @@ class InformationStructure:
 
     def observe(self, t: float, eta: np.ndarray, nu: np.ndarray, target: TargetState | None) -> Observations:
         """Every vessel's observation at t from the full state (compiled: :func:`harness.kernels.observe_edges`)."""
-        from harness.kernels import observe_edges
-
         n = self.n
         eta = np.ascontiguousarray(eta, dtype=float)
         nu = np.ascontiguousarray(nu, dtype=float)

@@ -16,6 +16,7 @@ import numpy as np
 from harness import hydrodynamics
 from harness.disturbances import make_disturbance
 from harness.fleet import FleetIndex, fleet_spec
+from harness.kernels import any_nonzero, fleet_state
 from harness.kinematics import to_body
 from harness.params import MODELS, VesselParameters
 
@@ -125,8 +126,6 @@ class Simulation:
     def state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(eta, nu, bad): :meth:`eta` and :meth:`nu` in one compiled call, with the 0-based vessels whose state is
         not finite (:func:`harness.kernels.fleet_state`)."""
-        from harness.kernels import fleet_state
-
         n = len(self._qidx)
         eta, nu, bad = np.empty((n, 3)), np.empty((n, 3)), np.empty(n, dtype=np.int64)
         count = fleet_state(self.data.qpos, self.data.qvel, self._qidx, self._dof, eta, nu, bad)
@@ -211,8 +210,6 @@ class Simulation:
 
     def warned(self) -> bool:
         """Whether MuJoCo has raised any warning so far: one read of a view on ``mjData.warning[].number``."""
-        from harness.kernels import any_nonzero
-
         return any_nonzero(self._warning_counts)
 
     def warnings(self) -> dict[str, int]:

@@ -141,7 +141,8 @@ def execute(scenario: Scenario, controller=None, *, params: VesselParameters | N
     recorder = recorder if recorder is not None else NullRecorder()
     env = FleetEnv(scenario, params=params)
     monitor = Monitor.for_scenario(scenario, env.links)
-    env.observers = [monitor, _RecorderFeed(recorder, monitor, ctrl)] + ([progress] if progress is not None else [])
+    env.observers = ([monitor] + ([_RecorderFeed(recorder, monitor, ctrl)] if not isinstance(recorder, NullRecorder)
+                                  else []) + ([progress] if progress is not None else []))
     actor = ctrl
     if check_information_structure:
         from harness.conformance import InformationStructureCheck

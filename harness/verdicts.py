@@ -41,6 +41,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from harness.geometry import DIRECT_BELOW, closest_pair
+from harness.kernels import measure_step
 
 #: Floors of the growth ratio of ``bounded``, per component of nu (u, v, r) then tau (X, Y, N).
 FLOORS = np.array([0.01, 0.01, 0.01, 0.1, 0.1, 0.1])
@@ -154,8 +155,6 @@ class Monitor:
 
         The step's measures are compiled (:func:`harness.kernels.measure_step`); the closest pair of a large fleet
         comes from a KD-tree (:func:`harness.geometry.closest_pair`)."""
-        from harness.kernels import measure_step
-
         self.steps += 1
         self.last_t = t
         settled = t >= self.settle_time - 1e-9
