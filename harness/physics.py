@@ -81,6 +81,9 @@ class Simulation:
         self.index = FleetIndex.from_model(self.model)
         self._qidx = np.ascontiguousarray(self.index.qpos, dtype=np.int64)
         self._dof = np.ascontiguousarray(self.index.dof, dtype=np.int64)
+        actuator = self.index.actuator
+        self._ctrl_in_order = actuator is not None and np.array_equal(actuator.ravel(), np.arange(self.model.nu))
+        self._ctrl = self.data.ctrl.reshape(-1, 3) if self._ctrl_in_order else None  # a view of ctrl, (N, 3)
         key = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_KEY, "initial")
         mujoco.mj_resetDataKeyframe(self.model, self.data, key)
         self.disturbance = make_disturbance(
@@ -136,6 +139,8 @@ class Simulation:
         without motors (``physics.actuation = "callback"``), in the buffer the hydrodynamics callback applies."""
         if self.index.actuator is None:
             self.hydrodynamics.tau[:] = tau  # in place: the native callback holds this buffer's address
+        elif self._ctrl_in_order:  # the motors are ctrl 0 .. 3N - 1 in vessel order: one contiguous copy
+            self._ctrl[:] = tau
         else:
             self.data.ctrl[self.index.actuator] = tau
 

@@ -51,6 +51,11 @@ DIVERGENCE = ("non_finite_state", "non_finite_tau", "mujoco_warning", "mujoco_er
 _NO_Q0 = np.zeros(2)
 
 
+def _floats(a):
+    """``a`` as a C-contiguous float array (as it is, when it is one already: the environment's arrays are)."""
+    return a if type(a) is np.ndarray and a.dtype == np.float64 and a.flags.c_contiguous else np.ascontiguousarray(a, dtype=float)
+
+
 @dataclass
 class Verdict:
     name: str
@@ -162,8 +167,7 @@ class Monitor:
         direct = self.n < DIRECT_BELOW
         has_q0 = q0 is not None
         finite, dmin, i, j, link, k, largest = measure_step(
-            np.ascontiguousarray(eta, dtype=float), np.ascontiguousarray(nu, dtype=float),
-            np.ascontiguousarray(tau, dtype=float), q0 if has_q0 else _NO_Q0, has_q0, self._g, direct,
+            _floats(eta), _floats(nu), _floats(tau), q0 if has_q0 else _NO_Q0, has_q0, self._g, direct,
             -1.0 if self.r0 is None else float(self.r0), settled, half, self.first_entry, float(t),
             self.max_dist_settled, self.envelopes)
         if self.n > 1 and finite:
