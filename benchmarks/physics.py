@@ -88,7 +88,9 @@ def main() -> None:
             sims[actuation] = physics.Simulation(parse(doc))
         row = dict.fromkeys(sims, float("inf"))
         for _ in range(ROUNDS):
-            for actuation, sim in sims.items():
+            for actuation, sim in sims.items():  # from the initial keyframe each time, as above
+                m, d = sim.model, sim.data
+                mujoco.mj_resetDataKeyframe(m, d, mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "initial"))
                 sim.apply(np.tile([2.0, 0.3, 0.2], (n, 1)))
                 start = time.perf_counter()
                 sim.step(args.steps)

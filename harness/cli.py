@@ -325,7 +325,7 @@ def _cmd_convergence(args) -> int:
     print(f"scenario {scenario.name}: {scenario.duration:g} s, control period {scenario.physics.control_period:g} s, "
           f"bundled timestep {scenario.physics.timestep:g} s; reference {reference:g} s, tolerance {tolerance:g}",
           flush=True)
-    _, ref_fault, rows = convergence.study(scenario, args.timesteps, reference=reference,
+    _, ref_fault, rows = convergence.study(scenario, args.timesteps, reference=reference, tolerance=tolerance,
                                            progress=lambda line: print(line, flush=True))
     if ref_fault is not None:
         print(f"note: the reference run stopped on a fault ({ref_fault})")

@@ -64,7 +64,7 @@ def _compare(ref, result, timestep: float, wall: float) -> Row:
     return Row(timestep, position, heading, max(diffs, default=0.0), same, wall, fault)
 
 
-def study(scenario, timesteps=None, *, reference: float = REFERENCE, progress=None):
+def study(scenario, timesteps=None, *, reference: float = REFERENCE, tolerance: float = TOLERANCE, progress=None):
     """Run ``scenario`` at ``reference`` and at each of ``timesteps`` (default :func:`candidates`); return
     (reference wall time s, reference fault kind or None, [Row])."""
     from harness import runner
@@ -82,7 +82,7 @@ def study(scenario, timesteps=None, *, reference: float = REFERENCE, progress=No
         result = runner.execute(sc)
         row = _compare(ref, result, h, time.perf_counter() - start)
         rows.append(row)
-        say(format_row(row, TOLERANCE))
+        say(format_row(row, tolerance))
     return ref_wall, None if ref.fault is None else ref.fault.kind, rows
 
 

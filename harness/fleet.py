@@ -186,16 +186,21 @@ def fleet_spec(
         for i in range(len(eta)):
             prefix = f"{vessel_name(i)}/"
             for motor in motors:
-                _copy_attributes(motor, spec.add_actuator(name=prefix + motor.name, target=prefix + motor.target),
-                                 memo)
+                copy = spec.add_actuator(name=prefix + motor.name, target=prefix + motor.target)
+                _copy_attributes(motor, copy, memo)
+                for key in _PREFIXED:
+                    if getattr(motor, key):
+                        setattr(copy, key, prefix + getattr(motor, key))
     spec.add_key(name="initial", qpos=eta.ravel(), qvel=initial_qvel(eta, nu).ravel())
     return spec
 
 
-#: Attributes of MjSpec elements that are not copied: names (prefixed instead), references to other elements or
-#: objects, and alternative orientations (the quaternions they set are copied).
-_NOT_COPIED = frozenset({"name", "classname", "info", "plugin", "alt", "ialt", "target", "userdata", "frame",
-                         "parent", "id", "signature", "compiler"})
+#: Attributes of MjSpec elements that are not copied as they are: names and references to other elements (copied
+#: with the prefix instead), and objects of the spec itself. (``alt`` and ``ialt``, orientations written as euler,
+#: axisangle, xyaxes or zaxis, are copied: MjSpec turns them into quaternions only when it compiles.)
+_NOT_COPIED = frozenset({"name", "classname", "info", "plugin", "target", "refsite", "slidersite", "userdata",
+                         "frame", "parent", "id", "signature", "compiler"})
+_PREFIXED = ("refsite", "slidersite")  # references to a vessel's own sites, copied with its prefix
 
 
 def _copy_attributes(source, target, memo: dict) -> None:
@@ -220,11 +225,17 @@ def _copy_attributes(source, target, memo: dict) -> None:
 def _check_copyable(vessel) -> None:
     """Refuse a vessel MJCF with elements :func:`fleet_spec` does not copy (rather than drop them unsaid)."""
     lists = [(kind, getattr(vessel, kind)) for kind in ("sensors", "tendons", "equalities", "excludes", "pairs",
-                                                        "keys", "meshes", "materials", "textures")
+                                                        "keys", "meshes", "materials", "textures", "hfields", "skins",
+                                                        "flexes", "numerics", "texts", "tuples", "plugins")
              if hasattr(vessel, kind)]
+    world = vessel.worldbody
+    lists += [(f"worldbody {kind}", getattr(world, kind)) for kind in ("geoms", "sites", "joints", "cameras",
+                                                                          "lights", "frames")]
     lists += [(f"body {b.name}: {kind}", getattr(b, kind)) for b in vessel.bodies
               for kind in ("cameras", "lights", "frames")]
     extra = [kind for kind, items in lists if len(items)]
+    if vessel.compiler.degree:
+        extra.append('angles in degrees (the fleet is compiled with <compiler angle="radian"/>)')
     if extra:
         raise ValueError(f"the vessel MJCF has elements the fleet builder does not copy: {', '.join(extra)}")
 

@@ -52,6 +52,13 @@ def _build():
     ImportError or another exception on failure (the numpy path is used then)."""
     from harness import native_kernel
 
+    if tuple(native_kernel.compiled_layout()) != native_kernel.LAYOUT:  # a cache compiled for another layout
+        for compiled in (native_kernel.passive, native_kernel.apply, native_kernel.compiled_layout):
+            try:  # so that the next process compiles afresh
+                compiled._cache.flush()
+            except Exception:
+                pass
+        raise RuntimeError("numba's cached native callback has another registry layout: the numpy path runs")
     native_kernel.bind(_IREG.ctypes.data, _FREG.ctypes.data, _LAYOUT.ctypes.data)
     return native_kernel.passive
 

@@ -23,6 +23,21 @@ from harness.native import (CCOUNT, CLOG, COEF, CON_DIST, CON_G1, CON_G2, CON_OF
                             DD, DK, DKIND, DOF, D_PTR, MAX_SIMS, MBUF, MPOS, N, NCON_OFF, NF, NI, PERIOD, PSI,
                             QFRC, QPOS, QVEL, TAU, TIME_OFF)
 
+#: The registry's layout as this process defines it (in harness.native and harness.hydrodynamics). numba freezes
+#: these values into the code it caches and invalidates the cache only when this file changes, so
+#: :func:`compiled_layout` returns them as the (possibly cached) code has them, and :mod:`harness.native` refuses
+#: the native path when the two differ (a stale cache), rather than read the registry with another layout.
+LAYOUT = (MAX_SIMS, NI, NF, D_PTR, N, QPOS, QVEL, QFRC, MBUF, PSI, DOF, MPOS, COEF, TIME_OFF, DKIND, DA, DB, DC, DD,
+          DK, TAU, CLOG, CCOUNT, NCON_OFF, CON_OFF, CON_SIZE, CON_G1, CON_G2, CON_DIST, PERIOD, CONTACT_CAPACITY)
+
+
+@njit(cache=True)
+def compiled_layout():
+    """:data:`LAYOUT` as the compiled code has it."""
+    return (MAX_SIMS, NI, NF, D_PTR, N, QPOS, QVEL, QFRC, MBUF, PSI, DOF, MPOS, COEF, TIME_OFF, DKIND, DA, DB, DC, DD,
+            DK, TAU, CLOG, CCOUNT, NCON_OFF, CON_OFF, CON_SIZE, CON_G1, CON_G2, CON_DIST, PERIOD, CONTACT_CAPACITY)
+
+
 SLOTS = "cybership_native_slots"  # int64[3]: the addresses of the int registry, the float registry, the layout
 _slots = (ctypes.c_int64 * 3)()
 

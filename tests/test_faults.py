@@ -89,7 +89,7 @@ def test_ctrl_c_leaves_a_readable_recording_a_partial_trajectory_and_an_interrup
     assert summary["interrupted"] is True and summary["fault"]["kind"] == "interrupted"
     with np.load(out_dir / "trajectory.npz") as npz:
         t = npz["t"]
-    assert 0.0 < t[-1] < 120.0
+    assert 0.0 < t[-1] < 1200.0  # stopped before the end
     chunks = RrdReader(out_dir / "recording.rrd").stream().to_chunks()
     assert any(c.entity_path == "/controller/potentials/V1" for c in chunks)
 

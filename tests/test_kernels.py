@@ -98,13 +98,12 @@ from harness.resources import bundled_scenarios
 from harness import native_kernel, kernels
 from controllers import region_tracking_kernel
 result = runner.execute(load(bundled_scenarios()["paper_2014"]).with_duration(0.05))
+KERNELS = (kernels.observe_edges, kernels.measure_step, kernels.fleet_state, kernels.all_finite, kernels.any_nonzero,
+           region_tracking_kernel.step, native_kernel.compiled_layout)
 print(json.dumps({"backend": result.metrics["hydrodynamics_backend"],
                   "callback_hits": native_kernel.passive.cache_hits,
-                  "hits": {f.__name__: sum(f.stats.cache_hits.values()) for f in
-                           (kernels.observe_edges, kernels.measure_step, kernels.fleet_state,
-                            region_tracking_kernel.step)},
-                  "misses": {f.__name__: sum(f.stats.cache_misses.values()) for f in
-                             (kernels.observe_edges, kernels.measure_step, region_tracking_kernel.step)}}))
+                  "hits": {f.__name__: sum(f.stats.cache_hits.values()) for f in KERNELS},
+                  "misses": {f.__name__: sum(f.stats.cache_misses.values()) for f in KERNELS}}))
 """
 
 

@@ -78,6 +78,45 @@ def test_the_mjspec_fleet_a_run_compiles_is_the_pymjcf_fleet_byte_for_byte(tmp_p
         assert mjb(model) == mjb(mujoco.MjModel.from_xml_path(str(models_dir() / FLEET_FILE)))
 
 
+_ORIENTED_VESSEL = """<mujoco model="oriented"><compiler angle="radian"/><worldbody>
+  <body name="hull" simple="false" euler="0 0 0.3">
+    <joint name="x" type="slide" axis="1 0 0"/><joint name="y" type="slide" axis="0 1 0"/>
+    <joint name="yaw" type="hinge" axis="0 0 1" damping="0.5"/>
+    <inertial pos="0.05 0 0" mass="20" diaginertia="1.5 1.5 1.5"/>
+    <geom name="hull" type="box" size="0.6 0.15 0.05" euler="0 0 0.2" friction="0.5 0.01 0.001"/>
+    <site name="co" zaxis="1 0 0"/><site name="ref" pos="0.1 0 0" axisangle="0 0 1 0.4"/>
+  </body></worldbody>
+  <actuator><motor name="tau_X" site="co" gear="1 0 0 0 0 0"/><motor name="tau_Y" site="co" refsite="ref" gear="0 1 0 0 0 0"/>
+  <motor name="tau_N" site="co" gear="0 0 0 0 0 1"/></actuator></mujoco>"""
+
+
+def test_the_mjspec_fleet_copies_orientations_references_and_joint_options_as_pymjcf_does(tmp_path):
+    """Euler, zaxis and axis-angle orientations, a refsite and a joint's damping survive the copy (byte for byte)."""
+    from harness.fleet import build_fleet, fleet_spec, fleet_text
+
+    def mjb(model) -> bytes:
+        path = tmp_path / "m.mjb"
+        mujoco.mj_saveModel(model, str(path), None)
+        return path.read_bytes()
+
+    eta = np.array(PAPER_INITIAL_ETA[:3], float)
+    reference = mujoco.MjModel.from_xml_string(fleet_text(build_fleet(eta, vessel_source=_ORIENTED_VESSEL)))
+    model = fleet_spec(eta, vessel_source=_ORIENTED_VESSEL).compile()
+    assert np.abs(model.geom_quat[:, 3]).max() > 0.09  # the euler rotation is there
+    assert mjb(model) == mjb(reference)
+
+
+def test_the_mjspec_fleet_refuses_vessel_elements_it_would_not_copy():
+    from harness.fleet import fleet_spec
+
+    extra = _ORIENTED_VESSEL.replace("<worldbody>", '<worldbody><geom name="buoy" type="sphere" size="0.1"/>')
+    with pytest.raises(ValueError, match="worldbody geoms"):
+        fleet_spec(PAPER_INITIAL_ETA[:2], vessel_source=extra)
+    degrees = _ORIENTED_VESSEL.replace('<compiler angle="radian"/>', '<compiler angle="degree"/>')
+    with pytest.raises(ValueError, match="degrees"):
+        fleet_spec(PAPER_INITIAL_ETA[:2], vessel_source=degrees)
+
+
 def test_compiled_mass_and_inertia_equal_the_parameter_table(fleet_model):
     index = FleetIndex.from_model(fleet_model)
     assert index.n == len(PAPER_INITIAL_ETA) == 8

@@ -114,3 +114,18 @@ def test_both_paths_log_the_same_contacts_at_every_stage():
     np.testing.assert_allclose(logs["native"], logs["numpy"], rtol=0, atol=1e-12)
     times = np.unique(logs["native"][:, 0])
     assert np.any(np.isclose((times / 0.005) % 2, 1.0))  # half-step stage times: every RK4 stage is seen
+
+
+def test_a_cached_callback_compiled_for_another_registry_layout_is_refused(monkeypatch):
+    """numba freezes the registry's layout into its cache and sees changes only to native_kernel.py itself: a layout
+    changed elsewhere must send the run down the numpy path, not read the registry with the old offsets."""
+    from harness import native, native_kernel
+
+    assert tuple(native_kernel.compiled_layout()) == native_kernel.LAYOUT  # today's cache is today's layout
+    monkeypatch.setattr(native_kernel, "LAYOUT", native_kernel.LAYOUT[:-1] + (native_kernel.LAYOUT[-1] + 1,))
+    monkeypatch.setattr(native_kernel.passive._cache, "flush", lambda: None, raising=False)  # keep the real cache
+    monkeypatch.setattr(native_kernel.apply._cache, "flush", lambda: None, raising=False)
+    monkeypatch.setattr(native_kernel.compiled_layout._cache, "flush", lambda: None, raising=False)
+    monkeypatch.setattr(native, "_compiled", None)
+    with pytest.raises(RuntimeError, match="layout"):
+        native._build()

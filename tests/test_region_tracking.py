@@ -262,6 +262,7 @@ class _Both:
         assert self.a.compiled
         self.worst = {"tau": 0.0, "alpha": 0.0, "V1": 0.0, "P": 0.0, "W": 0.0}
         self.steps = 0
+        self.steps_with_pairs = 0  # control steps with a pair inside the danger radius (the collision terms act)
 
     def reset(self, n, h):
         self.a.reset(n, h)
@@ -271,15 +272,23 @@ class _Both:
         ta, tb = self.a.act(obs), self.b.act(obs)
         da, db = self.a.diagnostics, self.b.diagnostics
         w = self.worst
-        w["tau"] = max(w["tau"], float(np.abs(ta - tb).max()))
-        w["alpha"] = max(w["alpha"], float(np.abs(da.alpha - db.alpha).max()))
-        w["V1"] = max(w["V1"], abs(da.V1 - db.V1))
-        assert np.array_equal(da.pairs, db.pairs) and np.array_equal(da.links, db.links)
-        w["P"] = max(w["P"], float(np.abs(da.P_i0 - db.P_i0).max()),
-                     float(np.abs(da.P_ij - db.P_ij).max(initial=0.0)), float(np.abs(da.Q_ij - db.Q_ij).max(initial=0.0)))
+
+        def worst(key, *differences):  # a NaN anywhere is the worst difference there is
+            for d in differences:
+                d = np.abs(np.asarray(d, float))
+                w[key] = max(w[key], np.inf if np.isnan(d).any() else float(d.max(initial=0.0)))
+
+        worst("tau", ta - tb)
+        worst("alpha", da.alpha - db.alpha)
+        worst("V1", da.V1 - db.V1)
+        for name in ("pairs", "links"):
+            a, b = getattr(da, name), getattr(db, name)
+            assert np.array_equal(np.zeros((0, 2)) if a is None else a, np.zeros((0, 2)) if b is None else b)
+        worst("P", da.P_i0 - db.P_i0, (da.P_ij if da.P_ij is not None else []) - np.asarray(db.P_ij if db.P_ij is not None else []),
+              (da.Q_ij if da.Q_ij is not None else []) - np.asarray(db.Q_ij if db.Q_ij is not None else []))
         if self.a.gains.network:
-            w["W"] = max(w["W"], float(np.abs(self.a.W - self.b.W).max()),
-                         float(np.abs(da.w_norm - db.w_norm).max()))
+            worst("W", self.a.W - self.b.W, da.w_norm - db.w_norm)
+        self.steps_with_pairs += int(da.pairs is not None and len(da.pairs) > 0)
         self.steps += 1
         return ta
 
@@ -303,4 +312,5 @@ def test_the_compiled_law_equals_the_numpy_reference_along_a_closed_loop_run(nam
     result = runner.execute(scenario, both)
     assert result.fault is None and both.steps == 4001
     assert all(v <= 1e-12 for v in both.worst.values()), both.worst
+    assert both.steps_with_pairs >= 10, both.steps_with_pairs  # the collision potentials were exercised
     assert both.a.p.variant == keywords.get("potentials", "smooth")
