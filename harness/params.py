@@ -132,6 +132,27 @@ class VesselParameters:
         return rows
 
 
+#: The coefficients each factor of a scenario's ``[truth]`` section scales (truth-model mismatch).
+MISMATCH_GROUPS = {
+    "mass": ("m", "I_z"),  # the rigid body: m and the yaw inertia about CO (so I_z - m x_g^2 scales too)
+    "added_mass": ("X_udot", "Y_vdot", "Y_rdot", "N_vdot", "N_rdot"),  # every coefficient of M_A
+    "linear_damping": ("X_u", "Y_v", "Y_r", "N_v", "N_r"),
+    "nonlinear_damping": ("X_absu_u", "X_uuu", "Y_absv_v", "Y_absr_v", "Y_absv_r", "Y_absr_r", "N_absv_v",
+                          "N_absr_v", "N_absv_r", "N_absr_r"),  # every other damping coefficient
+}
+
+
+def mismatched(params: VesselParameters, factors: dict) -> VesselParameters:
+    """The truth model with the coefficients of each group of :data:`MISMATCH_GROUPS` multiplied by its factor
+    (``factors``: group -> factor; a missing group, or a factor of 1, leaves it as it is). The controller's nominal
+    model is not this: it stays the table's (the point of a mismatch)."""
+    changes = {}
+    for group, factor in factors.items():
+        if factor != 1.0:
+            changes.update({name: getattr(params, name) * float(factor) for name in MISMATCH_GROUPS[group]})
+    return params.replace(**changes) if changes else params
+
+
 CYBERSHIP2 = VesselParameters()
 """The CyberShip II parameter table used by the truth model (see the module docstring for its source)."""
 

@@ -18,10 +18,18 @@ from harness.disturbances import make_disturbance
 from harness.fleet import FleetIndex, fleet_spec
 from harness.kernels import any_nonzero, fleet_state
 from harness.kinematics import to_body
-from harness.params import MODELS, VesselParameters
+from harness.params import MODELS, VesselParameters, mismatched
 
 if TYPE_CHECKING:
     from harness.scenario import Scenario
+
+
+def truth_parameters(scenario, params: VesselParameters | None = None) -> VesselParameters:
+    """The truth model's vessel table: ``params`` (an override) or the scenario's ``fleet.model`` table, with the
+    scenario's ``[truth]`` factors applied (:func:`harness.params.mismatched`). The controller's nominal model is
+    the table without them (:func:`harness.registry.context_for`)."""
+    base = params if params is not None else MODELS[scenario.fleet.model]
+    return mismatched(base, getattr(scenario, "truth", {}))
 
 
 _NO_CONTACTS = np.zeros((0, 4))  # empty, so never written: shared
@@ -53,9 +61,10 @@ def check_options(model) -> None:
 
 
 def compile_model(scenario, params: VesselParameters | None = None) -> "mujoco.MjModel":
-    """The scenario's fleet as a compiled ``MjModel``: its vessels at their initial state (keyframe ``initial``), its
-    timestep and integrator, and contacts disabled when ``physics.contacts`` is false."""
-    params = params if params is not None else MODELS[scenario.fleet.model]
+    """The scenario's fleet as a compiled ``MjModel``: its vessels (the truth model, :func:`truth_parameters`, from
+    ``params`` or the scenario's table) at their initial state (keyframe ``initial``), its timestep and integrator,
+    and contacts disabled when ``physics.contacts`` is false."""
+    params = truth_parameters(scenario, params)
     ph = scenario.physics
     model = fleet_spec(scenario.fleet.initial_eta, scenario.fleet.initial_nu, params, timestep=ph.timestep,
                        integrator=ph.integrator, actuators=ph.actuation == "actuators").compile()
@@ -73,9 +82,9 @@ class Simulation:
 
     def __init__(self, scenario: Scenario, params: VesselParameters | None = None, *, model=None):
         self.scenario = scenario
-        self.params = params if params is not None else MODELS[scenario.fleet.model]
+        self.params = truth_parameters(scenario, params)
         ph = scenario.physics
-        self.model = model if model is not None else compile_model(scenario, self.params)
+        self.model = model if model is not None else compile_model(scenario, params)  # it applies [truth] itself
         check_options(self.model)
         self.data = mujoco.MjData(self.model)
         self.index = FleetIndex.from_model(self.model)

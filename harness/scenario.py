@@ -45,7 +45,7 @@ BUNDLED_KINDS = ("open_loop", "region_tracking", "backstepping")
 OPEN_LOOP = "open_loop"  # the one bundled kind that does not close the loop: the paper's conditions do not apply
 NEEDS_TARGET = ("region_tracking", "backstepping")  # bundled kinds whose factories need target_radius
 DISTURBANCE_KINDS = ("none", "constant", "sinusoidal", "gauss_markov")
-SECTIONS = ("physics", "fleet", "target", "controller", "disturbance", "verdicts")
+SECTIONS = ("physics", "fleet", "truth", "target", "controller", "disturbance", "verdicts")
 REQUIRED_SECTIONS = ("fleet", "controller")
 
 _OL = ("controller.kind", ("open_loop",))
@@ -155,6 +155,14 @@ FIELDS: tuple[Field, ...] = (
     Field("controller.rbf_width", "float", _G.rbf_width, "-", "RBF width, in units of Z", positive=True, when=_NN),
     Field("controller.velocity_scale", "vec3", _G.velocity_scale, "m/s, m/s, rad/s",
           "normalisation of the network input Z = nu / velocity_scale", when=_NN),
+    Field("truth.mass", "float", 1.0, "-", "factor on m and I_z of the truth model's rigid body (the controller's "
+          "nominal model stays the parameter table's)", positive=True),
+    Field("truth.added_mass", "float", 1.0, "-", "factor on every added-mass coefficient of the truth model (M_A)",
+          nonnegative=True),
+    Field("truth.linear_damping", "float", 1.0, "-", "factor on the truth model's X_u, Y_v, Y_r, N_v, N_r",
+          nonnegative=True),
+    Field("truth.nonlinear_damping", "float", 1.0, "-", "factor on every other damping coefficient of the truth model",
+          nonnegative=True),
     Field("verdicts.settle_time", "float", 30.0, "s",
           "region_tracking and bounded are judged from this time on; a run that ends before it leaves region_tracking "
           "out", nonnegative=True),
@@ -253,6 +261,8 @@ class Scenario:
     disturbance: Section
     verdicts: dict = field(default_factory=lambda: {"settle_time": 30.0, "region_tolerance": 0.1, "bound": 1e9,
                                                     "growth_factor": 2.0, "growth_window": 30.0})
+    truth: dict = field(default_factory=lambda: {"mass": 1.0, "added_mass": 1.0, "linear_damping": 1.0,
+                                                 "nonlinear_damping": 1.0})  # factors on the truth model ([truth])
     source: str | None = None
     warnings: tuple[str, ...] = ()  # problems that do not stop a run (Assumption 5 at the danger radius)
 
@@ -398,6 +408,7 @@ def _assemble(values: dict, problems: list[str], source, default_name) -> Scenar
         disturbance=section("disturbance"),
         verdicts={k: v[f"verdicts.{k}"] for k in ("settle_time", "region_tolerance", "bound", "growth_factor",
                                                    "growth_window")},
+        truth={k: v[f"truth.{k}"] for k in ("mass", "added_mass", "linear_damping", "nonlinear_damping")},
         source=source,
         warnings=tuple(warnings),
     )

@@ -63,7 +63,8 @@ def integrate(eta0, nu0, segments, duration, disturbance=lambda t: np.zeros(3), 
     return state
 
 
-def single_vessel_scenario(eta0, nu0, segments, duration, *, timestep=0.01, integrator="RK4", disturbance=None):
+def single_vessel_scenario(eta0, nu0, segments, duration, *, timestep=0.01, integrator="RK4", disturbance=None,
+                           truth=None):
     """A one-vessel open-loop scenario document, parsed."""
     doc = {
         "name": "reference-case",
@@ -74,4 +75,6 @@ def single_vessel_scenario(eta0, nu0, segments, duration, *, timestep=0.01, inte
     }
     if disturbance is not None:
         doc["disturbance"] = disturbance
+    if truth is not None:
+        doc["truth"] = dict(truth)
     return parse(doc)

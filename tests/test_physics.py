@@ -161,3 +161,50 @@ def test_the_linearisation_is_that_of_the_independent_equations(backend):
     assert sim.time == 0.0
     assert sim.model.opt.integrator == int(__import__("mujoco").mjtIntegrator.mjINT_RK4)
     sim.close()
+
+
+# The coefficients of each [truth] factor, written out here from the issue's definition (not imported from the
+# harness): m and I_z; every added-mass coefficient; the linear damping; every other damping coefficient.
+_TRUTH_GROUPS = {
+    "mass": ("m", "I_z"),
+    "added_mass": ("X_udot", "Y_vdot", "Y_rdot", "N_vdot", "N_rdot"),
+    "linear_damping": ("X_u", "Y_v", "Y_r", "N_v", "N_r"),
+    "nonlinear_damping": ("X_absu_u", "X_uuu", "Y_absv_v", "Y_absr_v", "Y_absv_r", "Y_absr_r", "N_absv_v",
+                          "N_absr_v", "N_absv_r", "N_absr_r"),
+}
+
+
+@pytest.mark.parametrize("factors", [{"mass": 1.3}, {"added_mass": 0.5}, {"linear_damping": 0.7},
+                                     {"nonlinear_damping": 1.6},
+                                     {"mass": 0.8, "added_mass": 1.4, "linear_damping": 1.3, "nonlinear_damping": 0.6}])
+def test_a_mismatched_truth_model_is_the_independent_integration_of_its_scaled_coefficients(factors):
+    """[truth] factors scale the truth model: MuJoCo agrees with eqs. (1)-(2) integrated with the scaled table (to
+    1e-5 m over 30 s), and not with the unscaled one; the controller's nominal model stays the table's."""
+    from harness.params import CYBERSHIP2
+    from harness.registry import context_for
+
+    case = CASES["moving_start_rotated"]
+    force = case["force"]
+    scenario = single_vessel_scenario(case["eta0"], case["nu0"], case["segments"], DURATION,
+                                      disturbance={"kind": "constant", "force": list(force)}, truth=factors)
+    trajectory, sim = runner.run(scenario)
+    scaled = CYBERSHIP2.replace(**{name: getattr(CYBERSHIP2, name) * f for group, f in factors.items()
+                                   for name in _TRUTH_GROUPS[group]})
+    ref = integrate(case["eta0"], case["nu0"], case["segments"], DURATION, lambda t: np.asarray(force, float), p=scaled)
+    unscaled = integrate(case["eta0"], case["nu0"], case["segments"], DURATION, lambda t: np.asarray(force, float))
+    final = trajectory.eta[-1, 0]
+    assert np.linalg.norm(final[:2] - ref[:2]) < POSITION_TOLERANCE
+    assert abs(final[2] - ref[2]) < HEADING_TOLERANCE
+    assert np.linalg.norm(final[:2] - unscaled[:2]) > 1e-3  # the factors changed the motion
+    np.testing.assert_array_equal(sim.params.mass_matrix, scaled.mass_matrix)
+    np.testing.assert_array_equal(context_for(scenario).nominal.mass_matrix, CYBERSHIP2.mass_matrix)
+
+
+def test_truth_factors_are_validated_with_their_key_paths():
+    from harness.scenario import ScenarioError
+
+    case = CASES["turning_manoeuvre"]
+    for truth, key in (({"mass": 0.0}, "truth.mass"), ({"linear_damping": -1.0}, "truth.linear_damping"),
+                       ({"viscosity": 1.0}, "truth.viscosity")):
+        with pytest.raises(ScenarioError, match=key.replace(".", "[.]")):
+            single_vessel_scenario(case["eta0"], case["nu0"], case["segments"], 1.0, truth=truth)
