@@ -103,6 +103,7 @@ class Run:
     values: dict
     text: str
     refused: str | None = None
+    seed: int = 0  # the seed of the run's random processes
 
 
 def load(path) -> Campaign:
@@ -348,7 +349,7 @@ def columns(row: dict) -> dict:
     for key, value in row.items():
         arr = np.asarray(value)
         if arr.ndim == 0:
-            out[key] = value.item() if isinstance(value, np.generic) else value
+            out[key] = arr.item() if isinstance(value, (np.ndarray, np.generic)) else value
         else:
             for idx in np.ndindex(arr.shape):
                 out[key + "".join(f"[{i}]" for i in idx)] = float(arr[idx])
@@ -373,5 +374,5 @@ def expand(campaign: Campaign) -> list[Run]:
             parse(document, source=f"{campaign.name} run {k}")
         except ScenarioError as exc:
             refused = "; ".join(exc.problems)
-        runs.append(Run(k, run_id, columns(row), text, refused))
+        runs.append(Run(k, run_id, columns(row), text, refused, int(document.get("seed", 0))))
     return runs

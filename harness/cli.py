@@ -64,6 +64,12 @@ def _parser() -> argparse.ArgumentParser:
                       help="largest position difference (m) and margin difference allowed (default 1e-4)")
     conv.add_argument("--duration", type=float, metavar="S", help="override the scenario's duration (s)")
     conv.add_argument("--vessels", type=int, metavar="N", help="fleet size, for scenarios with a fleet.lattice")
+    camp = sub.add_parser("campaign", help="run a campaign file's runs on Dask and write their table and statistics")
+    camp.add_argument("file", type=Path, help="a campaign file (see the README's Campaigns)")
+    camp.add_argument("--out", type=Path, required=True, help="output folder")
+    camp.add_argument("--workers", type=int, metavar="N", help="local worker processes (default: one per core)")
+    camp.add_argument("--scheduler", metavar="ADDRESS", help="run on an existing Dask cluster (tcp://host:port)")
+    camp.add_argument("--resume", action="store_true", help="finish a campaign that was interrupted in --out")
     sub.add_parser("scenarios", help="list the bundled scenarios")
     sub.add_parser("controllers", help="list the registered controllers (entry-point group "
                    "cybership_harness.controllers)")
@@ -335,6 +341,44 @@ def _cmd_convergence(args) -> int:
     return EXIT_OK
 
 
+def _cmd_campaign(args) -> int:
+    from harness import campaign as campaign_mod
+    from harness import engine
+    from harness.runner import sigint_flag
+
+    if args.workers is not None and args.workers < 1:
+        raise InputError(f"--workers: expected an integer >= 1, got {args.workers}")
+    if args.workers is not None and args.scheduler is not None:
+        raise InputError("--workers: not with --scheduler (the cluster has its own workers)")
+    spec = campaign_mod.load(args.file)
+    out = args.out
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out}: exists and is not a folder")
+    if (out / "results.parquet").exists() and not args.resume:
+        raise InputError(f"--out {out}: holds an earlier campaign; pass --resume to finish it")
+    out.mkdir(parents=True, exist_ok=True)
+    print(f"campaign {spec.name}: {spec.runs} runs of {spec.scenario.name} ({spec.sampler}, seed {spec.seed})",
+          flush=True)
+    try:
+        with sigint_flag() as interrupted:
+            stats = engine.execute(spec, out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
+                                   progress=lambda line: print(line, file=sys.stderr, flush=True),
+                                   interrupted=interrupted)
+    except engine.ResumeMismatch as exc:
+        raise InputError(str(exc)) from None
+    overall = stats.get("overall")
+    print(f"{stats['done']} done, {stats['refused']} refused, {stats['failed']} failed")
+    for name, v in stats["verdicts"].items():
+        print(f"{name}: {v['passed']}/{v['of']} passed ({100 * v['rate']:.1f} %, 95 % CI "
+              f"{100 * v['ci95'][0]:.1f}-{100 * v['ci95'][1]:.1f} %); margin min {v['margin']['min']:+.3f}, "
+              f"median {v['margin']['median']:+.3f}")
+    if overall:
+        print(f"every claim held in {overall['passed']}/{overall['of']} runs; wrote {out}/results.parquet, "
+              f"{out}/campaign.json")
+    finished = stats["done"] + stats["failed"] + stats["refused"] == stats["runs"]
+    return EXIT_OK if finished and overall and overall["passed"] == overall["of"] else EXIT_FAILED
+
+
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
     if args.command == "run":
@@ -351,7 +395,7 @@ def _dispatch(args) -> int:
     try:
         return {"run": _cmd_run, "plot": _cmd_plot, "scenarios": _cmd_scenarios, "fields": _cmd_fields,
                 "models": _cmd_models, "controllers": _cmd_controllers,
-                "convergence": _cmd_convergence}[
+                "convergence": _cmd_convergence, "campaign": _cmd_campaign}[
             args.command
         ](args)
     except ScenarioError as exc:
