@@ -102,3 +102,56 @@ def test_resume_refuses_another_campaigns_folder_and_bad_input_is_one_line(small
     err = capsys.readouterr().err
     assert "made from a different campaign" in err and "--resume" in err and "vary[0].high: must be >= low" in err
     assert "Traceback" not in err and not (tmp_path / "x" / "results.parquet").exists()
+
+
+def test_a_worker_killed_mid_campaign_costs_a_retry_not_a_run(tmp_path):
+    """A real `dask scheduler` and two `dask worker` processes on 127.0.0.1; one worker (with its nanny) is killed
+    with SIGKILL once runs are finishing: the campaign completes on the other, every run present exactly once."""
+    import signal
+    import time
+
+    path = tmp_path / "c.toml"
+    path.write_text(SMALL.replace("runs = 6", "runs = 10").replace("duration = 3.0", "duration = 8.0"))
+    env = dict(os.environ, MUJOCO_GL="egl", DASK_DISTRIBUTED__WORKER__DAEMON="False")
+    bindir = os.path.dirname(sys.executable)
+    scheduler_file = tmp_path / "scheduler.json"
+    procs = []
+
+    def start(*cmd):
+        proc = subprocess.Popen([os.path.join(bindir, "dask"), *cmd], env=env, cwd=tmp_path, start_new_session=True,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        procs.append(proc)
+        return proc
+
+    try:
+        start("scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard", "--scheduler-file",
+              str(scheduler_file))
+        for _ in range(300):  # bounded: 30 s for the scheduler to write its address
+            if scheduler_file.exists() and scheduler_file.read_text().strip():
+                break
+            time.sleep(0.1)
+        address = json.loads(scheduler_file.read_text())["address"]
+        assert address.startswith("tcp://127.0.0.1:")
+        workers = [start("worker", address, "--nthreads", "1", "--nworkers", "1", "--no-dashboard", "--host",
+                         "127.0.0.1") for _ in range(2)]
+        out = tmp_path / "out"
+        campaign_proc = subprocess.Popen([sys.executable, "-m", "harness.cli", "campaign", str(path), "--out", str(out),
+                                          "--scheduler", address], env=env, stdout=subprocess.PIPE,
+                                         stderr=subprocess.PIPE, text=True)
+        killed = False
+        for line in campaign_proc.stderr:  # the progress lines; bounded by the campaign's end
+            if not killed and line.startswith("runs 2/"):
+                os.killpg(workers[0].pid, signal.SIGKILL)  # the worker and its nanny
+                killed = True
+        campaign_proc.wait(timeout=600)
+        assert killed and campaign_proc.returncode in (0, 1), campaign_proc.stdout.read()
+        table = pq.read_table(out / "results.parquet").to_pylist()
+        assert sorted(r["index"] for r in table) == list(range(10))  # every run exactly once
+        assert all(r["status"] == "done" for r in table), [r["fault"] for r in table]
+    finally:
+        for proc in procs:
+            try:
+                os.killpg(proc.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            proc.wait(timeout=30)
