@@ -10,7 +10,8 @@
 5. the physics step (benchmarks/physics.py): bare MuJoCo against native and numpy hydrodynamics, and the motors'
    site transmissions against the callback actuation;
 6. the controller per control step for N = 8 ... 2048 (benchmarks/controller.py);
-7. the recording's cost (benchmarks/recording.py).
+7. the recording's cost (benchmarks/recording.py);
+8. campaign throughput on 1 and 2 workers, and a 1000-run campaign extrapolated (benchmarks/campaign.py).
 
 Ratios are measured side by side in this run, on this machine (it is shared and drifts by up to 2x within an hour).
 """
@@ -153,6 +154,8 @@ def main() -> None:
     subprocess.run([sys.executable, str(HERE / "controller.py"), "--repeat", "10"], check=True)
     section("7. recording (benchmarks/recording.py)")
     subprocess.run([sys.executable, str(HERE / "recording.py")], check=True)
+    section("8. campaign throughput (benchmarks/campaign.py)")
+    subprocess.run([sys.executable, str(HERE / "campaign.py")], check=True)
 
 
 if __name__ == "__main__":
