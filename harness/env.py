@@ -209,7 +209,8 @@ class FleetEnv:
         self.timing = {"physics": 0.0, "observations": 0.0}
         self._points = self._sim.contact_points() if self._sim.hull_contacts() else _NO_POINTS
         self._contacts(self._sim.take_contacts())
-        self._read_state(0.0)
+        eta, nu, _ = self._sim.state()
+        self._read_state(0.0, eta, nu)
         return self._obs
 
     def step(self, tau) -> Observations:
@@ -331,10 +332,8 @@ class FleetEnv:
     def __exit__(self, *exc) -> None:
         self.close()
 
-    def _read_state(self, t: float, eta=None, nu=None) -> None:
-        sim = self._sim
-        self._eta = sim.eta() if eta is None else eta
-        self._nu = sim.nu() if nu is None else nu
+    def _read_state(self, t: float, eta: np.ndarray, nu: np.ndarray) -> None:
+        self._eta, self._nu = eta, nu
         self._tstate = self._targets.state(self._k) if self._target is not None else None
         c0 = time.perf_counter()
         self._obs = self._info.observe(t, self._eta, self._nu, self._tstate)

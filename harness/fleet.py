@@ -119,9 +119,7 @@ def build_fleet(
     ``mjcf.RootElement``.
     """
     mjcf = _pymjcf()
-    eta = _as_rows(initial_eta)
-    nu = np.zeros_like(eta) if initial_nu is None else _as_rows(initial_nu, len(eta))
-    source = _vessel_source(params, vessel_source)
+    eta, nu, source = _inputs(initial_eta, initial_nu, params, vessel_source)
 
     arena = mjcf.RootElement(model=model_name)
     arena.compiler.angle = "radian"
@@ -165,9 +163,8 @@ def fleet_spec(
     """
     import mujoco
 
-    eta = _as_rows(initial_eta)
-    nu = np.zeros_like(eta) if initial_nu is None else _as_rows(initial_nu, len(eta))
-    vessel = mujoco.MjSpec.from_string(_vessel_source(params, vessel_source))
+    eta, nu, source = _inputs(initial_eta, initial_nu, params, vessel_source)
+    vessel = mujoco.MjSpec.from_string(source)
     _check_copyable(vessel)
     spec = mujoco.MjSpec()
     spec.modelname = model_name
@@ -254,12 +251,18 @@ def _copy_body(body, parent, prefix: str, memo: dict) -> None:
         _copy_body(child, copy, prefix, memo)
 
 
-def _vessel_source(params: VesselParameters, vessel_source: str | None) -> str:
+def _inputs(initial_eta, initial_nu, params: VesselParameters, vessel_source: str | None):
+    """What both builders start from: eta (N, 3), nu (N, 3) (zero by default) and the vessel MJCF text (the given
+    one, else the packaged ``cybership2.xml`` for the default table, else :func:`vessel_xml` of ``params``)."""
+    eta = _as_rows(initial_eta)
+    nu = np.zeros_like(eta) if initial_nu is None else _as_rows(initial_nu, len(eta))
     if vessel_source is not None:
-        return vessel_source
-    if params == CYBERSHIP2:
-        return (models_dir() / VESSEL_FILE).read_text()
-    return vessel_xml(params)
+        source = vessel_source
+    elif params == CYBERSHIP2:
+        source = (models_dir() / VESSEL_FILE).read_text()
+    else:
+        source = vessel_xml(params)
+    return eta, nu, source
 
 
 def _pymjcf():

@@ -1,7 +1,8 @@
 """Eq. (1) of Sun & Ge (2014), eta_dot = R(psi) nu: the rotation between a vessel's body frame and the earth frame.
 
 The harness's one place for R(psi) (the controllers have their own, in :mod:`controllers.base`, since they import
-nothing of the harness; the compiled callback in :mod:`harness.native` writes it out in its loop). ``c`` and ``s``
+nothing of the harness; the compiled callback in :mod:`harness.native_kernel` and the state read in
+:func:`harness.kernels.fleet_state` write it out in their loops). ``c`` and ``s``
 are cos(psi) and sin(psi), broadcast against the leading axes of ``v``; the last axis of ``v`` holds x, y and,
 when it has a third entry, the yaw component, which the rotation leaves as it is.
 """
