@@ -3,13 +3,21 @@
 Prints runs per minute for each, the scaling efficiency (the 2-worker rate over twice the 1-worker rate; goal
 >= 0.9) and the time a 1000-run campaign would take at the 2-worker rate (goal <= 15 min), extrapolated from the
 measured slope: the rate is taken between the first and the last finished run, so the cluster's start-up cancels.
-Usage: python benchmarks/campaign.py [--runs 8]
+
+The machine's speed drifts by up to 2x within minutes, so the measurements are interleaved, in ``--reps``
+rounds of: plain processes (1, then 2 in parallel, each running the scenario in a loop: the ceiling that the
+hardware allows), then the campaign on 1 and on 2 workers. Ratios are taken within a round, and the medians over
+rounds are reported.
+Usage: python benchmarks/campaign.py [--runs 8] [--reps 3]
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import statistics
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -28,6 +36,26 @@ low = 0.9
 high = 1.1
 """
 
+LOOP = """
+import sys, time
+from harness import engine
+from harness.resources import bundled_scenarios
+text = bundled_scenarios()["paper_2014"].read_text()
+engine.run_text(text)  # warm: numba's cache loaded, the model built once
+start = time.perf_counter()
+for _ in range({runs}):
+    engine.run_text(text)
+print(time.perf_counter() - start)
+"""
+
+
+def plain(runs: int, processes: int) -> float:
+    """Runs per minute of ``processes`` plain Python processes side by side, each running ``runs`` runs."""
+    procs = [subprocess.Popen([sys.executable, "-c", LOOP.format(runs=runs)], stdout=subprocess.PIPE, text=True)
+             for _ in range(processes)]
+    walls = [float(p.communicate(timeout=1200)[0].split()[-1]) for p in procs]
+    return sum(runs / w for w in walls) * 60.0
+
 
 def rate(runs: int, workers: int) -> tuple[float, float]:
     """(runs per minute between the first and the last finished run, wall time of the whole campaign in s)."""
@@ -38,22 +66,46 @@ def rate(runs: int, workers: int) -> tuple[float, float]:
         path.write_text(CAMPAIGN.format(runs=runs))
         spec = campaign.load(path)
         stamps = []
+
+        class Stamps:  # the progress display: a time stamp per finished run
+            def __init__(self, total):
+                pass
+
+            def update(self, passed):
+                stamps.append(time.perf_counter())
+
+            def note(self, text):
+                pass
+
+            def clear(self):
+                pass
+
         start = time.perf_counter()
-        engine.execute(spec, Path(tmp), workers=workers, progress=lambda line: stamps.append(time.perf_counter()))
+        engine.execute(spec, Path(tmp), workers=workers, record="none", progress=Stamps)
         wall = time.perf_counter() - start
     return (len(stamps) - 1) / (stamps[-1] - stamps[0]) * 60.0, wall
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--runs", type=int, default=8)
+    ap.add_argument("--runs", type=int, default=8, help="runs per worker in each measurement")
+    ap.add_argument("--reps", type=int, default=3, help="interleaved rounds")
     args = ap.parse_args()
-    one, wall1 = rate(args.runs, 1)
-    two, wall2 = rate(2 * args.runs, 2)
-    print(f"paper_2014 (120 s) campaign: 1 worker {one:.1f} runs/min ({args.runs} runs, {wall1:.1f} s wall); "
-          f"2 workers {two:.1f} runs/min ({2 * args.runs} runs, {wall2:.1f} s wall)")
-    print(f"scaling efficiency {two / (2 * one):.2f} (goal >= 0.9); 1000 runs at the 2-worker rate: "
-          f"{1000 / two:.1f} min (goal <= 15 min)")
+    rounds = []
+    for rep in range(args.reps):
+        r = {"plain1": plain(args.runs, 1), "plain2": plain(args.runs, 2)}
+        r["one"], _ = rate(args.runs, 1)
+        r["two"], r["wall2"] = rate(2 * args.runs, 2)
+        rounds.append(r)
+        print(f"round {rep + 1}: plain processes 1: {r['plain1']:.1f}, 2: {r['plain2']:.1f} runs/min; campaign "
+              f"1 worker {r['one']:.1f}, 2 workers {r['two']:.1f} runs/min", flush=True)
+    med = lambda f: statistics.median(f(r) for r in rounds)  # noqa: E731
+    print(f"paper_2014 (120 s) campaign, medians of {args.reps} interleaved rounds: 1 worker {med(lambda r: r['one']):.1f} "
+          f"runs/min, 2 workers {med(lambda r: r['two']):.1f} runs/min ({2 * args.runs} runs a round)")
+    print(f"scaling efficiency {med(lambda r: r['two'] / (2 * r['one'])):.2f} (goal >= 0.9); plain processes' "
+          f"{med(lambda r: r['plain2'] / (2 * r['plain1'])):.2f} (the hardware's); 2 workers against 2 plain "
+          f"processes {med(lambda r: r['two'] / r['plain2']):.2f}")
+    print(f"1000 runs at the 2-worker rate: {med(lambda r: 1000 / r['two']):.1f} min (goal <= 15 min)")
 
 
 if __name__ == "__main__":

@@ -317,11 +317,21 @@ def samples(campaign: Campaign) -> list[dict]:
     return out
 
 
-def run_document(campaign: Campaign, row: dict) -> dict:
-    """The complete scenario document of one run: the campaign's scenario with the row's values applied."""
+def run_document(campaign: Campaign, row: dict, controller: str | None = None) -> dict:
+    """The complete scenario document of one run: the campaign's scenario with the row's values applied, and with
+    ``controller`` (``compare``: a registered name or ``package.module:callable``) in place of the file's. A python
+    controller's ``controller.path`` is made absolute (relative to the scenario file), so that the run's text runs
+    in any worker's folder."""
     import copy
 
+    from harness.scenario import with_controller
+
     document = copy.deepcopy(campaign.document)
+    if controller is not None:
+        document = with_controller(document, controller)
+    table = document.get("controller")
+    if isinstance(table, dict) and isinstance(table.get("path"), list):
+        table["path"] = [str((Path(campaign.scenario).parent / p).resolve()) for p in table["path"]]
     if campaign.duration is not None:
         document["duration"] = campaign.duration
     for key, value in row.items():
@@ -356,15 +366,16 @@ def columns(row: dict) -> dict:
     return out
 
 
-def expand(campaign: Campaign) -> list[Run]:
-    """Every run of the campaign, each validated by the scenario rules (a refused one says which rule)."""
+def expand(campaign: Campaign, controller: str | None = None) -> list[Run]:
+    """Every run of the campaign, each validated by the scenario rules (a refused one says which rule); with
+    ``controller``, every run with that controller in place of the scenario file's (the same samples)."""
     import tomli_w
 
     from harness.scenario import parse
 
     runs = []
     for k, row in enumerate(samples(campaign)):
-        document = run_document(campaign, row)
+        document = run_document(campaign, row, controller)
         body = tomli_w.dumps({key: value for key, value in document.items() if key != "name"})
         run_id = hashlib.sha256(body.encode()).hexdigest()[:12]
         document["name"] = document["name"].format(id=run_id)

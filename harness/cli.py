@@ -51,6 +51,8 @@ def _parser() -> argparse.ArgumentParser:
                      "change when any vessel outside G_i and H_i(t) changes state")
     run.add_argument("--check-steps", type=int, metavar="K", default=None,
                      help=f"control steps the information-structure check samples (default {_check_steps()})")
+    run.add_argument("--junit", type=Path, metavar="FILE", help="also write the verdicts as JUnit XML (a test case "
+                     "per verdict) for CI systems")
     plot = sub.add_parser("plot", help="write PNG figures of a run, like Figs. 4-6 of the paper (needs matplotlib)")
     plot.add_argument("run_dir", type=Path, help="the folder of a run (holds trajectory.npz and scenario.toml)")
     conv = sub.add_parser("convergence", help="the timestep convergence study: a scenario at coarser timesteps "
@@ -70,6 +72,23 @@ def _parser() -> argparse.ArgumentParser:
     camp.add_argument("--workers", type=int, metavar="N", help="local worker processes (default: one per core)")
     camp.add_argument("--scheduler", metavar="ADDRESS", help="run on an existing Dask cluster (tcp://host:port)")
     camp.add_argument("--resume", action="store_true", help="finish a campaign that was interrupted in --out")
+    camp.add_argument("--record", choices=("worst", "all", "none"), default="worst",
+                      help="which runs get a recording.rrd in runs/<id>/ (default: worst, the 3 of smallest relative "
+                      "margin)")
+    camp.add_argument("--junit", type=Path, metavar="FILE", help="also write the verdicts as JUnit XML (a test case "
+                      "per run and verdict)")
+    comp = sub.add_parser("compare", help="run a campaign file's samples once per controller, paired, and compare "
+                          "their pass rates")
+    comp.add_argument("file", type=Path, help="a campaign file (see the README's Campaigns)")
+    comp.add_argument("--controller", action="append", required=True, metavar="NAME",
+                      help="a registered controller's name or 'package.module:callable'; give it twice or more")
+    comp.add_argument("--out", type=Path, required=True, help="output folder")
+    comp.add_argument("--workers", type=int, metavar="N", help="local worker processes (default: one per core)")
+    comp.add_argument("--scheduler", metavar="ADDRESS", help="run on an existing Dask cluster (tcp://host:port)")
+    comp.add_argument("--resume", action="store_true", help="finish a comparison that was interrupted in --out")
+    comp.add_argument("--record", choices=("worst", "all", "none"), default="worst",
+                      help="which runs get a recording.rrd (default: worst, the 3 worst of each controller)")
+    comp.add_argument("--junit", type=Path, metavar="FILE", help="also write the verdicts as JUnit XML")
     sub.add_parser("scenarios", help="list the bundled scenarios")
     sub.add_parser("controllers", help="list the registered controllers (entry-point group "
                    "cybership_harness.controllers)")
@@ -134,6 +153,7 @@ def _cmd_run(args) -> int:
     from harness import registry
 
     made = registry.make_controller(scenario)  # before anything is written: a bad controller is bad input
+    _check_junit(args.junit, args.out)
     out = _output_dir(args.out, scenario.name, args.overwrite)
     for line in scenario.warnings:  # they do not stop the run; summary.json keeps them too
         print(f"warning: {scenario.source}: {line}", file=sys.stderr)
@@ -179,8 +199,15 @@ def _cmd_run(args) -> int:
     for name, why in result.not_judged.items():
         print(f"{name}: not judged: {why}")
     print()
-    written = ["trajectory.npz", "summary.json", "timing.json"] + ([] if args.no_recording else ["recording.rrd"])
-    print(f"{'PASSED' if result.passed else 'FAILED'}: wrote {', '.join(f'{out}/{w}' for w in written)}")
+    written = [f"{out}/{w}" for w in ["trajectory.npz", "summary.json", "timing.json"]
+               + ([] if args.no_recording else ["recording.rrd"])]
+    if args.junit is not None:
+        from harness import junit
+
+        args.junit.parent.mkdir(parents=True, exist_ok=True)
+        junit.write(args.junit, scenario.name, junit.run_cases(scenario.name, result.summary(), wall))
+        written.append(str(args.junit))
+    print(f"{'PASSED' if result.passed else 'FAILED'}: wrote {', '.join(written)}")
     if not args.no_recording:
         print(f"view the recording with: rerun {out}/recording.rrd")
     return EXIT_OK if result.passed else EXIT_FAILED
@@ -341,42 +368,124 @@ def _cmd_convergence(args) -> int:
     return EXIT_OK
 
 
-def _cmd_campaign(args) -> int:
-    from harness import campaign as campaign_mod
-    from harness import engine
-    from harness.runner import sigint_flag
+def _check_junit(path: Path | None, out: Path | None) -> None:
+    """--junit FILE must be writable where it is: in an existing folder, or in the --out folder (made by the
+    command)."""
+    if path is None:
+        return
+    if path.is_dir():
+        raise InputError(f"--junit {path}: is a folder; expected a file name")
+    parent = path.parent.resolve()
+    made = out is not None and (parent == out.resolve() or out.resolve() in parent.parents)
+    if not parent.is_dir() and not made:
+        raise InputError(f"--junit {path}: no such folder: {path.parent}")
 
+
+def _campaign_args(args) -> None:
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers: expected an integer >= 1, got {args.workers}")
     if args.workers is not None and args.scheduler is not None:
         raise InputError("--workers: not with --scheduler (the cluster has its own workers)")
-    spec = campaign_mod.load(args.file)
+    _check_junit(args.junit, args.out)
     out = args.out
     if out.exists() and not out.is_dir():
         raise InputError(f"--out {out}: exists and is not a folder")
     if (out / "results.parquet").exists() and not args.resume:
         raise InputError(f"--out {out}: holds an earlier campaign; pass --resume to finish it")
-    out.mkdir(parents=True, exist_ok=True)
-    print(f"campaign {spec.name}: {spec.runs} runs of {spec.scenario.name} ({spec.sampler}, seed {spec.seed})",
-          flush=True)
+
+
+def _run_campaign(args, spec, controllers=None) -> dict:
+    from harness import engine
+    from harness.progress import CampaignProgress
+    from harness.runner import sigint_flag
+
+    args.out.mkdir(parents=True, exist_ok=True)
     try:
         with sigint_flag() as interrupted:
-            stats = engine.execute(spec, out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
-                                   progress=lambda line: print(line, file=sys.stderr, flush=True),
-                                   interrupted=interrupted)
+            return engine.execute(spec, args.out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
+                                  record=args.record, controllers=controllers, progress=CampaignProgress,
+                                  interrupted=interrupted)
     except engine.ResumeMismatch as exc:
         raise InputError(str(exc)) from None
-    overall = stats.get("overall")
-    print(f"{stats['done']} done, {stats['refused']} refused, {stats['failed']} failed")
+
+
+def _print_statistics(stats: dict, indent: str = "") -> None:
+    print(f"{indent}{stats['done']} done, {stats['refused']} refused, {stats['failed']} failed")
     for name, v in stats["verdicts"].items():
-        print(f"{name}: {v['passed']}/{v['of']} passed ({100 * v['rate']:.1f} %, 95 % CI "
+        print(f"{indent}{name}: {v['passed']}/{v['of']} passed ({100 * v['rate']:.1f} %, 95 % CI "
               f"{100 * v['ci95'][0]:.1f}-{100 * v['ci95'][1]:.1f} %); margin min {v['margin']['min']:+.3f}, "
               f"median {v['margin']['median']:+.3f}")
+    overall = stats.get("overall")
     if overall:
-        print(f"every claim held in {overall['passed']}/{overall['of']} runs; wrote {out}/results.parquet, "
-              f"{out}/campaign.json")
+        print(f"{indent}every claim held in {overall['passed']}/{overall['of']} runs ({100 * overall['rate']:.1f} %, "
+              f"95 % CI {100 * overall['ci95'][0]:.1f}-{100 * overall['ci95'][1]:.1f} %); worst runs: "
+              f"{', '.join(overall['worst_runs']) or '-'}")
+
+
+def _all_passed(stats: dict) -> bool:
+    overall = stats.get("overall")
     finished = stats["done"] + stats["failed"] + stats["refused"] == stats["runs"]
-    return EXIT_OK if finished and overall and overall["passed"] == overall["of"] else EXIT_FAILED
+    return bool(finished and overall and overall["passed"] == overall["of"])
+
+
+def _campaign_junit(path: Path | None, out: Path, suite: str) -> None:
+    """The JUnit XML of a campaign's table (every run's verdicts from its runs/<id>/summary.json)."""
+    if path is None:
+        return
+    import json
+
+    import pyarrow.parquet as pq
+
+    from harness import junit
+
+    cases = []
+    for row in pq.read_table(out / "results.parquet").to_pylist():
+        summary_file = out / "runs" / row["run_id"] / "summary.json"
+        summary = json.loads(summary_file.read_text()) if row["status"] == "done" and summary_file.exists() else None
+        who = f"{row['controller']}." if row.get("controller") else ""
+        cases += junit.row_cases(f"{suite}.{who}run-{row['index']}-{row['run_id']}", row, summary)
+    junit.write(path, suite, cases)
+    print(f"wrote {path}")
+
+
+def _cmd_campaign(args) -> int:
+    from harness import campaign as campaign_mod
+
+    _campaign_args(args)
+    spec = campaign_mod.load(args.file)
+    print(f"campaign {spec.name}: {spec.runs} runs of {spec.scenario.name} ({spec.sampler}, seed {spec.seed})",
+          flush=True)
+    stats = _run_campaign(args, spec)
+    _print_statistics(stats)
+    print(f"wrote {args.out}/results.parquet, {args.out}/campaign.json, {args.out}/fig_margins.png")
+    _campaign_junit(args.junit, args.out, spec.name)
+    return EXIT_OK if _all_passed(stats) else EXIT_FAILED
+
+
+def _cmd_compare(args) -> int:
+    from harness import campaign as campaign_mod
+    from harness.scenario import with_controller
+
+    _campaign_args(args)
+    controllers = list(dict.fromkeys(args.controller))
+    if len(controllers) < 2:
+        raise InputError("--controller: give two or more different controllers to compare")
+    spec = campaign_mod.load(args.file)
+    for c in controllers:  # a bad name is bad input, before anything runs
+        with_controller(spec.document, c)
+    print(f"compare {', '.join(controllers)} on campaign {spec.name}: {spec.runs} samples of {spec.scenario.name} "
+          f"each ({spec.sampler}, seed {spec.seed})", flush=True)
+    result = _run_campaign(args, spec, controllers)
+    for c in controllers:
+        print(f"{c}:")
+        _print_statistics(result["statistics"][c], "  ")
+    for p in result["paired"]:
+        print(f"paired over {p['samples']} samples: {p['a']} passed and {p['b']} failed in {p['a_passed_b_failed']}; "
+              f"{p['b']} passed and {p['a']} failed in {p['b_passed_a_failed']}; both passed {p['both_passed']}, "
+              f"both failed {p['both_failed']}")
+    print(f"wrote {args.out}/results.parquet, {args.out}/comparison.json, {args.out}/fig_margins.png")
+    _campaign_junit(args.junit, args.out, spec.name)
+    return EXIT_OK if all(_all_passed(result["statistics"][c]) for c in controllers) else EXIT_FAILED
 
 
 def main(argv=None) -> int:
@@ -395,7 +504,7 @@ def _dispatch(args) -> int:
     try:
         return {"run": _cmd_run, "plot": _cmd_plot, "scenarios": _cmd_scenarios, "fields": _cmd_fields,
                 "models": _cmd_models, "controllers": _cmd_controllers,
-                "convergence": _cmd_convergence, "campaign": _cmd_campaign}[
+                "convergence": _cmd_convergence, "campaign": _cmd_campaign, "compare": _cmd_compare}[
             args.command
         ](args)
     except ScenarioError as exc:

@@ -175,19 +175,19 @@ class InformationStructureCheck:
         detail = {"sampled_steps": len(self.sampled), "checked_times": self.checked_steps, "checks": self.checks,
                   "violations": self.violations, "first_violation": self.first_violation, "error": self.error}
         if self.error is not None:
-            return Verdict("information_structure", False, -math.inf, "checks", detail, self.error)
+            return Verdict("information_structure", False, -math.inf, "checks", detail, self.error, max(1, self.checks))
         if self.checks == 0:
             return None
         if self.violations == 0:
             return Verdict("information_structure", True, float(self.checks), "checks", detail,
                            f"every tau_i bit-identical when its non-neighbours change: {self.checks} checks at "
-                           f"{len(self.checked_steps)} steps")
+                           f"{len(self.checked_steps)} steps", float(self.checks))
         v = self.first_violation
         who = (f"non-neighbour {v['non_neighbour']}" if len(v["non_neighbours"]) == 1
                else f"non-neighbours {', '.join(map(str, v['non_neighbours']))} together")
         return Verdict("information_structure", False, -float(self.violations), "checks", detail,
                        f"vessel {v['vessel']} at t = {v['time']:.2f} s: tau_{v['vessel']} changed when {who} changed; "
-                       f"{self.violations} of {self.checks} checks failed")
+                       f"{self.violations} of {self.checks} checks failed", float(self.checks))
 
 
 def _global_random_state():

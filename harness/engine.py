@@ -13,10 +13,19 @@ the only writer of ``DIR``:
   and its 95 % Clopper-Pearson interval (``scipy.stats.binomtest``); margin quantiles (min, 5 %, median); the ids of
   the worst runs;
 * ``DIR/runs/<id>/``: ``scenario.toml`` (``cybership-harness run`` on it reproduces the row bit for bit),
-  ``summary.json`` and ``trajectory.npz``.
+  ``summary.json`` and ``trajectory.npz``; ``recording.rrd`` for the worst runs (``--record worst``, the default:
+  the 3 runs of smallest relative margin, re-run with a recorder once the others are done, and checked to give the
+  row's margins again), for every run (``--record all``) or none (``--record none``);
+* ``DIR/fig_margins.png``: each verdict's margin histogram, and each margin against each varied value.
+
+``cybership-harness compare FILE --controller A --controller B`` runs the same samples for each controller
+(:func:`execute` with ``controllers``): one table with a ``controller`` column, and ``comparison.json`` with each
+controller's statistics side by side and the paired counts (the samples A passes and B fails, and the reverse).
 
 A run that faults is a row, never an exception of the campaign. A worker that dies mid-run costs that run a retry
-(Dask reschedules it); a run that kills its worker three times is the fault ``worker_lost``. Ctrl-C stops the
+(Dask reschedules it); a run that kills its worker three times is the fault ``worker_lost`` (on a LocalCluster,
+whose scheduler gets ``allowed-failures = 2``; an existing cluster's scheduler keeps its own setting, Dask's
+default 3: the fourth death). Ctrl-C stops the
 campaign with everything finished written; ``--resume`` finishes it (the runs already in ``results.parquet`` are
 not run again), and refuses a folder made from a different campaign.
 """
@@ -32,39 +41,68 @@ import numpy as np
 
 WRITE_EVERY_S = 10.0  # results.parquet and campaign.json are rewritten at least this often while runs finish
 WORST = 3
+ALLOWED_FAILURES = 2  # a LocalCluster's scheduler: the third worker a run kills makes it the fault worker_lost
+RECORD_MODES = ("worst", "all", "none")
 
 
-def run_text(text: str) -> dict:
-    """Run one scenario (TOML text) in this worker: its summary, wall time and trajectory arrays. Never raises for a
-    run's own failure (a fault is in the summary)."""
+def run_text(text: str, record: bool = False) -> dict:
+    """Run one scenario (TOML text) in this worker: its summary, wall time and trajectory arrays, and with
+    ``record`` the bytes of its ``recording.rrd``. Never raises for a run's own failure (a fault is in the
+    summary)."""
+    import tempfile
     import tomllib
 
     os.environ.setdefault("MUJOCO_GL", "disable")
+    import mujoco
+
     from harness import runner
     from harness.scenario import parse
 
+    # MuJoCo prints its warnings (an unstable simulation) on the worker's terminal; the run detects them from the
+    # data's warning counters all the same, and its row and summary.json carry them as the fault mujoco_warning.
+    mujoco.set_mju_user_warning(_ignore)
+
     start = time.perf_counter()
-    result = runner.execute(parse(tomllib.loads(text)))
-    return {"summary": result.summary(), "wall_s": time.perf_counter() - start,
-            "trajectory": result.trajectory.arrays()}
+    scenario = parse(tomllib.loads(text))
+    if not record:
+        result = runner.execute(scenario)
+        return {"summary": result.summary(), "wall_s": time.perf_counter() - start,
+                "trajectory": result.trajectory.arrays()}
+    from harness.recording import Recorder
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "recording.rrd"
+        result = runner.execute(scenario, recorder=Recorder(path))
+        return {"summary": result.summary(), "wall_s": time.perf_counter() - start,
+                "trajectory": result.trajectory.arrays(), "recording": path.read_bytes()}
 
 
-def _row(run, outcome: dict | None, fault: str | None = None) -> dict:
-    row = {"run_id": run.id, "index": run.index, **run.values, "seed": run.seed}
+def _ignore(message) -> None:
+    pass
+
+
+def _row(run, outcome: dict | None, fault: str | None = None, controller: str | None = None) -> dict:
+    from harness.verdicts import relative_margin
+
+    row = {"run_id": run.id, "index": run.index, **({} if controller is None else {"controller": controller}),
+           **run.values, "seed": run.seed}
     if run.refused is not None:
-        row.update(status="refused", passed=None, fault=None, wall_s=None, refused=run.refused)
+        row.update(status="refused", passed=None, fault=None, wall_s=None, refused=run.refused, relative_margin=None)
         return row
     if outcome is None:
-        row.update(status="failed", passed=False, fault=fault, wall_s=None, refused=None)
+        row.update(status="failed", passed=False, fault=fault, wall_s=None, refused=None, relative_margin=None)
         return row
     summary = outcome["summary"]
     row.update(status="done", passed=bool(summary["passed"]),
                fault=None if summary["fault"] is None else summary["fault"]["kind"], wall_s=outcome["wall_s"],
                refused=None)
+    relative = []
     for name, verdict in summary["verdicts"].items():
-        margin = verdict["margin"]
+        margin = float(verdict["margin"])  # "inf" and "-inf" (summary.json's) read as floats
         row[f"{name}.passed"] = bool(verdict["passed"])
-        row[f"{name}.margin"] = float(margin)  # "inf" and "-inf" (summary.json's) read as floats
+        row[f"{name}.margin"] = margin
+        relative.append(relative_margin(margin, verdict["scale"]))
+    row["relative_margin"] = min(relative) if relative else None
     return row
 
 
@@ -76,6 +114,25 @@ def clopper_pearson(k: int, n: int) -> tuple[float, float]:
     return float(ci.low), float(ci.high)
 
 
+def _rate(k: int, n: int) -> dict:
+    low, high = clopper_pearson(k, n)
+    return {"passed": k, "of": n, "rate": k / n, "ci95": [low, high]}
+
+
+def _quantiles(values) -> dict:
+    """min, 5 % and median, as the empirical quantiles (``inverted_cdf``: the smallest margin with at least that
+    share of runs at or below it, a margin some run had), so that the -inf of diverged runs is never interpolated."""
+    values = np.asarray(values, float)
+    return {"min": float(np.min(values)), "q05": float(np.quantile(values, 0.05, method="inverted_cdf")),
+            "median": float(np.quantile(values, 0.5, method="inverted_cdf"))}
+
+
+def worst_runs(rows: list[dict], count: int = WORST) -> list[str]:
+    """The ids of the ``count`` done runs of smallest relative margin (ties: the lower index first)."""
+    done = [r for r in rows if r["status"] == "done" and r.get("relative_margin") is not None]
+    return [r["run_id"] for r in sorted(done, key=lambda r: (r["relative_margin"], r["index"]))[:count]]
+
+
 def statistics(rows: list[dict], campaign_hash: str, total: int) -> dict:
     """The content of ``campaign.json`` from the table's rows."""
     done = [r for r in rows if r["status"] == "done"]
@@ -84,36 +141,69 @@ def statistics(rows: list[dict], campaign_hash: str, total: int) -> dict:
            sum(r["status"] == "refused" for r in rows), "failed": len(failed), "verdicts": {}}
     judged = done + failed
     if judged:
-        k = sum(bool(r["passed"]) for r in judged)
-        low, high = clopper_pearson(k, len(judged))
-        out["overall"] = {"passed": k, "of": len(judged), "rate": k / len(judged), "ci95": [low, high]}
+        out["overall"] = _rate(sum(bool(r["passed"]) for r in judged), len(judged))
+        relative = [r["relative_margin"] for r in done if r.get("relative_margin") is not None]
+        if relative:
+            out["overall"]["relative_margin"] = _quantiles(relative)
+        out["overall"]["worst_runs"] = worst_runs(rows)
+        out["overall"]["failed_runs"] = [r["run_id"] for r in failed]
     names = sorted({key[:-len(".passed")] for r in done for key in r if key.endswith(".passed")})
     for name in names:
         judged_rows = [r for r in done if r.get(f"{name}.passed") is not None]
-        k = sum(bool(r[f"{name}.passed"]) for r in judged_rows)
-        low, high = clopper_pearson(k, len(judged_rows))
-        margins = np.array([r[f"{name}.margin"] for r in judged_rows], float)
-        worst = sorted(judged_rows, key=lambda r: r[f"{name}.margin"])[:WORST]
+        worst = sorted(judged_rows, key=lambda r: (r[f"{name}.margin"], r["index"]))[:WORST]
         out["verdicts"][name] = {
-            "passed": k, "of": len(judged_rows), "rate": k / len(judged_rows), "ci95": [low, high],
-            "margin": {"min": float(np.min(margins)), "q05": float(np.quantile(margins, 0.05)),
-                       "median": float(np.median(margins))},
+            **_rate(sum(bool(r[f"{name}.passed"]) for r in judged_rows), len(judged_rows)),
+            "margin": _quantiles([r[f"{name}.margin"] for r in judged_rows]),
             "worst_runs": [r["run_id"] for r in worst]}
     return out
 
 
-def _write(out: Path, rows: list[dict], campaign_hash: str, total: int) -> None:
+def comparison(rows: list[dict], campaign_hash: str, controllers: list[str], total: int) -> dict:
+    """The content of ``comparison.json``: each controller's statistics, side by side, and for every pair of
+    controllers (A, B) the paired counts over the samples both judged: A passed and B failed, B passed and A failed,
+    both passed, both failed."""
+    by = {c: [r for r in rows if r["controller"] == c] for c in controllers}
+    out = {"campaign_hash": campaign_hash, "controllers": controllers, "samples": total,
+           "statistics": {c: statistics(by[c], campaign_hash, total) for c in controllers}, "paired": []}
+    for i, a in enumerate(controllers):
+        for b in controllers[i + 1:]:
+            ra = {r["index"]: r for r in by[a] if r["status"] != "refused"}
+            rb = {r["index"]: r for r in by[b] if r["status"] != "refused"}
+            both = sorted(ra.keys() & rb.keys())
+            pa = [bool(ra[k]["passed"]) for k in both]
+            pb = [bool(rb[k]["passed"]) for k in both]
+            out["paired"].append({
+                "a": a, "b": b, "samples": len(both),
+                "a_passed_b_failed": sum(x and not y for x, y in zip(pa, pb)),
+                "b_passed_a_failed": sum(y and not x for x, y in zip(pa, pb)),
+                "both_passed": sum(x and y for x, y in zip(pa, pb)),
+                "both_failed": sum(not x and not y for x, y in zip(pa, pb))})
+    return out
+
+
+def _varied(rows: list[dict]) -> list[str]:
+    """The varied value columns of the table (every column a run's values put there), in table order."""
+    fixed = {"run_id", "index", "controller", "seed", "status", "passed", "fault", "wall_s", "refused",
+             "relative_margin"}
+    return [c for c in dict.fromkeys(k for r in rows for k in r)
+            if c not in fixed and not c.endswith((".passed", ".margin"))]
+
+
+def _write(out: Path, rows: list[dict], campaign_hash: str, total: int, controllers: list[str] | None = None) -> None:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
     from harness.files import atomic_path, write_json_atomic
 
-    ordered = sorted(rows, key=lambda r: r["index"])
+    ordered = sorted(rows, key=lambda r: (r["index"], r.get("controller") or ""))
     columns = list(dict.fromkeys(k for r in ordered for k in r))
     table = pa.table({c: [r.get(c) for r in ordered] for c in columns})
     with atomic_path(out / "results.parquet") as tmp:
         pq.write_table(table, tmp)
-    write_json_atomic(out / "campaign.json", statistics(ordered, campaign_hash, total))
+    if controllers is None:
+        write_json_atomic(out / "campaign.json", statistics(ordered, campaign_hash, total))
+    else:
+        write_json_atomic(out / "comparison.json", comparison(ordered, campaign_hash, controllers, total))
 
 
 def _save_run(out: Path, run, outcome: dict) -> None:
@@ -127,20 +217,47 @@ def _save_run(out: Path, run, outcome: dict) -> None:
     write_json_atomic(folder / "summary.json", outcome["summary"])
     a = outcome["trajectory"]
     Trajectory(a["t"], a["eta"], a["nu"], a["tau"], a.get("q0")).save(folder / "trajectory.npz")
+    if "recording" in outcome:
+        _save_recording(folder, outcome["recording"])
+
+
+def _save_recording(folder: Path, data: bytes) -> None:
+    from harness.files import atomic_path
+
+    with atomic_path(folder / "recording.rrd") as tmp:
+        tmp.write_bytes(data)
 
 
 class ResumeMismatch(ValueError):
-    """``--resume`` on a folder made from another campaign file."""
+    """``--resume`` on a folder made from another campaign file (or, for ``compare``, other controllers)."""
 
 
-def campaign_hash(path) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
+def campaign_hash(path, controllers: list[str] | None = None) -> str:
+    digest = hashlib.sha256(Path(path).read_bytes())
+    if controllers is not None:
+        digest.update(("\0" + "\0".join(controllers)).encode())
+    return digest.hexdigest()[:16]
+
+
+class _Quiet:
+    def update(self, passed: bool) -> None:
+        pass
+
+    def note(self, text: str) -> None:
+        pass
+
+    def clear(self) -> None:
+        pass
 
 
 def execute(campaign, out: Path, *, workers: int | None = None, scheduler: str | None = None, resume: bool = False,
-            progress=print, interrupted=lambda: False) -> dict:
-    """Run every run of ``campaign`` not yet in ``out`` and write the results (see the module docstring). Returns
-    the statistics. Raises :class:`ResumeMismatch` for a ``--resume`` on another campaign's folder."""
+            record: str = "worst", controllers: list[str] | None = None, progress=None,
+            interrupted=lambda: False) -> dict:
+    """Run every run of ``campaign`` not yet in ``out`` and write the results (see the module docstring). With
+    ``controllers``, every sample once per controller (``compare``). ``progress(total)`` makes the progress display
+    (:class:`harness.progress.CampaignProgress`) of the runs to do. Returns the statistics (``campaign.json``'s, or
+    ``comparison.json``'s with controllers). Raises :class:`ResumeMismatch` for a ``--resume`` on another
+    campaign's folder."""
     import json
 
     from dask.distributed import Client, LocalCluster, as_completed
@@ -148,56 +265,106 @@ def execute(campaign, out: Path, *, workers: int | None = None, scheduler: str |
 
     from harness.campaign import expand
 
-    chash = campaign_hash(campaign.source)
-    runs = expand(campaign)
+    if record not in RECORD_MODES:
+        raise ValueError(f"record: expected one of {', '.join(RECORD_MODES)}, got {record!r}")
+    chash = campaign_hash(campaign.source, controllers)
+    labelled = ([(None, r) for r in expand(campaign)] if controllers is None else
+                [(c, r) for c in controllers for r in expand(campaign, controller=c)])
+    total = len(labelled) if controllers is None else len(labelled) // len(controllers)
+    summary_file = out / ("campaign.json" if controllers is None else "comparison.json")
     rows: dict[str, dict] = {}
     if resume and (out / "results.parquet").exists():
-        stats = json.loads((out / "campaign.json").read_text())
+        stats = json.loads(summary_file.read_text()) if summary_file.exists() else {}
         if stats.get("campaign_hash") != chash:
-            raise ResumeMismatch(f"--resume {out}: made from a different campaign file")
+            what = "campaign file" if controllers is None else "campaign file or controllers"
+            raise ResumeMismatch(f"--resume {out}: made from a different {what}")
         import pyarrow.parquet as pq
 
         for row in pq.read_table(out / "results.parquet").to_pylist():
             if row["status"] != "failed":  # a failed run (its worker lost) is tried again
                 rows[row["run_id"]] = row
-    for run in runs:
+    for controller, run in labelled:
         if run.refused is not None and run.id not in rows:
-            rows[run.id] = _row(run, None)
-    todo = [r for r in runs if r.id not in rows]
+            rows[run.id] = _row(run, None, controller=controller)
+    todo = [(c, r) for c, r in labelled if r.id not in rows]
+    by_id = {r.id: (c, r) for c, r in labelled}
+    bar = progress(len(todo)) if progress is not None else _Quiet()
     cluster = None
-    if scheduler is None:
-        cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
-                               dashboard_address=None, host="127.0.0.1")
+    if scheduler is None:  # an existing cluster's scheduler keeps its own allowed-failures (Dask's default: 3)
+        import dask
+
+        with dask.config.set({"distributed.scheduler.allowed-failures": ALLOWED_FAILURES}):
+            cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
+                                   host="127.0.0.1", dashboard_address="127.0.0.1:0",  # its health routes only
+                                   scheduler_kwargs={"dashboard": False})
     client = Client(scheduler if scheduler is not None else cluster)
-    started, last_write = time.perf_counter(), time.perf_counter()
+    last_write = time.perf_counter()
+    stopped = False
     try:
-        futures = {client.submit(run_text, r.text, key=f"run-{r.id}", pure=False): r for r in todo}
-        done = failures = 0
+        futures = {client.submit(run_text, r.text, record == "all", key=f"run-{r.id}", pure=False): (c, r)
+                   for c, r in todo}
         for future in as_completed(futures):
-            run = futures[future]
+            controller, run = futures[future]
             try:
                 outcome = future.result()
-                rows[run.id] = _row(run, outcome)
+                rows[run.id] = _row(run, outcome, controller=controller)
                 _save_run(out, run, outcome)
             except KilledWorker:
-                rows[run.id] = _row(run, None, "worker_lost")
+                rows[run.id] = _row(run, None, "worker_lost", controller)
             except Exception as exc:  # noqa: BLE001 - a run's failure is a row
-                rows[run.id] = _row(run, None, f"task_error: {type(exc).__name__}: {exc}")
-            done += 1
-            failures += not rows[run.id]["passed"]
-            elapsed = time.perf_counter() - started
-            eta = elapsed / done * (len(todo) - done)
-            progress(f"runs {done}/{len(todo)} done, {failures} not passed, ETA {eta:.0f} s")
+                rows[run.id] = _row(run, None, f"task_error: {type(exc).__name__}: {exc}", controller)
+            bar.update(bool(rows[run.id]["passed"]))
             if time.perf_counter() - last_write > WRITE_EVERY_S:
-                _write(out, list(rows.values()), chash, len(runs))
+                _write(out, list(rows.values()), chash, total, controllers)
                 last_write = time.perf_counter()
             if interrupted():
-                progress("interrupted: the runs finished so far are written; --resume finishes the campaign")
+                stopped = True
+                bar.note("interrupted: the runs finished so far are written; --resume finishes the campaign")
                 break
+        if record == "worst" and not stopped:
+            _record_worst(client, out, list(rows.values()), by_id, controllers, bar)
     finally:
-        _write(out, list(rows.values()), chash, len(runs))
+        bar.clear()
+        _write(out, list(rows.values()), chash, total, controllers)
+        _figure(out, list(rows.values()), bar)
         client.close()
         if cluster is not None:
             cluster.close()
-    return statistics(sorted(rows.values(), key=lambda r: r["index"]), chash, len(runs))
+    ordered = sorted(rows.values(), key=lambda r: (r["index"], r.get("controller") or ""))
+    if controllers is None:
+        return statistics(ordered, chash, total)
+    return comparison(ordered, chash, controllers, total)
 
+
+def _record_worst(client, out: Path, rows: list[dict], by_id: dict, controllers, bar) -> None:
+    """Re-run the worst runs (per controller with ``compare``) with a recorder, in parallel, and write their
+    ``recording.rrd``; a re-run whose margins differ from its row's is reported (the runs replay bit for bit)."""
+    from dask.distributed import as_completed
+
+    groups = [rows] if controllers is None else [[r for r in rows if r["controller"] == c] for c in controllers]
+    ids = [i for g in groups for i in worst_runs(g) if not (out / "runs" / i / "recording.rrd").exists()]
+    if not ids:
+        return
+    bar.note(f"recording the worst runs: {', '.join(ids)}")
+    futures = {client.submit(run_text, by_id[i][1].text, True, key=f"record-{i}", pure=False): i for i in ids}
+    table = {r["run_id"]: r for r in rows}
+    for future in as_completed(futures):
+        run_id = futures[future]
+        try:
+            outcome = future.result()
+        except Exception as exc:  # noqa: BLE001 - a recording is a convenience; its run is already a row
+            bar.note(f"recording of run {run_id} failed: {type(exc).__name__}: {exc}")
+            continue
+        again = _row(by_id[run_id][1], outcome, controller=by_id[run_id][0])
+        if any(again.get(k) != v for k, v in table[run_id].items() if k.endswith(".margin")):
+            bar.note(f"warning: run {run_id} recorded with other margins than its row: the run does not replay")
+        _save_recording(out / "runs" / run_id, outcome["recording"])
+
+
+def _figure(out: Path, rows: list[dict], bar) -> None:
+    from harness.plots import PlotError, plot_margins
+
+    try:
+        plot_margins(rows, _varied(rows), out / "fig_margins.png")
+    except PlotError as exc:
+        bar.note(f"fig_margins.png not written: {exc}")

@@ -4,9 +4,15 @@ Reads ``DIR/trajectory.npz`` and ``DIR/scenario.toml`` (the copy every run write
 
 * ``DIR/fig_trajectories.png``: the vessels' tracks, the path of the region's centre, and the fleet with its region,
   danger circles and links at five instants (Figs. 4-5);
-* ``DIR/fig_potentials.png``: P_i0 per vessel, P_ij, Q_ij and V1 over time (Fig. 6).
+* ``DIR/fig_potentials.png``: P_i0 per vessel, P_ij, Q_ij and V1 over time (Fig. 6);
 
-matplotlib is an optional extra: ``pip install -e '.[plot]'``.
+and, for a campaign (:func:`plot_margins`, written by ``cybership-harness campaign`` and ``compare``),
+
+* ``DIR/fig_margins.png``: each verdict's margin histogram over the runs done, and each margin against each varied
+  value that differs between runs (a point per run; the claim failed below the dashed zero line, drawn where it
+  does not hide the spread).
+
+matplotlib is a dependency of the package.
 """
 
 from __future__ import annotations
@@ -73,15 +79,108 @@ def potentials_over_time(scenario, arrays):
     }
 
 
-def plot_run(run_dir) -> list[Path]:
-    run_dir = Path(run_dir)
+def _pyplot():
     try:
         import matplotlib
 
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
     except ImportError:
-        raise PlotError("plotting needs matplotlib: pip install -e '.[plot]'") from None
+        raise PlotError("plotting needs matplotlib: pip install matplotlib") from None
+    return plt
+
+
+def _display_range(margins: np.ndarray) -> tuple[float, float]:
+    """The margins' range on the axes: all of them, except that far outliers (a diverged run's connectivity margin
+    of -1e36 m) are held to 1.5 times the 5-95 % spread beyond it, so that they do not squash the others."""
+    q05, q95 = np.quantile(margins, [0.05, 0.95])
+    pad = 1.5 * max(q95 - q05, 1e-9 * max(1.0, abs(q95)))
+    return max(float(margins.min()), q05 - pad), min(float(margins.max()), q95 + pad)
+
+
+def plot_margins(rows: list[dict], varied: list[str], path) -> Path:
+    """``fig_margins.png`` of a campaign's table rows (``harness.engine``): the first row of panels holds each
+    verdict's margin histogram, then a row per varied column with each verdict's margin against it. Margins of
+    -inf are counted in the panel's title, not drawn. Runs that diverged (a fault of
+    :data:`harness.verdicts.DIVERGENCE`: their margins were measured on a blown-up state, -1e36 m) are left out and
+    counted in the figure's title, unless every run diverged; finite margins beyond the
+    display range (:func:`_display_range`) are drawn on its edge as triangles and counted in the title. The zero
+    line (the claim failed below it) is drawn where it does not squash the spread. With a ``controller`` column,
+    one colour per controller."""
+    from harness.verdicts import DIVERGENCE
+
+    plt = _pyplot()
+    done = [r for r in rows if r["status"] == "done"]
+    if not done:
+        raise PlotError("no run done yet")
+    kept = [r for r in done if r.get("fault") not in DIVERGENCE]
+    diverged = len(done) - len(kept) if kept else 0  # when every run diverged, they are all drawn
+    done = kept or done
+    names = list(dict.fromkeys(k[:-len(".margin")] for r in done for k in r if k.endswith(".margin")))
+    if not names:
+        raise PlotError("no verdict was judged")
+    varied = [c for c in varied if len({r.get(c) for r in done}) > 1]  # a box of zero width varies nothing
+    groups = list(dict.fromkeys(r.get("controller") for r in done))
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    fig, axes = plt.subplots(1 + len(varied), len(names), figsize=(3.4 * len(names), 2.5 * (1 + len(varied))),
+                             squeeze=False, layout="constrained")
+    for j, name in enumerate(names):
+        every = np.array([r.get(f"{name}.margin", np.nan) for r in done], float)
+        finite_all = every[np.isfinite(every)]
+        lo, hi = _display_range(finite_all) if finite_all.size else (-1.0, 1.0)
+        span = hi - lo
+        near = lo - span <= 0.0 <= hi + span
+        outside = int(np.sum((finite_all < lo) | (finite_all > hi)))
+        down = int(np.sum(every == -np.inf))
+        notes = [f"{down} at -inf"] * bool(down) + [f"{outside} beyond the axis"] * bool(outside)
+        if finite_all.size and not near:
+            notes += ["all > 0"] * bool(finite_all.min() > 0) + ["all < 0"] * bool(finite_all.max() < 0)
+        axes[0, j].set_title(f"{name} margin" + (f" ({', '.join(notes)})" if notes else ""), fontsize=9)
+        for g, group in enumerate(groups):
+            colour = colours[g % len(colours)]
+            label = group if group is not None else None
+            m = np.array([r.get(f"{name}.margin", np.nan) for r in done if r.get("controller") == group], float)
+            finite = m[np.isfinite(m)]
+            if finite.size:
+                axes[0, j].hist(np.clip(finite, lo, hi), bins=30, range=(lo, hi) if hi > lo else None,
+                                alpha=0.6 if len(groups) > 1 else 1.0, color=colour, label=label)
+            for i, column in enumerate(varied):
+                x = np.array([r.get(column, np.nan) for r in done if r.get("controller") == group], float)
+                keep = np.isfinite(m) & np.isfinite(x)
+                inside = keep & (m >= lo) & (m <= hi)
+                ax = axes[1 + i, j]
+                ax.scatter(x[inside], m[inside], s=6, color=colour, label=label)
+                below, above = keep & (m < lo), keep & (m > hi)
+                ax.scatter(x[below], np.full(below.sum(), lo), s=14, marker="v", color=colour)
+                ax.scatter(x[above], np.full(above.sum(), hi), s=14, marker="^", color=colour)
+        if near:
+            axes[0, j].axvline(0.0, color="k", ls="--", lw=0.8)
+        axes[0, j].set_ylabel("runs", fontsize=8)
+        if len(groups) > 1:
+            axes[0, j].legend(fontsize=7)
+        for i, column in enumerate(varied):
+            ax = axes[1 + i, j]
+            if near:
+                ax.axhline(0.0, color="k", ls="--", lw=0.8)
+            ax.set_xlabel(column, fontsize=8)
+            ax.set_ylabel(f"{name} margin", fontsize=8)
+        for ax in axes[:, j]:
+            ax.tick_params(labelsize=7)
+    left_out = (f"; {diverged} runs that diverged are left out (their margins were measured on a blown-up state; "
+                "campaign.json counts them)" if diverged else "")
+    fig.suptitle(f"margins of {len(done)} runs (the claim failed below 0, dashed){left_out}", fontsize=10)
+    from harness.files import atomic_path
+
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=72, format="png")
+    plt.close(fig)
+    return path
+
+
+def plot_run(run_dir) -> list[Path]:
+    run_dir = Path(run_dir)
+    plt = _pyplot()
     from harness.params import MODELS
     from harness.recording import PALETTE, circle, hull_outline
 

@@ -64,9 +64,19 @@ class Verdict:
     unit: str
     detail: dict = field(default_factory=dict)
     summary: str = ""
+    scale: float = 1.0  # the verdict's own threshold, in its unit: margin / scale compares across verdicts
 
     def as_dict(self) -> dict:
-        return {"passed": self.passed, "margin": _json_number(self.margin), "unit": self.unit, "detail": self.detail}
+        return {"passed": self.passed, "margin": _json_number(self.margin), "unit": self.unit, "scale": self.scale,
+                "summary": self.summary, "detail": self.detail}
+
+
+def relative_margin(margin: float, scale: float) -> float:
+    """A margin as a fraction of its verdict's threshold (:attr:`Verdict.scale`): L for ``no_collision``, R for
+    ``connectivity``, r0 + region_tolerance for ``region_tracking``, growth_factor for ``bounded``, the number of
+    checks for ``information_structure``. Metres and growth factors then compare: a campaign's worst run, and
+    falsification's objective, is the run with the smallest relative margin over its verdicts."""
+    return float(margin) / float(scale)
 
 
 def _json_number(x: float):
@@ -275,7 +285,7 @@ class Monitor:
                  {"depth": self.deepest[0], "pair": self.deepest[1], "time": self.deepest[2]},
                  "first_violation": None if self.first_collision is None else
                  {"time": self.first_collision[0], "pair": self.first_collision[1]}},
-                f"closest vessels {pair[0]}-{pair[1]}: {dmin:.3f} m at t = {t:.2f} s; {contact}",
+                f"closest vessels {pair[0]}-{pair[1]}: {dmin:.3f} m at t = {t:.2f} s; {contact}", self.L,
             )
         if "connectivity" in margins:
             dmax, pair, t = self.max_link
@@ -285,7 +295,7 @@ class Monitor:
                  "first_violation": None if self.first_break is None else
                  {"time": self.first_break[0], "link": self.first_break[1]}},
                 f"longest link {pair[0]}-{pair[1]}: {dmax:.3f} m at t = {t:.2f} s (R = {self.R:g} m, "
-                f"{len(self.g_edges)} links)",
+                f"{len(self.g_edges)} links)", self.R,
             )
         if "region_tracking" in margins:
             worst = self.max_dist_settled
@@ -297,7 +307,7 @@ class Monitor:
                 {"max_distance": float(worst[k]), "vessel": k + 1, "judged_from": self.settle_time, "r0": self.r0,
                  "region_tolerance": self.region_tolerance, "first_entry_time": entry},
                 f"farthest from q0 after {self.settle_time:g} s: vessel {k + 1} at {worst[k]:.3f} m "
-                f"(r0 = {self.r0:g} m + {self.region_tolerance:g} m)",
+                f"(r0 = {self.r0:g} m + {self.region_tolerance:g} m)", self.r0 + self.region_tolerance,
             )
         if "bounded" in margins:
             out["bounded"] = self._bounded(margins["bounded"])
@@ -310,10 +320,10 @@ class Monitor:
         if not self.finite:
             summary = f"diverged at t = {self.first_nonfinite:.3f} s" + (
                 f": {self.fault_detail['message']}" if self.fault_detail else "")
-            return Verdict("bounded", False, margin, "x", detail, summary)
+            return Verdict("bounded", False, margin, "x", detail, summary, self.growth_factor)
         if self.largest > self.bound:
             return Verdict("bounded", False, margin, "x", detail,
-                           f"a magnitude reached {self.largest:.4g}, beyond bound = {self.bound:g}")
+                           f"a magnitude reached {self.largest:.4g}, beyond bound = {self.bound:g}", self.growth_factor)
         g, i, c = self._growth()
         e1, e2 = float(self.envelopes[0, i, c]), float(self.envelopes[1, i, c])
         detail["growth"] = {"ratio": g, "vessel": i + 1, "signal": SIGNALS[c], "unit": SIGNAL_UNITS[c],
@@ -321,7 +331,7 @@ class Monitor:
         summary = (f"envelope growth {g:.3f}x (allowed {self.growth_factor:g}x): vessel {i + 1} {SIGNALS[c]} "
                    f"{e1:.3g} -> {e2:.3g} {SIGNAL_UNITS[c]} from [{self.settle_time:g}, {self.split:g}) to "
                    f"[{self.split:g}, {self.duration:g}] s")
-        return Verdict("bounded", margin > 0, margin, "x", detail, summary)
+        return Verdict("bounded", margin > 0, margin, "x", detail, summary, self.growth_factor)
 
 
 def table(verdicts: dict[str, Verdict]) -> str:

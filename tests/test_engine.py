@@ -40,7 +40,7 @@ def small(tmp_path_factory):
     path = folder / "small.toml"
     path.write_text(SMALL)
     out = folder / "out"
-    assert main(["campaign", str(path), "--out", str(out), "--workers", "2"]) == 0
+    assert main(["campaign", str(path), "--out", str(out), "--workers", "2", "--junit", str(folder / "junit.xml")]) == 0
     return path, out
 
 
@@ -55,7 +55,9 @@ def test_every_run_is_a_row_and_the_statistics_are_scipys_from_the_table(small):
     ci = binomtest(k, len(table)).proportion_ci(method="exact")
     assert stats["verdicts"]["no_collision"]["ci95"] == pytest.approx([ci.low, ci.high], abs=1e-12)
     margins = np.array([r["no_collision.margin"] for r in table])
-    assert stats["verdicts"]["no_collision"]["margin"]["median"] == pytest.approx(np.median(margins), abs=1e-12)
+    n = len(margins)  # the empirical median: the smallest margin with at least half of the runs at or below it
+    assert stats["verdicts"]["no_collision"]["margin"]["median"] == sorted(margins)[(n + 1) // 2 - 1]
+    assert stats["verdicts"]["no_collision"]["margin"]["min"] == min(margins)
 
 
 def test_a_rows_scenario_replays_with_run_bit_for_bit(small, tmp_path):
@@ -79,8 +81,7 @@ def test_an_interrupted_campaign_resumed_equals_an_uninterrupted_one(small, tmp_
     spec = campaign.load(path)
     partial = tmp_path / "partial"
     partial.mkdir()
-    seen = []
-    engine.execute(spec, partial, workers=2, progress=seen.append, interrupted=lambda: len(seen) >= 2)
+    engine.execute(spec, partial, workers=2, interrupted=lambda: len(list((partial / "runs").glob("*"))) >= 2)
     first = pq.read_table(partial / "results.parquet").to_pylist()
     assert 2 <= len(first) < 6
     assert main(["campaign", str(path), "--out", str(partial), "--workers", "2", "--resume"]) == 0
@@ -136,15 +137,18 @@ def test_a_worker_killed_mid_campaign_costs_a_retry_not_a_run(tmp_path):
                          "127.0.0.1") for _ in range(2)]
         out = tmp_path / "out"
         campaign_proc = subprocess.Popen([sys.executable, "-m", "harness.cli", "campaign", str(path), "--out", str(out),
-                                          "--scheduler", address], env=env, stdout=subprocess.PIPE,
-                                         stderr=subprocess.PIPE, text=True)
+                                          "--scheduler", address, "--record", "none"], env=env,
+                                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         killed = False
-        for line in campaign_proc.stderr:  # the progress lines; bounded by the campaign's end
-            if not killed and line.startswith("runs 2/"):
-                os.killpg(workers[0].pid, signal.SIGKILL)  # the worker and its nanny
-                killed = True
-        campaign_proc.wait(timeout=600)
-        assert killed and campaign_proc.returncode in (0, 1), campaign_proc.stdout.read()
+        for _ in range(6000):  # bounded: 600 s for two runs to finish
+            if len(list((out / "runs").glob("*"))) >= 2 or campaign_proc.poll() is not None:
+                break
+            time.sleep(0.1)
+        if campaign_proc.poll() is None:
+            os.killpg(workers[0].pid, signal.SIGKILL)  # the worker and its nanny
+            killed = True
+        output, _ = campaign_proc.communicate(timeout=600)
+        assert killed and campaign_proc.returncode in (0, 1), output
         table = pq.read_table(out / "results.parquet").to_pylist()
         assert sorted(r["index"] for r in table) == list(range(10))  # every run exactly once
         assert all(r["status"] == "done" for r in table), [r["fault"] for r in table]
@@ -155,3 +159,175 @@ def test_a_worker_killed_mid_campaign_costs_a_retry_not_a_run(tmp_path):
             except ProcessLookupError:
                 pass
             proc.wait(timeout=30)
+
+
+def _relative(summary: dict, scenario: dict) -> float:
+    """The smallest margin over a run's verdicts, each over its threshold, computed here from the scenario file."""
+    thresholds = {"no_collision": scenario["fleet"].get("collision_distance", 1.255),  # L: the hull length
+                  "connectivity": scenario["fleet"].get("communication_radius"),
+                  "bounded": scenario.get("verdicts", {}).get("growth_factor", 2.0)}
+    out = []
+    for name, v in summary["verdicts"].items():
+        assert v["scale"] == pytest.approx(thresholds[name], rel=1e-12), name
+        out.append(float(v["margin"]) / thresholds[name])
+    return min(out)
+
+
+def test_the_worst_runs_get_recordings_that_read_back_and_a_margin_figure(small):
+    import tomllib
+
+    from rerun.chunk import RrdReader
+
+    path, out = small
+    table = pq.read_table(out / "results.parquet").to_pylist()
+    relative = {}
+    for r in table:
+        folder = out / "runs" / r["run_id"]
+        relative[r["run_id"]] = _relative(json.loads((folder / "summary.json").read_text()),
+                                          tomllib.loads((folder / "scenario.toml").read_text()))
+        assert r["relative_margin"] == pytest.approx(relative[r["run_id"]], abs=1e-12)
+    worst = sorted(relative, key=relative.get)[:3]
+    stats = json.loads((out / "campaign.json").read_text())
+    assert stats["overall"]["worst_runs"] == worst
+    recorded = sorted(p.parent.name for p in (out / "runs").glob("*/recording.rrd"))
+    assert recorded == sorted(worst)
+    chunks = RrdReader(out / "runs" / worst[0] / "recording.rrd").stream().to_chunks()
+    assert any(str(c.entity_path).startswith("/map/vessels/1/") for c in chunks)
+    png = (out / "fig_margins.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
+
+
+def test_junit_has_a_case_per_run_and_verdict_with_the_tables_margins(small):
+    import xml.etree.ElementTree as ET
+
+    path, out = small
+    table = pq.read_table(out / "results.parquet").to_pylist()
+    root = ET.parse(out.parent / "junit.xml").getroot()
+    cases = root.findall(".//testcase")
+    collision = [c for c in cases if c.get("name") == "no_collision"]
+    assert len(collision) == len(table)
+    for row, case in zip(table, collision):
+        assert row["run_id"] in case.get("classname")
+        assert (case.find("failure") is None) == row["no_collision.passed"]
+        assert f"margin {row['no_collision.margin']:+.6g} m" in case.find("system-out").text
+    skipped = [c for c in cases if c.find("skipped") is not None]
+    assert len(skipped) == len(table) and all(c.get("name") == "bounded" for c in skipped)  # 3 s: not judged
+    assert int(root.get("tests")) == len(cases) == 2 * len(table) and int(root.get("failures")) == 0
+
+
+def test_compare_runs_the_same_samples_per_controller_and_counts_pairs(tmp_path):
+    import xml.etree.ElementTree as ET
+
+    path = tmp_path / "c.toml"
+    path.write_text("""name = "pair"
+scenario = "paper_2014"
+sampler = "monte_carlo"
+runs = 3
+seed = 4
+duration = 3.0
+
+[[vary]]
+key = "truth.linear_damping"
+low = 0.3
+high = 2.0
+""")
+    out = tmp_path / "out"
+    code = main(["compare", str(path), "--controller", "region_tracking", "--controller", "backstepping", "--out",
+                 str(out), "--workers", "2", "--record", "none", "--junit", str(tmp_path / "j.xml")])
+    table = pq.read_table(out / "results.parquet").to_pylist()
+    assert sorted((r["controller"], r["index"]) for r in table) == sorted(
+        (c, k) for c in ("region_tracking", "backstepping") for k in range(3))
+    by = {(r["controller"], r["index"]): r for r in table}
+    for k in range(3):
+        a, b = by["region_tracking", k], by["backstepping", k]
+        assert a["truth.linear_damping"] == b["truth.linear_damping"] and a["run_id"] != b["run_id"]
+        kinds = {c: tomllib_load(out / "runs" / by[c, k]["run_id"] / "scenario.toml")["controller"]["kind"]
+                 for c in ("region_tracking", "backstepping")}
+        assert kinds == {"region_tracking": "region_tracking", "backstepping": "backstepping"}
+    result = json.loads((out / "comparison.json").read_text())
+    pa = [bool(by["region_tracking", k]["passed"]) for k in range(3)]
+    pb = [bool(by["backstepping", k]["passed"]) for k in range(3)]
+    paired = result["paired"][0]
+    assert (paired["a"], paired["b"], paired["samples"]) == ("region_tracking", "backstepping", 3)
+    assert paired["a_passed_b_failed"] == sum(x and not y for x, y in zip(pa, pb))
+    assert paired["b_passed_a_failed"] == sum(y and not x for x, y in zip(pa, pb))
+    assert paired["both_passed"] == sum(x and y for x, y in zip(pa, pb))
+    for c, passes in (("region_tracking", pa), ("backstepping", pb)):
+        ci = binomtest(sum(passes), 3).proportion_ci(method="exact")
+        assert result["statistics"][c]["overall"]["ci95"] == pytest.approx([ci.low, ci.high], abs=1e-12)
+    assert code == (0 if all(pa + pb) else 1)
+    assert len(ET.parse(tmp_path / "j.xml").getroot().findall(".//testcase[@name='no_collision']")) == 6
+
+
+def tomllib_load(path):
+    import tomllib
+
+    return tomllib.loads(path.read_text())
+
+
+def test_compare_bad_input_is_one_line(tmp_path, capsys):
+    path = tmp_path / "c.toml"
+    path.write_text(SMALL)
+    assert main(["compare", str(path), "--controller", "region_tracking", "--out", str(tmp_path / "o")]) == 2
+    assert main(["compare", str(path), "--controller", "region_tracking", "--controller", "no_such_law", "--out",
+                 str(tmp_path / "o")]) == 2
+    assert main(["campaign", str(path), "--out", str(tmp_path / "o"), "--junit", str(tmp_path / "none" / "j.xml")]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 3 and all(line.startswith("error: ") for line in err), err
+    assert "two or more" in err[0] and "no_such_law" in err[1] and "--junit" in err[2]
+    assert not (tmp_path / "o" / "results.parquet").exists()
+
+
+KILLER = '''
+import os
+import signal
+
+import numpy as np
+
+
+class Killer:
+    """Kills its own worker process at its first step when vessel 1 starts beyond x = 50 m."""
+
+    def reset(self, n, dt):
+        self.n = n
+
+    def act(self, obs):
+        if obs.eta[0, 0] > 50.0:
+            with open(os.environ["KILLS_FILE"], "a") as f:
+                f.write("killed\\n")
+            os.kill(os.getpid(), signal.SIGKILL)
+        return np.zeros((self.n, 3))
+
+
+def make(context, **params):
+    return Killer()
+'''
+
+
+def test_a_run_that_kills_its_worker_three_times_is_the_fault_worker_lost(tmp_path, monkeypatch):
+    (tmp_path / "killer.py").write_text(KILLER)
+    from harness.resources import bundled_scenarios
+
+    text = bundled_scenarios()["turning"].read_text()
+    text = text.replace('kind = "open_loop"', 'kind = "python"\nfactory = "killer:make"\npath = ["."]')
+    text = "\n".join(line for line in text.splitlines() if not line.startswith("segments"))
+    (tmp_path / "s.toml").write_text(text)
+    (tmp_path / "c.toml").write_text("""name = "killer"
+scenario = "s.toml"
+sampler = "grid"
+duration = 1.0
+
+[[vary]]
+key = "fleet.initial_eta"
+values = [[[0.0, 0.0, 0.0], [12.0, 0.0, 1.57]], [[100.0, 0.0, 0.0], [112.0, 0.0, 1.57]]]
+""")
+    kills = tmp_path / "kills.txt"
+    monkeypatch.setenv("KILLS_FILE", str(kills))  # the LocalCluster's worker processes inherit it
+    out = tmp_path / "out"
+    assert main(["campaign", str(tmp_path / "c.toml"), "--out", str(out), "--workers", "2", "--record", "none"]) == 1
+    table = {r["index"]: r for r in pq.read_table(out / "results.parquet").to_pylist()}
+    assert table[0]["status"] == "done" and table[0]["passed"]
+    assert table[1]["status"] == "failed" and table[1]["fault"] == "worker_lost"
+    assert kills.read_text().count("killed") == 3  # three workers lost, then the run is given up
+    stats = json.loads((out / "campaign.json").read_text())
+    assert stats["failed"] == 1 and stats["overall"]["failed_runs"] == [table[1]["run_id"]]

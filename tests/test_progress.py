@@ -1,4 +1,5 @@
-"""Progress of a long run: a redrawn line on a terminal, a line at intervals elsewhere, with honest arithmetic."""
+"""Progress of a long run and of a campaign: a redrawn line on a terminal, a line at intervals elsewhere, with honest
+arithmetic."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import subprocess
 import sys
 from types import SimpleNamespace
 
-from harness.progress import Progress
+from harness.progress import CampaignProgress, Progress
 
 
 class Clock:
@@ -62,3 +63,38 @@ def test_a_run_without_a_terminal_prints_no_glfw_warning_and_no_progress_noise(t
                              str(tmp_path / "r"), "--no-recording"], capture_output=True, text=True, env=env, timeout=300)
     assert result.returncode == 0, result.stderr
     assert result.stderr == "", result.stderr  # no GLFW warning about DISPLAY, and a 1 s run needs no progress line
+
+
+def test_a_campaigns_bar_gives_runs_done_failures_and_eta_at_the_rate_so_far():
+    clock = Clock()
+    p = CampaignProgress(200, stream=io.StringIO(), clock=clock)
+    p.done, p.failures = 50, 3
+    assert p.line(100.0) == "[######..................]  50/200 runs  3 not passed  ETA 5 min 00 s"  # 2 s a run
+    p.done = 0
+    assert p.line(0.0) == "[........................]  0/200 runs  3 not passed"
+
+
+def test_a_campaign_without_a_terminal_logs_a_line_at_intervals_and_the_last_one():
+    clock, out = Clock(), io.StringIO()
+    p = CampaignProgress(40, stream=out, interval=10.0, clock=clock)
+    for k in range(40):  # a run every 3 s, every fifth one failing
+        clock.now += 3.0
+        p.update(passed=k % 5 != 0)
+    lines = out.getvalue().splitlines()
+    assert len(lines) == 10, lines  # at 12, 24, ..., 108 s (done 4, 8, ..., 36), then the last run (40) once
+    assert lines[0] == "[##......................]  4/40 runs  1 not passed  ETA 1 min 48 s"
+    assert lines[-1].startswith("[########################]  40/40 runs  8 not passed")
+    assert "\r" not in out.getvalue()
+
+
+def test_a_campaign_on_a_terminal_redraws_its_bar_and_keeps_notes_on_lines_of_their_own():
+    clock, out = Clock(), Terminal()
+    p = CampaignProgress(4, stream=out, refresh=0.25, clock=clock)
+    for k in range(4):
+        clock.now += 1.0
+        p.update(passed=True)
+        if k == 1:
+            p.note("interrupted")
+    text = out.getvalue()
+    assert text.count("\n") == 1 and "\r\033[Kinterrupted\n" in text
+    assert text.endswith("\r\033[K")  # the bar cleared at the end: the campaign's statistics follow
