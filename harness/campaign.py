@@ -106,8 +106,9 @@ class Run:
     seed: int = 0  # the seed of the run's random processes
 
 
-def load(path) -> Campaign:
-    """Read and validate a campaign file (every problem one line with its key path; raises ScenarioError)."""
+def load(path, search: bool = False) -> Campaign:
+    """Read and validate a campaign file (every problem one line with its key path; raises ScenarioError). With
+    ``search`` (``falsify``: the axes are a box to search), ``sampler`` and ``runs`` may be left out."""
     from harness.resources import bundled_scenarios
     from harness.scenario import read_document
 
@@ -172,6 +173,8 @@ def load(path) -> Campaign:
             if axis.kind in ("offset", "box"):
                 problems.append(f"vary[{i}]: a grid takes axes of values only (or sampler = monte_carlo or sobol)")
         runs = math.prod(len(a.values) for a in axes if a.kind == "values") if axes else 1
+    elif search and runs is None:
+        runs = 0
     elif isinstance(runs, bool) or not isinstance(runs, int) or runs < 1:
         problems.append(f"runs: expected an integer >= 1, got {runs!r}")
     if problems:
@@ -274,7 +277,7 @@ def _set(document: dict, key: str, value) -> None:
 
 def _uniforms(campaign: Campaign) -> np.ndarray:
     """(runs, D) numbers in [0, 1): D = the continuous elements and the discrete choices of the axes."""
-    d = sum(a.continuous_size for a in campaign.axes)
+    d = dimensions(campaign)
     if campaign.sampler == "sobol" and d:
         import warnings
 
@@ -287,30 +290,38 @@ def _uniforms(campaign: Campaign) -> np.ndarray:
         campaign.runs, d)
 
 
+def values_at(campaign: Campaign, u) -> dict:
+    """The values of one sample at the point ``u`` of the unit cube [0, 1]^D (D = the continuous elements and the
+    discrete choices of the axes, in file order): a dict key path -> the value the run's scenario gets (for an
+    offset axis, the file's value with the offsets added). Sampling and falsification both map through this."""
+    u = np.asarray(u, float)
+    row, c = {}, 0
+    for a in campaign.axes:
+        size = a.continuous_size
+        x = u[c:c + size]
+        c += size
+        if a.kind == "offset":  # every element of every row its own draw in [-offset, +offset]
+            row[a.key] = a.base + np.broadcast_to(a.offset, a.base.shape) * (2.0 * x.reshape(a.base.shape) - 1.0)
+        elif a.kind == "box":
+            row[a.key] = (a.low.ravel() + (a.high - a.low).ravel() * x).reshape(a.low.shape)
+        elif a.kind == "values":
+            row[a.key] = a.values[min(int(x[0] * len(a.values)), len(a.values) - 1)]
+    return row
+
+
+def dimensions(campaign: Campaign) -> int:
+    """D: the numbers in [0, 1) one sample takes."""
+    return sum(a.continuous_size for a in campaign.axes)
+
+
 def samples(campaign: Campaign) -> list[dict]:
-    """The values of every run: a dict key path -> the value the run's scenario gets (for an offset axis, the file's
-    value with the offsets added)."""
-    out = []
+    """The values of every run (:func:`values_at` of the sampler's points; a grid's product of its axes)."""
     if campaign.sampler == "grid":
         axes = [a for a in campaign.axes if a.kind == "values"]
-        for k, combo in enumerate(itertools.product(*(a.values for a in axes))):
-            row = {a.key: v for a, v in zip(axes, combo)}
-            out.append(row)
+        out = [{a.key: v for a, v in zip(axes, combo)} for combo in itertools.product(*(a.values for a in axes))]
     else:
         u = _uniforms(campaign)
-        for k in range(campaign.runs):
-            row, c = {}, 0
-            for a in campaign.axes:
-                size = a.continuous_size
-                x = u[k, c:c + size]
-                c += size
-                if a.kind == "offset":  # every element of every row its own draw in [-offset, +offset]
-                    row[a.key] = a.base + np.broadcast_to(a.offset, a.base.shape) * (2.0 * x.reshape(a.base.shape) - 1.0)
-                elif a.kind == "box":
-                    row[a.key] = (a.low.ravel() + (a.high - a.low).ravel() * x).reshape(a.low.shape)
-                elif a.kind == "values":
-                    row[a.key] = a.values[min(int(x[0] * len(a.values)), len(a.values) - 1)]
-            out.append(row)
+        out = [values_at(campaign, u[k]) for k in range(campaign.runs)]
     for k, row in enumerate(out):
         if any(a.kind == "per_run" for a in campaign.axes):
             row["seed"] = int(np.random.SeedSequence([campaign.seed, k]).generate_state(1)[0] % (2**31))
@@ -366,24 +377,27 @@ def columns(row: dict) -> dict:
     return out
 
 
-def expand(campaign: Campaign, controller: str | None = None) -> list[Run]:
-    """Every run of the campaign, each validated by the scenario rules (a refused one says which rule); with
-    ``controller``, every run with that controller in place of the scenario file's (the same samples)."""
+def make_run(campaign: Campaign, index: int, row: dict, controller: str | None = None) -> Run:
+    """The run of one sample's values: its complete scenario, its content-hash id, and the rule it breaks if the
+    scenario rules refuse it."""
     import tomli_w
 
     from harness.scenario import parse
 
-    runs = []
-    for k, row in enumerate(samples(campaign)):
-        document = run_document(campaign, row, controller)
-        body = tomli_w.dumps({key: value for key, value in document.items() if key != "name"})
-        run_id = hashlib.sha256(body.encode()).hexdigest()[:12]
-        document["name"] = document["name"].format(id=run_id)
-        text = tomli_w.dumps(document)
-        refused = None
-        try:
-            parse(document, source=f"{campaign.name} run {k}")
-        except ScenarioError as exc:
-            refused = "; ".join(exc.problems)
-        runs.append(Run(k, run_id, columns(row), text, refused, int(document.get("seed", 0))))
-    return runs
+    document = run_document(campaign, row, controller)
+    body = tomli_w.dumps({key: value for key, value in document.items() if key != "name"})
+    run_id = hashlib.sha256(body.encode()).hexdigest()[:12]
+    document["name"] = document["name"].format(id=run_id)
+    text = tomli_w.dumps(document)
+    refused = None
+    try:
+        parse(document, source=f"{campaign.name} run {index}")
+    except ScenarioError as exc:
+        refused = "; ".join(exc.problems)
+    return Run(index, run_id, columns(row), text, refused, int(document.get("seed", 0)))
+
+
+def expand(campaign: Campaign, controller: str | None = None) -> list[Run]:
+    """Every run of the campaign, each validated by the scenario rules (a refused one says which rule); with
+    ``controller``, every run with that controller in place of the scenario file's (the same samples)."""
+    return [make_run(campaign, k, row, controller) for k, row in enumerate(samples(campaign))]

@@ -89,6 +89,23 @@ def _parser() -> argparse.ArgumentParser:
     comp.add_argument("--record", choices=("worst", "all", "none"), default="worst",
                       help="which runs get a recording.rrd (default: worst, the 3 worst of each controller)")
     comp.add_argument("--junit", type=Path, metavar="FILE", help="also write the verdicts as JUnit XML")
+    fals = sub.add_parser("falsify", help="search a campaign file's box for a run that breaks the claims (CMA-ES or "
+                          "random), and write it as a scenario that replays")
+    fals.add_argument("file", type=Path, help="a campaign file: its [[vary]] ranges are the search box")
+    fals.add_argument("--out", type=Path, required=True, help="output folder")
+    fals.add_argument("--budget", type=int, default=None, metavar="K",
+                      help="the most evaluations (simulations) to spend (default 100)")
+    fals.add_argument("--optimizer", choices=("cmaes", "random"), default="cmaes",
+                      help="cmaes (pycma's CMA-ES, the default) or random (uniform, the baseline)")
+    fals.add_argument("--objective", default="any", metavar="any|VERDICT",
+                      help="minimise the smallest relative margin over the verdicts (any, the default), or one "
+                      "verdict's margin: no_collision, connectivity, region_tracking, bounded")
+    fals.add_argument("--seed", type=int, default=0, metavar="S", help="the optimiser's seed (default 0)")
+    fals.add_argument("--minimise", action="store_true",
+                      help="spend the whole budget looking for the worst run (default: stop at the first falsifying "
+                      "generation)")
+    fals.add_argument("--workers", type=int, metavar="N", help="local worker processes (default: one per core)")
+    fals.add_argument("--scheduler", metavar="ADDRESS", help="run on an existing Dask cluster (tcp://host:port)")
     sub.add_parser("scenarios", help="list the bundled scenarios")
     sub.add_parser("controllers", help="list the registered controllers (entry-point group "
                    "cybership_harness.controllers)")
@@ -488,6 +505,62 @@ def _cmd_compare(args) -> int:
     return EXIT_OK if all(_all_passed(result["statistics"][c]) for c in controllers) else EXIT_FAILED
 
 
+def _cmd_falsify(args) -> int:
+    from harness import campaign as campaign_mod
+    from harness import falsify
+    from harness.runner import sigint_flag
+
+    if args.workers is not None and args.workers < 1:
+        raise InputError(f"--workers: expected an integer >= 1, got {args.workers}")
+    if args.workers is not None and args.scheduler is not None:
+        raise InputError("--workers: not with --scheduler (the cluster has its own workers)")
+    budget = falsify.DEFAULT_BUDGET if args.budget is None else args.budget
+    if budget < 1:
+        raise InputError(f"--budget: expected an integer >= 1, got {budget}")
+    if args.objective not in falsify.OBJECTIVES:
+        raise InputError(f"--objective: expected one of {', '.join(falsify.OBJECTIVES)}, got {args.objective!r}")
+    if args.seed < 0:
+        raise InputError(f"--seed: expected an integer >= 0, got {args.seed}")
+    out = args.out
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out}: exists and is not a folder")
+    earlier = [f for f in ("falsification.json", "evaluations.parquet", "counterexample.toml") if (out / f).exists()]
+    if earlier:
+        raise InputError(f"--out {out}: holds an earlier falsification ({', '.join(earlier)}); choose another folder")
+    spec = campaign_mod.load(args.file, search=True)
+    falsify.check(spec)
+    from harness.campaign import dimensions
+
+    dims = dimensions(spec)
+    print(f"falsify {spec.name}: {args.optimizer} over {dims} dimensions of {spec.scenario.name}, objective "
+          f"{args.objective}, budget {budget} simulations, seed {args.seed}", flush=True)
+    with sigint_flag() as interrupted:
+        result = falsify.execute(spec, out, budget=budget, optimizer=args.optimizer, objective=args.objective,
+                                 seed=args.seed, minimise=args.minimise, workers=args.workers,
+                                 scheduler=args.scheduler, interrupted=interrupted,
+                                 progress=lambda line: print(line, file=sys.stderr, flush=True))
+    best = result["best"]
+    written = [f"{out}/{f}" for f in ("evaluations.parquet", "falsification.json", "arch.csv")]
+    if not result["falsified"]:
+        what = "no counterexample" + (f"; the best objective {best['objective']:+.4g} ({best['verdict']})"
+                                      if best and best["objective"] is not None else "")
+        print(f"{what} in {result['simulations_run']} simulations ({result['wall_time_s']:.1f} s); wrote "
+              f"{', '.join(written)}")
+        return EXIT_OK
+    replayed = result["replayed"]
+    print(f"FALSIFIED at simulation {result['simulations']} of {budget}: objective {best['objective']!r} "
+          f"({best['verdict']}), run {best['run_id']}")
+    if replayed and replayed["equal"]:
+        print(f"the counterexample replays bit for bit in a fresh process: {out}/counterexample/ "
+              f"(cybership-harness run {out}/counterexample.toml)")
+    else:
+        why = "; ".join((replayed or {}).get("differences") or (replayed or {}).get("why") or ["not replayed"])
+        print(f"error: the counterexample did not replay as found: {why}", file=sys.stderr)
+    print(f"wrote {out}/counterexample.toml, {', '.join(written)}; view it with: rerun "
+          f"{out}/counterexample/recording.rrd")
+    return EXIT_FAILED
+
+
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
     if args.command == "run":
@@ -504,7 +577,8 @@ def _dispatch(args) -> int:
     try:
         return {"run": _cmd_run, "plot": _cmd_plot, "scenarios": _cmd_scenarios, "fields": _cmd_fields,
                 "models": _cmd_models, "controllers": _cmd_controllers,
-                "convergence": _cmd_convergence, "campaign": _cmd_campaign, "compare": _cmd_compare}[
+                "convergence": _cmd_convergence, "campaign": _cmd_campaign, "compare": _cmd_compare,
+                "falsify": _cmd_falsify}[
             args.command
         ](args)
     except ScenarioError as exc:

@@ -35,6 +35,7 @@ from __future__ import annotations
 import hashlib
 import os
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -260,9 +261,6 @@ def execute(campaign, out: Path, *, workers: int | None = None, scheduler: str |
     campaign's folder."""
     import json
 
-    from dask.distributed import Client, LocalCluster, as_completed
-    from distributed import KilledWorker
-
     from harness.campaign import expand
 
     if record not in RECORD_MODES:
@@ -289,6 +287,17 @@ def execute(campaign, out: Path, *, workers: int | None = None, scheduler: str |
     todo = [(c, r) for c, r in labelled if r.id not in rows]
     by_id = {r.id: (c, r) for c, r in labelled}
     bar = progress(len(todo)) if progress is not None else _Quiet()
+    with connect(workers, scheduler) as client:
+        return _execute(client, out, todo, rows, by_id, chash, total, record, controllers, bar, interrupted)
+
+
+@contextmanager
+def connect(workers: int | None = None, scheduler: str | None = None):
+    """A Dask client: of a new LocalCluster of ``workers`` single-threaded worker processes (default: one per core)
+    on 127.0.0.1, whose scheduler gets ``allowed-failures = 2``, or of the existing cluster at ``scheduler``
+    (which keeps its own settings). Both are closed on leaving."""
+    from dask.distributed import Client, LocalCluster
+
     cluster = None
     if scheduler is None:  # an existing cluster's scheduler keeps its own allowed-failures (Dask's default: 3)
         import dask
@@ -298,6 +307,18 @@ def execute(campaign, out: Path, *, workers: int | None = None, scheduler: str |
                                    host="127.0.0.1", dashboard_address="127.0.0.1:0",  # its health routes only
                                    scheduler_kwargs={"dashboard": False})
     client = Client(scheduler if scheduler is not None else cluster)
+    try:
+        yield client
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def _execute(client, out, todo, rows, by_id, chash, total, record, controllers, bar, interrupted) -> dict:
+    from dask.distributed import as_completed
+    from distributed import KilledWorker
+
     last_write = time.perf_counter()
     stopped = False
     try:
@@ -327,9 +348,6 @@ def execute(campaign, out: Path, *, workers: int | None = None, scheduler: str |
         bar.clear()
         _write(out, list(rows.values()), chash, total, controllers)
         _figure(out, list(rows.values()), bar)
-        client.close()
-        if cluster is not None:
-            cluster.close()
     ordered = sorted(rows.values(), key=lambda r: (r["index"], r.get("controller") or ""))
     if controllers is None:
         return statistics(ordered, chash, total)

@@ -1,0 +1,163 @@
+"""Falsification (harness/falsify.py, `cybership-harness falsify`): the search on a synthetic problem whose failing
+region is known, determinism under a seed, the counterexample replayed in a fresh process, and bad input."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+from scipy.stats import binomtest
+
+from harness import falsify
+from harness.cli import main
+
+CENTRE, RADIUS = np.array([0.85, 0.8]), 0.06  # the failing disc, inside the unit square
+AREA = math.pi * RADIUS**2
+
+
+def disc(points, first, generation):
+    """A cheap synthetic problem: the objective is the distance to the disc (negative inside: falsified)."""
+    out = []
+    for i, u in enumerate(points):
+        value = float(np.linalg.norm(np.asarray(u) - CENTRE) - RADIUS)
+        out.append(falsify.Evaluation(first + i, generation, np.asarray(u), value, value < 0))
+    return out
+
+
+def test_cmaes_finds_the_known_failing_region_within_budget_every_time():
+    sims = []
+    for seed in range(10):
+        done = falsify.search(disc, 2, budget=150, optimizer="cmaes", seed=seed)
+        first = next(e for e in done if e.falsified)  # StopIteration: not found within the budget
+        assert np.linalg.norm(first.u - CENTRE) < RADIUS
+        sims.append(first.index + 1)
+    assert np.median(sims) < 0.5 / AREA  # well under random's median, ln 2 / AREA = 61
+    assert all(0.0 <= e.u.min() and e.u.max() <= 1.0 for e in done)  # CMA-ES kept to the box
+
+
+def test_random_falsifies_at_the_rate_of_the_regions_measure():
+    done = falsify.search(disc, 2, budget=4000, optimizer="random", seed=3, minimise=True)
+    assert len(done) == 4000
+    k = sum(e.falsified for e in done)
+    assert binomtest(k, len(done), AREA).pvalue > 0.01, (k, AREA * len(done))
+
+
+def test_the_same_seed_gives_the_same_search_evaluation_for_evaluation():
+    for optimizer in ("cmaes", "random"):
+        a = falsify.search(disc, 2, budget=40, optimizer=optimizer, seed=5, minimise=True)
+        b = falsify.search(disc, 2, budget=40, optimizer=optimizer, seed=5, minimise=True)
+        c = falsify.search(disc, 2, budget=40, optimizer=optimizer, seed=6, minimise=True)
+        assert [e.u.tolist() for e in a] == [e.u.tolist() for e in b]
+        assert [e.u.tolist() for e in a] != [e.u.tolist() for e in c]
+        assert [e.generation for e in a] == [e.generation for e in b]
+
+
+def test_a_search_stops_after_the_generation_that_falsified_unless_minimising():
+    done = falsify.search(disc, 2, budget=400, optimizer="random", seed=1)
+    first = next(e for e in done if e.falsified)
+    assert done[-1].generation == first.generation and len(done) < 400
+    assert len(done) % falsify.population(2) == 0  # whole batches
+
+
+HEAD_ON = """name = "head_on"
+duration = 6.0
+seed = 0
+
+[physics]
+timestep = 0.01
+integrator = "RK4"
+control_period = 0.01
+record_period = 0.1
+
+[fleet]
+initial_eta = [[0.0, 0.0, 0.0], [4.0, 0.0, 3.14159]]  # facing each other
+
+[controller]
+kind = "open_loop"
+segments = [ { start = 0.0, tau = [2.0, 0.0, 0.0] } ]  # full ahead, both: they meet when they start close
+"""
+
+PROBLEM = """name = "head_on_search"
+scenario = "head_on.toml"
+duration = 6.0
+
+[[vary]]
+key = "fleet.initial_eta"
+offset = [1.0, 0.3, 0.0]
+"""
+
+
+@pytest.fixture(scope="module")
+def found(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("falsify")
+    (folder / "head_on.toml").write_text(HEAD_ON)
+    (folder / "problem.toml").write_text(PROBLEM)
+    out = folder / "out"
+    code = main(["falsify", str(folder / "problem.toml"), "--out", str(out), "--budget", "60", "--seed", "2",
+                 "--workers", "2"])
+    return folder, out, code
+
+
+def test_a_counterexample_is_written_replayed_and_reported(found, tmp_path):
+    folder, out, code = found
+    assert code == 1
+    result = json.loads((out / "falsification.json").read_text())
+    assert result["falsified"] and result["replayed"]["equal"] and result["optimizer"]["name"] == "cmaes"
+    table = pq.read_table(out / "evaluations.parquet").to_pylist()
+    assert [r["evaluation"] for r in table] == list(range(len(table))) == list(range(result["simulations_run"]))
+    first = next(r for r in table if r["falsified"])
+    assert result["simulations"] == first["evaluation"] + 1 and not first["passed"]
+    assert first["objective"] == pytest.approx(first["no_collision.margin"] / 1.255, abs=1e-12)  # margin / L
+    # replayed here too, as a new user would: the same failing verdict and margin, bit for bit
+    again = tmp_path / "again"
+    proc = subprocess.run([sys.executable, "-m", "harness.cli", "run", str(out / "counterexample.toml"), "--out",
+                           str(again), "--no-recording"], capture_output=True, text=True,
+                          env=dict(os.environ, MUJOCO_GL="egl"), timeout=300)
+    assert proc.returncode == 1, proc.stderr
+    verdict = json.loads((again / "summary.json").read_text())["verdicts"]["no_collision"]
+    assert not verdict["passed"] and verdict["margin"] == first["no_collision.margin"]
+    assert (out / "counterexample" / "recording.rrd").exists()
+    with open(out / "arch.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert list(rows[0]) == ["system", "property", "instance", "input", "parameters", "falsified", "simulations",
+                             "time", "robustness"]
+    assert rows[0]["falsified"] == "yes" and int(rows[0]["simulations"]) == result["simulations"]
+    assert float(rows[0]["robustness"]) == first["objective"]
+    gap = first["fleet.initial_eta[1][0]"] - first["fleet.initial_eta[0][0]"]
+    assert gap < 4.0 and rows[0]["parameters"].startswith("[")  # started closer than 4 m: they meet within 6 s
+
+
+def test_the_same_file_and_seed_give_the_same_evaluations(found):
+    folder, out, _ = found
+    again = folder / "again"
+    assert main(["falsify", str(folder / "problem.toml"), "--out", str(again), "--budget", "60", "--seed", "2",
+                 "--workers", "2"]) == 1
+    strip = lambda rows: [{k: v for k, v in r.items() if k != "wall_s"} for r in rows]  # noqa: E731
+    assert strip(pq.read_table(again / "evaluations.parquet").to_pylist()) == strip(
+        pq.read_table(out / "evaluations.parquet").to_pylist())
+
+
+def test_bad_input_is_one_line_with_exit_2(found, tmp_path, capsys):
+    folder, out, _ = found
+    problem = folder / "problem.toml"
+    discrete = tmp_path / "discrete.toml"
+    discrete.write_text(PROBLEM.replace('scenario = "head_on.toml"', f'scenario = "{folder / "head_on.toml"}"')
+                        + '\n[[vary]]\nkey = "physics.record_period"\nvalues = [0.1, 0.2]\n')
+    cases = [
+        (["falsify", str(discrete), "--out", str(tmp_path / "a")], "vary[1].values: falsify searches continuous"),
+        (["falsify", str(problem), "--out", str(tmp_path / "b"), "--objective", "speed"], "--objective"),
+        (["falsify", str(problem), "--out", str(tmp_path / "c"), "--budget", "0"], "--budget"),
+        (["falsify", str(problem), "--out", str(out)], "holds an earlier falsification"),
+    ]
+    for argv, message in cases:
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and message in err and "Traceback" not in err, err
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
