@@ -20,7 +20,7 @@ from pathlib import Path
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 HERE = Path(__file__).resolve().parent
-PROBLEMS = [("falsify_link_stretch", 300), ("falsify_damping", 50)]  # (campaign file in campaigns/, budget)
+PROBLEMS = [("falsify_slow_saturated", 200), ("falsify_damping", 50)]  # (campaign file in campaigns/, budget)
 
 
 def main() -> None:

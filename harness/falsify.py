@@ -24,8 +24,11 @@ Optimisers:
 
 * ``cmaes`` (the default): pycma's CMA-ES through ask/tell on [0, 1]^D (its ``bounds`` option), started at the
   centre of the box with sigma0 = :data:`SIGMA0`, with pycma's default population 4 + 3 ln D, and its seed derived
-  from ``--seed`` (pycma takes 0 to mean "the clock"). When pycma stops (its own tolerances) before the budget is
-  spent, it restarts with the next seed. Each generation is evaluated in parallel on the Dask engine.
+  from ``--seed`` (pycma takes 0 to mean "the clock"). It restarts as IPOP-CMA-ES does (Auger & Hansen, CEC
+  2005) when pycma stops by its own tolerances, or when the best objective has not improved by
+  :data:`IMPROVEMENT` for :func:`stagnation` generations (a search stuck in a minimum that does not falsify, on a
+  deceptive landscape): from a uniform random point of the box (seeded by (seed, restart)), with twice the
+  population and the next seed. Each generation is evaluated in parallel on the Dask engine.
 * ``random``: uniform points of [0, 1]^D from ``numpy.random.default_rng(seed)``, evaluated in batches of the
   same size as CMA-ES's population; the baseline.
 
@@ -49,6 +52,7 @@ VERDICTS = ("no_collision", "connectivity", "region_tracking", "bounded")
 OBJECTIVES = ("any",) + VERDICTS
 CLIP = 1e3  # the objective the optimiser sees is clipped to [-CLIP, CLIP] (a diverged run's -inf, and penalties)
 SIGMA0 = 0.3  # CMA-ES's initial step, in units of the unit cube's side
+IMPROVEMENT = 1e-4  # an improvement of the best objective (relative margins: 0.01 % of a threshold) that counts
 DEFAULT_BUDGET = 100
 
 
@@ -103,12 +107,14 @@ def search(evaluate, dims: int, *, budget: int, optimizer: str = "cmaes", seed: 
             if (not minimise and any(e.falsified for e in done)) or interrupted():
                 break
         return done
-    restart = 0
-    es = _cmaes(dims, seed, restart)
+    restart, best, since = 0, math.inf, 0
+    es = _cmaes(dims, seed, restart, np.full(dims, 0.5))
     while len(done) < budget:
-        if es.stop():
-            restart += 1
-            es = _cmaes(dims, seed, restart)
+        if es.stop() or since >= stagnation(dims, population(dims) * 2**restart):
+            restart += 1  # IPOP: from a random point of the box, with twice the population
+            start = np.random.default_rng([seed, restart]).random(dims)
+            es = _cmaes(dims, seed, restart, start)
+            best, since = math.inf, 0
         asked = es.ask()
         batch = asked[:budget - len(done)]
         evaluations = evaluate([np.asarray(x, float) for x in batch], len(done), generation)
@@ -116,6 +122,9 @@ def search(evaluate, dims: int, *, budget: int, optimizer: str = "cmaes", seed: 
         generation += 1
         if len(batch) == len(asked):
             es.tell(asked, [e.seen for e in evaluations])
+        generation_best = min(e.seen for e in evaluations)
+        since = 0 if generation_best < best - IMPROVEMENT else since + 1
+        best = min(best, generation_best)
         if on_generation is not None:
             on_generation(done)
         if (not minimise and any(e.falsified for e in done)) or interrupted():
@@ -123,12 +132,18 @@ def search(evaluate, dims: int, *, budget: int, optimizer: str = "cmaes", seed: 
     return done
 
 
-def _cmaes(dims: int, seed: int, restart: int):
+def stagnation(dims: int, popsize: int) -> int:
+    """Generations without an improvement of the best objective by :data:`IMPROVEMENT` after which CMA-ES restarts:
+    10, or more for a large search (about 30 D / popsize, the evaluations of a few steps in every direction)."""
+    return max(10, int(30 * dims / popsize))
+
+
+def _cmaes(dims: int, seed: int, restart: int, x0: np.ndarray):
     import cma
 
     options = {"bounds": [0.0, 1.0], "seed": pycma_seed(seed + 7919 * restart), "verbose": -9,
-               "popsize": population(dims)}
-    return cma.CMAEvolutionStrategy(np.full(dims, 0.5), SIGMA0, options)
+               "popsize": population(dims) * 2**restart}
+    return cma.CMAEvolutionStrategy(x0, SIGMA0, options)
 
 
 def settings(optimizer: str, dims: int) -> dict:
@@ -138,7 +153,9 @@ def settings(optimizer: str, dims: int) -> dict:
         import cma
 
         out.update({"library": f"cma {cma.__version__}", "x0": "centre of the box", "sigma0": SIGMA0,
-                    "bounds": [0.0, 1.0], "restarts": "when pycma stops, with the next seed"})
+                    "bounds": [0.0, 1.0], "restarts": "IPOP: when pycma stops, or after "
+                    f"{stagnation(dims, population(dims))} generations without an improvement of {IMPROVEMENT:g}: "
+                    "from a random point, twice the population, the next seed"})
     else:
         out.update({"sampler": "numpy.random.default_rng(seed).random", "batch": population(dims)})
     return out
