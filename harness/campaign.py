@@ -138,7 +138,7 @@ def load(path, search: bool = False) -> Campaign:
             problems.append(f"scenario: {scenario_spec!r} is neither a file beside the campaign nor a bundled scenario "
                             f"({', '.join(bundled)})")
     sampler = document.get("sampler", "monte_carlo")
-    if sampler not in SAMPLERS:
+    if sampler not in SAMPLERS and not search:
         problems.append(f"sampler: expected one of {', '.join(SAMPLERS)}, got {sampler!r}")
     seed = document.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
@@ -166,15 +166,15 @@ def load(path, search: bool = False) -> Campaign:
     for k in sorted({k for k in keys if keys.count(k) > 1}):
         problems.append(f"vary: {k} is varied more than once")
     runs = document.get("runs")
-    if sampler == "grid":
+    if search:  # falsify: the axes are a box to search; sampler and runs are not used
+        runs = 0
+    elif sampler == "grid":
         if runs is not None:
             problems.append("runs: not used with sampler = grid (a grid has the product of its axes)")
         for i, axis in enumerate(axes):
             if axis.kind in ("offset", "box"):
                 problems.append(f"vary[{i}]: a grid takes axes of values only (or sampler = monte_carlo or sobol)")
         runs = math.prod(len(a.values) for a in axes if a.kind == "values") if axes else 1
-    elif search and runs is None:
-        runs = 0
     elif isinstance(runs, bool) or not isinstance(runs, int) or runs < 1:
         problems.append(f"runs: expected an integer >= 1, got {runs!r}")
     if problems:
@@ -212,9 +212,20 @@ def _axis(table: dict, where: str, base: dict | None, problems: list[str]) -> Ax
         if not isinstance(values, list) or not values:
             problems.append(f"{where}.values: expected a non-empty list (or \"per_run\" for seed)")
             return None
+        kind = "int" if key == "seed" else numeric[key]
+        shapes = {np.shape(v) for v in values}
+        numbers = all(_is_number(x, integer=kind == "int") for v in values for x in np.ravel(np.asarray(v, object)))
+        if not numbers or len(shapes) != 1 or (kind in ("float", "int") and shapes != {()}):
+            problems.append(f"{where}.values: expected a list of {'integers' if kind == 'int' else 'numbers'}"
+                            + ("" if kind in ("float", "int") else " or of lists of numbers, all of one shape")
+                            + f" for {key}, got {values!r}")
+            return None
         return Axis(key, "values", values=tuple(values))
     if key == "seed":
         problems.append(f'{where}: seed takes values = [...] or values = "per_run"')
+        return None
+    if numeric[key] == "int":
+        problems.append(f"{where}: {key} is an integer field: give values = [...] (a range would give fractions)")
         return None
     current = _get(base, key) if base is not None else None
     if "offset" in table:
@@ -245,6 +256,12 @@ def _axis(table: dict, where: str, base: dict | None, problems: list[str]) -> Ax
     if numeric[key] == "float" and low.size != 1 or numeric[key] != "float" and low.size not in (1, 3):
         problems.append(f"{where}.low: {low.size} numbers do not fit {key} ({numeric[key]})")
     return Axis(key, "box", low=low, high=high)
+
+
+def _is_number(x, integer: bool = False) -> bool:
+    if isinstance(x, bool) or not isinstance(x, (int, float)):
+        return False
+    return isinstance(x, int) if integer else math.isfinite(x)
 
 
 def _numbers(value, where: str, problems: list[str]) -> np.ndarray | None:
@@ -332,7 +349,8 @@ def run_document(campaign: Campaign, row: dict, controller: str | None = None) -
     """The complete scenario document of one run: the campaign's scenario with the row's values applied, and with
     ``controller`` (``compare``: a registered name or ``package.module:callable``) in place of the file's. A python
     controller's ``controller.path`` is made absolute (relative to the scenario file), so that the run's text runs
-    in any worker's folder."""
+    in any worker's folder; one without a path gets the scenario file's folder and the current folder, where
+    ``cybership-harness run`` would look."""
     import copy
 
     from harness.scenario import with_controller
@@ -343,6 +361,8 @@ def run_document(campaign: Campaign, row: dict, controller: str | None = None) -
     table = document.get("controller")
     if isinstance(table, dict) and isinstance(table.get("path"), list):
         table["path"] = [str((Path(campaign.scenario).parent / p).resolve()) for p in table["path"]]
+    elif isinstance(table, dict) and table.get("kind") == "python":  # where `run` looks: the file's folder, then here
+        table["path"] = [str(Path(campaign.scenario).parent.resolve()), str(Path.cwd().resolve())]
     if campaign.duration is not None:
         document["duration"] = campaign.duration
     for key, value in row.items():

@@ -15,6 +15,8 @@ from pathlib import Path
 DEFAULT_SCENARIO = "paper_2014"
 EXIT_OK, EXIT_FAILED, EXIT_INVALID = 0, 1, 2
 RESULT_FILES = ("trajectory.npz", "summary.json", "timing.json", "recording.rrd", "scenario.toml")
+RECORD_MODES = ("worst", "all", "none")  # campaign and compare --record (harness.engine.RECORD_MODES)
+OPTIMIZERS = ("cmaes", "random")  # falsify --optimizer (harness.falsify.OPTIMIZERS; a test checks both agree)
 
 
 class InputError(Exception):
@@ -72,7 +74,7 @@ def _parser() -> argparse.ArgumentParser:
     camp.add_argument("--workers", type=int, metavar="N", help="local worker processes (default: one per core)")
     camp.add_argument("--scheduler", metavar="ADDRESS", help="run on an existing Dask cluster (tcp://host:port)")
     camp.add_argument("--resume", action="store_true", help="finish a campaign that was interrupted in --out")
-    camp.add_argument("--record", choices=("worst", "all", "none"), default="worst",
+    camp.add_argument("--record", choices=RECORD_MODES, default="worst",
                       help="which runs get a recording.rrd in runs/<id>/ (default: worst, the 3 of smallest relative "
                       "margin)")
     camp.add_argument("--junit", type=Path, metavar="FILE", help="also write the verdicts as JUnit XML (a test case "
@@ -86,7 +88,7 @@ def _parser() -> argparse.ArgumentParser:
     comp.add_argument("--workers", type=int, metavar="N", help="local worker processes (default: one per core)")
     comp.add_argument("--scheduler", metavar="ADDRESS", help="run on an existing Dask cluster (tcp://host:port)")
     comp.add_argument("--resume", action="store_true", help="finish a comparison that was interrupted in --out")
-    comp.add_argument("--record", choices=("worst", "all", "none"), default="worst",
+    comp.add_argument("--record", choices=RECORD_MODES, default="worst",
                       help="which runs get a recording.rrd (default: worst, the 3 worst of each controller)")
     comp.add_argument("--junit", type=Path, metavar="FILE", help="also write the verdicts as JUnit XML")
     fals = sub.add_parser("falsify", help="search a campaign file's box for a run that breaks the claims (CMA-ES or "
@@ -95,7 +97,7 @@ def _parser() -> argparse.ArgumentParser:
     fals.add_argument("--out", type=Path, required=True, help="output folder")
     fals.add_argument("--budget", type=int, default=None, metavar="K",
                       help="the most evaluations (simulations) to spend (default 100)")
-    fals.add_argument("--optimizer", choices=("cmaes", "random"), default="cmaes",
+    fals.add_argument("--optimizer", choices=OPTIMIZERS, default="cmaes",
                       help="cmaes (pycma's CMA-ES, the default) or random (uniform, the baseline)")
     fals.add_argument("--objective", default="any", metavar="any|VERDICT",
                       help="minimise the smallest relative margin over the verdicts (any, the default), or one "
@@ -398,15 +400,43 @@ def _check_junit(path: Path | None, out: Path | None) -> None:
         raise InputError(f"--junit {path}: no such folder: {path.parent}")
 
 
-def _campaign_args(args) -> None:
+def _cluster_args(args) -> None:
+    """--workers and --scheduler (campaign, compare, falsify), and an --out that is not a file."""
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers: expected an integer >= 1, got {args.workers}")
     if args.workers is not None and args.scheduler is not None:
         raise InputError("--workers: not with --scheduler (the cluster has its own workers)")
+    if args.out.exists() and not args.out.is_dir():
+        raise InputError(f"--out {args.out}: exists and is not a folder")
+
+
+def _make_out(out: Path) -> None:
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"--out {out}: cannot create the folder: {exc.strerror}") from None
+
+
+def _check_controllers(spec, controllers=(None,)) -> None:
+    """Each controller (the campaign scenario's own for None) can be made, before anything runs: a bad factory is
+    bad input (one line, exit 2), not a campaign of failed runs."""
+    import tomllib
+
+    from harness import registry
+    from harness.campaign import make_run, samples
+    from harness.scenario import parse
+
+    rows = samples(spec) if spec.runs else [{}]
+    for controller in controllers:
+        run = make_run(spec, 0, rows[0] if rows else {}, controller)
+        if run.refused is None:
+            registry.make_controller(parse(tomllib.loads(run.text), source=str(spec.scenario)))
+
+
+def _campaign_args(args) -> None:
+    _cluster_args(args)
     _check_junit(args.junit, args.out)
     out = args.out
-    if out.exists() and not out.is_dir():
-        raise InputError(f"--out {out}: exists and is not a folder")
     if (out / "results.parquet").exists() and not args.resume:
         raise InputError(f"--out {out}: holds an earlier campaign; pass --resume to finish it")
 
@@ -416,13 +446,13 @@ def _run_campaign(args, spec, controllers=None) -> dict:
     from harness.progress import CampaignProgress
     from harness.runner import sigint_flag
 
-    args.out.mkdir(parents=True, exist_ok=True)
+    _make_out(args.out)
     try:
         with sigint_flag() as interrupted:
             return engine.execute(spec, args.out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
                                   record=args.record, controllers=controllers, progress=CampaignProgress,
                                   interrupted=interrupted)
-    except engine.ResumeMismatch as exc:
+    except (engine.ResumeMismatch, engine.ConnectError) as exc:
         raise InputError(str(exc)) from None
 
 
@@ -440,9 +470,14 @@ def _print_statistics(stats: dict, indent: str = "") -> None:
 
 
 def _all_passed(stats: dict) -> bool:
+    """Every sample accounted for, at least one run judged, and every judged run passed (refused samples aside)."""
     overall = stats.get("overall")
     finished = stats["done"] + stats["failed"] + stats["refused"] == stats["runs"]
     return bool(finished and overall and overall["passed"] == overall["of"])
+
+
+def _wrote(out: Path, names) -> str:
+    return ", ".join(f"{out}/{n}" for n in names if (out / n).exists())
 
 
 def _campaign_junit(path: Path | None, out: Path, suite: str) -> None:
@@ -470,11 +505,12 @@ def _cmd_campaign(args) -> int:
 
     _campaign_args(args)
     spec = campaign_mod.load(args.file)
+    _check_controllers(spec)
     print(f"campaign {spec.name}: {spec.runs} runs of {spec.scenario.name} ({spec.sampler}, seed {spec.seed})",
           flush=True)
     stats = _run_campaign(args, spec)
     _print_statistics(stats)
-    print(f"wrote {args.out}/results.parquet, {args.out}/campaign.json, {args.out}/fig_margins.png")
+    print(f"wrote {_wrote(args.out, ('results.parquet', 'campaign.json', 'fig_margins.png'))}")
     _campaign_junit(args.junit, args.out, spec.name)
     return EXIT_OK if _all_passed(stats) else EXIT_FAILED
 
@@ -490,6 +526,7 @@ def _cmd_compare(args) -> int:
     spec = campaign_mod.load(args.file)
     for c in controllers:  # a bad name is bad input, before anything runs
         with_controller(spec.document, c)
+    _check_controllers(spec, controllers)
     print(f"compare {', '.join(controllers)} on campaign {spec.name}: {spec.runs} samples of {spec.scenario.name} "
           f"each ({spec.sampler}, seed {spec.seed})", flush=True)
     result = _run_campaign(args, spec, controllers)
@@ -500,7 +537,7 @@ def _cmd_compare(args) -> int:
         print(f"paired over {p['samples']} samples: {p['a']} passed and {p['b']} failed in {p['a_passed_b_failed']}; "
               f"{p['b']} passed and {p['a']} failed in {p['b_passed_a_failed']}; both passed {p['both_passed']}, "
               f"both failed {p['both_failed']}")
-    print(f"wrote {args.out}/results.parquet, {args.out}/comparison.json, {args.out}/fig_margins.png")
+    print(f"wrote {_wrote(args.out, ('results.parquet', 'comparison.json', 'fig_margins.png'))}")
     _campaign_junit(args.junit, args.out, spec.name)
     return EXIT_OK if all(_all_passed(result["statistics"][c]) for c in controllers) else EXIT_FAILED
 
@@ -510,10 +547,7 @@ def _cmd_falsify(args) -> int:
     from harness import falsify
     from harness.runner import sigint_flag
 
-    if args.workers is not None and args.workers < 1:
-        raise InputError(f"--workers: expected an integer >= 1, got {args.workers}")
-    if args.workers is not None and args.scheduler is not None:
-        raise InputError("--workers: not with --scheduler (the cluster has its own workers)")
+    _cluster_args(args)
     budget = falsify.DEFAULT_BUDGET if args.budget is None else args.budget
     if budget < 1:
         raise InputError(f"--budget: expected an integer >= 1, got {budget}")
@@ -522,25 +556,37 @@ def _cmd_falsify(args) -> int:
     if args.seed < 0:
         raise InputError(f"--seed: expected an integer >= 0, got {args.seed}")
     out = args.out
-    if out.exists() and not out.is_dir():
-        raise InputError(f"--out {out}: exists and is not a folder")
     earlier = [f for f in ("falsification.json", "evaluations.parquet", "counterexample.toml") if (out / f).exists()]
     if earlier:
         raise InputError(f"--out {out}: holds an earlier falsification ({', '.join(earlier)}); choose another folder")
     spec = campaign_mod.load(args.file, search=True)
     falsify.check(spec)
+    _check_controllers(spec)
+    _make_out(out)
     from harness.campaign import dimensions
 
     dims = dimensions(spec)
     print(f"falsify {spec.name}: {args.optimizer} over {dims} dimensions of {spec.scenario.name}, objective "
           f"{args.objective}, budget {budget} simulations, seed {args.seed}", flush=True)
-    with sigint_flag() as interrupted:
-        result = falsify.execute(spec, out, budget=budget, optimizer=args.optimizer, objective=args.objective,
-                                 seed=args.seed, minimise=args.minimise, workers=args.workers,
-                                 scheduler=args.scheduler, interrupted=interrupted,
-                                 progress=lambda line: print(line, file=sys.stderr, flush=True))
+    from harness.engine import ConnectError
+
+    try:
+        with sigint_flag() as interrupted:
+            result = falsify.execute(spec, out, budget=budget, optimizer=args.optimizer, objective=args.objective,
+                                     seed=args.seed, minimise=args.minimise, workers=args.workers,
+                                     scheduler=args.scheduler, interrupted=interrupted,
+                                     progress=lambda line: print(line, file=sys.stderr, flush=True))
+    except ConnectError as exc:
+        raise InputError(str(exc)) from None
     best = result["best"]
     written = [f"{out}/{f}" for f in ("evaluations.parquet", "falsification.json", "arch.csv")]
+    if result["judged"] == 0:  # nothing was tested: not a pass
+        raise InputError(f"{args.file}: no evaluation of {result['simulations_run']} judged the objective "
+                         f"{args.objective} (every point refused by the scenario rules, lost, or not judging it); "
+                         f"see {out}/evaluations.parquet")
+    if result["interrupted"]:
+        print(f"interrupted after {result['simulations_run']} simulations; the files hold the search so far",
+              file=sys.stderr)
     if not result["falsified"]:
         what = "no counterexample" + (f"; the best objective {best['objective']:+.4g} ({best['verdict']})"
                                       if best and best["objective"] is not None else "")

@@ -33,6 +33,7 @@ not run again), and refuses a folder made from a different campaign.
 from __future__ import annotations
 
 import hashlib
+import math
 import os
 import time
 from contextlib import contextmanager
@@ -43,7 +44,7 @@ import numpy as np
 WRITE_EVERY_S = 10.0  # results.parquet and campaign.json are rewritten at least this often while runs finish
 WORST = 3
 ALLOWED_FAILURES = 2  # a LocalCluster's scheduler: the third worker a run kills makes it the fault worker_lost
-RECORD_MODES = ("worst", "all", "none")
+RECORD_MODES = ("worst", "all", "none")  # the CLI's --record choices (harness.cli.RECORD_MODES, checked by a test)
 
 
 def run_text(text: str, record: bool = False) -> dict:
@@ -82,28 +83,33 @@ def _ignore(message) -> None:
     pass
 
 
-def _row(run, outcome: dict | None, fault: str | None = None, controller: str | None = None) -> dict:
+def row_of(run, outcome: dict | None, fault: str | None = None, controller: str | None = None) -> dict:
     from harness.verdicts import relative_margin
 
     row = {"run_id": run.id, "index": run.index, **({} if controller is None else {"controller": controller}),
            **run.values, "seed": run.seed}
     if run.refused is not None:
-        row.update(status="refused", passed=None, fault=None, wall_s=None, refused=run.refused, relative_margin=None)
+        row.update(status="refused", passed=None, fault=None, wall_s=None, refused=run.refused, relative_margin=None,
+                   worst_verdict=None)
         return row
     if outcome is None:
-        row.update(status="failed", passed=False, fault=fault, wall_s=None, refused=None, relative_margin=None)
+        row.update(status="failed", passed=False, fault=fault, wall_s=None, refused=None, relative_margin=None,
+                   worst_verdict=None)
         return row
     summary = outcome["summary"]
     row.update(status="done", passed=bool(summary["passed"]),
                fault=None if summary["fault"] is None else summary["fault"]["kind"], wall_s=outcome["wall_s"],
                refused=None)
-    relative = []
+    relative = {}
     for name, verdict in summary["verdicts"].items():
         margin = float(verdict["margin"])  # "inf" and "-inf" (summary.json's) read as floats
         row[f"{name}.passed"] = bool(verdict["passed"])
         row[f"{name}.margin"] = margin
-        relative.append(relative_margin(margin, verdict["scale"]))
-    row["relative_margin"] = min(relative) if relative else None
+        relative[name] = relative_margin(margin, verdict["scale"])
+    ranked = {k: (v if v == v else math.inf) for k, v in relative.items()}  # a NaN ranks last
+    worst = min(ranked, key=ranked.get) if relative else None  # the first of equals, in the judge's order
+    row["relative_margin"] = relative[worst] if relative else None
+    row["worst_verdict"] = worst
     return row
 
 
@@ -182,25 +188,34 @@ def comparison(rows: list[dict], campaign_hash: str, controllers: list[str], tot
     return out
 
 
-def _varied(rows: list[dict]) -> list[str]:
-    """The varied value columns of the table (every column a run's values put there), in table order."""
-    fixed = {"run_id", "index", "controller", "seed", "status", "passed", "fault", "wall_s", "refused",
-             "relative_margin"}
+#: The columns of a row that are not a varied value (falsify adds its own: evaluation, generation, objective, ...).
+FIXED_COLUMNS = {"run_id", "index", "controller", "seed", "status", "passed", "fault", "wall_s", "refused",
+                 "relative_margin", "worst_verdict", "evaluation", "generation", "objective", "falsified"}
+
+
+def varied_columns(rows: list[dict]) -> list[str]:
+    """The varied value columns of a table (every column a run's values put there), in table order."""
     return [c for c in dict.fromkeys(k for r in rows for k in r)
-            if c not in fixed and not c.endswith((".passed", ".margin"))]
+            if c not in FIXED_COLUMNS and not c.endswith((".passed", ".margin"))]
 
 
-def _write(out: Path, rows: list[dict], campaign_hash: str, total: int, controllers: list[str] | None = None) -> None:
+def write_table(path: Path, rows: list[dict]) -> None:
+    """Rows as a Parquet table (pyarrow), a column per key in first-seen order, written atomically."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    from harness.files import atomic_path, write_json_atomic
+    from harness.files import atomic_path
+
+    columns = list(dict.fromkeys(k for r in rows for k in r))
+    with atomic_path(path) as tmp:
+        pq.write_table(pa.table({c: [r.get(c) for r in rows] for c in columns}), tmp)
+
+
+def _write(out: Path, rows: list[dict], campaign_hash: str, total: int, controllers: list[str] | None = None) -> None:
+    from harness.files import write_json_atomic
 
     ordered = sorted(rows, key=lambda r: (r["index"], r.get("controller") or ""))
-    columns = list(dict.fromkeys(k for r in ordered for k in r))
-    table = pa.table({c: [r.get(c) for r in ordered] for c in columns})
-    with atomic_path(out / "results.parquet") as tmp:
-        pq.write_table(table, tmp)
+    write_table(out / "results.parquet", ordered)
     if controllers is None:
         write_json_atomic(out / "campaign.json", statistics(ordered, campaign_hash, total))
     else:
@@ -270,7 +285,9 @@ def execute(campaign, out: Path, *, workers: int | None = None, scheduler: str |
                 [(c, r) for c in controllers for r in expand(campaign, controller=c)])
     total = len(labelled) if controllers is None else len(labelled) // len(controllers)
     summary_file = out / ("campaign.json" if controllers is None else "comparison.json")
-    rows: dict[str, dict] = {}
+    # A row is keyed by (controller, index): two samples may be the same scenario (the same id), and stay two rows.
+    expected = {(c, r.index): r.id for c, r in labelled}
+    rows: dict[tuple, dict] = {}
     if resume and (out / "results.parquet").exists():
         stats = json.loads(summary_file.read_text()) if summary_file.exists() else {}
         if stats.get("campaign_hash") != chash:
@@ -279,14 +296,19 @@ def execute(campaign, out: Path, *, workers: int | None = None, scheduler: str |
         import pyarrow.parquet as pq
 
         for row in pq.read_table(out / "results.parquet").to_pylist():
-            if row["status"] != "failed":  # a failed run (its worker lost) is tried again
-                rows[row["run_id"]] = row
+            key = (row.get("controller"), row["index"])
+            # a failed run (its worker lost) is tried again; a row whose scenario changed (the scenario file it
+            # names was edited) is run again
+            if row["status"] != "failed" and expected.get(key) == row["run_id"]:
+                rows[key] = row
     for controller, run in labelled:
-        if run.refused is not None and run.id not in rows:
-            rows[run.id] = _row(run, None, controller=controller)
-    todo = [(c, r) for c, r in labelled if r.id not in rows]
+        if run.refused is not None and (controller, run.index) not in rows:
+            rows[controller, run.index] = row_of(run, None, controller=controller)
+    todo = [(c, r) for c, r in labelled if (c, r.index) not in rows]
     by_id = {r.id: (c, r) for c, r in labelled}
     bar = progress(len(todo)) if progress is not None else _Quiet()
+    if not todo:  # nothing to run (every sample refused, or a finished campaign resumed): no cluster
+        return _execute(None, out, todo, rows, by_id, chash, total, record, controllers, bar, interrupted)
     with connect(workers, scheduler) as client:
         return _execute(client, out, todo, rows, by_id, chash, total, record, controllers, bar, interrupted)
 
@@ -306,13 +328,22 @@ def connect(workers: int | None = None, scheduler: str | None = None):
             cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
                                    host="127.0.0.1", dashboard_address="127.0.0.1:0",  # its health routes only
                                    scheduler_kwargs={"dashboard": False})
-    client = Client(scheduler if scheduler is not None else cluster)
+    try:
+        client = Client(scheduler if scheduler is not None else cluster, timeout="20s")
+    except (OSError, TimeoutError, ValueError) as exc:
+        if cluster is not None:
+            cluster.close()
+        raise ConnectError(f"--scheduler {scheduler}: cannot connect: {exc}") from None
     try:
         yield client
     finally:
         client.close()
         if cluster is not None:
             cluster.close()
+
+
+class ConnectError(ConnectionError):
+    """``--scheduler`` names no scheduler that answers."""
 
 
 def _execute(client, out, todo, rows, by_id, chash, total, record, controllers, bar, interrupted) -> dict:
@@ -322,19 +353,21 @@ def _execute(client, out, todo, rows, by_id, chash, total, record, controllers, 
     last_write = time.perf_counter()
     stopped = False
     try:
-        futures = {client.submit(run_text, r.text, record == "all", key=f"run-{r.id}", pure=False): (c, r)
-                   for c, r in todo}
-        for future in as_completed(futures):
+        futures = {client.submit(run_text, r.text, record == "all", key=f"run-{c or ''}-{r.index}-{r.id}",
+                                 pure=False): (c, r) for c, r in todo}  # no client: nothing to do
+        for future in (as_completed(futures) if futures else ()):
             controller, run = futures[future]
+            key = (controller, run.index)
             try:
                 outcome = future.result()
-                rows[run.id] = _row(run, outcome, controller=controller)
-                _save_run(out, run, outcome)
             except KilledWorker:
-                rows[run.id] = _row(run, None, "worker_lost", controller)
+                rows[key] = row_of(run, None, "worker_lost", controller)
             except Exception as exc:  # noqa: BLE001 - a run's failure is a row
-                rows[run.id] = _row(run, None, f"task_error: {type(exc).__name__}: {exc}", controller)
-            bar.update(bool(rows[run.id]["passed"]))
+                rows[key] = row_of(run, None, f"task_error: {type(exc).__name__}: {exc}", controller)
+            else:
+                rows[key] = row_of(run, outcome, controller=controller)
+                _save_run(out, run, outcome)  # an error writing DIR is the campaign's, not the run's
+            bar.update(bool(rows[key]["passed"]))
             if time.perf_counter() - last_write > WRITE_EVERY_S:
                 _write(out, list(rows.values()), chash, total, controllers)
                 last_write = time.perf_counter()
@@ -342,7 +375,7 @@ def _execute(client, out, todo, rows, by_id, chash, total, record, controllers, 
                 stopped = True
                 bar.note("interrupted: the runs finished so far are written; --resume finishes the campaign")
                 break
-        if record == "worst" and not stopped:
+        if record == "worst" and not stopped and client is not None:
             _record_worst(client, out, list(rows.values()), by_id, controllers, bar)
     finally:
         bar.clear()
@@ -373,7 +406,7 @@ def _record_worst(client, out: Path, rows: list[dict], by_id: dict, controllers,
         except Exception as exc:  # noqa: BLE001 - a recording is a convenience; its run is already a row
             bar.note(f"recording of run {run_id} failed: {type(exc).__name__}: {exc}")
             continue
-        again = _row(by_id[run_id][1], outcome, controller=by_id[run_id][0])
+        again = row_of(by_id[run_id][1], outcome, controller=by_id[run_id][0])
         if any(again.get(k) != v for k, v in table[run_id].items() if k.endswith(".margin")):
             bar.note(f"warning: run {run_id} recorded with other margins than its row: the run does not replay")
         _save_recording(out / "runs" / run_id, outcome["recording"])
@@ -383,6 +416,6 @@ def _figure(out: Path, rows: list[dict], bar) -> None:
     from harness.plots import PlotError, plot_margins
 
     try:
-        plot_margins(rows, _varied(rows), out / "fig_margins.png")
+        plot_margins(rows, varied_columns(rows), out / "fig_margins.png")
     except PlotError as exc:
         bar.note(f"fig_margins.png not written: {exc}")

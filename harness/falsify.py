@@ -178,7 +178,7 @@ def check(campaign) -> None:
 
 
 def objective_of(row: dict, objective: str) -> tuple[float | None, bool]:
-    """(objective, falsified) of a run's table row (:func:`harness.engine._row`)."""
+    """(objective, falsified) of a run's table row (:func:`harness.engine.row_of`)."""
     if row["status"] != "done":
         return None, False
     if objective == "any":
@@ -219,14 +219,14 @@ def execute(campaign, out, *, budget: int = DEFAULT_BUDGET, optimizer: str = "cm
             evaluations = []
             for i, (u, run) in enumerate(zip(points, runs)):
                 if run.refused is not None:
-                    row = engine._row(run, None)
+                    row = engine.row_of(run, None)
                 else:
                     try:
-                        row = engine._row(run, futures[i].result())
+                        row = engine.row_of(run, futures[i].result())
                     except KilledWorker:
-                        row = engine._row(run, None, "worker_lost")
+                        row = engine.row_of(run, None, "worker_lost")
                     except Exception as exc:  # noqa: BLE001 - a run's failure is an evaluation
-                        row = engine._row(run, None, f"task_error: {type(exc).__name__}: {exc}")
+                        row = engine.row_of(run, None, f"task_error: {type(exc).__name__}: {exc}")
                 value, falsified = objective_of(row, objective)
                 row = {"evaluation": first + i, "generation": generation, **row, "objective": value,
                        "falsified": falsified}
@@ -255,8 +255,10 @@ def execute(campaign, out, *, budget: int = DEFAULT_BUDGET, optimizer: str = "cm
     best = (min(falsifying, key=lambda e: e.seen) if minimise and falsifying else first) or min(
         done, key=lambda e: e.seen, default=None)
     wall = time.perf_counter() - started
+    judged = sum(e.objective is not None for e in done)
     result = {
-        "falsified": first is not None, "simulations": first.index + 1 if first is not None else len(done),
+        "falsified": first is not None, "interrupted": bool(interrupted()) and len(done) < budget,
+        "judged": judged, "simulations": first.index + 1 if first is not None else len(done),
         "simulations_run": len(done), "budget": budget, "objective": objective, "minimise": minimise,
         "best": None if best is None else {
             "evaluation": best.index, "objective": best.objective, "falsified": best.falsified,
@@ -274,37 +276,27 @@ def execute(campaign, out, *, budget: int = DEFAULT_BUDGET, optimizer: str = "cm
     return result
 
 
-_FIXED = {"evaluation", "generation", "run_id", "index", "seed", "status", "passed", "fault", "wall_s", "refused",
-          "relative_margin", "objective", "falsified"}
-
-
 def _value_columns(row: dict) -> list[str]:
-    return [k for k in row if k not in _FIXED and not k.endswith((".passed", ".margin"))]
+    from harness.engine import varied_columns
+
+    return varied_columns([row])
 
 
 def _deciding_verdict(row: dict, objective: str) -> str | None:
-    """The verdict the objective came from: the objective's own, or (``any``) the one of smallest margin / scale."""
+    """The verdict the objective came from: the objective's own, or (``any``) the one of smallest margin / scale
+    (the row's ``worst_verdict``), with the fault when one stopped the run."""
     if objective != "any":
         return objective
+    worst = row.get("worst_verdict")
     if row.get("fault"):
-        return f"fault: {row['fault']}"
-    margins = {k[:-len(".margin")]: v for k, v in row.items() if k.endswith(".margin")}
-    if not margins or row.get("relative_margin") is None:
-        return None
-    failed = [k for k in margins if row.get(f"{k}.passed") is False]
-    return failed[0] if failed else min(margins, key=margins.get)
+        return f"{worst} (fault: {row['fault']})" if worst else f"fault: {row['fault']}"
+    return worst
 
 
 def _write_table(out, done: list[Evaluation]) -> None:
-    import pyarrow as pa
-    import pyarrow.parquet as pq
+    from harness.engine import write_table
 
-    from harness.files import atomic_path
-
-    rows = [e.record["row"] for e in done]
-    columns = list(dict.fromkeys(k for r in rows for k in r))
-    with atomic_path(out / "evaluations.parquet") as tmp:
-        pq.write_table(pa.table({c: [r.get(c) for r in rows] for c in columns}), tmp)
+    write_table(out / "evaluations.parquet", [e.record["row"] for e in done])
 
 
 def _counterexample(out, best: Evaluation, objective: str) -> dict:
@@ -324,8 +316,11 @@ def _counterexample(out, best: Evaluation, objective: str) -> dict:
     with atomic_path(path) as tmp:
         tmp.write_text(header + best.record["text"])
     folder = out / "counterexample"
-    proc = subprocess.run([sys.executable, "-m", "harness.cli", "run", str(path), "--out", str(folder),
-                           "--overwrite"], capture_output=True, text=True, env=dict(os.environ), timeout=3600)
+    try:
+        proc = subprocess.run([sys.executable, "-m", "harness.cli", "run", str(path), "--out", str(folder),
+                               "--overwrite"], capture_output=True, text=True, env=dict(os.environ), timeout=3600)
+    except subprocess.TimeoutExpired:
+        return {"equal": False, "exit_code": None, "why": ["the replay did not finish within an hour"]}
     summary_file = folder / "summary.json"
     if not summary_file.exists():
         return {"equal": False, "exit_code": proc.returncode, "why": proc.stderr.strip().splitlines()[-1:]}

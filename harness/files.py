@@ -28,15 +28,29 @@ def atomic_path(path):
 
 
 def write_json_atomic(path, data) -> None:
+    """Standard JSON: an infinite or NaN number is written as the string "inf", "-inf" or "nan" (as summary.json's
+    margins are), never as the non-standard Infinity."""
     with atomic_path(path) as tmp:
-        tmp.write_text(json.dumps(data, indent=2, default=_default) + "\n")
+        tmp.write_text(json.dumps(_finite(data), indent=2, default=_default, allow_nan=False) + "\n")
+
+
+def _finite(obj):
+    import math
+
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return "nan" if obj != obj else ("inf" if obj > 0 else "-inf")
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    return obj
 
 
 def _default(obj):
     import numpy as np
 
     if isinstance(obj, np.ndarray):
-        return obj.tolist()
+        return _finite(obj.tolist())
     if isinstance(obj, np.generic):
-        return obj.item()
+        return _finite(obj.item())
     raise TypeError(f"not JSON serialisable: {type(obj).__name__}")

@@ -55,6 +55,8 @@ def row_cases(classname: str, row: dict, summary: dict | None) -> list:
     case = TestCase("run", classname)
     if row["status"] == "refused":
         case.result = [Skipped(f"refused by the scenario rules: {row['refused']}")]
+    elif row["status"] == "done":
+        case.result = [Error("the run is in the table, but its runs/<id>/summary.json is missing", "missing")]
     else:
         case.result = [Error(f"the run did not finish: {row['fault']}", str(row["fault"]).split(":")[0])]
     return [case]

@@ -96,6 +96,12 @@ def test_a_sample_that_breaks_the_scenario_rules_is_refused_with_the_rule(tmp_pa
      'vary[0].values: "per_run" is for key = "seed" only'),
     ('scenario = "paper_2014"\nruns = 3\n[[vary]]\nkey = "truth.mass"\nvalues = [1]\n[[vary]]\nkey = "truth.mass"\nvalues = [2]\n',
      "vary: truth.mass is varied more than once"),
+    ('scenario = "paper_2014"\nruns = 3\n[[vary]]\nkey = "controller.rbf_per_axis"\nlow = 2\nhigh = 4\n',
+     "vary[0]: controller.rbf_per_axis is an integer field: give values"),
+    ('scenario = "paper_2014"\nruns = 3\n[[vary]]\nkey = "target.speed"\nvalues = [1.0, "fast"]\n',
+     "vary[0].values: expected a list of numbers for target.speed"),
+    ('scenario = "paper_2014"\nruns = 3\n[[vary]]\nkey = "disturbance.force"\nvalues = [[1.0, 0.0, 0.0], 2.0]\n',
+     "vary[0].values: expected a list of numbers or of lists of numbers, all of one shape"),
     ('scenario = [\n', "not valid TOML"),
 ])
 def test_a_bad_campaign_file_gets_one_line_per_problem_with_its_key_path(tmp_path, text, expected):
@@ -103,3 +109,24 @@ def test_a_bad_campaign_file_gets_one_line_per_problem_with_its_key_path(tmp_pat
         campaign.load(_write(tmp_path, text))
     assert any(expected in p for p in info.value.problems), info.value.problems
     assert all("\n" not in p for p in info.value.problems)
+
+
+def test_a_falsification_box_needs_no_runs_or_sampler(tmp_path):
+    spec = campaign.load(_write(tmp_path, 'scenario = "paper_2014"\nsampler = "grid"\n[[vary]]\nkey = "truth.mass"\n'
+                                          'low = 0.8\nhigh = 1.2\n'), search=True)
+    assert spec.runs == 0 and campaign.dimensions(spec) == 1
+    assert campaign.values_at(spec, [0.25])["truth.mass"] == pytest.approx(0.9, abs=1e-15)
+
+
+def test_a_python_controller_without_a_path_gets_where_run_would_look(tmp_path):
+    (tmp_path / "s.toml").write_text(bundled_text("turning").replace(
+        'kind = "open_loop"', 'kind = "python"\nfactory = "laws:make"').replace("segments = ", "# segments = "))
+    spec = campaign.load(_write(tmp_path, 'scenario = "s.toml"\nruns = 1\n'))
+    document = campaign.run_document(spec, {})
+    assert document["controller"]["path"] == [str(tmp_path.resolve()), str(Path.cwd().resolve())]
+
+
+def bundled_text(name):
+    from harness.resources import bundled_scenarios
+
+    return bundled_scenarios()[name].read_text()

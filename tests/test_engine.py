@@ -331,3 +331,49 @@ values = [[[0.0, 0.0, 0.0], [12.0, 0.0, 1.57]], [[100.0, 0.0, 0.0], [112.0, 0.0,
     assert kills.read_text().count("killed") == 3  # three workers lost, then the run is given up
     stats = json.loads((out / "campaign.json").read_text())
     assert stats["failed"] == 1 and stats["overall"]["failed_runs"] == [table[1]["run_id"]]
+
+
+def test_identical_samples_stay_rows_and_a_campaign_of_refused_samples_starts_no_cluster(tmp_path, capsys):
+    same = tmp_path / "same.toml"  # no [[vary]]: three runs of one scenario, so one id
+    same.write_text('name = "same"\nscenario = "turning"\nruns = 3\nduration = 1.0\n')
+    assert main(["campaign", str(same), "--out", str(tmp_path / "s"), "--workers", "1", "--record", "none"]) == 0
+    table = pq.read_table(tmp_path / "s" / "results.parquet").to_pylist()
+    assert [r["index"] for r in table] == [0, 1, 2] and len({r["run_id"] for r in table}) == 1
+    assert all(r["status"] == "done" for r in table)
+    capsys.readouterr()
+    refused = tmp_path / "refused.toml"  # every sample puts vessel 2 on vessel 1
+    refused.write_text('name = "refused"\nscenario = "turning"\nruns = 2\n[[vary]]\nkey = "fleet.initial_eta"\n'
+                       'values = [[[0.0, 0.0, 0.0], [0.5, 0.0, 0.0]]]\n')
+    assert main(["campaign", str(refused), "--out", str(tmp_path / "r")]) == 1  # nothing judged: nothing passed
+    stats = json.loads((tmp_path / "r" / "campaign.json").read_text())
+    assert stats["refused"] == 2 and stats["done"] == 0 and "overall" not in stats
+    assert "fig_margins.png" not in capsys.readouterr().out  # not written: no run done
+
+
+def test_unreachable_scheduler_and_unmakeable_controllers_are_one_line(tmp_path, capsys):
+    path = tmp_path / "c.toml"
+    path.write_text(SMALL)
+    import socket
+
+    with socket.socket() as s:  # a port on 127.0.0.1 that nothing listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    assert main(["campaign", str(path), "--out", str(tmp_path / "a"), "--scheduler", f"tcp://127.0.0.1:{port}"]) == 2
+    paper = tmp_path / "p.toml"
+    paper.write_text(SMALL.replace('scenario = "turning"', 'scenario = "paper_2014"'))
+    assert main(["compare", str(paper), "--controller", "region_tracking", "--controller", "no_such_module:make",
+                 "--out", str(tmp_path / "b")]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 2 and all(line.startswith("error: ") for line in err), err
+    assert "--scheduler" in err[0] and "cannot connect" in err[0] and "no_such_module" in err[1]
+    assert not (tmp_path / "b" / "results.parquet").exists()
+
+
+def test_the_cli_choices_are_the_modules_and_json_stays_standard(tmp_path):
+    from harness import cli, falsify
+    from harness.files import write_json_atomic
+
+    assert cli.RECORD_MODES == engine.RECORD_MODES and cli.OPTIMIZERS == falsify.OPTIMIZERS
+    write_json_atomic(tmp_path / "x.json", {"a": [float("-inf"), 1.0], "b": np.float64("nan")})
+    assert json.loads((tmp_path / "x.json").read_text(), parse_constant=lambda c: pytest.fail(c)) == {
+        "a": ["-inf", 1.0], "b": "nan"}

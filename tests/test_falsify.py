@@ -161,3 +161,15 @@ def test_bad_input_is_one_line_with_exit_2(found, tmp_path, capsys):
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and message in err and "Traceback" not in err, err
     assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+
+
+def test_a_search_where_nothing_was_judged_is_not_a_pass(found, tmp_path, capsys):
+    folder, _, _ = found
+    problem = tmp_path / "p.toml"
+    problem.write_text(PROBLEM.replace('scenario = "head_on.toml"', f'scenario = "{folder / "head_on.toml"}"'))
+    # 6 s: region_tracking is never judged (no target), so --objective region_tracking has no evidence
+    assert main(["falsify", str(problem), "--out", str(tmp_path / "o"), "--budget", "5", "--objective",
+                 "region_tracking", "--optimizer", "random", "--workers", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "no evaluation of 5 judged the objective region_tracking" in err and "Traceback" not in err
+    assert json.loads((tmp_path / "o" / "falsification.json").read_text())["judged"] == 0
