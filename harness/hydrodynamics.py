@@ -11,7 +11,14 @@ eq. (2), ``M_RB nu_dot + C_RB(nu) nu``. This module adds everything else in eq. 
   are used;
 * the added-mass Coriolis terms ``C_A(nu) nu = C(nu) nu - C_RB(nu) nu`` (C of eq. (2), C_RB of the rigid body);
 * the full nonlinear damping ``D(nu) nu`` with every coefficient of :class:`harness.params.VesselParameters`;
-* the environmental force ``R(psi)^T d(t)``, with d in the earth frame (:mod:`harness.disturbances`).
+* the environmental force ``R(psi)^T d(t)``, with d in the earth frame (:mod:`harness.disturbances`);
+* an ocean current (``[current]``), earth-fixed and irrotational with velocity V_c: the motion is then
+  ``M_RB nu_dot + C_RB(nu) nu + M_A nu_r_dot + C_A(nu_r) nu_r + D(nu_r) nu_r = tau + R^T d`` with
+  ``nu_r = nu - nu_c``, ``nu_c = R(psi)^T [V_c, 0]`` (the relative-velocity form of Fossen's Handbook of Marine
+  Craft Hydrodynamics and Motion Control, and of his MSS toolbox). For a constant V_c,
+  ``nu_c_dot = -S(r) nu_c``, so ``M_A nu_r_dot = M_A nu_dot + M_A S(r) nu_c``, and the force below becomes the
+  same expression in nu_r: ``R [M_A S(r) nu_r - C_A(nu_r) nu_r - D(nu_r) nu_r]`` (r_r = r: the current does not
+  turn). One subtraction, in both callbacks.
 
 Derivation. With qvel = R nu (eq. (1)) and R_dot = R S(r), nu_dot = R^T qacc - S(r) nu, where S(r) nu = [-r v, r u, 0].
 The body-frame force MuJoCo lacks is f = -M_A nu_dot - C_A(nu) nu - D(nu) nu + R^T d, a generalised force R f, so
@@ -115,9 +122,12 @@ class Hydrodynamics:
     Vectorised over vessels with numpy. ``index`` is a :class:`harness.fleet.FleetIndex`.
     """
 
-    def __init__(self, model, index, params: VesselParameters, disturbance: Disturbance | None = None):
+    def __init__(self, model, index, params: VesselParameters, disturbance: Disturbance | None = None, *,
+                 current: np.ndarray | None = None):
         self.params = params
         self.disturbance = disturbance
+        #: The ocean current's earth-frame velocity [V_x, V_y] (m/s), or None (still water).
+        self.current = None if current is None else np.asarray(current, dtype=float).reshape(2)
         self._dof = index.dof  # (N, 3)
         self._psi = index.qpos[:, 2]
         # Lower-triangle entries of each vessel's 3x3 block: (0,0) (1,0) (1,1) (2,0) (2,1) (2,2).
@@ -168,6 +178,10 @@ class Hydrodynamics:
         psi = d.qpos[self._psi]
         c, s = np.cos(psi), np.sin(psi)
         nu = to_body(c, s, d.qvel[self._dof])  # eq. (1): qvel = eta_dot = R nu
+        if self.current is not None:  # nu_r = nu - R^T [V_c, 0]: the velocity relative to the water
+            nu = nu.copy()
+            nu[:, 0] -= c * self.current[0] + s * self.current[1]
+            nu[:, 1] -= -s * self.current[0] + c * self.current[1]
         f = self.body_force(nu)
         if self.apply_tau:
             f = f + self.tau

@@ -44,6 +44,7 @@ TAU = 21  # address of the body-frame tau (N, 3) applied in the callback, or 0
 NCON_OFF, CON_OFF, CON_SIZE, CON_G1, CON_G2, CON_DIST = 0, 1, 2, 3, 4, 5  # where mjData keeps its contacts
 # float slots
 PERIOD = 0
+CUR_X, CUR_Y = 1, 2  # the ocean current's earth-frame velocity (m/s; 0 in still water)
 KINDS = {"none": 0, "constant": 1, "sinusoidal": 2, "gauss_markov": 3}
 
 
@@ -225,6 +226,8 @@ def native_handler(model, data, hydro) -> object | None:
         row[DA] = keep[-1].ctypes.data
         row[DK] = len(dist.samples)
         _FREG[e, PERIOD] = dist.period
+    current = hydro.current if hydro.current is not None else np.zeros(2)
+    _FREG[e, CUR_X], _FREG[e, CUR_Y] = current
     row[D_PTR] = data._address  # last: the row becomes visible to the callback only when complete
     _IREG[e] = row
     token = next(_TOKENS)

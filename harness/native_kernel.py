@@ -19,7 +19,7 @@ from numba.core import cgutils
 from numba.extending import intrinsic
 
 from harness.hydrodynamics import CONTACT_CAPACITY
-from harness.native import (CCOUNT, CLOG, COEF, CON_DIST, CON_G1, CON_G2, CON_OFF, CON_SIZE, DA, DB, DC,
+from harness.native import (CCOUNT, CLOG, COEF, CON_DIST, CON_G1, CON_G2, CON_OFF, CON_SIZE, CUR_X, CUR_Y, DA, DB, DC,
                             DD, DK, DKIND, DOF, D_PTR, MAX_SIMS, MBUF, MPOS, N, NCON_OFF, NF, NI, PERIOD, PSI,
                             QFRC, QPOS, QVEL, TAU, TIME_OFF)
 
@@ -28,14 +28,16 @@ from harness.native import (CCOUNT, CLOG, COEF, CON_DIST, CON_G1, CON_G2, CON_OF
 #: :func:`compiled_layout` returns them as the (possibly cached) code has them, and :mod:`harness.native` refuses
 #: the native path when the two differ (a stale cache), rather than read the registry with another layout.
 LAYOUT = (MAX_SIMS, NI, NF, D_PTR, N, QPOS, QVEL, QFRC, MBUF, PSI, DOF, MPOS, COEF, TIME_OFF, DKIND, DA, DB, DC, DD,
-          DK, TAU, CLOG, CCOUNT, NCON_OFF, CON_OFF, CON_SIZE, CON_G1, CON_G2, CON_DIST, PERIOD, CONTACT_CAPACITY)
+          DK, TAU, CLOG, CCOUNT, NCON_OFF, CON_OFF, CON_SIZE, CON_G1, CON_G2, CON_DIST, PERIOD, CONTACT_CAPACITY,
+          CUR_X, CUR_Y)
 
 
 @njit(cache=True)
 def compiled_layout():
     """:data:`LAYOUT` as the compiled code has it."""
     return (MAX_SIMS, NI, NF, D_PTR, N, QPOS, QVEL, QFRC, MBUF, PSI, DOF, MPOS, COEF, TIME_OFF, DKIND, DA, DB, DC, DD,
-            DK, TAU, CLOG, CCOUNT, NCON_OFF, CON_OFF, CON_SIZE, CON_G1, CON_G2, CON_DIST, PERIOD, CONTACT_CAPACITY)
+            DK, TAU, CLOG, CCOUNT, NCON_OFF, CON_OFF, CON_SIZE, CON_G1, CON_G2, CON_DIST, PERIOD, CONTACT_CAPACITY,
+            CUR_X, CUR_Y)
 
 
 SLOTS = "cybership_native_slots"  # int64[3]: the addresses of the int registry, the float registry, the layout
@@ -125,13 +127,14 @@ def apply(m, d):
     t = carray(as_pointer(d + ireg[e, TIME_OFF]), (1,), np.float64)[0]
     kind = ireg[e, DKIND]
     m11, m22, m23, m33 = coef[39], coef[40], coef[41], coef[42]
+    vcx, vcy = freg[e, CUR_X], freg[e, CUR_Y]  # the ocean current, earth frame (see harness.hydrodynamics)
     phi = np.empty(13)
     for i in range(n):
         psi = qpos[psi_idx[i]]
         c, s = np.cos(psi), np.sin(psi)
         xd, yd, r = qvel[dof[i, 0]], qvel[dof[i, 1]], qvel[dof[i, 2]]
-        u = c * xd + s * yd
-        v = -s * xd + c * yd
+        u = c * (xd - vcx) + s * (yd - vcy)  # nu_r = R^T (eta_dot - [V_c, 0]): relative to the water
+        v = -s * (xd - vcx) + c * (yd - vcy)
         au, av, ar = abs(u), abs(v), abs(r)
         phi[0] = u
         phi[1] = au * u

@@ -24,6 +24,15 @@ if TYPE_CHECKING:
     from harness.scenario import Scenario
 
 
+def current_velocity(scenario) -> np.ndarray | None:
+    """The ocean current's earth-frame velocity [V_c cos(beta_c), V_c sin(beta_c)] (m/s), or None without one."""
+    current = getattr(scenario, "current", None)
+    if current is None or current.kind == "none":
+        return None
+    speed, direction = current.params["speed"], current.params["direction"]
+    return np.array([speed * np.cos(direction), speed * np.sin(direction)])
+
+
 def truth_parameters(scenario, params: VesselParameters | None = None) -> VesselParameters:
     """The truth model's vessel table: ``params`` (an override) or the scenario's ``fleet.model`` table, with the
     scenario's ``[truth]`` factors applied (:func:`harness.params.mismatched`). The controller's nominal model is
@@ -102,7 +111,8 @@ class Simulation:
             seed=scenario.seed,
             duration=scenario.duration,
         )
-        self.hydrodynamics = hydrodynamics.Hydrodynamics(self.model, self.index, self.params, self.disturbance)
+        self.hydrodynamics = hydrodynamics.Hydrodynamics(self.model, self.index, self.params, self.disturbance,
+                                                         current=current_velocity(scenario))
         self.hydrodynamics.apply_tau = self.index.actuator is None
         self._native = None
         self.hydrodynamics_backend = "numpy"

@@ -45,7 +45,7 @@ BUNDLED_KINDS = ("open_loop", "region_tracking", "backstepping")
 OPEN_LOOP = "open_loop"  # the one bundled kind that does not close the loop: the paper's conditions do not apply
 NEEDS_TARGET = ("region_tracking", "backstepping")  # bundled kinds whose factories need target_radius
 DISTURBANCE_KINDS = ("none", "constant", "sinusoidal", "gauss_markov")
-SECTIONS = ("physics", "fleet", "truth", "target", "controller", "disturbance", "verdicts")
+SECTIONS = ("physics", "fleet", "truth", "target", "controller", "disturbance", "current", "verdicts")
 REQUIRED_SECTIONS = ("fleet", "controller")
 
 _OL = ("controller.kind", ("open_loop",))
@@ -191,6 +191,13 @@ FIELDS: tuple[Field, ...] = (
     Field("disturbance.period", "float", 0.1, "s",
           "sampling period (linear between samples); a multiple of physics.timestep", positive=True,
           when=_GM),
+    Field("current.kind", "str", "none", "", "none, or constant: an earth-fixed, irrotational ocean current of the "
+          "truth model (damping and added-mass Coriolis act on the velocity relative to the water; the controller "
+          "is not told)", choices=("none", "constant")),
+    Field("current.speed", "float", REQUIRED, "m/s", "V_c, the current's speed", nonnegative=True,
+          when=("current.kind", ("constant",))),
+    Field("current.direction", "float", 0.0, "rad", "beta_c, the direction the current flows toward (earth frame, "
+          "from the x axis)", when=("current.kind", ("constant",))),
 )
 
 
@@ -259,6 +266,7 @@ class Scenario:
     target: Section | None  # kind = the path; params include radius
     controller: ControllerSpec
     disturbance: Section
+    current: Section = field(default_factory=lambda: Section("none", {}))  # [current]: the ocean current
     verdicts: dict = field(default_factory=lambda: {"settle_time": 30.0, "region_tolerance": 0.1, "bound": 1e9,
                                                     "growth_factor": 2.0, "growth_window": 30.0})
     truth: dict = field(default_factory=lambda: {"mass": 1.0, "added_mass": 1.0, "linear_damping": 1.0,
@@ -406,6 +414,7 @@ def _assemble(values: dict, problems: list[str], source, default_name) -> Scenar
         target=section("target", "path") if has_target else None,
         controller=_controller(v),
         disturbance=section("disturbance"),
+        current=section("current"),
         verdicts={k: v[f"verdicts.{k}"] for k in ("settle_time", "region_tolerance", "bound", "growth_factor",
                                                    "growth_window")},
         truth={k: v[f"truth.{k}"] for k in ("mass", "added_mass", "linear_damping", "nonlinear_damping")},

@@ -35,16 +35,41 @@ def matrices(p: VesselParameters, nu: np.ndarray, *, coriolis: bool = True, damp
     return M, C, D
 
 
-def rhs(t, state, tau, disturbance, p: VesselParameters, **terms):
-    """d/dt [eta, nu]: eq. (1) eta_dot = R nu; eq. (2) M nu_dot = tau - C nu - D nu + R^T d."""
+def rigid_body_and_added(p: VesselParameters, nu: np.ndarray):
+    """(C_RB(nu), C_A(nu), M_A): the paper's C split into its rigid-body part (the same form with m, m, m x_g in
+    place of m11, m22, m23) and its added-mass part (with -X_udot, -Y_vdot, -Y_rdot), and M_A."""
+    u, v, r = nu
+    c13, c23 = -p.m * v - p.m * p.x_g * r, p.m * u
+    C_RB = np.array([[0, 0, c13], [0, 0, c23], [-c13, -c23, 0]])
+    a13, a23 = p.Y_vdot * v + p.Y_rdot * r, -p.X_udot * u
+    C_A = np.array([[0, 0, a13], [0, 0, a23], [-a13, -a23, 0]])
+    M_A = -np.array([[p.X_udot, 0, 0], [0, p.Y_vdot, p.Y_rdot], [0, p.N_vdot, p.N_rdot]])
+    return C_RB, C_A, M_A
+
+
+def rhs(t, state, tau, disturbance, p: VesselParameters, current=None, **terms):
+    """d/dt [eta, nu]: eq. (1) eta_dot = R nu; eq. (2) M nu_dot = tau - C nu - D nu + R^T d. With an earth-fixed
+    current V_c = [V_x, V_y] (m/s): M_RB nu_dot + C_RB(nu) nu + M_A nu_r_dot + C_A(nu_r) nu_r + D(nu_r) nu_r = tau +
+    R^T d, nu_r = nu - nu_c, nu_c = R^T [V_c, 0], and nu_c_dot = [r v_c, -r u_c, 0] (V_c constant)."""
     eta, nu = state[:3], state[3:]
-    M, C, D = matrices(p, nu, **terms)
     R = rotation(eta[2])
-    nu_dot = np.linalg.solve(M, tau(t) - C @ nu - D @ nu + R.T @ disturbance(t))
+    if current is None:
+        M, C, D = matrices(p, nu, **terms)
+        nu_dot = np.linalg.solve(M, tau(t) - C @ nu - D @ nu + R.T @ disturbance(t))
+    else:
+        nu_c = R.T @ np.array([current[0], current[1], 0.0])
+        nu_r = nu - nu_c
+        M, _, D = matrices(p, nu_r)
+        C_RB, _, _ = rigid_body_and_added(p, nu)
+        _, C_A, M_A = rigid_body_and_added(p, nu_r)
+        nu_c_dot = np.array([nu[2] * nu_c[1], -nu[2] * nu_c[0], 0.0])
+        rhs_ = tau(t) - C_RB @ nu - C_A @ nu_r - D @ nu_r + M_A @ nu_c_dot + R.T @ disturbance(t)
+        nu_dot = np.linalg.solve(M, rhs_)  # (M_RB + M_A) nu_dot
     return np.concatenate([R @ nu, nu_dot])
 
 
-def integrate(eta0, nu0, segments, duration, disturbance=lambda t: np.zeros(3), p=CYBERSHIP2, **terms):
+def integrate(eta0, nu0, segments, duration, disturbance=lambda t: np.zeros(3), p=CYBERSHIP2, current=None,
+              **terms):
     """Final [eta, nu] after ``duration`` s of piecewise-constant tau; each segment integrated on its own interval
     (DOP853, rtol = atol = 1e-12), so the switches are resolved exactly."""
     state = np.concatenate([np.asarray(eta0, float), np.asarray(nu0, float)])
@@ -55,7 +80,7 @@ def integrate(eta0, nu0, segments, duration, disturbance=lambda t: np.zeros(3), 
     for (start, tau), end in zip(segments, bounds[1:]):
         tau = np.asarray(tau, float)
         sol = solve_ivp(
-            lambda t, y, tau=tau: rhs(t, y, lambda _t: tau, disturbance, p, **terms),
+            lambda t, y, tau=tau: rhs(t, y, lambda _t: tau, disturbance, p, current, **terms),
             (start, end), state, method="DOP853", rtol=1e-12, atol=1e-12,
         )
         assert sol.success, sol.message
@@ -64,7 +89,7 @@ def integrate(eta0, nu0, segments, duration, disturbance=lambda t: np.zeros(3), 
 
 
 def single_vessel_scenario(eta0, nu0, segments, duration, *, timestep=0.01, integrator="RK4", disturbance=None,
-                           truth=None):
+                           truth=None, current=None, hydrodynamics=None):
     """A one-vessel open-loop scenario document, parsed."""
     doc = {
         "name": "reference-case",
@@ -77,4 +102,8 @@ def single_vessel_scenario(eta0, nu0, segments, duration, *, timestep=0.01, inte
         doc["disturbance"] = disturbance
     if truth is not None:
         doc["truth"] = dict(truth)
+    if current is not None:
+        doc["current"] = dict(current)
+    if hydrodynamics is not None:
+        doc["physics"]["hydrodynamics"] = hydrodynamics
     return parse(doc)

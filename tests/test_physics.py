@@ -208,3 +208,79 @@ def test_truth_factors_are_validated_with_their_key_paths():
                        ({"viscosity": 1.0}, "truth.viscosity")):
         with pytest.raises(ScenarioError, match=key.replace(".", "[.]")):
             single_vessel_scenario(case["eta0"], case["nu0"], case["segments"], 1.0, truth=truth)
+
+
+CURRENT = {"kind": "constant", "speed": 0.2, "direction": 0.7}  # m/s, rad: toward north-east
+V_C = 0.2 * np.array([np.cos(0.7), np.sin(0.7)])
+
+
+@pytest.mark.parametrize("backend", ["native", "numpy"])
+@pytest.mark.parametrize("name", ["turning_manoeuvre", "moving_start_rotated"])
+def test_a_current_matches_the_independent_integration_in_relative_velocity(name, backend):
+    """An open-loop manoeuvre in a uniform current: MuJoCo (both callbacks) against eq. (2) in nu_r = nu - nu_c,
+    written out from the paper's C split into C_RB and C_A (tests/reference.py), to 1e-5 m over 30 s; and the
+    same manoeuvre in still water is far from it, so the comparison can fail."""
+    case = CASES[name]
+    force = case.get("force")
+    scenario = single_vessel_scenario(case["eta0"], case["nu0"], case["segments"], DURATION, current=CURRENT,
+                                      hydrodynamics=backend,
+                                      disturbance={"kind": "constant", "force": list(force)} if force else None)
+    trajectory, _ = runner.run(scenario)
+    force = np.asarray(force if force else (0, 0, 0), float)
+    ref = integrate(case["eta0"], case["nu0"], case["segments"], DURATION, lambda t: force, current=V_C)
+    still = integrate(case["eta0"], case["nu0"], case["segments"], DURATION, lambda t: force)
+    final = trajectory.eta[-1, 0]
+    assert np.linalg.norm(final[:2] - ref[:2]) < POSITION_TOLERANCE
+    assert abs(final[2] - ref[2]) < HEADING_TOLERANCE
+    assert np.max(np.abs(trajectory.nu[-1, 0] - ref[3:])) < 1e-6
+    assert np.linalg.norm(ref[:2] - still[:2]) > 1.0  # the current moved it by metres
+
+
+def test_a_uniform_current_is_still_water_seen_from_the_moving_frame():
+    """Galilean invariance: the same manoeuvre, started with the same velocity relative to the water, gives in a
+    current the still-water track carried along by V_c t, and the same heading and relative velocity."""
+    case = CASES["turning_manoeuvre"]
+    eta0, psi0 = np.array([1.0, 2.0, 0.4]), 0.4
+    nu0 = np.array([0.2, 0.05, 0.0])
+    c, s = np.cos(psi0), np.sin(psi0)
+    nu_c0 = np.array([c * V_C[0] + s * V_C[1], -s * V_C[0] + c * V_C[1], 0.0])  # R(psi0)^T [V_c, 0]
+    still, _ = runner.run(single_vessel_scenario(eta0, nu0, case["segments"], DURATION))
+    moving, _ = runner.run(single_vessel_scenario(eta0, nu0 + nu_c0, case["segments"], DURATION, current=CURRENT))
+    drift = moving.t[:, None] * V_C[None, :]
+    np.testing.assert_allclose(moving.eta[:, 0, :2] - drift, still.eta[:, 0, :2], atol=1e-9)
+    np.testing.assert_allclose(moving.eta[:, 0, 2], still.eta[:, 0, 2], atol=1e-10)
+    psi = moving.eta[:, 0, 2]
+    rel_u = moving.nu[:, 0, 0] - (np.cos(psi) * V_C[0] + np.sin(psi) * V_C[1])
+    np.testing.assert_allclose(rel_u, still.nu[:, 0, 0], atol=1e-9)
+
+
+def test_a_vessel_without_thrust_drifts_with_the_current():
+    """At rest relative to the water, a vessel with no thrust drifts at exactly V_c; at rest over ground, the
+    current's drag carries it up to V_c."""
+    eta0 = (0.0, 0.0, 0.3)
+    c, s = np.cos(0.3), np.sin(0.3)
+    with_water = (c * V_C[0] + s * V_C[1], -s * V_C[0] + c * V_C[1], 0.0)
+    drifting, _ = runner.run(single_vessel_scenario(eta0, with_water, [(0.0, (0, 0, 0))], DURATION, current=CURRENT))
+    np.testing.assert_allclose(drifting.eta[-1, 0, :2], DURATION * V_C, atol=1e-9)
+    np.testing.assert_allclose(drifting.eta[:, 0, 2], 0.3, atol=1e-12)
+    at_rest, _ = runner.run(single_vessel_scenario(eta0, (0, 0, 0), [(0.0, (0, 0, 0))], 120.0, current=CURRENT))
+    ref = integrate(eta0, (0, 0, 0), [(0.0, (0, 0, 0))], 120.0, current=V_C)
+    assert np.linalg.norm(at_rest.eta[-1, 0, :2] - ref[:2]) < POSITION_TOLERANCE
+    velocity = np.gradient(at_rest.eta[:, 0, :2], at_rest.t, axis=0)
+    lag = np.linalg.norm(velocity - V_C, axis=1)  # how far it is from moving with the water
+    k30, k120 = np.searchsorted(at_rest.t, [30.0, 120.0 - 1e-9])
+    assert lag[k120] < lag[k30] < 0.5 * np.linalg.norm(V_C) and lag[k120] < 0.05 * np.linalg.norm(V_C)
+
+
+@pytest.mark.parametrize("current, expected", [
+    ({"kind": "constant"}, "current.speed: missing"),
+    ({"kind": "constant", "speed": -0.1}, "current.speed"),
+    ({"kind": "river", "speed": 0.1}, "current.kind"),
+    ({"kind": "none", "speed": 0.1}, "current.speed"),
+])
+def test_a_bad_current_is_one_line_with_its_key_path(current, expected):
+    from harness.schema import ScenarioError
+
+    with pytest.raises(ScenarioError) as info:
+        single_vessel_scenario((0, 0, 0), (0, 0, 0), [(0.0, (0, 0, 0))], 1.0, current=current)
+    assert any(p.startswith(expected) for p in info.value.problems), info.value.problems
