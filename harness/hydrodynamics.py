@@ -18,7 +18,8 @@ eq. (2), ``M_RB nu_dot + C_RB(nu) nu``. This module adds everything else in eq. 
   Craft Hydrodynamics and Motion Control, and of his MSS toolbox). For a constant V_c,
   ``nu_c_dot = -S(r) nu_c``, so ``M_A nu_r_dot = M_A nu_dot + M_A S(r) nu_c``, and the force below becomes the
   same expression in nu_r: ``R [M_A S(r) nu_r - C_A(nu_r) nu_r - D(nu_r) nu_r]`` (r_r = r: the current does not
-  turn). One subtraction, in both callbacks.
+  turn). One subtraction, in both callbacks. A current that changes (``gauss_markov``) adds the term of its own
+  acceleration, ``nu_c_dot = -S(r) nu_c + R^T [V_c_dot, 0]``, so ``+ R M_A R^T [V_c_dot, 0]``.
 
 Derivation. With qvel = R nu (eq. (1)) and R_dot = R S(r), nu_dot = R^T qacc - S(r) nu, where S(r) nu = [-r v, r u, 0].
 The body-frame force MuJoCo lacks is f = -M_A nu_dot - C_A(nu) nu - D(nu) nu + R^T d, a generalised force R f, so
@@ -123,11 +124,13 @@ class Hydrodynamics:
     """
 
     def __init__(self, model, index, params: VesselParameters, disturbance: Disturbance | None = None, *,
-                 current: np.ndarray | None = None):
+                 current=None):
         self.params = params
         self.disturbance = disturbance
-        #: The ocean current's earth-frame velocity [V_x, V_y] (m/s), or None (still water).
-        self.current = None if current is None else np.asarray(current, dtype=float).reshape(2)
+        #: The ocean current (:mod:`harness.disturbances`: ``velocity(t)`` and ``acceleration(t)``, earth frame,
+        #: m/s and m/s^2), or None (still water).
+        self.current = current
+        self._ma = params.added_mass_matrix
         self._dof = index.dof  # (N, 3)
         self._psi = index.qpos[:, 2]
         # Lower-triangle entries of each vessel's 3x3 block: (0,0) (1,0) (1,1) (2,0) (2,1) (2,2).
@@ -179,10 +182,16 @@ class Hydrodynamics:
         c, s = np.cos(psi), np.sin(psi)
         nu = to_body(c, s, d.qvel[self._dof])  # eq. (1): qvel = eta_dot = R nu
         if self.current is not None:  # nu_r = nu - R^T [V_c, 0]: the velocity relative to the water
+            vc, ac = self.current.velocity(d.time), self.current.acceleration(d.time)
             nu = nu.copy()
-            nu[:, 0] -= c * self.current[0] + s * self.current[1]
-            nu[:, 1] -= -s * self.current[0] + c * self.current[1]
-        f = self.body_force(nu)
+            nu[:, 0] -= c * vc[0] + s * vc[1]
+            nu[:, 1] -= -s * vc[0] + c * vc[1]
+            f = self.body_force(nu)
+            if ac[0] or ac[1]:  # + M_A R^T [V_c_dot, 0]
+                body = np.stack([c * ac[0] + s * ac[1], -s * ac[0] + c * ac[1], np.zeros_like(c)], axis=1)
+                f = f + body @ self._ma.T
+        else:
+            f = self.body_force(nu)
         if self.apply_tau:
             f = f + self.tau
         gen = to_earth(c, s, f)  # the generalised force R f of the body-frame force f

@@ -28,7 +28,7 @@ import weakref
 import numpy as np
 
 MAX_SIMS = 256
-NI, NF = 24, 8  # int and float slots per registered simulation
+NI, NF = 26, 8  # int and float slots per registered simulation
 _IREG = np.zeros((MAX_SIMS, NI), dtype=np.int64)
 _FREG = np.zeros((MAX_SIMS, NF), dtype=np.float64)
 _KEEP: dict[int, tuple] = {}  # address -> (token, the arrays its row points into), kept alive while registered
@@ -44,7 +44,9 @@ TAU = 21  # address of the body-frame tau (N, 3) applied in the callback, or 0
 NCON_OFF, CON_OFF, CON_SIZE, CON_G1, CON_G2, CON_DIST = 0, 1, 2, 3, 4, 5  # where mjData keeps its contacts
 # float slots
 PERIOD = 0
-CUR_X, CUR_Y = 1, 2  # the ocean current's earth-frame velocity (m/s; 0 in still water)
+CUR_X, CUR_Y, CUR_PERIOD = 1, 2, 3  # a constant current's earth-frame velocity (m/s; 0 in still water); the sampling
+#                                     period of a Gauss-Markov one
+CUR_PTR, CUR_S = 24, 25  # a Gauss-Markov current's samples and tangents (S, 4) and S, or 0
 KINDS = {"none": 0, "constant": 1, "sinusoidal": 2, "gauss_markov": 3}
 
 
@@ -199,7 +201,8 @@ def native_handler(model, data, hydro) -> object | None:
         np.ascontiguousarray(hydro._psi, dtype=np.int64),
         np.ascontiguousarray(hydro._dof, dtype=np.int64),
         np.ascontiguousarray(hydro._mpos, dtype=np.int64),
-        np.concatenate([hydro._W.ravel(), [hydro._m11, hydro._m22, hydro._m23, hydro._m33]]).astype(np.float64),
+        np.concatenate([hydro._W.ravel(), [hydro._m11, hydro._m22, hydro._m23, hydro._m33],
+                        [hydro._ma[0, 0], hydro._ma[1, 1], hydro._ma[1, 2], hydro._ma[2, 1]]]).astype(np.float64),
         hydro,  # its tau and contact log are written through their addresses
     ]
     row = np.zeros(NI, dtype=np.int64)
@@ -226,8 +229,17 @@ def native_handler(model, data, hydro) -> object | None:
         row[DA] = keep[-1].ctypes.data
         row[DK] = len(dist.samples)
         _FREG[e, PERIOD] = dist.period
-    current = hydro.current if hydro.current is not None else np.zeros(2)
-    _FREG[e, CUR_X], _FREG[e, CUR_Y] = current
+    current = hydro.current
+    _FREG[e, CUR_X] = _FREG[e, CUR_Y] = _FREG[e, CUR_PERIOD] = 0.0
+    if type(current).__name__ == "ConstantCurrent":
+        _FREG[e, CUR_X], _FREG[e, CUR_Y] = current.value
+    elif type(current).__name__ == "GaussMarkovCurrent":
+        keep.append(np.ascontiguousarray(np.concatenate([current.samples, current.tangents], axis=1),
+                                         dtype=np.float64))  # (S, 4): V_x, V_y, and their tangents
+        row[CUR_PTR], row[CUR_S] = keep[-1].ctypes.data, len(current.samples)
+        _FREG[e, CUR_PERIOD] = current.period
+    elif current is not None:
+        return None  # a current the compiled callback does not know: the numpy path
     row[D_PTR] = data._address  # last: the row becomes visible to the callback only when complete
     _IREG[e] = row
     token = next(_TOKENS)

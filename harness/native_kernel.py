@@ -19,7 +19,8 @@ from numba.core import cgutils
 from numba.extending import intrinsic
 
 from harness.hydrodynamics import CONTACT_CAPACITY
-from harness.native import (CCOUNT, CLOG, COEF, CON_DIST, CON_G1, CON_G2, CON_OFF, CON_SIZE, CUR_X, CUR_Y, DA, DB, DC,
+from harness.native import (CCOUNT, CLOG, COEF, CON_DIST, CON_G1, CON_G2, CON_OFF, CON_SIZE, CUR_PERIOD, CUR_PTR, CUR_S, CUR_X, CUR_Y,
+                            DA, DB, DC,
                             DD, DK, DKIND, DOF, D_PTR, MAX_SIMS, MBUF, MPOS, N, NCON_OFF, NF, NI, PERIOD, PSI,
                             QFRC, QPOS, QVEL, TAU, TIME_OFF)
 
@@ -29,7 +30,7 @@ from harness.native import (CCOUNT, CLOG, COEF, CON_DIST, CON_G1, CON_G2, CON_OF
 #: the native path when the two differ (a stale cache), rather than read the registry with another layout.
 LAYOUT = (MAX_SIMS, NI, NF, D_PTR, N, QPOS, QVEL, QFRC, MBUF, PSI, DOF, MPOS, COEF, TIME_OFF, DKIND, DA, DB, DC, DD,
           DK, TAU, CLOG, CCOUNT, NCON_OFF, CON_OFF, CON_SIZE, CON_G1, CON_G2, CON_DIST, PERIOD, CONTACT_CAPACITY,
-          CUR_X, CUR_Y)
+          CUR_X, CUR_Y, CUR_PERIOD, CUR_PTR, CUR_S)
 
 
 @njit(cache=True)
@@ -37,7 +38,7 @@ def compiled_layout():
     """:data:`LAYOUT` as the compiled code has it."""
     return (MAX_SIMS, NI, NF, D_PTR, N, QPOS, QVEL, QFRC, MBUF, PSI, DOF, MPOS, COEF, TIME_OFF, DKIND, DA, DB, DC, DD,
             DK, TAU, CLOG, CCOUNT, NCON_OFF, CON_OFF, CON_SIZE, CON_G1, CON_G2, CON_DIST, PERIOD, CONTACT_CAPACITY,
-            CUR_X, CUR_Y)
+            CUR_X, CUR_Y, CUR_PERIOD, CUR_PTR, CUR_S)
 
 
 SLOTS = "cybership_native_slots"  # int64[3]: the addresses of the int registry, the float registry, the layout
@@ -123,11 +124,31 @@ def apply(m, d):
     psi_idx = carray(as_pointer(ireg[e, PSI]), (n,), np.int64)
     dof = carray(as_pointer(ireg[e, DOF]), (n, 3), np.int64)
     mpos = carray(as_pointer(ireg[e, MPOS]), (6, n), np.int64)
-    coef = carray(as_pointer(ireg[e, COEF]), (43,), np.float64)  # W (13 x 3), a11, a22, a23, a33
+    coef = carray(as_pointer(ireg[e, COEF]), (47,), np.float64)  # W (13 x 3), m11, m22, m23, m33, and M_A's
+    #                                                                a11, a22, a23, a32
     t = carray(as_pointer(d + ireg[e, TIME_OFF]), (1,), np.float64)[0]
     kind = ireg[e, DKIND]
     m11, m22, m23, m33 = coef[39], coef[40], coef[41], coef[42]
     vcx, vcy = freg[e, CUR_X], freg[e, CUR_Y]  # the ocean current, earth frame (see harness.hydrodynamics)
+    acx, acy = 0.0, 0.0  # its acceleration (a Gauss-Markov current's, linear between samples)
+    if ireg[e, CUR_PTR] != 0:  # the cubic Hermite spline of harness.disturbances.GaussMarkovCurrent
+        S = ireg[e, CUR_S]
+        cs = carray(as_pointer(ireg[e, CUR_PTR]), (S, 4), np.float64)  # V_x, V_y, tangent_x, tangent_y
+        period = freg[e, CUR_PERIOD]
+        x = t / period
+        k = int(np.floor(x))
+        if k < 0:
+            k = 0
+        if k > S - 2:
+            k = S - 2
+        q = x - k
+        h00, h10, h01, h11 = 2 * q**3 - 3 * q**2 + 1, q**3 - 2 * q**2 + q, -2 * q**3 + 3 * q**2, q**3 - q**2
+        d00, d10, d01, d11 = 6 * q**2 - 6 * q, 3 * q**2 - 4 * q + 1, -6 * q**2 + 6 * q, 3 * q**2 - 2 * q
+        vcx = h00 * cs[k, 0] + h10 * cs[k, 2] + h01 * cs[k + 1, 0] + h11 * cs[k + 1, 2]
+        vcy = h00 * cs[k, 1] + h10 * cs[k, 3] + h01 * cs[k + 1, 1] + h11 * cs[k + 1, 3]
+        acx = (d00 * cs[k, 0] + d10 * cs[k, 2] + d01 * cs[k + 1, 0] + d11 * cs[k + 1, 2]) / period
+        acy = (d00 * cs[k, 1] + d10 * cs[k, 3] + d01 * cs[k + 1, 1] + d11 * cs[k + 1, 3]) / period
+    a11, a22, a32 = coef[43], coef[44], coef[46]  # (a23 multiplies the yaw part of [V_c_dot, 0]: zero)
     phi = np.empty(13)
     for i in range(n):
         psi = qpos[psi_idx[i]]
@@ -161,6 +182,12 @@ def apply(m, d):
             f0 += phi[k] * coef[3 * k]
             f1 += phi[k] * coef[3 * k + 1]
             f2 += phi[k] * coef[3 * k + 2]
+        if acx != 0.0 or acy != 0.0:  # + M_A R^T [V_c_dot, 0]
+            bx = c * acx + s * acy
+            by = -s * acx + c * acy
+            f0 += a11 * bx
+            f1 += a22 * by
+            f2 += a32 * by
         g0 = c * f0 - s * f1
         g1 = s * f0 + c * f1
         g2 = f2

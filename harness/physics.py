@@ -14,7 +14,7 @@ import mujoco
 import numpy as np
 
 from harness import hydrodynamics
-from harness.disturbances import make_disturbance
+from harness.disturbances import make_current, make_disturbance
 from harness.fleet import FleetIndex, fleet_spec
 from harness.kernels import any_nonzero, fleet_state
 from harness.kinematics import to_body
@@ -22,15 +22,6 @@ from harness.params import MODELS, VesselParameters, mismatched
 
 if TYPE_CHECKING:
     from harness.scenario import Scenario
-
-
-def current_velocity(scenario) -> np.ndarray | None:
-    """The ocean current's earth-frame velocity [V_c cos(beta_c), V_c sin(beta_c)] (m/s), or None without one."""
-    current = getattr(scenario, "current", None)
-    if current is None or current.kind == "none":
-        return None
-    speed, direction = current.params["speed"], current.params["direction"]
-    return np.array([speed * np.cos(direction), speed * np.sin(direction)])
 
 
 def truth_parameters(scenario, params: VesselParameters | None = None) -> VesselParameters:
@@ -111,8 +102,10 @@ class Simulation:
             seed=scenario.seed,
             duration=scenario.duration,
         )
+        self.current = make_current(scenario.current.kind, scenario.current.params, seed=scenario.seed,
+                                    duration=scenario.duration)
         self.hydrodynamics = hydrodynamics.Hydrodynamics(self.model, self.index, self.params, self.disturbance,
-                                                         current=current_velocity(scenario))
+                                                         current=self.current)
         self.hydrodynamics.apply_tau = self.index.actuator is None
         self._native = None
         self.hydrodynamics_backend = "numpy"

@@ -52,6 +52,8 @@ _OL = ("controller.kind", ("open_loop",))
 _CONST = ("disturbance.kind", ("constant",))
 _SIN = ("disturbance.kind", ("sinusoidal",))
 _GM = ("disturbance.kind", ("gauss_markov",))
+_CUR = ("current.kind", ("constant", "gauss_markov"))
+_CUR_GM = ("current.kind", ("gauss_markov",))
 _CL = ("controller.kind", NEEDS_TARGET)
 _PLUGIN = ("controller.kind", AnyKindBut(BUNDLED_KINDS))
 _NN = ("controller.kind", ("region_tracking",))
@@ -191,13 +193,21 @@ FIELDS: tuple[Field, ...] = (
     Field("disturbance.period", "float", 0.1, "s",
           "sampling period (linear between samples); a multiple of physics.timestep", positive=True,
           when=_GM),
-    Field("current.kind", "str", "none", "", "none, or constant: an earth-fixed, irrotational ocean current of the "
-          "truth model (damping and added-mass Coriolis act on the velocity relative to the water; the controller "
-          "is not told)", choices=("none", "constant")),
-    Field("current.speed", "float", REQUIRED, "m/s", "V_c, the current's speed", nonnegative=True,
-          when=("current.kind", ("constant",))),
+    Field("current.kind", "str", "none", "", "none, constant or gauss_markov: an earth-fixed, irrotational ocean "
+          "current of the truth model (damping and added-mass Coriolis act on the velocity relative to the water; "
+          "the controller is not told)", choices=("none", "constant", "gauss_markov")),
+    Field("current.speed", "float", REQUIRED, "m/s", "V_c, the current's speed (gauss_markov: its mean)",
+          nonnegative=True, when=_CUR),
     Field("current.direction", "float", 0.0, "rad", "beta_c, the direction the current flows toward (earth frame, "
-          "from the x axis)", when=("current.kind", ("constant",))),
+          "from the x axis; gauss_markov: its mean)", when=_CUR),
+    Field("current.speed_sigma", "float", REQUIRED, "m/s", "stationary standard deviation of the speed",
+          nonnegative=True, when=_CUR_GM),
+    Field("current.direction_sigma", "float", REQUIRED, "rad", "stationary standard deviation of the direction",
+          nonnegative=True, when=_CUR_GM),
+    Field("current.time_constant", "float", REQUIRED, "s", "correlation time T of speed and direction",
+          positive=True, when=_CUR_GM),
+    Field("current.period", "float", 1.0, "s", "sampling period (linear between samples); a multiple of "
+          "physics.timestep", positive=True, when=_CUR_GM),
 )
 
 
@@ -295,6 +305,9 @@ class Scenario:
             if "period" in self.disturbance.params:
                 problems += check_multiple(self.disturbance.params["period"], timestep, "disturbance.period",
                                            "physics.timestep")
+            if "period" in self.current.params:
+                problems += check_multiple(self.current.params["period"], timestep, "current.period",
+                                           "physics.timestep")
         if problems:
             raise ScenarioError(problems, self.source)
         return dataclasses.replace(self, physics=dataclasses.replace(self.physics, timestep=float(timestep)))
@@ -354,6 +367,8 @@ def _assemble(values: dict, problems: list[str], source, default_name) -> Scenar
         problems.append("disturbance.sigma: standard deviations must be >= 0")
     if "disturbance.period" in v:
         problems += check_multiple(v["disturbance.period"], timestep, "disturbance.period", "physics.timestep")
+    if "current.period" in v:
+        problems += check_multiple(v["current.period"], timestep, "current.period", "physics.timestep")
     for i, comp in enumerate(v.get("disturbance.components") or []):
         for key in ("amplitude", "phase"):
             arr = comp[key]

@@ -56,20 +56,25 @@ def rhs(t, state, tau, disturbance, p: VesselParameters, current=None, **terms):
     if current is None:
         M, C, D = matrices(p, nu, **terms)
         nu_dot = np.linalg.solve(M, tau(t) - C @ nu - D @ nu + R.T @ disturbance(t))
-    else:
-        nu_c = R.T @ np.array([current[0], current[1], 0.0])
+    else:  # current: [V_x, V_y] (constant), or an object with velocity(t) and acceleration(t)
+        if hasattr(current, "velocity"):
+            vc, ac = current.velocity(t), current.acceleration(t)
+        else:
+            vc, ac = current, (0.0, 0.0)
+        nu_c = R.T @ np.array([vc[0], vc[1], 0.0])
         nu_r = nu - nu_c
         M, _, D = matrices(p, nu_r)
         C_RB, _, _ = rigid_body_and_added(p, nu)
         _, C_A, M_A = rigid_body_and_added(p, nu_r)
-        nu_c_dot = np.array([nu[2] * nu_c[1], -nu[2] * nu_c[0], 0.0])
+        # d/dt (R^T V_c) = -S(r) R^T V_c + R^T V_c_dot
+        nu_c_dot = np.array([nu[2] * nu_c[1], -nu[2] * nu_c[0], 0.0]) + R.T @ np.array([ac[0], ac[1], 0.0])
         rhs_ = tau(t) - C_RB @ nu - C_A @ nu_r - D @ nu_r + M_A @ nu_c_dot + R.T @ disturbance(t)
         nu_dot = np.linalg.solve(M, rhs_)  # (M_RB + M_A) nu_dot
     return np.concatenate([R @ nu, nu_dot])
 
 
 def integrate(eta0, nu0, segments, duration, disturbance=lambda t: np.zeros(3), p=CYBERSHIP2, current=None,
-              **terms):
+              max_step=np.inf, **terms):
     """Final [eta, nu] after ``duration`` s of piecewise-constant tau; each segment integrated on its own interval
     (DOP853, rtol = atol = 1e-12), so the switches are resolved exactly."""
     state = np.concatenate([np.asarray(eta0, float), np.asarray(nu0, float)])
@@ -81,7 +86,7 @@ def integrate(eta0, nu0, segments, duration, disturbance=lambda t: np.zeros(3), 
         tau = np.asarray(tau, float)
         sol = solve_ivp(
             lambda t, y, tau=tau: rhs(t, y, lambda _t: tau, disturbance, p, current, **terms),
-            (start, end), state, method="DOP853", rtol=1e-12, atol=1e-12,
+            (start, end), state, method="DOP853", rtol=1e-12, atol=1e-12, max_step=max_step,
         )
         assert sol.success, sol.message
         state = sol.y[:, -1]

@@ -284,3 +284,50 @@ def test_a_bad_current_is_one_line_with_its_key_path(current, expected):
     with pytest.raises(ScenarioError) as info:
         single_vessel_scenario((0, 0, 0), (0, 0, 0), [(0.0, (0, 0, 0))], 1.0, current=current)
     assert any(p.startswith(expected) for p in info.value.problems), info.value.problems
+
+
+GM_CURRENT = {"kind": "gauss_markov", "speed": 0.15, "direction": 0.5, "speed_sigma": 0.05,
+              "direction_sigma": 0.3, "time_constant": 5.0, "period": 0.5}
+
+
+@pytest.mark.parametrize("backend", ["native", "numpy"])
+def test_a_gauss_markov_current_matches_the_independent_integration(backend):
+    """A changing current adds M_A R^T V_c_dot: MuJoCo against eq. (2) in nu_r with nu_c_dot = -S(r) nu_c +
+    R^T V_c_dot (tests/reference.py), driven by the same current signal, to 1e-5 m over 30 s."""
+    from harness.disturbances import make_current
+
+    case = CASES["turning_manoeuvre"]
+    scenario = single_vessel_scenario(case["eta0"], case["nu0"], case["segments"], DURATION, current=GM_CURRENT,
+                                      hydrodynamics=backend)
+    trajectory, sim = runner.run(scenario)
+    current = make_current("gauss_markov", scenario.current.params, seed=scenario.seed, duration=DURATION)
+    np.testing.assert_array_equal(current.samples, sim.current.samples)
+    ref = integrate(case["eta0"], case["nu0"], case["segments"], DURATION, current=current, max_step=0.05)
+    steady = integrate(case["eta0"], case["nu0"], case["segments"], DURATION, current=current.velocity(0.0))
+    final = trajectory.eta[-1, 0]
+    assert np.linalg.norm(final[:2] - ref[:2]) < POSITION_TOLERANCE
+    assert abs(final[2] - ref[2]) < HEADING_TOLERANCE
+    assert np.linalg.norm(ref[:2] - steady[:2]) > 0.1  # the current's changes moved it
+
+
+def test_the_gauss_markov_current_has_its_stated_statistics_and_seed():
+    """Speed and direction are first-order Gauss-Markov: over a long record their means, stationary standard
+    deviations and the correlation at lag T are the stated ones (each within 3 standard errors); the seed repeats
+    the record and another seed changes it."""
+    from harness.disturbances import GaussMarkovCurrent
+
+    T, period, duration = 5.0, 0.5, 100_000.0
+    current = GaussMarkovCurrent(1.0, 0.5, 0.05, 0.3, T, period, duration, seed=3)
+    speed = np.hypot(current.samples[:, 0], current.samples[:, 1])
+    direction = np.arctan2(current.samples[:, 1], current.samples[:, 0])
+    n_eff = duration / (2 * T)  # independent stretches of a process with correlation time T
+    for x, mean, sigma in ((speed, 1.0, 0.05), (direction, 0.5, 0.3)):
+        assert abs(x.mean() - mean) < 3 * sigma / np.sqrt(n_eff)
+        assert abs(x.std() - sigma) < 3 * sigma / np.sqrt(2 * n_eff)
+        lag = int(T / period)
+        rho = np.corrcoef(x[:-lag], x[lag:])[0, 1]
+        assert abs(rho - np.exp(-1.0)) < 3 / np.sqrt(n_eff)
+    again = GaussMarkovCurrent(1.0, 0.5, 0.05, 0.3, T, period, 100.0, seed=3)
+    other = GaussMarkovCurrent(1.0, 0.5, 0.05, 0.3, T, period, 100.0, seed=4)
+    np.testing.assert_array_equal(again.samples, current.samples[:len(again.samples)])
+    assert not np.array_equal(other.samples, again.samples)
