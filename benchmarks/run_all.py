@@ -11,7 +11,8 @@
    site transmissions against the callback actuation;
 6. the controller per control step for N = 8 ... 2048 (benchmarks/controller.py);
 7. the recording's cost (benchmarks/recording.py);
-8. campaign throughput on 1 and 2 workers, and a 1000-run campaign extrapolated (benchmarks/campaign.py).
+8. campaign throughput on 1 and 2 workers, and a 1000-run campaign extrapolated (benchmarks/campaign.py);
+9. the ocean current's cost against still water (benchmarks/environment.py; goal <= 1.3x).
 
 Ratios are measured side by side in this run, on this machine (it is shared and drifts by up to 2x within an hour).
 """
@@ -156,6 +157,8 @@ def main() -> None:
     subprocess.run([sys.executable, str(HERE / "recording.py")], check=True)
     section("8. campaign throughput (benchmarks/campaign.py)")
     subprocess.run([sys.executable, str(HERE / "campaign.py")], check=True)
+    section("9. the ocean current against still water (benchmarks/environment.py)")
+    subprocess.run([sys.executable, str(HERE / "environment.py")], check=True)
 
 
 if __name__ == "__main__":

@@ -9,7 +9,9 @@ imports neither ``mujoco`` nor the harness.
 :class:`Observations` packs one observation per vessel into arrays, so that a controller can be vectorised: row i
 of ``eta`` and ``nu`` is what vessel i measures of itself, and each row of the edge arrays is something one vessel
 (``edge_i``) knows about one neighbour (``edge_j``): the neighbour's eta and nu, whether it is in G_i (fixed at
-t = 0 by eq. (5)) and whether it is in H_i(t) (inside the danger radius r). Nothing else is in it.
+t = 0 by eq. (5)) and whether it is in H_i(t) (inside the danger radius r), and the age of that information (0 over
+a perfect link; with a delay, lost messages or noise, ``[links]`` and ``[sensors]`` of the scenario, the values are
+what arrived, as old as ``edge_age`` says). Nothing else is in it.
 :meth:`Observations.vessel` gives vessel i's own observation as a :class:`Observation`.
 """
 
@@ -82,6 +84,7 @@ class Neighbour:
     nu: np.ndarray
     in_g: bool  # j in G_i: a communication link since t = 0 (eq. (5))
     in_h: bool  # j in H_i(t): inside the danger radius now
+    age: float = 0.0  # s: how old eta and nu are (the link's delay, and the time since the last message arrived)
 
 
 @dataclass(frozen=True)
@@ -110,6 +113,7 @@ class Observations:
     edge_nu: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # (E, 3) nu_j
     edge_in_g: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))  # (E,) j in G_i
     edge_in_h: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))  # (E,) j in H_i(t)
+    edge_age: np.ndarray | None = None  # (E,) s: the age of edge_eta, edge_nu (None: 0, perfect links)
 
     @property
     def n(self) -> int:
@@ -119,7 +123,8 @@ class Observations:
         rows = np.flatnonzero(self.edge_i == i)
         neighbours = tuple(
             Neighbour(int(self.edge_j[e]), self.edge_eta[e].copy(), self.edge_nu[e].copy(),
-                      bool(self.edge_in_g[e]), bool(self.edge_in_h[e]))
+                      bool(self.edge_in_g[e]), bool(self.edge_in_h[e]),
+                      0.0 if self.edge_age is None else float(self.edge_age[e]))
             for e in rows
         )
         return Observation(i, self.t, self.eta[i].copy(), self.nu[i].copy(), self.target, neighbours)

@@ -133,8 +133,12 @@ class InformationStructureCheck:
         """Whether tau_i changes when the vessels ``subset`` take their perturbed states (and the probe's tau_i)."""
         eta_p, nu_p = obs.eta.copy(), obs.nu.copy()
         eta_p[subset], nu_p[subset] = eta[subset], nu[subset]
-        perturbed = dataclasses.replace(copy.deepcopy(obs), eta=eta_p, nu=nu_p, edge_eta=eta_p[obs.edge_j],
-                                        edge_nu=nu_p[obs.edge_j])
+        # the edge rows about the perturbed vessels carry their new states; every other row keeps what arrived
+        # (over imperfect links, [links], that is not the sender's own row of eta and nu)
+        rows = np.isin(obs.edge_j, subset)
+        edge_eta, edge_nu = obs.edge_eta.copy(), obs.edge_nu.copy()
+        edge_eta[rows], edge_nu[rows] = eta_p[obs.edge_j[rows]], nu_p[obs.edge_j[rows]]
+        perturbed = dataclasses.replace(copy.deepcopy(obs), eta=eta_p, nu=nu_p, edge_eta=edge_eta, edge_nu=edge_nu)
         _set_global_random_state(self._random_state)  # the draws the controller itself had before it acted
         try:
             probe = np.asarray(copy.deepcopy(snapshot).act(perturbed), dtype=float)

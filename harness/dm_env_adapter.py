@@ -39,6 +39,12 @@ class DmEnv(dm_env.Environment):
 
     def __init__(self, scenario, *, params: VesselParameters | None = None):
         self.env = FleetEnv(scenario, params=params)
+        from harness.neighbours import Channel
+
+        sc = self.env.scenario
+        if Channel.needed(sc.sensors, sc.links):  # the packing has no place yet for what arrived and its age
+            raise ValueError(f"{sc.name}: the dm_env adapter does not yet carry imperfect [sensors] or [links]; "
+                             "use FleetEnv")
         self._monitor = None
         self._needs_reset = True
 

@@ -199,6 +199,11 @@ class FleetEnv:
         if self._model is None:  # building the fleet is most of the start-up: once per environment
             self._model = compile_model(self.scenario, self.params)
         self._sim = Simulation(self.scenario, self.params, model=self._model)
+        from harness.neighbours import Channel
+
+        sc = self.scenario  # imperfect sensors and links, seeded with the episode's seed; None when perfect
+        self._channel = (Channel(self.n, self.control_period, seed=sc.seed, sensors=sc.sensors, links=sc.links)
+                         if Channel.needed(sc.sensors, sc.links) else None)
         n, T = self.n, len(self._record_steps)
         self._traj = Trajectory(np.empty(T), np.empty((T, n, 3)), np.empty((T, n, 3)), np.empty((T, n, 3)),
                                 np.empty((T, 2)) if self._target is not None else None)
@@ -337,6 +342,8 @@ class FleetEnv:
         self._tstate = self._targets.state(self._k) if self._target is not None else None
         c0 = time.perf_counter()
         self._obs = self._info.observe(t, self._eta, self._nu, self._tstate)
+        if self._channel is not None:  # what the sensors and the radio make of it ([sensors], [links])
+            self._obs = self._channel.process(self._obs)
         self.timing["observations"] += time.perf_counter() - c0
 
 

@@ -57,3 +57,79 @@ class InformationStructure:
 _NO_PAIRS = np.zeros((0, 2), dtype=np.int64)
 # empty, so never written: safe to share between observations
 _NO_INT, _NO_ROWS, _NO_BOOL = np.zeros(0, dtype=np.int64), np.zeros((0, 3)), np.zeros(0, dtype=bool)
+
+
+class Channel:
+    """What the sensors and the radio do to the observations ([sensors] and [links] of the scenario), seeded.
+
+    * **Sensors**: each vessel measures its own eta and nu with Gaussian noise (``sensors.eta_sigma``,
+      ``sensors.nu_sigma``), drawn anew every control step. The observation's own rows are the measurements, and
+      what a vessel sends its neighbours is its measurement.
+    * **Links**: every vessel sends its measured state to every other at every control step (what the observation
+      then shows of j to vessel i is still only for j in G_i or H_i(t): the information structure is the
+      harness's, from the true positions). A message arrives ``links.delay`` s later (a multiple of the control
+      period), with Gaussian noise (``links.eta_sigma``, ``links.nu_sigma``), or is lost: each ordered pair's link
+      is a two-state (Gilbert-Elliott) chain, lost in the bad state, with the stationary loss probability
+      ``links.drop_probability`` and a mean burst of ``links.drop_burst`` steps (1: independent losses). A lost
+      message leaves the last one that arrived in place, and ``edge_age`` says how old it is. Before the start, every
+      vessel has every other's initial measured state, of age 0.
+    * The verdicts, the trajectory and the recording keep the true states.
+
+    The noise and the losses are drawn from PCG64 seeded with [seed, 2], in a fixed order each step, so the same
+    seed gives the same run. With every setting at its default the channel is not made (the observations are the
+    perfect ones, bit for bit)."""
+
+    def __init__(self, n: int, control_period: float, *, seed: int, sensors: dict, links: dict):
+        self.n, self.h = n, float(control_period)
+        self.rng = np.random.Generator(np.random.PCG64([seed, 2]))
+        self.eta_sigma = np.asarray(sensors["eta_sigma"], float)
+        self.nu_sigma = np.asarray(sensors["nu_sigma"], float)
+        self.link_eta_sigma = np.asarray(links["eta_sigma"], float)
+        self.link_nu_sigma = np.asarray(links["nu_sigma"], float)
+        self.delay_steps = int(round(links["delay"] / self.h))
+        p, burst = float(links["drop_probability"]), float(links["drop_burst"])
+        self.p_bad = 0.0 if p == 0 else p / (burst * (1.0 - p))  # good -> bad, so that P(bad) = p
+        self.p_good = 1.0 / burst  # bad -> good
+        self._history: list[tuple[np.ndarray, np.ndarray]] = []
+        self.received = None  # (N, N, 6): what i has of j (eta, nu)
+        self.age = None  # (N, N) s
+        self.bad = np.zeros((n, n), bool)
+
+    @staticmethod
+    def needed(sensors: dict, links: dict) -> bool:
+        return bool(np.any(np.asarray(sensors["eta_sigma"]) != 0) or np.any(np.asarray(sensors["nu_sigma"]) != 0)
+                    or links["delay"] != 0 or links["drop_probability"] != 0
+                    or np.any(np.asarray(links["eta_sigma"]) != 0) or np.any(np.asarray(links["nu_sigma"]) != 0))
+
+    def process(self, obs: Observations) -> Observations:
+        """The observation as the sensors and the radio give it (a new object; the arrays of ``obs`` are its own)."""
+        n, rng = self.n, self.rng
+        eta, nu = obs.eta, obs.nu
+        if np.any(self.eta_sigma):
+            eta = eta + rng.standard_normal((n, 3)) * self.eta_sigma
+        if np.any(self.nu_sigma):
+            nu = nu + rng.standard_normal((n, 3)) * self.nu_sigma
+        state = np.concatenate([eta, nu], axis=1)  # (N, 6): what each vessel sends now
+        self._history.append(state)
+        if len(self._history) > self.delay_steps + 1:
+            self._history.pop(0)
+        sent = self._history[0]  # sent delay_steps ago (before that many steps have passed: the initial state)
+        arriving = np.broadcast_to(sent[None, :, :], (n, n, 6)).copy()  # [i, j]: j's message to i
+        sigma = np.concatenate([self.link_eta_sigma, self.link_nu_sigma])
+        if np.any(sigma):
+            arriving += rng.standard_normal((n, n, 6)) * sigma
+        delay = min(self.delay_steps, len(self._history) - 1) * self.h
+        if self.received is None:  # before the start: every vessel has every other's initial state
+            self.received, self.age = arriving, np.zeros((n, n))
+        else:
+            if self.p_bad > 0:
+                u = rng.random((n, n))
+                self.bad = np.where(self.bad, u >= self.p_good, u < self.p_bad)
+            lost = self.bad
+            self.received = np.where(lost[:, :, None], self.received, arriving)
+            self.age = np.where(lost, self.age + self.h, delay)
+        i, j = obs.edge_i, obs.edge_j
+        got = self.received[i, j]
+        return Observations(obs.t, eta, nu, obs.target, edge_i=i, edge_j=j, edge_eta=got[:, :3].copy(),
+                            edge_nu=got[:, 3:].copy(), edge_in_g=obs.edge_in_g, edge_in_h=obs.edge_in_h,
+                            edge_age=self.age[i, j].copy())

@@ -45,7 +45,8 @@ BUNDLED_KINDS = ("open_loop", "region_tracking", "backstepping")
 OPEN_LOOP = "open_loop"  # the one bundled kind that does not close the loop: the paper's conditions do not apply
 NEEDS_TARGET = ("region_tracking", "backstepping")  # bundled kinds whose factories need target_radius
 DISTURBANCE_KINDS = ("none", "constant", "sinusoidal", "gauss_markov")
-SECTIONS = ("physics", "fleet", "truth", "target", "controller", "disturbance", "current", "verdicts")
+SECTIONS = ("physics", "fleet", "truth", "target", "controller", "disturbance", "current", "sensors", "links",
+            "verdicts")
 REQUIRED_SECTIONS = ("fleet", "controller")
 
 _OL = ("controller.kind", ("open_loop",))
@@ -206,8 +207,22 @@ FIELDS: tuple[Field, ...] = (
           nonnegative=True, when=_CUR_GM),
     Field("current.time_constant", "float", REQUIRED, "s", "correlation time T of speed and direction",
           positive=True, when=_CUR_GM),
-    Field("current.period", "float", 1.0, "s", "sampling period (linear between samples); a multiple of "
+    Field("current.period", "float", 1.0, "s", "sampling period (a cubic spline between samples); a multiple of "
           "physics.timestep", positive=True, when=_CUR_GM),
+    Field("sensors.eta_sigma", "vec3", (0.0, 0.0, 0.0), "m, m, rad",
+          "standard deviation of the noise on each vessel's measurement of its own eta (every control step)"),
+    Field("sensors.nu_sigma", "vec3", (0.0, 0.0, 0.0), "m/s, m/s, rad/s",
+          "standard deviation of the noise on each vessel's measurement of its own nu"),
+    Field("links.delay", "float", 0.0, "s", "how late a neighbour's state arrives; a multiple of "
+          "physics.control_period", nonnegative=True),
+    Field("links.drop_probability", "float", 0.0, "-", "the share of messages lost, per ordered pair and control "
+          "step (a lost message leaves the last one in place)", nonnegative=True),
+    Field("links.drop_burst", "float", 1.0, "steps", "mean length of a burst of losses (1: independent losses; "
+          "a two-state Gilbert-Elliott chain per link)", positive=True),
+    Field("links.eta_sigma", "vec3", (0.0, 0.0, 0.0), "m, m, rad",
+          "standard deviation of the noise on the eta each message carries"),
+    Field("links.nu_sigma", "vec3", (0.0, 0.0, 0.0), "m/s, m/s, rad/s",
+          "standard deviation of the noise on the nu each message carries"),
 )
 
 
@@ -277,6 +292,9 @@ class Scenario:
     controller: ControllerSpec
     disturbance: Section
     current: Section = field(default_factory=lambda: Section("none", {}))  # [current]: the ocean current
+    sensors: dict = field(default_factory=lambda: {"eta_sigma": np.zeros(3), "nu_sigma": np.zeros(3)})
+    links: dict = field(default_factory=lambda: {"delay": 0.0, "drop_probability": 0.0, "drop_burst": 1.0,
+                                                 "eta_sigma": np.zeros(3), "nu_sigma": np.zeros(3)})
     verdicts: dict = field(default_factory=lambda: {"settle_time": 30.0, "region_tolerance": 0.1, "bound": 1e9,
                                                     "growth_factor": 2.0, "growth_window": 30.0})
     truth: dict = field(default_factory=lambda: {"mass": 1.0, "added_mass": 1.0, "linear_damping": 1.0,
@@ -369,6 +387,19 @@ def _assemble(values: dict, problems: list[str], source, default_name) -> Scenar
         problems += check_multiple(v["disturbance.period"], timestep, "disturbance.period", "physics.timestep")
     if "current.period" in v:
         problems += check_multiple(v["current.period"], timestep, "current.period", "physics.timestep")
+    if v.get("links.delay"):
+        problems += check_multiple(v["links.delay"], control_period, "links.delay", "physics.control_period")
+    p_drop, burst = v.get("links.drop_probability", 0.0), v.get("links.drop_burst", 1.0)
+    if p_drop >= 1.0:
+        problems.append(f"links.drop_probability: must be < 1 (every message lost is no link), got {p_drop!r}")
+    elif burst >= 1.0 and p_drop > burst / (burst + 1.0):
+        problems.append(f"links.drop_probability: at most drop_burst / (drop_burst + 1) = {burst / (burst + 1):.4g} "
+                        f"for bursts of {burst:g} steps on average, got {p_drop!r}")
+    if burst < 1.0:
+        problems.append(f"links.drop_burst: a mean burst is at least 1 step, got {burst!r}")
+    for key in ("sensors.eta_sigma", "sensors.nu_sigma", "links.eta_sigma", "links.nu_sigma"):
+        if key in v and np.any(np.asarray(v[key]) < 0):
+            problems.append(f"{key}: standard deviations must be >= 0")
     for i, comp in enumerate(v.get("disturbance.components") or []):
         for key in ("amplitude", "phase"):
             arr = comp[key]
@@ -430,6 +461,9 @@ def _assemble(values: dict, problems: list[str], source, default_name) -> Scenar
         controller=_controller(v),
         disturbance=section("disturbance"),
         current=section("current"),
+        sensors={k: np.asarray(v[f"sensors.{k}"], float) for k in ("eta_sigma", "nu_sigma")},
+        links={k: (np.asarray(v[f"links.{k}"], float) if k.endswith("sigma") else float(v[f"links.{k}"]))
+               for k in ("delay", "drop_probability", "drop_burst", "eta_sigma", "nu_sigma")},
         verdicts={k: v[f"verdicts.{k}"] for k in ("settle_time", "region_tolerance", "bound", "growth_factor",
                                                    "growth_window")},
         truth={k: v[f"truth.{k}"] for k in ("mass", "added_mass", "linear_damping", "nonlinear_damping")},
