@@ -8,10 +8,11 @@ vessels in G_i (eq. (5)) and H_i(t) (Definition 2), nothing else. The harness bu
 :class:`InformationStructureCheck` wraps the controller under test, the way a Gymnasium wrapper wraps an
 environment. At K control steps spread evenly over the run (:data:`DEFAULT_STEPS`, the first and the last among
 them) it deep-copies the controller before it acts, lets the controller itself act as usual, and then, for every
-vessel i, calls a fresh copy with the same observation except that every vessel outside i's G_i and H_i(t) has a
-different, plausible state: moved 1-3 m (staying farther than r from vessel i, so that it is still not in H_i),
-turned by 0.3-1.5 rad, with its velocities changed, consistently in ``eta``, ``nu`` and every other vessel's
-edge rows. tau_i must come out bit-identical. The controller itself is never called with a perturbed observation,
+vessel i, calls a fresh copy with the same observation except that every other vessel has a different, plausible
+state: moved 1-3 m (staying farther than r from vessel i), turned by 0.3-1.5 rad, with its velocities changed, in
+its own rows of ``eta`` and ``nu`` and in every other vessel's edge rows about it. Only what vessel i knows stays:
+its own rows and its own edge rows (what it received of its neighbours, which over imperfect links is not their
+own rows). tau_i must come out bit-identical: it may depend on a neighbour only through the edge rows. The controller itself is never called with a perturbed observation,
 so the run is the same with or without the check: each probe gets its own copy of the observation as the controller
 received it (a controller may change its observation in place), and the process-wide random generators (numpy's
 legacy one and ``random``) are set for each probe to what they were before the controller acted, then put back to
@@ -96,10 +97,13 @@ class InformationStructureCheck:
         self.checked_steps.append(obs.t)
         self._random_state = random_state
         for i in range(n):
-            known = {i, *obs.edge_j[obs.edge_i == i].tolist()}
-            others = [j for j in range(n) if j not in known]
+            known = set(obs.edge_j[obs.edge_i == i].tolist())
+            # every vessel but i is perturbed: its own rows of eta and nu (which vessel i never measures) and every
+            # other vessel's edge rows about it; vessel i's own edge rows keep what arrived. Non-neighbours first.
+            others = [j for j in range(n) if j != i and j not in known] + sorted(known - {i})
             if not others:
                 continue
+            self._known = known
             rng = np.random.default_rng([self.seed, k, i])
             eta, nu = self._plausible(obs, i, others, rng)
             self.checks += 1
@@ -135,7 +139,7 @@ class InformationStructureCheck:
         eta_p[subset], nu_p[subset] = eta[subset], nu[subset]
         # the edge rows about the perturbed vessels carry their new states; every other row keeps what arrived
         # (over imperfect links, [links], that is not the sender's own row of eta and nu)
-        rows = np.isin(obs.edge_j, subset)
+        rows = np.isin(obs.edge_j, subset) & (obs.edge_i != i)  # vessel i's own edge rows keep what arrived
         edge_eta, edge_nu = obs.edge_eta.copy(), obs.edge_nu.copy()
         edge_eta[rows], edge_nu[rows] = eta_p[obs.edge_j[rows]], nu_p[obs.edge_j[rows]]
         perturbed = dataclasses.replace(copy.deepcopy(obs), eta=eta_p, nu=nu_p, edge_eta=edge_eta, edge_nu=edge_nu)
@@ -162,7 +166,8 @@ class InformationStructureCheck:
             else:
                 break
         detail = {"vessel": i + 1, "time": obs.t, "non_neighbour": group[0] + 1,
-                  "non_neighbours": [j + 1 for j in group], "tau": tau[i].tolist()}
+                  "non_neighbours": [j + 1 for j in group], "tau": tau[i].tolist(),
+                  "neighbours_own_row": all(j in self._known for j in group)}
         if isinstance(probe, str):
             detail["perturbed"] = probe
         else:
@@ -189,6 +194,10 @@ class InformationStructureCheck:
         v = self.first_violation
         who = (f"non-neighbour {v['non_neighbour']}" if len(v["non_neighbours"]) == 1
                else f"non-neighbours {', '.join(map(str, v['non_neighbours']))} together")
+        if v.get("neighbours_own_row"):
+            who = (f"the own row of neighbour {v['non_neighbour']} (not what vessel {v['vessel']} received of it)"
+                   if len(v["non_neighbours"]) == 1 else
+                   f"the own rows of neighbours {', '.join(map(str, v['non_neighbours']))} together")
         return Verdict("information_structure", False, -float(self.violations), "checks", detail,
                        f"vessel {v['vessel']} at t = {v['time']:.2f} s: tau_{v['vessel']} changed when {who} changed; "
                        f"{self.violations} of {self.checks} checks failed", float(self.checks))

@@ -144,7 +144,8 @@ class GaussMarkovCurrent:
         generator = np.random.Generator(np.random.PCG64([seed, 1]))
         polar = gauss_markov_samples(np.array([speed, direction], float), np.array([speed_sigma, direction_sigma]),
                                      time_constant, period, duration, generator)
-        speeds = np.maximum(polar[:, 0], 0.0)  # a speed, not a velocity: the direction carries the sign
+        speeds = np.maximum(polar[:, 0], 0.0)  # a speed, not a velocity: held at 0 (with speed_sigma near speed, the
+        #                                        statistics are those of this clamped process)
         self.samples = np.stack([speeds * np.cos(polar[:, 1]), speeds * np.sin(polar[:, 1])], axis=1)  # (S, 2)
         tangents = np.empty_like(self.samples)  # per interval: (V_k+1 - V_k-1) / 2, one-sided at the ends
         tangents[1:-1] = 0.5 * (self.samples[2:] - self.samples[:-2])
@@ -153,8 +154,9 @@ class GaussMarkovCurrent:
         self.tangents = tangents
 
     def _at(self, t: float):
-        x = t / self.period
-        k = min(max(int(math.floor(x)), 0), len(self.samples) - 2)
+        """The interval and the place in it (0..1), held at the ends: beyond the samples the current stays."""
+        x = min(max(t / self.period, 0.0), len(self.samples) - 1.0)
+        k = min(int(math.floor(x)), len(self.samples) - 2)
         return k, x - k
 
     def velocity(self, t: float) -> np.ndarray:

@@ -130,15 +130,13 @@ def apply(m, d):
     kind = ireg[e, DKIND]
     m11, m22, m23, m33 = coef[39], coef[40], coef[41], coef[42]
     vcx, vcy = freg[e, CUR_X], freg[e, CUR_Y]  # the ocean current, earth frame (see harness.hydrodynamics)
-    acx, acy = 0.0, 0.0  # its acceleration (a Gauss-Markov current's, linear between samples)
+    acx, acy = 0.0, 0.0  # its acceleration (a Gauss-Markov current's, from its spline)
     if ireg[e, CUR_PTR] != 0:  # the cubic Hermite spline of harness.disturbances.GaussMarkovCurrent
         S = ireg[e, CUR_S]
         cs = carray(as_pointer(ireg[e, CUR_PTR]), (S, 4), np.float64)  # V_x, V_y, tangent_x, tangent_y
         period = freg[e, CUR_PERIOD]
-        x = t / period
+        x = min(max(t / period, 0.0), S - 1.0)  # held at the ends, as GaussMarkovCurrent._at
         k = int(np.floor(x))
-        if k < 0:
-            k = 0
         if k > S - 2:
             k = S - 2
         q = x - k

@@ -69,31 +69,37 @@ class Channel:
       then shows of j to vessel i is still only for j in G_i or H_i(t): the information structure is the
       harness's, from the true positions). A message arrives ``links.delay`` s later (a multiple of the control
       period), with Gaussian noise (``links.eta_sigma``, ``links.nu_sigma``), or is lost: each ordered pair's link
-      is a two-state (Gilbert-Elliott) chain, lost in the bad state, with the stationary loss probability
-      ``links.drop_probability`` and a mean burst of ``links.drop_burst`` steps (1: independent losses). A lost
-      message leaves the last one that arrived in place, and ``edge_age`` says how old it is. Before the start, every
-      vessel has every other's initial measured state, of age 0.
+      is a two-state (Gilbert-Elliott) chain, lost in the bad state, with the stationary loss probability p =
+      ``links.drop_probability`` and a mean burst of L = ``links.drop_burst`` steps: P(good -> bad) = p / (L (1 -
+      p)), P(bad -> good) = 1 / L. Left out, L = 1 / (1 - p): independent losses. The chains start in their
+      stationary distribution. A lost message leaves the last one that arrived in place, and ``edge_age`` says how
+      old it is. Before the start, every vessel has every other's initial measured state, of age 0.
     * The verdicts, the trajectory and the recording keep the true states.
 
-    The noise and the losses are drawn from PCG64 seeded with [seed, 2], in a fixed order each step, so the same
-    seed gives the same run. With every setting at its default the channel is not made (the observations are the
-    perfect ones, bit for bit)."""
+    The sensor noise, the message noise and the losses are drawn from three PCG64 streams seeded with [seed, 2, 0],
+    [seed, 2, 1] and [seed, 2, 2], so the same seed gives the same run, and turning one on leaves the others' draws
+    as they were (common random numbers across a campaign). With every setting at its default the channel is not
+    made (the observations are the perfect ones, bit for bit). It keeps what every vessel has of every other:
+    O(N^2) memory and work per control step (N = 1024: about 50 MB an array)."""
 
     def __init__(self, n: int, control_period: float, *, seed: int, sensors: dict, links: dict):
         self.n, self.h = n, float(control_period)
-        self.rng = np.random.Generator(np.random.PCG64([seed, 2]))
+        self.sensor_rng, self.link_rng, self.loss_rng = (np.random.Generator(np.random.PCG64([seed, 2, k]))
+                                                          for k in range(3))
         self.eta_sigma = np.asarray(sensors["eta_sigma"], float)
         self.nu_sigma = np.asarray(sensors["nu_sigma"], float)
         self.link_eta_sigma = np.asarray(links["eta_sigma"], float)
         self.link_nu_sigma = np.asarray(links["nu_sigma"], float)
         self.delay_steps = int(round(links["delay"] / self.h))
-        p, burst = float(links["drop_probability"]), float(links["drop_burst"])
+        p = float(links["drop_probability"])
+        burst = links.get("drop_burst")
+        burst = 1.0 / (1.0 - p) if burst is None else float(burst)  # left out: independent losses
         self.p_bad = 0.0 if p == 0 else p / (burst * (1.0 - p))  # good -> bad, so that P(bad) = p
         self.p_good = 1.0 / burst  # bad -> good
-        self._history: list[tuple[np.ndarray, np.ndarray]] = []
+        self._history: list[np.ndarray] = []
         self.received = None  # (N, N, 6): what i has of j (eta, nu)
         self.age = None  # (N, N) s
-        self.bad = np.zeros((n, n), bool)
+        self.bad = self.loss_rng.random((n, n)) < p if p > 0 else np.zeros((n, n), bool)  # stationary start
 
     @staticmethod
     def needed(sensors: dict, links: dict) -> bool:
@@ -103,12 +109,12 @@ class Channel:
 
     def process(self, obs: Observations) -> Observations:
         """The observation as the sensors and the radio give it (a new object; the arrays of ``obs`` are its own)."""
-        n, rng = self.n, self.rng
+        n = self.n
         eta, nu = obs.eta, obs.nu
         if np.any(self.eta_sigma):
-            eta = eta + rng.standard_normal((n, 3)) * self.eta_sigma
+            eta = eta + self.sensor_rng.standard_normal((n, 3)) * self.eta_sigma
         if np.any(self.nu_sigma):
-            nu = nu + rng.standard_normal((n, 3)) * self.nu_sigma
+            nu = nu + self.sensor_rng.standard_normal((n, 3)) * self.nu_sigma
         state = np.concatenate([eta, nu], axis=1)  # (N, 6): what each vessel sends now
         self._history.append(state)
         if len(self._history) > self.delay_steps + 1:
@@ -117,13 +123,13 @@ class Channel:
         arriving = np.broadcast_to(sent[None, :, :], (n, n, 6)).copy()  # [i, j]: j's message to i
         sigma = np.concatenate([self.link_eta_sigma, self.link_nu_sigma])
         if np.any(sigma):
-            arriving += rng.standard_normal((n, n, 6)) * sigma
+            arriving += self.link_rng.standard_normal((n, n, 6)) * sigma
         delay = min(self.delay_steps, len(self._history) - 1) * self.h
         if self.received is None:  # before the start: every vessel has every other's initial state
             self.received, self.age = arriving, np.zeros((n, n))
         else:
             if self.p_bad > 0:
-                u = rng.random((n, n))
+                u = self.loss_rng.random((n, n))
                 self.bad = np.where(self.bad, u >= self.p_good, u < self.p_bad)
             lost = self.bad
             self.received = np.where(lost[:, :, None], self.received, arriving)

@@ -187,8 +187,8 @@ def execute(scenario: Scenario, controller=None, *, params: VesselParameters | N
             if verdict is not None:
                 verdicts[verdict.name] = verdict
             else:  # left out, as a verdict that does not apply is; but the run says why
-                not_judged["information_structure"] = ("no vessel had a non-neighbour at the control steps checked "
-                                                       "(every vessel knew every other): nothing could be checked")
+                not_judged["information_structure"] = ("no control step was checked with another vessel to perturb "
+                                                       "(a fleet of one vessel, or a run that ended at once)")
         c0 = clock()
         recorder.finish(verdicts, env.fault.time if env.fault is not None else scenario.duration)
         spent = {"physics": env.timing["physics"], "observations": env.timing["observations"],

@@ -217,8 +217,9 @@ FIELDS: tuple[Field, ...] = (
           "physics.control_period", nonnegative=True),
     Field("links.drop_probability", "float", 0.0, "-", "the share of messages lost, per ordered pair and control "
           "step (a lost message leaves the last one in place)", nonnegative=True),
-    Field("links.drop_burst", "float", 1.0, "steps", "mean length of a burst of losses (1: independent losses; "
-          "a two-state Gilbert-Elliott chain per link)", positive=True),
+    Field("links.drop_burst", "float", None, "steps", "mean length of a burst of losses, >= 1 (a two-state "
+          "Gilbert-Elliott chain per link)", positive=True, default_doc="1 / (1 - drop_probability): independent "
+          "losses"),
     Field("links.eta_sigma", "vec3", (0.0, 0.0, 0.0), "m, m, rad",
           "standard deviation of the noise on the eta each message carries"),
     Field("links.nu_sigma", "vec3", (0.0, 0.0, 0.0), "m/s, m/s, rad/s",
@@ -293,7 +294,7 @@ class Scenario:
     disturbance: Section
     current: Section = field(default_factory=lambda: Section("none", {}))  # [current]: the ocean current
     sensors: dict = field(default_factory=lambda: {"eta_sigma": np.zeros(3), "nu_sigma": np.zeros(3)})
-    links: dict = field(default_factory=lambda: {"delay": 0.0, "drop_probability": 0.0, "drop_burst": 1.0,
+    links: dict = field(default_factory=lambda: {"delay": 0.0, "drop_probability": 0.0, "drop_burst": None,
                                                  "eta_sigma": np.zeros(3), "nu_sigma": np.zeros(3)})
     verdicts: dict = field(default_factory=lambda: {"settle_time": 30.0, "region_tolerance": 0.1, "bound": 1e9,
                                                     "growth_factor": 2.0, "growth_window": 30.0})
@@ -389,13 +390,13 @@ def _assemble(values: dict, problems: list[str], source, default_name) -> Scenar
         problems += check_multiple(v["current.period"], timestep, "current.period", "physics.timestep")
     if v.get("links.delay"):
         problems += check_multiple(v["links.delay"], control_period, "links.delay", "physics.control_period")
-    p_drop, burst = v.get("links.drop_probability", 0.0), v.get("links.drop_burst", 1.0)
+    p_drop, burst = v.get("links.drop_probability", 0.0), v.get("links.drop_burst")
     if p_drop >= 1.0:
         problems.append(f"links.drop_probability: must be < 1 (every message lost is no link), got {p_drop!r}")
-    elif burst >= 1.0 and p_drop > burst / (burst + 1.0):
+    elif burst is not None and burst >= 1.0 and p_drop > burst / (burst + 1.0):
         problems.append(f"links.drop_probability: at most drop_burst / (drop_burst + 1) = {burst / (burst + 1):.4g} "
                         f"for bursts of {burst:g} steps on average, got {p_drop!r}")
-    if burst < 1.0:
+    if burst is not None and burst < 1.0:
         problems.append(f"links.drop_burst: a mean burst is at least 1 step, got {burst!r}")
     for key in ("sensors.eta_sigma", "sensors.nu_sigma", "links.eta_sigma", "links.nu_sigma"):
         if key in v and np.any(np.asarray(v[key]) < 0):
@@ -462,7 +463,8 @@ def _assemble(values: dict, problems: list[str], source, default_name) -> Scenar
         disturbance=section("disturbance"),
         current=section("current"),
         sensors={k: np.asarray(v[f"sensors.{k}"], float) for k in ("eta_sigma", "nu_sigma")},
-        links={k: (np.asarray(v[f"links.{k}"], float) if k.endswith("sigma") else float(v[f"links.{k}"]))
+        links={k: (np.asarray(v[f"links.{k}"], float) if k.endswith("sigma") else
+                   None if v[f"links.{k}"] is None else float(v[f"links.{k}"]))
                for k in ("delay", "drop_probability", "drop_burst", "eta_sigma", "nu_sigma")},
         verdicts={k: v[f"verdicts.{k}"] for k in ("settle_time", "region_tolerance", "bound", "growth_factor",
                                                    "growth_window")},

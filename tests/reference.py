@@ -57,6 +57,7 @@ def rhs(t, state, tau, disturbance, p: VesselParameters, current=None, **terms):
         M, C, D = matrices(p, nu, **terms)
         nu_dot = np.linalg.solve(M, tau(t) - C @ nu - D @ nu + R.T @ disturbance(t))
     else:  # current: [V_x, V_y] (constant), or an object with velocity(t) and acceleration(t)
+        assert not terms, "the terms switches are for still water"
         if hasattr(current, "velocity"):
             vc, ac = current.velocity(t), current.acceleration(t)
         else:

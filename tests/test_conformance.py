@@ -169,10 +169,26 @@ def test_controllers_that_change_their_observation_or_draw_global_random_numbers
     np.testing.assert_array_equal(checked.trajectory.eta, plain.trajectory.eta)  # the probes drew nothing of its noise
 
 
-def test_a_fleet_where_everyone_knows_everyone_is_not_checked_and_says_so():
+class ReadsOwnRows(Honest):
+    """Pushes from its neighbours as Honest does, but reads their states from their own rows of eta, not from
+    the edge rows: over a delayed or lossy link that is a state vessel i never received."""
+
+    def act(self, obs):
+        tau = super().act(obs)
+        d = obs.eta[obs.edge_i, :2] - obs.eta[obs.edge_j, :2]
+        np.add.at(tau[:, :2], obs.edge_i, 1e-3 * d)
+        return tau
+
+
+def test_a_fleet_where_everyone_knows_everyone_is_checked_on_its_neighbours_own_rows():
+    """No vessel has a non-neighbour, so only the neighbours' own rows are perturbed (vessel i's edge rows keep
+    what arrived): the honest law passes, and a law that reads a neighbour's own row instead of its message fails,
+    named so."""
     document = tomllib.loads(bundled_scenarios()["paper_2014"].read_text())
     document["fleet"]["initial_eta"] = [[0.0, 0.0, 0.0], [1.5, 0.0, 0.0], [0.0, 1.5, 0.0]]
     document["duration"] = 0.5
-    result = _run(Honest(), scenario=parse(document))
-    assert "information_structure" not in result.verdicts
-    assert result.not_judged["information_structure"].startswith("no vessel had a non-neighbour")
+    honest = _run(Honest(), scenario=parse(document)).verdicts["information_structure"]
+    assert honest.passed and honest.detail["checks"] == 3 * 20
+    reads = _run(ReadsOwnRows(), scenario=parse(document)).verdicts["information_structure"]
+    assert not reads.passed and reads.detail["first_violation"]["neighbours_own_row"]
+    assert "the own row of neighbour" in reads.summary

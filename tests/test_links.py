@@ -73,8 +73,9 @@ def _full(n: int, t: float, state: np.ndarray) -> Observations:
                         edge_in_g=np.ones(len(i), bool), edge_in_h=np.zeros(len(i), bool))
 
 
-def test_losses_come_at_their_rate_in_bursts_of_their_length_and_keep_the_last_message():
-    n, p, burst, steps = 6, 0.3, 4.0, 4000
+@pytest.mark.parametrize("burst", [4.0, None])  # None: independent losses, bursts of 1 / (1 - p) on average
+def test_losses_come_at_their_rate_in_bursts_of_their_length_and_keep_the_last_message(burst):
+    n, p, steps = 6, 0.3, 4000
     links = {"delay": 0.0, "drop_probability": p, "drop_burst": burst, "eta_sigma": np.zeros(3),
              "nu_sigma": np.zeros(3)}
     channel = Channel(n, H, seed=5, sensors={"eta_sigma": np.zeros(3), "nu_sigma": np.zeros(3)}, links=links)
@@ -97,7 +98,11 @@ def test_losses_come_at_their_rate_in_bursts_of_their_length_and_keep_the_last_m
         x = np.concatenate([[0], lost[:, e].astype(int), [0]])
         starts, ends = np.flatnonzero(np.diff(x) == 1), np.flatnonzero(np.diff(x) == -1)
         runs += (ends - starts).tolist()
-    assert abs(np.mean(runs) - burst) < 0.1 * burst
+    expected = burst if burst is not None else 1.0 / (1.0 - p)
+    assert abs(np.mean(runs) - expected) < 0.1 * expected
+    if burst is None:  # independent: a loss says nothing of the next step
+        x = lost.astype(float)
+        assert abs(np.corrcoef(x[:-1].ravel(), x[1:].ravel())[0, 1]) < 0.03
 
 
 def test_the_same_seed_gives_the_same_channel_and_perfect_links_make_none():

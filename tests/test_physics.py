@@ -225,7 +225,8 @@ def test_a_current_matches_the_independent_integration_in_relative_velocity(name
     scenario = single_vessel_scenario(case["eta0"], case["nu0"], case["segments"], DURATION, current=CURRENT,
                                       hydrodynamics=backend,
                                       disturbance={"kind": "constant", "force": list(force)} if force else None)
-    trajectory, _ = runner.run(scenario)
+    trajectory, sim = runner.run(scenario)
+    assert sim.hydrodynamics_backend == backend  # the native case ran the compiled callback, not a fallback
     force = np.asarray(force if force else (0, 0, 0), float)
     ref = integrate(case["eta0"], case["nu0"], case["segments"], DURATION, lambda t: force, current=V_C)
     still = integrate(case["eta0"], case["nu0"], case["segments"], DURATION, lambda t: force)
@@ -307,7 +308,9 @@ def test_a_gauss_markov_current_matches_the_independent_integration(backend):
     final = trajectory.eta[-1, 0]
     assert np.linalg.norm(final[:2] - ref[:2]) < POSITION_TOLERANCE
     assert abs(final[2] - ref[2]) < HEADING_TOLERANCE
+    assert np.max(np.abs(trajectory.nu[-1, 0] - ref[3:])) < 1e-6
     assert np.linalg.norm(ref[:2] - steady[:2]) > 0.1  # the current's changes moved it
+    assert sim.hydrodynamics_backend == backend  # the native case ran the compiled callback, not a fallback
 
 
 def test_the_gauss_markov_current_has_its_stated_statistics_and_seed():
@@ -327,6 +330,11 @@ def test_the_gauss_markov_current_has_its_stated_statistics_and_seed():
         lag = int(T / period)
         rho = np.corrcoef(x[:-lag], x[lag:])[0, 1]
         assert abs(rho - np.exp(-1.0)) < 3 / np.sqrt(n_eff)
+    short = GaussMarkovCurrent(1.0, 0.5, 0.05, 0.3, T, period, 100.0, seed=3)
+    ts = np.linspace(0.0, 99.0, 1987)  # its acceleration is the derivative of its velocity (central differences)
+    fd = np.array([(short.velocity(t + 1e-6) - short.velocity(t - 1e-6)) / 2e-6 for t in ts + 1e-6])
+    np.testing.assert_allclose(np.array([short.acceleration(t) for t in ts + 1e-6]), fd, atol=1e-6)
+    np.testing.assert_allclose(short.velocity(100.0 + 50.0), short.samples[-1], atol=0)  # held past the end
     again = GaussMarkovCurrent(1.0, 0.5, 0.05, 0.3, T, period, 100.0, seed=3)
     other = GaussMarkovCurrent(1.0, 0.5, 0.05, 0.3, T, period, 100.0, seed=4)
     np.testing.assert_array_equal(again.samples, current.samples[:len(again.samples)])
