@@ -373,15 +373,19 @@ def run_document(campaign: Campaign, row: dict, controller: str | None = None) -
 
 
 def _select_kind(document: dict, key: str) -> None:
-    """A varied field that only one kind of its section takes (``disturbance.force``: kind = "constant") selects
-    that kind when the scenario has none, or ``none``: a constant disturbance varied on a scenario without one."""
+    """A varied field of a section that has no kind (or ``none``) selects one: the one kind that takes the field
+    (``disturbance.force``: ``constant``), or ``constant`` when it is among several (``current.speed``)."""
     from harness.scenario import FIELDS
 
     for f in FIELDS:
         if f.key == key and f.when is not None:
             selector, kinds = f.when
-            if isinstance(kinds, tuple) and len(kinds) == 1 and _get(document, selector) in (None, "none"):
+            if not isinstance(kinds, tuple) or _get(document, selector) not in (None, "none"):
+                continue
+            if len(kinds) == 1:
                 _set(document, selector, kinds[0])
+            elif "constant" in kinds:
+                _set(document, selector, "constant")
 
 
 def columns(row: dict) -> dict:

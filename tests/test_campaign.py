@@ -130,3 +130,12 @@ def bundled_text(name):
     from harness.resources import bundled_scenarios
 
     return bundled_scenarios()[name].read_text()
+
+
+def test_varying_a_current_on_still_water_selects_a_constant_current(tmp_path):
+    spec = campaign.load(_write(tmp_path, 'scenario = "paper_2014"\nsampler = "grid"\n[[vary]]\nkey = "current.speed"\n'
+                                          'values = [0.0, 0.2]\n'))
+    runs = campaign.expand(spec)
+    assert [r.refused for r in runs] == [None, None]
+    assert [tomllib.loads(r.text)["current"] for r in runs] == [{"kind": "constant", "speed": 0.0},
+                                                                 {"kind": "constant", "speed": 0.2}]
