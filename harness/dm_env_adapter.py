@@ -42,9 +42,7 @@ class DmEnv(dm_env.Environment):
         from harness.neighbours import Channel
 
         sc = self.env.scenario
-        if Channel.needed(sc.sensors, sc.links):  # the packing has no place yet for what arrived and its age
-            raise ValueError(f"{sc.name}: the dm_env adapter does not yet carry imperfect [sensors] or [links]; "
-                             "use FleetEnv")
+        self._received = Channel.needed(sc.sensors, sc.links)  # imperfect links: what arrived, and its age, too
         self._monitor = None
         self._needs_reset = True
 
@@ -83,6 +81,10 @@ class DmEnv(dm_env.Environment):
         }
         if self.env.scenario.target is not None:
             out["target"] = specs.Array((len(TARGET_FIELDS),), np.float64, name="target")
+        if self._received:  # [i, j]: what vessel i has of vessel j (where i knows j), and how old it is (s)
+            out["received_eta"] = specs.Array((n, n, 3), np.float64, name="received_eta")
+            out["received_nu"] = specs.Array((n, n, 3), np.float64, name="received_nu")
+            out["age"] = specs.Array((n, n), np.float64, name="age")
         return out
 
     def action_spec(self):
@@ -112,6 +114,12 @@ class DmEnv(dm_env.Environment):
         in_g[obs.edge_i, obs.edge_j] = obs.edge_in_g
         in_h[obs.edge_i, obs.edge_j] = obs.edge_in_h
         out = {"t": np.float64(obs.t), "eta": obs.eta, "nu": obs.nu, "in_g": in_g, "in_h": in_h}
+        if obs.edge_age is not None:  # over imperfect links the edge rows are what arrived, not the senders' rows
+            received_eta, received_nu, age = np.zeros((n, n, 3)), np.zeros((n, n, 3)), np.zeros((n, n))
+            received_eta[obs.edge_i, obs.edge_j] = obs.edge_eta
+            received_nu[obs.edge_i, obs.edge_j] = obs.edge_nu
+            age[obs.edge_i, obs.edge_j] = obs.edge_age
+            out.update(received_eta=received_eta, received_nu=received_nu, age=age)
         if obs.target is not None:
             s = obs.target
             out["target"] = np.array([*s.q0, *s.dq0, *s.ddq0, *s.dddq0, s.psi_d, s.dpsi_d, s.ddpsi_d, s.radius])
@@ -134,5 +142,11 @@ def observations_from(observation: dict) -> Observations:
         return Observations(t, eta, nu, target)
     g, h = in_g[i, j], in_h[i, j]
     ei, ej = np.concatenate([i, j]), np.concatenate([j, i])
+    if "age" in observation:  # imperfect links: the edge rows are what arrived
+        return Observations(t, eta, nu, target, edge_i=ei, edge_j=ej,
+                            edge_eta=np.asarray(observation["received_eta"], float)[ei, ej].copy(),
+                            edge_nu=np.asarray(observation["received_nu"], float)[ei, ej].copy(),
+                            edge_in_g=np.concatenate([g, g]), edge_in_h=np.concatenate([h, h]),
+                            edge_age=np.asarray(observation["age"], float)[ei, ej].copy())
     return Observations(t, eta, nu, target, edge_i=ei, edge_j=ej, edge_eta=eta[ej].copy(), edge_nu=nu[ej].copy(),
                         edge_in_g=np.concatenate([g, g]), edge_in_h=np.concatenate([h, h]))

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import json
 import math
 import os
@@ -93,13 +95,25 @@ def test_the_dm_env_adapter_reproduces_the_cli_bit_for_bit(cli_run):
     env.close()
 
 
-def test_observations_survive_the_dm_env_packing_exactly():
-    env = FleetEnv(_paper())
+@pytest.mark.parametrize("imperfect", [False, True])
+def test_observations_survive_the_dm_env_packing_exactly(imperfect):
+    scenario = _paper()
+    if imperfect:  # what arrived over delayed, lossy, noisy links is packed too, with its age
+        scenario = dataclasses.replace(scenario, links={**scenario.links, "delay": 0.02, "drop_probability": 0.3,
+                                                        "eta_sigma": np.array([0.01, 0.01, 0.0])})
+    env = FleetEnv(scenario)
     obs = env.reset()
-    packed = DmEnv.__new__(DmEnv)._pack(obs)
+    for _ in range(5):
+        obs = env.step(np.zeros((env.n, 3)))
+    dm = DmEnv(scenario)
+    packed = dm._pack(obs)
+    assert set(packed) == set(dm.observation_spec())
     again = observations_from(packed)
-    for name in ("eta", "nu", "edge_i", "edge_j", "edge_eta", "edge_nu", "edge_in_g", "edge_in_h"):
+    names = ("eta", "nu", "edge_i", "edge_j", "edge_eta", "edge_nu", "edge_in_g", "edge_in_h")
+    for name in names + (("edge_age",) if imperfect else ()):
         np.testing.assert_array_equal(getattr(again, name), getattr(obs, name), err_msg=name)
+    if imperfect:
+        assert not np.array_equal(obs.edge_eta, obs.eta[obs.edge_j])  # the links did change what arrived
     for f in ("t", "q0", "dq0", "ddq0", "dddq0", "psi_d", "dpsi_d", "ddpsi_d", "radius"):
         np.testing.assert_array_equal(getattr(again.target, f), getattr(obs.target, f), err_msg=f)
     assert len(obs.edge_i) > 0
