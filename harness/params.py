@@ -153,8 +153,62 @@ def mismatched(params: VesselParameters, factors: dict) -> VesselParameters:
     return params.replace(**changes) if changes else params
 
 
+@dataclass(frozen=True)
+class ThrusterParameters:
+    """CyberShip II's actuators (issue 15, part 1): two main propellers with rudders behind them and a bow tunnel
+    thruster, as identified by Skjetne, Smogeli & Fossen (MIC 25(1), 2004), with the numbers issue 15 quotes from
+    it. Sites are in body axes from the origin CO. The values marked *assumed* are not published: they are choices,
+    documented in models/README.md. The maps are :mod:`harness.thrusters`."""
+
+    Tp_nn: float = _p(3.65034e-3, "N s^2", "main propeller, forward: T = Tp_nn |n| n - Tp_nu |n| u_r")
+    Tp_nu: float = _p(1.52468e-4, "N s^2/m", "main propeller, forward: the advance-speed term")
+    Tm_nn: float = _p(5.10256e-3, "N s^2", "main propeller, reverse: T = Tm_nn |n| n - Tm_nu |n| u_r")
+    Tm_nu: float = _p(4.55822e-2, "N s^2/m", "main propeller, reverse: the advance-speed term")
+    T3_nn: float = _p(1.56822e-4, "N s^2", "bow thruster: T3 = T3_nn |n3| n3")
+    L_d_ahead: float = _p(6.43306, "N s^2/(m^2 rad)", "rudder lift, inflow ahead: (L_d delta - L_dd |delta| delta) "
+                          "|u_rud| u_rud")
+    L_dd_ahead: float = _p(5.83594, "N s^2/(m^2 rad^2)", "rudder lift, inflow ahead: the quadratic term")
+    L_d_astern: float = _p(3.19573, "N s^2/(m^2 rad)", "rudder lift, inflow astern (u_rud < 0)")
+    L_dd_astern: float = _p(2.34356, "N s^2/(m^2 rad^2)", "rudder lift, inflow astern: the quadratic term")
+    k_u: float = _p(0.5, "-", "rudder inflow: the share of the propeller's slipstream the rudder sees")
+    rho: float = _p(1000.0, "kg/m^3", "water density")
+    propeller_diameter: float = _p(0.06, "m", "main propeller diameter d (the sources disagree: 0.06 or 0.08 m)")
+    n_max: float = _p(33.3, "rev/s", "main propeller speed limit (the 2000 rpm of the towing tests)")
+    n3_max: float = _p(100.0, "rev/s", "bow thruster speed limit, *assumed*: T3_nn n3_max^2 = 1.57 N, the order of "
+                       "the published |Y| <= 1.5 N")
+    delta_max: float = _p(0.6108652381980153, "rad", "rudder angle limit, 35 degrees")
+    propeller_time_constant: float = _p(0.25, "s", "first-order lag of n, *assumed* (none identified)")
+    rudder_time_constant: float = _p(0.25, "s", "first-order lag of delta, *assumed* (none identified)")
+    x_propeller: float = _p(-0.499, "m", "main propellers' site x")
+    y_propeller: float = _p(0.078, "m", "main propellers' site |y| (propeller 1 at -y, 2 at +y)")
+    x_bow: float = _p(0.466, "m", "bow thruster's site x (y = 0)")
+    x_rudder: float = _p(-0.549, "m", "rudders' site x (each behind its propeller, at the same |y|)")
+
+    @property
+    def sites(self) -> np.ndarray:
+        """(5, 2) sites of [propeller 1, propeller 2, bow thruster, rudder 1, rudder 2], body axes from CO, m."""
+        y = self.y_propeller
+        return np.array([[self.x_propeller, -y], [self.x_propeller, y], [self.x_bow, 0.0], [self.x_rudder, -y],
+                         [self.x_rudder, y]])
+
+    @property
+    def directions(self) -> np.ndarray:
+        """(5, 2) unit directions of the forces: surge for the propellers, sway for the bow thruster and the
+        rudders' lift."""
+        return np.array([[1.0, 0.0], [1.0, 0.0], [0.0, 1.0], [0.0, 1.0], [0.0, 1.0]])
+
+    @classmethod
+    def table(cls) -> list[tuple[str, float, str, str]]:
+        default = cls()
+        return [(f.name, getattr(default, f.name), f.metadata["unit"], f.metadata["meaning"])
+                for f in dataclasses.fields(cls)]
+
+
 CYBERSHIP2 = VesselParameters()
 """The CyberShip II parameter table used by the truth model (see the module docstring for its source)."""
+
+CYBERSHIP2_THRUSTERS = ThrusterParameters()
+"""CyberShip II's thrusters and rudders (see :class:`ThrusterParameters`)."""
 
 MODELS = {"cybership2": CYBERSHIP2}
 """Vessel tables by the name a scenario's ``fleet.model`` uses."""
@@ -175,4 +229,8 @@ def parameter_markdown(params: VesselParameters = CYBERSHIP2) -> str:
     ]
     lines += ["", "| derived (eq. (2)) | value | unit |", "|---|---|---|"]
     lines += [f"| {name} | {value:.10g} | {unit} |" for name, value, unit in derived]
+    lines += ["", "Thrusters and rudders (`ThrusterParameters`; Skjetne, Smogeli & Fossen 2004, as issue 15 quotes "
+              "them; *assumed* marks a choice):", "", "| symbol | value | unit | meaning |", "|---|---|---|---|"]
+    for name, value, unit, meaning in ThrusterParameters.table():
+        lines.append(f"| `{name}` | {value!r} | {unit} | {meaning.replace('|', chr(92) + '|')} |")
     return "\n".join(lines)
