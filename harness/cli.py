@@ -15,8 +15,6 @@ from pathlib import Path
 DEFAULT_SCENARIO = "paper_2014"
 EXIT_OK, EXIT_FAILED, EXIT_INVALID = 0, 1, 2
 RESULT_FILES = ("trajectory.npz", "summary.json", "timing.json", "recording.rrd", "scenario.toml")
-RECORD_MODES = ("worst", "all", "none")  # campaign and compare --record (harness.engine.RECORD_MODES)
-OPTIMIZERS = ("cmaes", "random")  # falsify --optimizer (harness.falsify.OPTIMIZERS; a test checks both agree)
 
 
 class InputError(Exception):
@@ -24,6 +22,9 @@ class InputError(Exception):
 
 
 def _parser() -> argparse.ArgumentParser:
+    from harness.engine import RECORD_MODES
+    from harness.falsify import OPTIMIZERS
+
     parser = argparse.ArgumentParser(
         prog="cybership-harness",
         description="MuJoCo physics-backed validation harness for multi-vessel CyberShip II controllers.",

@@ -19,8 +19,8 @@ legacy one and ``random``) are set for each probe to what they were before the c
 what the controller left.
 
 A violation fails the verdict ``information_structure``; its detail names the vessel, the time and a
-non-neighbour whose state changed tau_i (found by bisecting the non-neighbours). The margin counts checks, one per
-vessel that has a non-neighbour at a sampled step: their number when all passed, minus the number that failed
+vessel whose state changed tau_i (found by bisecting the perturbed vessels, non-neighbours first). The margin counts
+checks, one per vessel at a sampled step (with another vessel to perturb): their number when all passed, minus the number that failed
 otherwise (-inf when the controller cannot be copied). It costs, per sampled step, N + 1 deep copies of the
 controller and N calls of ``act`` (more on a violation, to bisect).
 """
@@ -177,8 +177,8 @@ class InformationStructureCheck:
     # --- the verdict ------------------------------------------------------------------------------------------------
 
     def verdict(self):
-        """The ``information_structure`` verdict, or None when nothing could be checked (no vessel had a
-        non-neighbour at the steps reached): a verdict that does not apply is left out, never passed."""
+        """The ``information_structure`` verdict, or None when nothing could be checked (no vessel had an
+        other vessel at the steps reached): a verdict that does not apply is left out, never passed."""
         from harness.verdicts import Verdict
 
         detail = {"sampled_steps": len(self.sampled), "checked_times": self.checked_steps, "checks": self.checks,
@@ -189,7 +189,7 @@ class InformationStructureCheck:
             return None
         if self.violations == 0:
             return Verdict("information_structure", True, float(self.checks), "checks", detail,
-                           f"every tau_i bit-identical when its non-neighbours change: {self.checks} checks at "
+                           f"every tau_i bit-identical when what vessel i does not know changes: {self.checks} checks at "
                            f"{len(self.checked_steps)} steps", float(self.checks))
         v = self.first_violation
         who = (f"non-neighbour {v['non_neighbour']}" if len(v["non_neighbours"]) == 1

@@ -44,7 +44,7 @@ import numpy as np
 WRITE_EVERY_S = 10.0  # results.parquet and campaign.json are rewritten at least this often while runs finish
 WORST = 3
 ALLOWED_FAILURES = 2  # a LocalCluster's scheduler: the third worker a run kills makes it the fault worker_lost
-RECORD_MODES = ("worst", "all", "none")  # the CLI's --record choices (harness.cli.RECORD_MODES, checked by a test)
+RECORD_MODES = ("worst", "all", "none")  # --record of campaign and compare
 
 
 def run_text(text: str, record: bool = False) -> dict:
@@ -134,10 +134,11 @@ def _quantiles(values) -> dict:
             "median": float(np.quantile(values, 0.5, method="inverted_cdf"))}
 
 
-def worst_runs(rows: list[dict], count: int = WORST) -> list[str]:
-    """The ids of the ``count`` done runs of smallest relative margin (ties: the lower index first)."""
-    done = [r for r in rows if r["status"] == "done" and r.get("relative_margin") is not None]
-    return [r["run_id"] for r in sorted(done, key=lambda r: (r["relative_margin"], r["index"]))[:count]]
+def worst_runs(rows: list[dict], count: int = WORST, key: str = "relative_margin") -> list[str]:
+    """The ids of the ``count`` done runs of smallest ``key`` (the relative margin, or one verdict's margin; ties:
+    the lower index first)."""
+    done = [r for r in rows if r["status"] == "done" and r.get(key) is not None]
+    return [r["run_id"] for r in sorted(done, key=lambda r: (r[key], r["index"]))[:count]]
 
 
 def statistics(rows: list[dict], campaign_hash: str, total: int) -> dict:
@@ -157,11 +158,10 @@ def statistics(rows: list[dict], campaign_hash: str, total: int) -> dict:
     names = sorted({key[:-len(".passed")] for r in done for key in r if key.endswith(".passed")})
     for name in names:
         judged_rows = [r for r in done if r.get(f"{name}.passed") is not None]
-        worst = sorted(judged_rows, key=lambda r: (r[f"{name}.margin"], r["index"]))[:WORST]
         out["verdicts"][name] = {
             **_rate(sum(bool(r[f"{name}.passed"]) for r in judged_rows), len(judged_rows)),
             "margin": _quantiles([r[f"{name}.margin"] for r in judged_rows]),
-            "worst_runs": [r["run_id"] for r in worst]}
+            "worst_runs": worst_runs(judged_rows, key=f"{name}.margin")}
     return out
 
 

@@ -113,3 +113,25 @@ def single_vessel_scenario(eta0, nu0, segments, duration, *, timestep=0.01, inte
     if hydrodynamics is not None:
         doc["physics"]["hydrodynamics"] = hydrodynamics
     return parse(doc)
+
+
+def head_on_text(duration: float) -> str:
+    """A scenario file of two vessels facing each other 4 m apart at full ahead (open loop): they pass at 4 s and
+    have collided by 8 s (tests of failing verdicts: JUnit XML, falsification)."""
+    return f"""name = "head_on"
+duration = {duration!r}
+seed = 0
+
+[physics]
+timestep = 0.01
+integrator = "RK4"
+control_period = 0.01
+record_period = 0.1
+
+[fleet]
+initial_eta = [[0.0, 0.0, 0.0], [4.0, 0.0, 3.14159]]  # facing each other, 4 m apart
+
+[controller]
+kind = "open_loop"
+segments = [ {{ start = 0.0, tau = [2.0, 0.0, 0.0] }} ]  # full ahead, both
+"""

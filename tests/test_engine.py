@@ -369,11 +369,9 @@ def test_unreachable_scheduler_and_unmakeable_controllers_are_one_line(tmp_path,
     assert not (tmp_path / "b" / "results.parquet").exists()
 
 
-def test_the_cli_choices_are_the_modules_and_json_stays_standard(tmp_path):
-    from harness import cli, falsify
+def test_json_stays_standard(tmp_path):
     from harness.files import write_json_atomic
 
-    assert cli.RECORD_MODES == engine.RECORD_MODES and cli.OPTIMIZERS == falsify.OPTIMIZERS
     write_json_atomic(tmp_path / "x.json", {"a": [float("-inf"), 1.0], "b": np.float64("nan")})
     assert json.loads((tmp_path / "x.json").read_text(), parse_constant=lambda c: pytest.fail(c)) == {
         "a": ["-inf", 1.0], "b": "nan"}

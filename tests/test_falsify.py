@@ -17,6 +17,7 @@ from scipy.stats import binomtest
 
 from harness import falsify
 from harness.cli import main
+from tests.reference import head_on_text
 
 CENTRE, RADIUS = np.array([0.85, 0.8]), 0.06  # the failing disc, inside the unit square
 AREA = math.pi * RADIUS**2
@@ -66,23 +67,6 @@ def test_a_search_stops_after_the_generation_that_falsified_unless_minimising():
     assert len(done) % falsify.population(2) == 0  # whole batches
 
 
-HEAD_ON = """name = "head_on"
-duration = 6.0
-seed = 0
-
-[physics]
-timestep = 0.01
-integrator = "RK4"
-control_period = 0.01
-record_period = 0.1
-
-[fleet]
-initial_eta = [[0.0, 0.0, 0.0], [4.0, 0.0, 3.14159]]  # facing each other
-
-[controller]
-kind = "open_loop"
-segments = [ { start = 0.0, tau = [2.0, 0.0, 0.0] } ]  # full ahead, both: they meet when they start close
-"""
 
 PROBLEM = """name = "head_on_search"
 scenario = "head_on.toml"
@@ -97,7 +81,7 @@ offset = [1.0, 0.3, 0.0]
 @pytest.fixture(scope="module")
 def found(tmp_path_factory):
     folder = tmp_path_factory.mktemp("falsify")
-    (folder / "head_on.toml").write_text(HEAD_ON)
+    (folder / "head_on.toml").write_text(head_on_text(6.0))
     (folder / "problem.toml").write_text(PROBLEM)
     out = folder / "out"
     code = main(["falsify", str(folder / "problem.toml"), "--out", str(out), "--budget", "60", "--seed", "2",

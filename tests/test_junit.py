@@ -9,30 +9,14 @@ import xml.etree.ElementTree as ET
 import pytest
 
 from harness.cli import main
+from tests.reference import head_on_text
 
-HEAD_ON = """name = "head_on"
-duration = {duration}
-seed = 0
-
-[physics]
-timestep = 0.01
-integrator = "RK4"
-control_period = 0.01
-record_period = 0.1
-
-[fleet]
-initial_eta = [[0.0, 0.0, 0.0], [4.0, 0.0, 3.14159]]  # facing each other, 4 m apart
-
-[controller]
-kind = "open_loop"
-segments = [ {{ start = 0.0, tau = [2.0, 0.0, 0.0] }} ]  # full ahead, both
-"""
 
 
 @pytest.mark.parametrize("duration, code", [(4.0, 0), (8.0, 1)])  # apart at 4 s; collided by 8 s
 def test_a_runs_verdicts_are_test_cases_with_the_margin_and_detail(tmp_path, duration, code):
     scenario = tmp_path / "s.toml"
-    scenario.write_text(HEAD_ON.format(duration=duration))
+    scenario.write_text(head_on_text(duration))
     xml = tmp_path / "verdicts.xml"
     assert main(["run", str(scenario), "--out", str(tmp_path / "r"), "--no-recording", "--junit", str(xml)]) == code
     summary = json.loads((tmp_path / "r" / "summary.json").read_text())
