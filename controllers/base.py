@@ -156,7 +156,11 @@ class NominalModel:
 
 class Controller(Protocol):
     """What the harness calls. ``reset`` once before the first control step; ``act`` every control period, returning
-    an (N, 3) array, row i the body-frame tau_i = [X (N), Y (N), N (N m)] of vessel i."""
+    an (N, 3) array, row i the body-frame tau_i = [X (N), Y (N), N (N m)] of vessel i.
+
+    A controller may declare ``commands = "actuators"`` (an attribute; the default is ``"tau"``): it then returns
+    (N, 5) thruster commands [n1, n2, n3 (rev/s), delta1, delta2 (rad)] instead of tau, which bypass the harness's
+    allocation. The registry refuses it unless the scenario has ``fleet.actuators = "thrusters"``."""
 
     def reset(self, n_vessels: int, control_period: float) -> None: ...
 

@@ -1,4 +1,5 @@
-"""Open-loop manoeuvring input: body-frame tau as piecewise-constant segments, the same for every vessel."""
+"""Open-loop manoeuvring input: body-frame tau, or thruster commands, as piecewise-constant segments, the same for
+every vessel."""
 
 from __future__ import annotations
 
@@ -15,12 +16,17 @@ class OpenLoop:
 
     ``segments`` is a sequence of ``(start (s), tau = [X (N), Y (N), N (N m)])`` with increasing starts. The harness
     calls :meth:`act` once per control period, so a segment takes effect at the first control step at or after its
-    start.
+    start. Segments of five values are thruster commands [n1, n2, n3 (rev/s), delta1, delta2 (rad)] instead: the
+    controller then declares ``commands = "actuators"`` (see :mod:`controllers.base`).
     """
 
     def __init__(self, segments: Sequence[tuple[float, Sequence[float]]]):
         self._starts = np.array([float(s) for s, _ in segments])
-        self._taus = np.array([np.asarray(tau, dtype=float) for _, tau in segments]).reshape(len(segments), 3)
+        width = len(segments[0][1]) if len(segments) else 3
+        if width not in (3, 5):
+            raise ValueError("a segment gives tau (3 values) or thruster commands (5 values)")
+        self.commands = "actuators" if width == 5 else "tau"
+        self._taus = np.array([np.asarray(tau, dtype=float) for _, tau in segments]).reshape(len(segments), width)
         if np.any(np.diff(self._starts) <= 0):
             raise ValueError("segment starts must increase")
         self._start_list = self._starts.tolist()
@@ -31,10 +37,10 @@ class OpenLoop:
 
     def tau_at(self, t: float) -> np.ndarray:
         k = bisect.bisect_right(self._start_list, t + 1e-9) - 1  # 1e-9 s: starts on the control grid
-        return self._taus[k] if k >= 0 else np.zeros(3)
+        return self._taus[k] if k >= 0 else np.zeros(self._taus.shape[1])
 
     def act(self, observations: Observations) -> np.ndarray:
-        tau = np.empty((observations.n, 3))
+        tau = np.empty((observations.n, self._taus.shape[1]))
         tau[:] = self.tau_at(observations.t)
         return tau
 

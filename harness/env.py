@@ -16,6 +16,11 @@ has ``duration / h + 1`` steps: the last, at the final time T, is judged and rec
 controller commands at T) and ends the episode without advancing the physics. ``fleet.thrust_limits`` saturate tau
 before it is applied.
 
+**Thrusters** (``fleet.actuators = "thrusters"``). tau is allocated to the five actuators once a period, from their
+actual state and the relative surge speed at t_k (:mod:`harness.allocation`), and the commands are held for the
+period. A step may instead give the commands themselves, (N, 5) = [n1, n2, n3 (rev/s), delta1, delta2 (rad)] (a
+controller that declares ``commands = "actuators"``); tau in the trajectory is then B f of the actual forces at t_k.
+
 **The information structure holds by construction.** The environment hands out only
 :class:`controllers.base.Observations` (each vessel's own state, the target, and its neighbours' states in G_i and
 H_i(t), built by :class:`harness.neighbours.InformationStructure`), never a MuJoCo object.
@@ -52,24 +57,34 @@ from harness.target import target_of
 
 @dataclass
 class Trajectory:
-    """Samples of a run: t (T,), eta (T, N, 3), nu (T, N, 3), tau (T, N, 3), and q0 (T, 2) when there is a target."""
+    """Samples of a run: t (T,), eta (T, N, 3), nu (T, N, 3), tau (T, N, 3), and q0 (T, 2) when there is a target.
+    With thrusters (``fleet.actuators = "thrusters"``) also command (T, N, 5), the commands [n1, n2, n3 (rev/s),
+    delta1, delta2 (rad)] applied from t; actuator (T, N, 5), their actual values at t; and thrust (T, N, 5), the
+    forces f = [T1, T2, T3, L1, L2] (N) at t."""
 
     t: np.ndarray
     eta: np.ndarray
     nu: np.ndarray
     tau: np.ndarray
     q0: np.ndarray | None = None
+    command: np.ndarray | None = None
+    actuator: np.ndarray | None = None
+    thrust: np.ndarray | None = None
+
+    _OPTIONAL = ("q0", "command", "actuator", "thrust")
 
     def arrays(self) -> dict[str, np.ndarray]:
         out = {"t": self.t, "eta": self.eta, "nu": self.nu, "tau": self.tau}
-        if self.q0 is not None:
-            out["q0"] = self.q0
+        for name in self._OPTIONAL:
+            if getattr(self, name) is not None:
+                out[name] = getattr(self, name)
         return out
 
     def first(self, rows: int) -> "Trajectory":
         """The first ``rows`` samples (a run that stopped early)."""
         return Trajectory(self.t[:rows], self.eta[:rows], self.nu[:rows], self.tau[:rows],
-                          None if self.q0 is None else self.q0[:rows])
+                          *(None if getattr(self, name) is None else getattr(self, name)[:rows]
+                            for name in self._OPTIONAL))
 
     def save(self, path) -> None:
         """Write ``trajectory.npz`` atomically (a temporary file in the same folder, then a rename).
@@ -205,8 +220,19 @@ class FleetEnv:
         self._channel = (Channel(self.n, self.control_period, seed=sc.seed, sensors=sc.sensors, links=sc.links)
                          if Channel.needed(sc.sensors, sc.links) else None)
         n, T = self.n, len(self._record_steps)
+        thrusters = self._sim.thrusters is not None
         self._traj = Trajectory(np.empty(T), np.empty((T, n, 3)), np.empty((T, n, 3)), np.empty((T, n, 3)),
-                                np.empty((T, 2)) if self._target is not None else None)
+                                np.empty((T, 2)) if self._target is not None else None,
+                                *((np.empty((T, n, 5)) for _ in range(3)) if thrusters else ()))
+        self._allocator = None
+        if thrusters:
+            from harness.allocation import Allocator
+            from harness.physics import thruster_parameters
+
+            self._allocator = Allocator(thruster_parameters(sc), sc.fleet.thrusters["allocation"])
+            self._allocation_error = np.full((self.n_control + 1, n), np.nan)  # NaN: a period given commands
+            self._allocation_saturated = 0
+            self._allocated = 0
         self._row = 0
         self._k = 0
         self._saturated = 0
@@ -225,18 +251,32 @@ class FleetEnv:
         if self.done:
             raise RuntimeError(f"the episode has ended at t = {self.time:g} s; call reset() to start another")
         tau = np.array(tau, dtype=float)  # a copy: the controller may reuse its array
-        if tau.shape != (self.n, 3):
-            raise ValueError(f"tau of shape {tau.shape}, expected ({self.n}, 3): one row [X, Y, N] per vessel")
+        thrusters = self._allocator is not None
+        commands = thrusters and tau.shape == (self.n, 5)
+        if tau.shape != (self.n, 3) and not commands:
+            raise ValueError(f"tau of shape {tau.shape}, expected ({self.n}, 3): one row [X, Y, N] per vessel"
+                             + (f" (or commands ({self.n}, 5))" if thrusters else ""))
         t, k = self.time, self._k
         if not all_finite(tau):
             bad = np.flatnonzero(~np.all(np.isfinite(tau), axis=1))
             self.stop(Fault("non_finite_tau", t, (bad + 1).tolist(), "the controller returned NaN or inf"))
             return self._obs
+        sim = self._sim
+        command = None
+        if commands:  # the actuators, commanded directly; tau is what they give now
+            command = tau
+            tau = sim.thruster_forces() @ self._allocator.B.T
         limits = self.scenario.fleet.thrust_limits
-        if limits is not None:
+        if limits is not None and not commands:
             clipped = np.clip(tau, -limits, limits)
             self._saturated += int(np.any(clipped != tau, axis=1).sum())
             tau = clipped
+        if thrusters and not commands:
+            allocation = self._allocator(tau, sim.actuator_state(), sim.relative_surge())
+            command = allocation.command
+            self._allocation_error[k] = allocation.error
+            self._allocation_saturated += int(allocation.saturated.sum())
+            self._allocated += self.n
         final = k == self.n_control
         recorded = self._row < len(self._record_steps) and self._record_steps[self._row] == k
         step = Step(k, t, self._eta, self._nu, tau, self._tstate, self._points, recorded, final)
@@ -245,6 +285,9 @@ class FleetEnv:
             tr.t[row], tr.eta[row], tr.nu[row], tr.tau[row] = t, self._eta, self._nu, tau
             if tr.q0 is not None:
                 tr.q0[row] = self._tstate.q0
+            if thrusters:
+                tr.command[row], tr.actuator[row], tr.thrust[row] = (command, sim.actuator_state(),
+                                                                    sim.thruster_forces())
             self._row += 1
         clock = time.perf_counter
         timing = self.timing
@@ -256,8 +299,10 @@ class FleetEnv:
         if final:
             self.done = True
             return self._obs
-        sim = self._sim
-        sim.apply(tau)
+        if thrusters:
+            sim.command(command)
+        else:
+            sim.apply(tau)
         t_next = (k + 1) * self.control_period
         c0 = clock()
         try:
@@ -320,7 +365,25 @@ class FleetEnv:
             "max_abs_tau": np.abs(traj.tau).max(axis=(0, 1)).tolist() if len(traj.t) else None,
             "saturated_fraction": self._saturated / max(1, (self.n_control + 1) * self.n),
             **({"contact_rows_lost": self._sim.contacts_lost} if self._sim.contacts_lost else {}),
+            **({"thrusters": self._thruster_metrics()} if self._allocator is not None else {}),
         }
+
+    def _thruster_metrics(self) -> dict:
+        """The allocation's record (summary.json ``metrics.thrusters``): the method, the error ||B f - tau|| of
+        every allocated vessel and period (N and N m in one norm) as mean, median, 95th percentile and maximum, the
+        saturated fraction (periods whose allocation without limits would cross one), and each actuator's largest
+        actual |n| or |delta|."""
+        errors = self._allocation_error[:self._k + 1]
+        errors = errors[np.isfinite(errors)]
+        traj = self.trajectory()
+        out = {"allocation": self._allocator.method, "allocated": int(self._allocated),
+               "allocation_error": None, "saturated_fraction": None,
+               "max_abs_actuator": (np.abs(traj.actuator).max(axis=(0, 1)).tolist() if len(traj.t) else None)}
+        if len(errors):
+            out["allocation_error"] = {"mean": float(errors.mean()), "median": float(np.median(errors)),
+                                       "p95": float(np.quantile(errors, 0.95)), "max": float(errors.max())}
+            out["saturated_fraction"] = self._allocation_saturated / max(1, self._allocated)
+        return out
 
     def _started(self) -> None:
         if self._sim is None:

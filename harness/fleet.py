@@ -15,6 +15,13 @@ Model layout of one vessel (all names prefixed ``vessel_<i>/`` in a fleet):
 * geom ``hull``, a box ``length x beam``, for visuals and vessel-vessel contact (its mass is ignored);
 * site ``co`` at the body origin CO, and motors ``tau_X``, ``tau_Y``, ``tau_N`` with a site transmission, so that
   ``ctrl`` is the body-frame ``tau = [X, Y, N]`` of eq. (2) (N, N, N m).
+
+With ``[fleet] actuators = "thrusters"`` (issue 15) the motors give way to CyberShip II's five actuators
+(:data:`THRUSTERS`, :func:`add_thrusters`): a site on the hull for each, at its place in body axes from CO, and a
+MuJoCo actuator there acting along its direction (surge for the propellers, sway for the bow thruster and the rudders'
+lift). ``ctrl`` is the command [n1, n2, n3 (rev/s), delta1, delta2 (rad)], clamped to its range; the activation
+``act`` is the actual n or delta, a first-order lag of it (``dyntype="filter"``); the force is MuJoCo's user bias,
+computed from the actual n, delta and the relative surge speed at every integrator stage (:mod:`harness.thrusters`).
 """
 
 from __future__ import annotations
@@ -50,6 +57,9 @@ DEFAULT_INTEGRATOR = "RK4"
 #: Body-frame axis of each actuator's site wrench (force x, y, z, torque x, y, z), in tau order.
 ACTUATORS = (("tau_X", "1 0 0 0 0 0"), ("tau_Y", "0 1 0 0 0 0"), ("tau_N", "0 0 0 0 0 1"))
 JOINTS = ("x", "y", "yaw")
+#: CyberShip II's actuators with ``[fleet] actuators = "thrusters"``, in the order of f = [T1, T2, T3, L1, L2] and of
+#: the command [n1, n2, n3, delta1, delta2]: each is a site and an actuator of this name (see :func:`add_thrusters`).
+THRUSTERS = ("propeller_1", "propeller_2", "bow_thruster", "rudder_1", "rudder_2")
 
 
 def _num(value: float) -> str:
@@ -149,6 +159,7 @@ def fleet_spec(
     integrator: str = DEFAULT_INTEGRATOR,
     vessel_source: str | None = None,
     actuators: bool = True,
+    thrusters=None,
 ):
     """The same fleet as :func:`build_fleet`, built with ``mujoco.MjSpec``: what a run compiles.
 
@@ -160,6 +171,9 @@ def fleet_spec(
     ``MjSpec.to_xml`` rounds to 6 digits). Linear in N: 7 ms at N = 8 against 0.4 s with PyMJCF, and no
     dm_control import (``MjSpec.attach``, which would copy the vessel whole, costs O(N^2): 11-15 s at N = 1024).
     Returns the ``mujoco.MjSpec``; ``.compile()`` gives the model.
+
+    ``thrusters`` (a :class:`harness.params.ThrusterParameters`) gives each vessel CyberShip II's five actuators
+    instead of the tau motors (:func:`add_thrusters`).
     """
     import mujoco
 
@@ -179,7 +193,10 @@ def fleet_spec(
         frame = spec.worldbody.add_body(name=prefix)
         for body in bodies:
             _copy_body(body, frame, prefix, memo)
-    if actuators:
+    if thrusters is not None:
+        for i in range(len(eta)):
+            add_thrusters(spec, f"{vessel_name(i)}/", thrusters)
+    elif actuators:
         for i in range(len(eta)):
             prefix = f"{vessel_name(i)}/"
             for motor in motors:
@@ -190,6 +207,37 @@ def fleet_spec(
                         setattr(copy, key, prefix + getattr(motor, key))
     spec.add_key(name="initial", qpos=eta.ravel(), qvel=initial_qvel(eta, nu).ravel())
     return spec
+
+
+def add_thrusters(spec, prefix: str, p) -> None:
+    """CyberShip II's five actuators on the hull body ``<prefix>hull`` (issue 15, part 1): for each name of
+    :data:`THRUSTERS`, a site at its place (:attr:`harness.params.ThrusterParameters.sites`, body axes from CO) and a
+    ``general`` actuator with a site transmission along its direction, so that its force F enters as the body-frame
+    wrench [F d_x, F d_y, x F d_y - y F d_x] (the columns of B, :func:`harness.thrusters.allocation_matrix`):
+
+    * ``ctrl``, the command n (rev/s) or delta (rad), clamped by MuJoCo to +-n_max, +-n3_max or +-delta_max before
+      the lag (``ctrllimited``);
+    * ``act`` the actual n or delta: ``dyntype="filter"``, act_dot = (ctrl - act) / T with T the propeller's or the
+      rudder's time constant, starting at rest (act = 0);
+    * the force: ``gainprm = 0`` and ``biastype="user"``, so it is what MuJoCo's ``mjcb_act_bias`` returns, the map of
+      the actual act and relative surge speed (:mod:`harness.thrusters`), at every integrator stage.
+    """
+    import mujoco
+
+    hull = spec.body(prefix + "hull")
+    limits = (p.n_max, p.n_max, p.n3_max, p.delta_max, p.delta_max)
+    lags = (p.propeller_time_constant,) * 3 + (p.rudder_time_constant,) * 2
+    for name, (x, y), (dx, dy), limit, lag in zip(THRUSTERS, p.sites, p.directions, limits, lags):
+        hull.add_site(name=prefix + name, pos=[float(x), float(y), 0.0], size=[0.015, 0.0, 0.0],
+                      rgba=[0.2, 0.4, 0.9, 1.0])
+        spec.add_actuator(
+            name=prefix + name, target=prefix + name, trntype=mujoco.mjtTrn.mjTRN_SITE,
+            gear=[float(dx), float(dy), 0.0, 0.0, 0.0, 0.0],
+            dyntype=mujoco.mjtDyn.mjDYN_FILTER, dynprm=[float(lag)] + [0.0] * 9,
+            gaintype=mujoco.mjtGain.mjGAIN_FIXED, gainprm=[0.0] * 10,
+            biastype=mujoco.mjtBias.mjBIAS_USER, biasprm=[0.0] * 10,
+            ctrllimited=mujoco.mjtLimited.mjLIMITED_TRUE, ctrlrange=[-float(limit), float(limit)],
+        )
 
 
 #: Attributes of MjSpec elements that are not copied as they are: names and references to other elements (copied
@@ -325,6 +373,7 @@ class FleetIndex:
     actuator: np.ndarray | None  # (N, 3) actuator ids of tau_X, tau_Y, tau_N (None: a fleet built without motors)
     geom: np.ndarray  # (N,) hull geom ids
     body: np.ndarray  # (N,) hull body ids
+    thruster: np.ndarray | None = None  # (N, 5) actuator ids of :data:`THRUSTERS` (None: no thrusters)
 
     @property
     def n(self) -> int:
@@ -351,9 +400,11 @@ class FleetIndex:
             qpos=model.jnt_qposadr[joints].copy(),
             dof=model.jnt_dofadr[joints].copy(),
             actuator=(np.array([[ident(A, f"{vessel_name(i)}/{a}") for a, _ in ACTUATORS] for i in range(n)])
-                      if model.nu else None),
+                      if mujoco.mj_name2id(model, A, f"{vessel_name(0)}/{ACTUATORS[0][0]}") >= 0 else None),
             geom=np.array([ident(mujoco.mjtObj.mjOBJ_GEOM, f"{vessel_name(i)}/hull") for i in range(n)]),
             body=np.array([ident(mujoco.mjtObj.mjOBJ_BODY, f"{vessel_name(i)}/hull") for i in range(n)]),
+            thruster=(np.array([[ident(A, f"{vessel_name(i)}/{a}") for a in THRUSTERS] for i in range(n)])
+                      if mujoco.mj_name2id(model, A, f"{vessel_name(0)}/{THRUSTERS[0]}") >= 0 else None),
         )
 
 

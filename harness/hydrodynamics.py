@@ -232,6 +232,8 @@ class Hydrodynamics:
 
 _HANDLERS: dict[int, Callable] = {}
 _previous: list = [None]  # the callback that was installed when ours went in, chained for other MjData
+_BIAS_HANDLERS: dict[int, Callable] = {}  # the same for MuJoCo's actuator-bias callback (thrusters)
+_previous_bias: list = [None]
 
 
 def _dispatch(m, d) -> None:
@@ -242,6 +244,18 @@ def _dispatch(m, d) -> None:
         _previous[0](m, d)
 
 
+def dispatch_bias(m, d, actuator: int) -> float:
+    """The Python actuator-bias callback: the force of ``actuator`` from the handler registered for ``d``
+    (:func:`register_bias`: :class:`harness.thrusters.ThrusterForces`), else from the callback that was installed
+    before ours, else 0."""
+    handler = _BIAS_HANDLERS.get(d._address)
+    if handler is not None:
+        return handler(m, d, actuator)
+    if _previous_bias[0] is not None:
+        return _previous_bias[0](m, d, actuator)
+    return 0.0
+
+
 def register(data, handler: Callable) -> None:
     """Run ``handler(m, d)`` in the passive stage of ``data``'s steps taken inside :func:`installed`."""
     address = data._address
@@ -249,22 +263,34 @@ def register(data, handler: Callable) -> None:
     weakref.finalize(data, _drop, address, handler)  # an MjData dropped without unregister takes its handler along
 
 
-def _drop(address: int, handler) -> None:
-    if _HANDLERS.get(address) is handler:  # not a handler registered since for a new MjData at the same address
-        del _HANDLERS[address]
+def register_bias(data, handler: Callable) -> None:
+    """Take the forces of ``data``'s user-bias actuators from ``handler(m, d, id)`` in steps taken inside
+    :func:`installed` with ``bias=dispatch_bias``."""
+    address = data._address
+    _BIAS_HANDLERS[address] = handler
+    weakref.finalize(data, _drop, address, handler, _BIAS_HANDLERS)
+
+
+def _drop(address: int, handler, registry=_HANDLERS) -> None:
+    if registry.get(address) is handler:  # not a handler registered since for a new MjData at the same address
+        del registry[address]
 
 
 def unregister(data) -> None:
-    """Stop applying hydrodynamics to ``data``."""
+    """Stop applying hydrodynamics (and thruster forces) to ``data``."""
     _HANDLERS.pop(data._address, None)
+    _BIAS_HANDLERS.pop(data._address, None)
 
 
 _active: list = [None]  # the callback this module has installed now, if any
+_active_bias: list = [None]
 
 
 class installed:
     """Install a passive callback for the duration of a block of steps: ``callback`` (a native one, see
     :mod:`harness.native`) or, by default, the Python dispatcher. Used as ``with installed(callback): ...``.
+    ``bias``, when given, is installed as MuJoCo's actuator-bias callback too (a fleet with thrusters:
+    :func:`dispatch_bias` or the native one), in the same way.
 
     The callback is global to the process and, while a Python callable is installed, MuJoCo cannot compile a model
     (its compiler runs the callback on an internal MjData that has no Python wrapper, and compiling fails with
@@ -272,19 +298,25 @@ class installed:
     (A class, not a generator: entered every control step, it must cost little.)
     """
 
-    __slots__ = ("wanted", "current", "outer", "nested")
+    __slots__ = ("wanted", "bias", "current", "outer", "current_bias", "outer_bias", "nested")
 
-    def __init__(self, callback=None):
+    def __init__(self, callback=None, bias=None):
         self.wanted = callback if callback is not None else _dispatch
+        self.bias = bias
 
     def __enter__(self):
-        self.nested = _active[0] is self.wanted
+        self.nested = _active[0] is self.wanted and (self.bias is None or _active_bias[0] is self.bias)
         if self.nested:
             return self
         self.current = mujoco.get_mjcb_passive()
         _previous[0] = None if _active[0] is not None else self.current
         mujoco.set_mjcb_passive(self.wanted)
         self.outer, _active[0] = _active[0], self.wanted
+        if self.bias is not None:
+            self.current_bias = mujoco.get_mjcb_act_bias()
+            _previous_bias[0] = None if _active_bias[0] is not None else self.current_bias
+            mujoco.set_mjcb_act_bias(self.bias)
+            self.outer_bias, _active_bias[0] = _active_bias[0], self.bias
         return self
 
     def __exit__(self, *exc):
@@ -293,4 +325,8 @@ class installed:
         mujoco.set_mjcb_passive(self.current if self.outer is None else self.outer)
         _active[0] = self.outer
         _previous[0] = None
+        if self.bias is not None:
+            mujoco.set_mjcb_act_bias(self.current_bias if self.outer_bias is None else self.outer_bias)
+            _active_bias[0] = self.outer_bias
+            _previous_bias[0] = None
         return False

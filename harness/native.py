@@ -28,7 +28,7 @@ import weakref
 import numpy as np
 
 MAX_SIMS = 256
-NI, NF = 26, 8  # int and float slots per registered simulation
+NI, NF = 31, 8  # int and float slots per registered simulation
 _IREG = np.zeros((MAX_SIMS, NI), dtype=np.int64)
 _FREG = np.zeros((MAX_SIMS, NF), dtype=np.float64)
 _KEEP: dict[int, tuple] = {}  # address -> (token, the arrays its row points into), kept alive while registered
@@ -47,6 +47,10 @@ PERIOD = 0
 CUR_X, CUR_Y, CUR_PERIOD = 1, 2, 3  # a constant current's earth-frame velocity (m/s; 0 in still water); the sampling
 #                                     period of a Gauss-Markov one
 CUR_PTR, CUR_S = 24, 25  # a Gauss-Markov current's samples and tangents (S, 4) and S, or 0
+THR, ACT, THR_N, NACT, THR_P = 26, 27, 28, 29, 30  # thrusters: the actuator table (nu, 4): vessel, slot (0-4, or -1),
+#  its activation address, the activation of the propeller in front (rudders); mjData.act; nu; na; the maps' numbers
+THRUSTER_NUMBERS = ("Tp_nn", "Tp_nu", "Tm_nn", "Tm_nu", "T3_nn", "k_u", "rho", "propeller_diameter", "L_d_ahead",
+                    "L_dd_ahead", "L_d_astern", "L_dd_astern")  # the order of the THR_P array
 KINDS = {"none": 0, "constant": 1, "sinusoidal": 2, "gauss_markov": 3}
 
 
@@ -56,7 +60,8 @@ def _build():
     from harness import native_kernel
 
     if tuple(native_kernel.compiled_layout()) != native_kernel.LAYOUT:  # a cache compiled for another layout
-        for compiled in (native_kernel.passive, native_kernel.apply, native_kernel.compiled_layout):
+        for compiled in (native_kernel.passive, native_kernel.apply, native_kernel.compiled_layout,
+                         native_kernel.actuator_bias, native_kernel.thrust):
             try:  # so that the next process compiles afresh
                 compiled._cache.flush()
             except Exception:
@@ -240,12 +245,34 @@ def native_handler(model, data, hydro) -> object | None:
         _FREG[e, CUR_PERIOD] = current.period
     elif current is not None:
         return None  # a current the compiled callback does not know: the numpy path
+    forces = getattr(hydro, "thruster_forces", None)
+    if forces is not None:  # the fleet's thrusters (harness.thrusters.ThrusterForces): the same table, compiled
+        table = np.full((model.nu, 4), -1, dtype=np.int64)
+        table[:, 0], table[:, 1] = forces.vessel_of, forces.slot_of
+        ours = forces.vessel_of >= 0
+        table[ours, 2] = model.actuator_actadr[ours]
+        front = forces.slot_of >= 3  # a rudder's propeller: slot - 3
+        table[front, 3] = forces._act[forces.vessel_of[front], forces.slot_of[front] - 3]
+        numbers = np.array([getattr(forces.params, name) for name in THRUSTER_NUMBERS], dtype=np.float64)
+        keep += [table, numbers]
+        row[THR], row[THR_P] = table.ctypes.data, numbers.ctypes.data
+        row[ACT], row[THR_N], row[NACT] = data.act.ctypes.data, model.nu, model.na
     row[D_PTR] = data._address  # last: the row becomes visible to the callback only when complete
     _IREG[e] = row
     token = next(_TOKENS)
     _KEEP[data._address] = (token, keep)
     weakref.finalize(data, _forget, data._address, token)  # an MjData dropped without close() takes its row along
     return _compiled.ctypes
+
+
+def native_bias():
+    """The compiled actuator-bias callback (thruster forces, :func:`harness.native_kernel.actuator_bias`), for an
+    ``mjData`` registered by :func:`native_handler` with thrusters; None if numba is not there."""
+    try:
+        from harness import native_kernel
+    except Exception:
+        return None
+    return native_kernel.actuator_bias.ctypes
 
 
 def _forget(address: int, token: int | None = None) -> None:

@@ -22,7 +22,7 @@ from harness.hydrodynamics import CONTACT_CAPACITY
 from harness.native import (CCOUNT, CLOG, COEF, CON_DIST, CON_G1, CON_G2, CON_OFF, CON_SIZE, CUR_PERIOD, CUR_PTR, CUR_S, CUR_X, CUR_Y,
                             DA, DB, DC,
                             DD, DK, DKIND, DOF, D_PTR, MAX_SIMS, MBUF, MPOS, N, NCON_OFF, NF, NI, PERIOD, PSI,
-                            QFRC, QPOS, QVEL, TAU, TIME_OFF)
+                            QFRC, QPOS, QVEL, TAU, TIME_OFF, THR, ACT, THR_N, NACT, THR_P)
 
 #: The registry's layout as this process defines it (in harness.native and harness.hydrodynamics). numba freezes
 #: these values into the code it caches and invalidates the cache only when this file changes, so
@@ -30,7 +30,7 @@ from harness.native import (CCOUNT, CLOG, COEF, CON_DIST, CON_G1, CON_G2, CON_OF
 #: the native path when the two differ (a stale cache), rather than read the registry with another layout.
 LAYOUT = (MAX_SIMS, NI, NF, D_PTR, N, QPOS, QVEL, QFRC, MBUF, PSI, DOF, MPOS, COEF, TIME_OFF, DKIND, DA, DB, DC, DD,
           DK, TAU, CLOG, CCOUNT, NCON_OFF, CON_OFF, CON_SIZE, CON_G1, CON_G2, CON_DIST, PERIOD, CONTACT_CAPACITY,
-          CUR_X, CUR_Y, CUR_PERIOD, CUR_PTR, CUR_S)
+          CUR_X, CUR_Y, CUR_PERIOD, CUR_PTR, CUR_S, THR, ACT, THR_N, NACT, THR_P)
 
 
 @njit(cache=True)
@@ -38,7 +38,7 @@ def compiled_layout():
     """:data:`LAYOUT` as the compiled code has it."""
     return (MAX_SIMS, NI, NF, D_PTR, N, QPOS, QVEL, QFRC, MBUF, PSI, DOF, MPOS, COEF, TIME_OFF, DKIND, DA, DB, DC, DD,
             DK, TAU, CLOG, CCOUNT, NCON_OFF, CON_OFF, CON_SIZE, CON_G1, CON_G2, CON_DIST, PERIOD, CONTACT_CAPACITY,
-            CUR_X, CUR_Y, CUR_PERIOD, CUR_PTR, CUR_S)
+            CUR_X, CUR_Y, CUR_PERIOD, CUR_PTR, CUR_S, THR, ACT, THR_N, NACT, THR_P)
 
 
 SLOTS = "cybership_native_slots"  # int64[3]: the addresses of the int registry, the float registry, the layout
@@ -106,29 +106,8 @@ def _factor_m(typingctx, m, d):
 
 
 @njit(cache=True, fastmath=False)
-def apply(m, d):
-    ireg = carray(as_pointer(_slot(0)), (MAX_SIMS, NI), np.int64)
-    freg = carray(as_pointer(_slot(1)), (MAX_SIMS, NF), np.float64)
-    e = -1
-    for k in range(MAX_SIMS):
-        if ireg[k, D_PTR] == d:
-            e = k
-            break
-    if e < 0:
-        return
-    n = ireg[e, N]
-    qpos = carray(as_pointer(ireg[e, QPOS]), (ireg[e, DK + 1],), np.float64)
-    qvel = carray(as_pointer(ireg[e, QVEL]), (ireg[e, DK + 2],), np.float64)
-    qfrc = carray(as_pointer(ireg[e, QFRC]), (ireg[e, DK + 2],), np.float64)
-    M = carray(as_pointer(ireg[e, MBUF]), (ireg[e, DK + 3],), np.float64)
-    psi_idx = carray(as_pointer(ireg[e, PSI]), (n,), np.int64)
-    dof = carray(as_pointer(ireg[e, DOF]), (n, 3), np.int64)
-    mpos = carray(as_pointer(ireg[e, MPOS]), (6, n), np.int64)
-    coef = carray(as_pointer(ireg[e, COEF]), (47,), np.float64)  # W (13 x 3), m11, m22, m23, m33, and M_A's
-    #                                                                a11, a22, a23, a32
-    t = carray(as_pointer(d + ireg[e, TIME_OFF]), (1,), np.float64)[0]
-    kind = ireg[e, DKIND]
-    m11, m22, m23, m33 = coef[39], coef[40], coef[41], coef[42]
+def _current(ireg, freg, e, t):
+    """The ocean current's earth-frame velocity and acceleration at t: (V_x, V_y, dV_x/dt, dV_y/dt)."""
     vcx, vcy = freg[e, CUR_X], freg[e, CUR_Y]  # the ocean current, earth frame (see harness.hydrodynamics)
     acx, acy = 0.0, 0.0  # its acceleration (a Gauss-Markov current's, from its spline)
     if ireg[e, CUR_PTR] != 0:  # the cubic Hermite spline of harness.disturbances.GaussMarkovCurrent
@@ -146,6 +125,39 @@ def apply(m, d):
         vcy = h00 * cs[k, 1] + h10 * cs[k, 3] + h01 * cs[k + 1, 1] + h11 * cs[k + 1, 3]
         acx = (d00 * cs[k, 0] + d10 * cs[k, 2] + d01 * cs[k + 1, 0] + d11 * cs[k + 1, 2]) / period
         acy = (d00 * cs[k, 1] + d10 * cs[k, 3] + d01 * cs[k + 1, 1] + d11 * cs[k + 1, 3]) / period
+    return vcx, vcy, acx, acy
+
+
+@njit(cache=True, fastmath=False)
+def _row(ireg, d):
+    """The registry row of the mjData at address d, or -1."""
+    for k in range(MAX_SIMS):
+        if ireg[k, D_PTR] == d:
+            return k
+    return -1
+
+
+@njit(cache=True, fastmath=False)
+def apply(m, d):
+    ireg = carray(as_pointer(_slot(0)), (MAX_SIMS, NI), np.int64)
+    freg = carray(as_pointer(_slot(1)), (MAX_SIMS, NF), np.float64)
+    e = _row(ireg, d)
+    if e < 0:
+        return
+    n = ireg[e, N]
+    qpos = carray(as_pointer(ireg[e, QPOS]), (ireg[e, DK + 1],), np.float64)
+    qvel = carray(as_pointer(ireg[e, QVEL]), (ireg[e, DK + 2],), np.float64)
+    qfrc = carray(as_pointer(ireg[e, QFRC]), (ireg[e, DK + 2],), np.float64)
+    M = carray(as_pointer(ireg[e, MBUF]), (ireg[e, DK + 3],), np.float64)
+    psi_idx = carray(as_pointer(ireg[e, PSI]), (n,), np.int64)
+    dof = carray(as_pointer(ireg[e, DOF]), (n, 3), np.int64)
+    mpos = carray(as_pointer(ireg[e, MPOS]), (6, n), np.int64)
+    coef = carray(as_pointer(ireg[e, COEF]), (47,), np.float64)  # W (13 x 3), m11, m22, m23, m33, and M_A's
+    #                                                                a11, a22, a23, a32
+    t = carray(as_pointer(d + ireg[e, TIME_OFF]), (1,), np.float64)[0]
+    kind = ireg[e, DKIND]
+    m11, m22, m23, m33 = coef[39], coef[40], coef[41], coef[42]
+    vcx, vcy, acx, acy = _current(ireg, freg, e, t)  # the ocean current, earth frame (see harness.hydrodynamics)
     a11, a22, a32 = coef[43], coef[44], coef[46]  # (a23 multiplies the yaw part of [V_c_dot, 0]: zero)
     phi = np.empty(13)
     for i in range(n):
@@ -253,3 +265,55 @@ def apply(m, d):
 @cfunc(types.void(types.intp, types.intp), cache=True)
 def passive(m, d):
     apply(m, d)
+
+
+@njit(cache=True, fastmath=False)
+def _propeller(n, u_r, p):
+    """harness.thrusters.propeller_thrust, p = THRUSTER_NUMBERS."""
+    if n >= max(0.0, p[1] * u_r / p[0]):
+        return p[0] * abs(n) * n - p[1] * abs(n) * u_r
+    if n <= min(0.0, p[3] * u_r / p[2]):
+        return p[2] * abs(n) * n - p[3] * abs(n) * u_r
+    return 0.0
+
+
+@njit(cache=True, fastmath=False)
+def thrust(m, d, a):
+    """The force (N) of actuator ``a`` of the mjData at address d: harness.thrusters.ThrusterForces, compiled."""
+    ireg = carray(as_pointer(_slot(0)), (MAX_SIMS, NI), np.int64)
+    freg = carray(as_pointer(_slot(1)), (MAX_SIMS, NF), np.float64)
+    e = _row(ireg, d)
+    if e < 0 or ireg[e, THR] == 0 or a < 0 or a >= ireg[e, THR_N]:
+        return 0.0
+    table = carray(as_pointer(ireg[e, THR]), (ireg[e, THR_N], 4), np.int64)
+    i, k = table[a, 0], table[a, 1]
+    if k < 0:
+        return 0.0
+    n = ireg[e, N]
+    qpos = carray(as_pointer(ireg[e, QPOS]), (ireg[e, DK + 1],), np.float64)
+    qvel = carray(as_pointer(ireg[e, QVEL]), (ireg[e, DK + 2],), np.float64)
+    psi_idx = carray(as_pointer(ireg[e, PSI]), (n,), np.int64)
+    dof = carray(as_pointer(ireg[e, DOF]), (n, 3), np.int64)
+    act = carray(as_pointer(ireg[e, ACT]), (ireg[e, NACT],), np.float64)
+    p = carray(as_pointer(ireg[e, THR_P]), (12,), np.float64)
+    t = carray(as_pointer(d + ireg[e, TIME_OFF]), (1,), np.float64)[0]
+    vcx, vcy, acx, acy = _current(ireg, freg, e, t)
+    psi = qpos[psi_idx[i]]
+    u_r = np.cos(psi) * (qvel[dof[i, 0]] - vcx) + np.sin(psi) * (qvel[dof[i, 1]] - vcy)
+    x = act[table[a, 2]]
+    if k <= 1:
+        return _propeller(x, u_r, p)
+    if k == 2:
+        return p[4] * abs(x) * x
+    u_rud = u_r
+    if u_r >= 0.0:
+        T = _propeller(act[table[a, 3]], u_r, p)
+        u_rud = u_r + p[5] * (np.sqrt(max(0.0, 8.0 * T / (np.pi * p[6] * p[7] ** 2) + u_r * u_r)) - u_r)
+    if u_rud >= 0.0:
+        return (p[8] * x - p[9] * abs(x) * x) * abs(u_rud) * u_rud
+    return (p[10] * x - p[11] * abs(x) * x) * abs(u_rud) * u_rud
+
+
+@cfunc(types.float64(types.intp, types.intp, types.int32), cache=True)
+def actuator_bias(m, d, a):
+    return thrust(m, d, a)

@@ -8,6 +8,7 @@ as eta and nu (eq. (1)), takes body-frame tau, and steps. It knows nothing of co
 
 from __future__ import annotations
 
+import dataclasses
 from typing import TYPE_CHECKING
 
 import mujoco
@@ -18,7 +19,7 @@ from harness.disturbances import make_current, make_disturbance
 from harness.fleet import FleetIndex, fleet_spec
 from harness.kernels import any_nonzero, fleet_state
 from harness.kinematics import to_body
-from harness.params import MODELS, VesselParameters, mismatched
+from harness.params import CYBERSHIP2_THRUSTERS, MODELS, ThrusterParameters, VesselParameters, mismatched
 
 if TYPE_CHECKING:
     from harness.scenario import Scenario
@@ -30,6 +31,17 @@ def truth_parameters(scenario, params: VesselParameters | None = None) -> Vessel
     the table without them (:func:`harness.registry.context_for`)."""
     base = params if params is not None else MODELS[scenario.fleet.model]
     return mismatched(base, getattr(scenario, "truth", {}))
+
+
+def thruster_parameters(scenario) -> ThrusterParameters | None:
+    """The thrusters of a scenario with ``fleet.actuators = "thrusters"`` (CyberShip II's table with the scenario's
+    time constants and bow-thruster limit), else None."""
+    fleet = scenario.fleet
+    if getattr(fleet, "actuators", "tau") != "thrusters":
+        return None
+    t = fleet.thrusters
+    return dataclasses.replace(CYBERSHIP2_THRUSTERS, propeller_time_constant=t["propeller_time_constant"],
+                               rudder_time_constant=t["rudder_time_constant"], n3_max=t["bow_thruster_limit"])
 
 
 _NO_CONTACTS = np.zeros((0, 4))  # empty, so never written: shared
@@ -67,7 +79,8 @@ def compile_model(scenario, params: VesselParameters | None = None) -> "mujoco.M
     params = truth_parameters(scenario, params)
     ph = scenario.physics
     model = fleet_spec(scenario.fleet.initial_eta, scenario.fleet.initial_nu, params, timestep=ph.timestep,
-                       integrator=ph.integrator, actuators=ph.actuation == "actuators").compile()
+                       integrator=ph.integrator, actuators=ph.actuation == "actuators",
+                       thrusters=thruster_parameters(scenario)).compile()
     if not ph.contacts:
         model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
     return model
@@ -106,14 +119,27 @@ class Simulation:
                                     duration=scenario.duration)
         self.hydrodynamics = hydrodynamics.Hydrodynamics(self.model, self.index, self.params, self.disturbance,
                                                          current=self.current)
-        self.hydrodynamics.apply_tau = self.index.actuator is None
+        self.hydrodynamics.apply_tau = self.index.actuator is None and self.index.thruster is None
+        #: The thrusters' forces (``fleet.actuators = "thrusters"``): MuJoCo's actuator-bias callback, or None.
+        self.thrusters = None
+        self._bias = None  # the actuator-bias callback installed while stepping (thrusters only)
+        if self.index.thruster is not None:
+            from harness.thrusters import ThrusterForces
+
+            self.thrusters = ThrusterForces(self.model, self.index, thruster_parameters(scenario), self.current)
+            self.hydrodynamics.thruster_forces = self.thrusters
+            self._bias = hydrodynamics.dispatch_bias
+            self._thr_act = self.model.actuator_actadr[self.index.thruster]  # (N, 5)
         self._native = None
         self.hydrodynamics_backend = "numpy"
         if ph.hydrodynamics == "native":
-            self._native = _checked_native(self.model, self.data, self.hydrodynamics)
+            self._native, bias = _checked_native(self.model, self.data, self.hydrodynamics)
             if self._native is not None:
                 self.hydrodynamics_backend = "native"
+                self._bias = bias if self.thrusters is not None else None
         hydrodynamics.register(self.data, self.hydrodynamics)
+        if self.thrusters is not None:
+            hydrodynamics.register_bias(self.data, self.thrusters)
         self._warning_counts = self.data.warning.number  # a view: it follows the counts without a copy
         self._vessel_of_geom = np.full(self.model.ngeom, -1)
         self._vessel_of_geom[self.index.geom] = np.arange(self.index.n)
@@ -156,14 +182,37 @@ class Simulation:
         else:
             self.data.ctrl[self.index.actuator] = tau
 
+    def command(self, command: np.ndarray) -> None:
+        """Set the thrusters' commands (N, 5) = [n1, n2, n3 (rev/s), delta1, delta2 (rad)] (held until changed; MuJoCo
+        clamps them to their limits before the lags)."""
+        self.data.ctrl[self.index.thruster] = command
+
+    def actuator_state(self) -> np.ndarray:
+        """(N, 5): the thrusters' actual [n1, n2, n3 (rev/s), delta1, delta2 (rad)], their lagged activations."""
+        return self.data.act[self._thr_act]
+
+    def thruster_forces(self) -> np.ndarray:
+        """(N, 5): f = [T1, T2, T3, L1, L2] (N) at the state now (the maps of :meth:`actuator_state` at
+        :meth:`relative_surge`; MuJoCo's ``actuator_force`` holds those of its last integrator stage)."""
+        from harness.thrusters import forces
+
+        return forces(self.actuator_state(), self.relative_surge(), self.thrusters.params)
+
+    def relative_surge(self) -> np.ndarray:
+        """(N,): u_r, each vessel's surge speed relative to the water now, m/s."""
+        from harness.thrusters import relative_surge
+
+        vc = None if self.current is None else self.current.velocity(self.data.time)
+        return relative_surge(self.data.qpos[self.index.qpos[:, 2]], self.data.qvel[self.index.dof[:, :2]], vc)
+
     def step(self, n: int = 1) -> None:
         """Advance ``n`` physics steps, with the hydrodynamics callback installed."""
-        with hydrodynamics.installed(self._native):
+        with hydrodynamics.installed(self._native, self._bias):
             mujoco.mj_step(self.model, self.data, nstep=n)
 
     def forward(self) -> None:
         """Recompute derived quantities (qacc included) for the current state, hydrodynamics included."""
-        with hydrodynamics.installed(self._native):
+        with hydrodynamics.installed(self._native, self._bias):
             mujoco.mj_forward(self.model, self.data)
 
     def hull_contacts(self) -> int:
@@ -208,7 +257,7 @@ class Simulation:
         saved, pending = m.opt.integrator, int(self.hydrodynamics.contact_count[0])
         m.opt.integrator = int(mujoco.mjtIntegrator.mjINT_EULER)
         try:
-            with hydrodynamics.installed(self._native):
+            with hydrodynamics.installed(self._native, self._bias):
                 mujoco.mjd_transitionFD(m, d, eps, centered, Ad, Bd, None, None)
                 mujoco.mj_forward(m, d)  # the derived quantities (M, qacc, contacts) of the state itself again
         finally:
@@ -242,10 +291,12 @@ class Simulation:
 
 
 def _checked_native(model, data, hydro):
-    """The native callback for ``data``, after checking that it gives what the numpy path gives (else None).
+    """The native callbacks for ``data``, (passive, actuator bias), after checking that they give what the numpy path
+    gives (else (None, None)); the bias is None without thrusters.
 
-    Both paths run on a scratch MjData at a random moving state at t = 0.37 s; qfrc_passive and the mass matrix must
-    agree to 1e-12 (relative to their size) and qacc to 1e-10.
+    Both paths run on a scratch MjData at a random moving state at t = 0.37 s (and, with thrusters, random actual
+    propeller speeds and rudder angles, both signs); qfrc_passive and the mass matrix must agree to 1e-12 (relative
+    to their size), the thrusters' forces to 1e-12 N and qacc to 1e-10.
     """
     from harness import native
 
@@ -254,23 +305,33 @@ def _checked_native(model, data, hydro):
     rng = np.random.default_rng(12345)
     scratch.qpos[hydro._psi] += rng.uniform(-np.pi, np.pi, len(hydro._psi))
     scratch.qvel[:] = rng.uniform(-1.0, 1.0, model.nv)
+    lagged = np.flatnonzero(model.actuator_actadr >= 0)  # the thrusters: actual n and delta across their ranges
+    scratch.act[model.actuator_actadr[lagged]] = rng.uniform(-1.0, 1.0, len(lagged)) * model.actuator_ctrlrange[lagged, 1]
     scratch.time = 0.37
+    thrusters = getattr(hydro, "thruster_forces", None)
+    bias = native.native_bias() if thrusters is not None else None
     results = []
     for use_native in (True, False):
         cb = native.native_handler(model, scratch, hydro) if use_native else None
-        if use_native and cb is None:
-            return None
+        if use_native and (cb is None or (thrusters is not None and bias is None)):
+            native.unregister(scratch)
+            return None, None
         if not use_native:
             hydrodynamics.register(scratch, hydro)
-        with hydrodynamics.installed(cb):
+            if thrusters is not None:
+                hydrodynamics.register_bias(scratch, thrusters)
+        with hydrodynamics.installed(cb, (bias if use_native else hydrodynamics.dispatch_bias) if thrusters else None):
             mujoco.mj_forward(model, scratch)
-        results.append((scratch.qfrc_passive.copy(), scratch.M.copy(), scratch.qacc.copy()))
+        results.append((scratch.qfrc_passive.copy(), scratch.M.copy(), scratch.qacc.copy(),
+                        scratch.actuator_force.copy()))
         native.unregister(scratch)
         hydrodynamics.unregister(scratch)
-    (fa, Ma, aa), (fb, Mb, ab) = results
+    (fa, Ma, aa, ta), (fb, Mb, ab, tb) = results
     scale = 1.0 + max(np.abs(fb).max(), np.abs(Mb).max())
     if max(np.abs(fa - fb).max(), np.abs(Ma - Mb).max()) > 1e-12 * scale:
-        return None
+        return None, None
+    if len(ta) and np.abs(ta - tb).max() > 1e-12:
+        return None, None
     if not np.allclose(aa, ab, rtol=1e-10, atol=1e-12):
-        return None
-    return native.native_handler(model, data, hydro)
+        return None, None
+    return native.native_handler(model, data, hydro), bias

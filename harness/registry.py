@@ -162,7 +162,29 @@ def make_controller(scenario, params: VesselParameters | None = None) -> Made:
         raise ScenarioError([f"{key}: {name} returned {type(controller).__name__!r}, which has no "
                              f"{' and no '.join(m + '()' for m in missing)} method (see controllers.base.Controller)"],
                             source)
+    commands = commands_of(controller)
+    if commands not in COMMANDS:
+        raise ScenarioError([f"{key}: {name} declares commands = {commands!r}; expected one of "
+                             f"{', '.join(map(repr, COMMANDS))}"], source)
+    if commands == "actuators" and getattr(scenario.fleet, "actuators", "tau") != "thrusters":
+        raise ScenarioError([f"{key}: {name} commands the actuators directly (commands = 'actuators'), which needs "
+                             'fleet.actuators = "thrusters"'], source)
     return Made(controller, spec.kind, path, dict(spec.params), *dist, folder=folder)
+
+
+#: What a controller's ``act`` returns, as it declares with its attribute ``commands``: body-frame tau (N, 3), the
+#: default, or thruster commands (N, 5) [n1, n2, n3, delta1, delta2] (``fleet.actuators = "thrusters"`` only).
+COMMANDS = ("tau", "actuators")
+
+
+def commands_of(controller) -> str:
+    """What ``controller.act`` returns (:data:`COMMANDS`): its declared ``commands``, else ``"tau"``."""
+    return getattr(controller, "commands", "tau")
+
+
+def output_width(controller) -> int:
+    """The columns of ``controller.act``'s (N, columns) output: 5 for thruster commands, else 3."""
+    return 5 if commands_of(controller) == "actuators" else 3
 
 
 def _takes_keys_directly(kind: str) -> bool:

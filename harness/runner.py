@@ -23,7 +23,7 @@ import numpy as np
 
 from harness.env import Fault, FleetEnv, Trajectory
 from harness.params import VesselParameters
-from harness.registry import Made, make_controller
+from harness.registry import Made, make_controller, output_width
 from harness.scenario import Scenario
 from harness.verdicts import Monitor
 
@@ -149,6 +149,7 @@ def execute(scenario: Scenario, controller=None, *, params: VesselParameters | N
 
         actor = InformationStructureCheck(ctrl, n_control=env.n_control, danger_radius=scenario.fleet.danger_radius,
                                           steps=check_information_structure, seed=scenario.seed)
+    width = output_width(ctrl)  # tau (N, 3), or thruster commands (N, 5) from a controller that declares them
     clock = time.perf_counter
     spent_controller = 0.0
     try:
@@ -175,8 +176,10 @@ def execute(scenario: Scenario, controller=None, *, params: VesselParameters | N
                     break
                 finally:
                     spent_controller += clock() - c0
-                if tau.shape != (env.n, 3):
-                    env.stop(Fault("controller_output", env.time, [], f"tau of shape {tau.shape}, expected ({env.n}, 3)"))
+                if tau.shape != (env.n, width):
+                    env.stop(Fault("controller_output", env.time, [],
+                                   f"{'commands' if width == 5 else 'tau'} of shape {tau.shape}, expected ({env.n}, "
+                                   f"{width})"))
                     break
                 obs = env.step(tau)
         loop = clock() - loop_start

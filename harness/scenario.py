@@ -54,6 +54,7 @@ _CONST = ("disturbance.kind", ("constant",))
 _SIN = ("disturbance.kind", ("sinusoidal",))
 _GM = ("disturbance.kind", ("gauss_markov",))
 _CUR = ("current.kind", ("constant", "gauss_markov"))
+_THR = ("fleet.actuators", ("thrusters",))
 _CUR_GM = ("current.kind", ("gauss_markov",))
 _CL = ("controller.kind", NEEDS_TARGET)
 _PLUGIN = ("controller.kind", AnyKindBut(BUNDLED_KINDS))
@@ -97,6 +98,20 @@ FIELDS: tuple[Field, ...] = (
           default_doc="none"),
     Field("fleet.thrust_limits", "vec3", None, "N, N, N m",
           "[X_max, Y_max, N_max]: tau is saturated element-wise to these before it is applied", default_doc="none"),
+    Field("fleet.actuators", "str", "tau", "",
+          "tau (three ideal motors apply the controller's body-frame tau) or thrusters (CyberShip II's two propellers "
+          "with rudders and its bow thruster, as MuJoCo actuators with lags; tau is allocated to them)",
+          choices=("tau", "thrusters")),
+    Field("fleet.allocation", "str", "wls", "",
+          "thrusters: how tau becomes thrusts and lifts: wls (box-constrained weighted least squares) or "
+          "pseudo_inverse (B^+ tau, then clipped: the baseline)", choices=("wls", "pseudo_inverse"), when=_THR),
+    Field("fleet.propeller_time_constant", "float", 0.25, "s",
+          "thrusters: first-order lag of the propeller speeds n (assumed: none is published)", positive=True,
+          when=_THR),
+    Field("fleet.rudder_time_constant", "float", 0.25, "s",
+          "thrusters: first-order lag of the rudder angles delta (assumed)", positive=True, when=_THR),
+    Field("fleet.bow_thruster_limit", "float", 100.0, "rev/s",
+          "thrusters: |n3| limit of the bow thruster (assumed: 1.57 N at the limit)", positive=True, when=_THR),
     Field("target.radius", "radius", REQUIRED, "m",
           "r0, radius of the target region; \"auto\" (with fleet.lattice) = max(spacing, r) sqrt(count / pi) + R: an "
           "area max(spacing, r)^2 per vessel, so that all fit outside each other's danger radius, plus the communication "
@@ -128,8 +143,10 @@ FIELDS: tuple[Field, ...] = (
     Field("controller.params", "table", None, "",
           "keyword arguments of the factory (any TOML values; the bundled kinds take theirs directly under "
           "[controller])", when=_PLUGIN, default_doc="{}"),
-    Field("controller.segments", "segments", REQUIRED, "s; N, N, N m",
-          "list of { start, tau = [X, Y, N] }, starts increasing; tau is 0 before the first", when=_OL),
+    Field("controller.segments", "segments", REQUIRED, "s; N, N, N m; rev/s, rad",
+          "list of { start, tau = [X, Y, N] }, starts increasing; tau is 0 before the first. With fleet.actuators = "
+          "\"thrusters\", { start, command = [n1, n2, n3, delta1, delta2] } instead drives the actuators directly "
+          "(0 before the first)", when=_OL),
     Field("controller.potentials", "str", "smooth", "", "smooth (C^2 variant) or paper (eqs. (8)-(10) as printed)",
           choices=VARIANTS, when=_CL),
     Field("controller.k1", "float", _G.k1, "1/s", "Step 1 gain: alpha = R^T (-k1 grad V1 + eta_d_dot)", positive=True, when=_CL),
@@ -247,6 +264,8 @@ class Fleet:
     danger_radius: float = 2.0  # r, m
     communication_radius: float | None = None  # R, m
     thrust_limits: np.ndarray | None = None  # (3,) N, N, N m
+    actuators: str = "tau"  # "tau" or "thrusters"
+    thrusters: dict = field(default_factory=dict)  # allocation and the time constants and limit, when thrusters
 
     @property
     def n(self) -> int:
@@ -416,6 +435,14 @@ def _assemble(values: dict, problems: list[str], source, default_name) -> Scenar
     if limits is not None and np.any(np.asarray(limits) <= 0):
         problems.append(f"fleet.thrust_limits: every limit must be > 0 (N, N, N m), got {list(limits)}")
     kind = v["controller.kind"]
+    thrusters = v["fleet.actuators"] == "thrusters"
+    segments = v.get("controller.segments") or []
+    if segments and len(segments[0][1]) == 5 and not thrusters:
+        problems.append('controller.segments[0].command: commands drive thrusters; set fleet.actuators = "thrusters" '
+                        "(or give tau)")
+    if thrusters and v["physics.actuation"] == "callback":
+        problems.append('physics.actuation: "callback" applies an ideal tau; thrusters are MuJoCo actuators (use '
+                        '"actuators")')
     closed_loop = kind != OPEN_LOOP
     has_target = "target.path" in v
     if kind in NEEDS_TARGET and not has_target:
@@ -457,7 +484,10 @@ def _assemble(values: dict, problems: list[str], source, default_name) -> Scenar
         seed=v["seed"],
         physics=Physics(timestep, v["physics.integrator"], control_period, v["physics.record_period"],
                         v["physics.contacts"], v["physics.hydrodynamics"], v["physics.actuation"]),
-        fleet=Fleet(v["fleet.model"], eta, nu, L, r, R, None if limits is None else np.asarray(limits, float)),
+        fleet=Fleet(v["fleet.model"], eta, nu, L, r, R, None if limits is None else np.asarray(limits, float),
+                    v["fleet.actuators"],
+                    {k: v[f"fleet.{k}"] for k in ("allocation", "propeller_time_constant", "rudder_time_constant",
+                                                  "bow_thruster_limit")} if thrusters else {}),
         target=section("target", "path") if has_target else None,
         controller=_controller(v),
         disturbance=section("disturbance"),

@@ -220,20 +220,42 @@ def _table_items(value, path: str, allowed: dict[str, bool], problems: list[str]
 
 
 def _segments(value, path: str, problems: list[str]):
-    items = _table_items(value, path, {"start": True, "tau": True}, problems)
+    """Open-loop segments: ``{ start, tau = [X, Y, N] }`` (N, N, N m), or ``{ start, command = [n1, n2, n3, delta1,
+    delta2] }`` (rev/s, rad) for thrusters; one of the two in every segment, the same in all."""
+    items = _table_items(value, path, {"start": True, "tau": False, "command": False}, problems)
     if items is None:
         return None
-    out, ok = [], True
+    out, ok, kinds = [], True, set()
     for i, item in items:
         start = item.get("start")
         bad_start = "start" in item and not (_is_number(start) and math.isfinite(start) and start >= 0)
         if bad_start:
             problems.append(f"{path}[{i}].start: expected a time >= 0 (s), got {_show(start)}")
-        tau = _vec3(item["tau"], f"{path}[{i}].tau", problems) if "tau" in item else None
-        if tau is None or "start" not in item or bad_start:
+        given = [k for k in ("tau", "command") if k in item]
+        if len(given) != 1:
+            problems.append(f"{path}[{i}]: expected one of tau = [X, Y, N] or command = [n1, n2, n3, delta1, delta2]"
+                            f"{', not both' if given else ''}")
             ok = False
             continue
-        out.append((float(start), tau))
+        kinds.add(given[0])
+        if given[0] == "tau":
+            values = _vec3(item["tau"], f"{path}[{i}].tau", problems)
+        else:
+            values = item["command"]
+            if not (isinstance(values, list) and len(values) == 5 and all(_is_number(x) and math.isfinite(x)
+                                                                            for x in values)):
+                problems.append(f"{path}[{i}].command: expected 5 finite numbers [n1, n2, n3 (rev/s), delta1, delta2 "
+                                f"(rad)], got {_show(values)}")
+                values = None
+            else:
+                values = [float(x) for x in values]
+        if values is None or "start" not in item or bad_start:
+            ok = False
+            continue
+        out.append((float(start), values))
+    if len(kinds) > 1:
+        problems.append(f"{path}: every segment gives tau, or every segment gives command, not a mix")
+        return None
     if not ok:
         return None
     for i in range(1, len(out)):

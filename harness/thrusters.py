@@ -1,10 +1,11 @@
 """CyberShip II's thrusters and rudders: the force maps (issue 15, part 1; Skjetne, Smogeli & Fossen, MIC 25(1),
 2004), vectorised over vessels. The numbers are :class:`harness.params.ThrusterParameters`.
 
-A building block: these maps are not yet wired into a run (``[fleet] actuators = "thrusters"``, the MuJoCo
-actuators, their lags and the allocation are the rest of issue 15's part 1 and part 2). Every map takes the
-*actual* propeller speeds n (rev/s), rudder angles delta (rad) and the surge speed relative to the water u_r (m/s),
-so that a callback can evaluate them at every integrator stage.
+With ``[fleet] actuators = "thrusters"`` they are the forces of the fleet's MuJoCo actuators (:func:`harness.fleet.
+add_thrusters`), evaluated by MuJoCo's actuator-bias callback at every integrator stage from the *actual* propeller
+speeds n (rev/s) and rudder angles delta (rad), the actuators' activations, and the surge speed relative to the water
+u_r (m/s): :class:`ThrusterForces` here (the numpy reference) and its compiled twin in :mod:`harness.native_kernel`,
+which is checked against it before a run uses it.
 
 * Main propellers: T = Tp_nn |n| n - Tp_nu |n| u_r for n >= n_u = max(0, Tp_nu u_r / Tp_nn); T = Tm_nn |n| n -
   Tm_nu |n| u_r for n <= n_l = min(0, Tm_nu u_r / Tm_nn); 0 in between (the maps are continuous: each is 0 at its
@@ -74,3 +75,42 @@ def forces(command_state, u_r, p: ThrusterParameters = CYBERSHIP2_THRUSTERS) -> 
     L1 = rudder_lift(x[:, 3], rudder_inflow(T1, u_r, p), p)
     L2 = rudder_lift(x[:, 4], rudder_inflow(T2, u_r, p), p)
     return np.stack([T1, T2, T3, L1, L2], axis=1)
+
+
+def relative_surge(psi, eta_dot, current_velocity=None) -> np.ndarray:
+    """u_r (N,) = (R(psi)^T (eta_dot - [V_c, 0]))_x, the surge speed relative to the water, m/s (eq. (1) with the
+    current's earth-frame velocity V_c, m/s; still water when None)."""
+    psi, eta_dot = np.asarray(psi, float), np.asarray(eta_dot, float)
+    vx, vy = eta_dot[..., 0], eta_dot[..., 1]
+    if current_velocity is not None:
+        vx, vy = vx - current_velocity[0], vy - current_velocity[1]
+    return np.cos(psi) * vx + np.sin(psi) * vy
+
+
+class ThrusterForces:
+    """MuJoCo's actuator-bias callback for the thrusters of one fleet, in numpy: the reference the compiled callback
+    (:mod:`harness.native_kernel`) is checked against, and the path that runs without numba.
+
+    Called as ``handler(m, d, id)`` for every actuator with ``biastype="user"`` in every evaluation of the actuation
+    stage (each integrator stage), it returns that actuator's force (N): the map of its actual activation, and, for a
+    rudder, of the thrust of the propeller in front, at the vessel's u_r now (:func:`forces`).
+    """
+
+    def __init__(self, model, index, params: ThrusterParameters = CYBERSHIP2_THRUSTERS, current=None):
+        self.params = params
+        self.current = current
+        ids = index.thruster
+        self._psi, self._dof = index.qpos[:, 2], index.dof
+        self._act = model.actuator_actadr[ids]  # (N, 5) activation addresses
+        self.vessel_of = np.full(model.nu, -1, dtype=np.int64)
+        self.slot_of = np.full(model.nu, -1, dtype=np.int64)
+        for i, row in enumerate(ids):
+            self.vessel_of[row], self.slot_of[row] = i, np.arange(len(row))
+
+    def __call__(self, m, d, actuator: int) -> float:
+        i = self.vessel_of[actuator]
+        if i < 0:
+            return 0.0
+        vc = None if self.current is None else self.current.velocity(d.time)
+        u_r = relative_surge(d.qpos[self._psi[i]], d.qvel[self._dof[i, :2]], vc)
+        return float(forces(d.act[self._act[i]][None], np.array([u_r]), self.params)[0, self.slot_of[actuator]])

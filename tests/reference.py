@@ -135,3 +135,58 @@ initial_eta = [[0.0, 0.0, 0.0], [4.0, 0.0, 3.14159]]  # facing each other, 4 m a
 kind = "open_loop"
 segments = [ {{ start = 0.0, tau = [2.0, 0.0, 0.0] }} ]  # full ahead, both
 """
+
+
+# --- thrusters (issue 15): the maps as the issue states them, written out again here ------------------------------
+
+#: tau = B f, f = [T1, T2, T3, L1, L2], as issue 15 gives it (not computed from the sites).
+ISSUE_B = np.array([[1.0, 1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 1.0, 1.0], [0.078, -0.078, 0.466, -0.549, -0.549]])
+
+
+def issue_forces(x, u_r, *, d=0.06):
+    """f = [T1, T2, T3, L1, L2] (N) of the actual x = [n1, n2, n3, delta1, delta2] at relative surge speed u_r,
+    one scalar at a time, from issue 15's formulas and numbers."""
+    Tp_nn, Tp_nu, Tm_nn, Tm_nu = 3.65034e-3, 1.52468e-4, 5.10256e-3, 4.55822e-2
+
+    def main(n):
+        if n >= max(0.0, Tp_nu * u_r / Tp_nn):
+            return Tp_nn * abs(n) * n - Tp_nu * abs(n) * u_r
+        if n <= min(0.0, Tm_nu * u_r / Tm_nn):
+            return Tm_nn * abs(n) * n - Tm_nu * abs(n) * u_r
+        return 0.0
+
+    def lift(delta, T):
+        u_rud = u_r + 0.5 * (np.sqrt(max(0.0, 8 * T / (np.pi * 1000.0 * d**2) + u_r**2)) - u_r) if u_r >= 0 else u_r
+        L_d, L_dd = (6.43306, 5.83594) if u_rud >= 0 else (3.19573, 2.34356)
+        return (L_d * delta - L_dd * abs(delta) * delta) * abs(u_rud) * u_rud
+
+    T1, T2 = main(x[0]), main(x[1])
+    return np.array([T1, T2, 1.56822e-4 * abs(x[2]) * x[2], lift(x[3], T1), lift(x[4], T2)])
+
+
+def integrate_thrusters(eta0, nu0, segments, duration, *, current, p=CYBERSHIP2, time_constants=(0.25, 0.25),
+                        limits=(33.3, 33.3, 100.0, np.radians(35.0), np.radians(35.0))):
+    """Final [eta, nu, x] of one vessel on thrusters after ``duration`` s of piecewise-constant commands (segments of
+    (start, [n1, n2, n3, delta1, delta2])) in a constant current [V_x, V_y]: eq. (2) in relative velocity (:func:`rhs`)
+    with tau = B f(x, u_r) and x_dot = (clip(command) - x) / T, x = 0 at t = 0 (DOP853, rtol = atol = 1e-12, each
+    segment on its own interval)."""
+    lags = np.array([time_constants[0]] * 3 + [time_constants[1]] * 2)
+    state = np.concatenate([np.asarray(eta0, float), np.asarray(nu0, float), np.zeros(5)])
+    bounds = [s for s, _ in segments] + [duration]
+    vc = np.array([current[0], current[1], 0.0])
+
+    def f(t, y, command):
+        eta, nu, x = y[:3], y[3:6], y[6:]
+        u_r = (rotation(eta[2]).T @ vc)
+        u_r = nu[0] - u_r[0]
+        tau = ISSUE_B @ issue_forces(x, u_r)
+        return np.concatenate([rhs(t, y[:6], lambda _t: tau, lambda _t: np.zeros(3), p, current),
+                               (command - x) / lags])
+
+    for (start, command), end in zip(segments, bounds[1:]):
+        command = np.clip(np.asarray(command, float), -np.asarray(limits), np.asarray(limits))
+        sol = solve_ivp(lambda t, y, c=command: f(t, y, c), (start, end), state, method="DOP853", rtol=1e-12,
+                        atol=1e-12)
+        assert sol.success, sol.message
+        state = sol.y[:, -1]
+    return state

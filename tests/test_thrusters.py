@@ -58,3 +58,75 @@ def test_the_allocation_matrix_is_the_issues_b():
 def test_the_limits_are_the_published_and_the_assumed_ones():
     assert P.n_max == 33.3 and P.delta_max == pytest.approx(np.deg2rad(35.0), abs=1e-15)
     assert thrusters.bow_thrust(P.n3_max) == pytest.approx(1.56822, abs=1e-12)  # the assumed limit's thrust
+
+
+# --- the thrusters as MuJoCo actuators ------------------------------------------------------------------------------
+
+#: Issue 15's done-when manoeuvre: 30 s of open-loop commands in a 0.15 m/s current across the bow. Forward with both
+#: rudders over and the bow thruster (the rudders' slipstream inflow), rudders amidships, full astern (the reverse
+#: map, u_r through zero), then astern with the rudders over in astern inflow (the astern lift coefficients).
+MANOEUVRE = [(0.0, [25.0, 20.0, 40.0, 0.3, 0.2]), (7.0, [25.0, 20.0, 40.0, 0.0, 0.0]),
+             (10.0, [-25.0, -20.0, -60.0, 0.0, 0.0]), (20.0, [-30.0, -30.0, 30.0, 0.4, -0.5])]
+CURRENT = {"kind": "constant", "speed": 0.15, "direction": 1.2}
+
+
+def thruster_scenario(segments=MANOEUVRE, duration=30.0, *, hydrodynamics="native", timestep=0.01, **fleet):
+    from harness.scenario import parse
+
+    return parse({
+        "name": "thruster-manoeuvre", "duration": duration,
+        "physics": {"timestep": timestep, "control_period": timestep, "record_period": 0.1,
+                    "hydrodynamics": hydrodynamics},
+        "fleet": {"initial_eta": [[0.0, 0.0, 0.2]], "initial_nu": [[0.3, 0.0, 0.0]], "actuators": "thrusters", **fleet},
+        "current": dict(CURRENT),
+        "controller": {"kind": "open_loop", "segments": [{"start": s, "command": c} for s, c in segments]},
+    })
+
+
+def test_an_open_loop_thruster_manoeuvre_in_a_current_agrees_with_an_independent_integration():
+    """Issue 15's done-when: MuJoCo (RK4, 10 ms, the compiled callbacks) against scipy's DOP853 at 1e-12 of eq. (2) in
+    relative velocity with the issue's maps, B and lags written out again (tests/reference.py), to 1e-5 m over 30 s
+    (measured: 3.6e-7 m)."""
+    from harness.runner import execute
+    from tests.reference import integrate_thrusters
+
+    result = execute(thruster_scenario())
+    assert result.simulation.hydrodynamics_backend == "native"
+    vc = 0.15 * np.array([np.cos(1.2), np.sin(1.2)])
+    ref = integrate_thrusters([0.0, 0.0, 0.2], [0.3, 0.0, 0.0], MANOEUVRE, 30.0, current=vc)
+    tr = result.trajectory
+    assert tr.t[-1] == pytest.approx(30.0)
+    assert np.abs(tr.eta[-1, 0] - ref[:3]).max() < 1e-5
+    assert np.abs(tr.nu[-1, 0] - ref[3:6]).max() < 1e-6
+    assert np.abs(tr.actuator[-1, 0] - ref[6:]).max() < 1e-9  # the lags
+    # the manoeuvre went where it says: u_r through zero, astern at the end, the rudders in both inflows
+    psi = tr.eta[:, 0, 2]
+    u_r = tr.nu[:, 0, 0] - (np.cos(psi) * vc[0] + np.sin(psi) * vc[1])
+    assert u_r.max() > 0.3 and u_r[-1] < -0.3
+    assert np.abs(tr.thrust[tr.t > 21.0, 0, 3:]).min() > 0.01  # astern lift
+
+
+def test_the_numpy_thruster_callback_gives_what_the_compiled_one_gives():
+    from harness.runner import execute
+
+    segments = [(0.0, [30.0, -10.0, -70.0, 0.5, -0.3])]
+    a = execute(thruster_scenario(segments, 1.0, hydrodynamics="numpy"))
+    b = execute(thruster_scenario(segments, 1.0, hydrodynamics="native"))
+    assert (a.simulation.hydrodynamics_backend, b.simulation.hydrodynamics_backend) == ("numpy", "native")
+    np.testing.assert_allclose(a.trajectory.eta, b.trajectory.eta, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(a.trajectory.thrust, b.trajectory.thrust, rtol=0, atol=1e-12)
+
+
+def test_commands_are_clamped_to_the_limits_and_lagged_from_rest():
+    from harness.runner import execute
+
+    result = execute(thruster_scenario([(0.0, [90.0, -90.0, 500.0, 2.0, -2.0])], 1.0, propeller_time_constant=0.5,
+                                       rudder_time_constant=0.1, bow_thruster_limit=80.0))
+    tr = result.trajectory
+    limits = np.array([33.3, -33.3, 80.0, np.radians(35.0), -np.radians(35.0)])
+    lags = np.array([0.5, 0.5, 0.5, 0.1, 0.1])
+    np.testing.assert_allclose(tr.actuator[0, 0], 0.0)
+    for k in (5, 10):  # x = x_c (1 - exp(-t / T)), RK4 at 10 ms
+        np.testing.assert_allclose(tr.actuator[k, 0], limits * (1.0 - np.exp(-tr.t[k] / lags)), rtol=1e-6)
+    # commanded directly, the recorded tau is what the actuators give: B f of the recorded forces
+    np.testing.assert_allclose(tr.tau[:, 0], tr.thrust[:, 0] @ thrusters.allocation_matrix().T, atol=1e-12)
