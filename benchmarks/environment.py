@@ -1,5 +1,9 @@
-"""The real ship's environment against still water: the paper scenario (120 s, no recording) with a constant and
-with a Gauss-Markov ocean current, against the same run without one (issue 15's goal: within 1.3x).
+"""The real ship's environment against still water and ideal actuators (issue 15's goal: within 1.3x).
+
+* the paper scenario (120 s, no recording) with a constant and with a Gauss-Markov ocean current, against the same
+  run without one;
+* the paper's fleet on CyberShip II's thrusters in a cross current (``slow_thrusters_current``: 8 vessels, 60 s, the
+  scenario that passes on thrusters), against the same run on the three ideal motors in still water.
 
 Interleaved, best of ``--repeat`` of each (the machine drifts by up to 2x within minutes), in one process after a
 warm-up run, so that numba's compilation and the model's first build are not counted.
@@ -50,6 +54,23 @@ def main() -> None:
     for name in CURRENTS:
         print(f"paper_2014 (120 s, no recording), {name}: {best[name]:.2f} s, "
               f"{best[name] / best['still water']:.3f}x still water (goal <= 1.3x)")
+    thrusters = tomllib.loads(bundled_scenarios()["slow_thrusters_current"].read_text())
+    ideal = {**thrusters, "fleet": {**thrusters["fleet"], "actuators": "tau"}}
+    ideal.pop("current")
+    pair = {"ideal actuators, still water": parse(ideal), "thrusters, current": parse(thrusters)}
+    for scenario in pair.values():
+        runner.execute(scenario.with_duration(5.0))
+    best = {name: float("inf") for name in pair}
+    for _ in range(args.repeat):
+        for name, scenario in pair.items():
+            start = time.perf_counter()
+            result = runner.execute(scenario)
+            best[name] = min(best[name], time.perf_counter() - start)
+            assert result.passed, name
+    base_time = best["ideal actuators, still water"]
+    for name in pair:
+        print(f"slow_thrusters_current (8 vessels, 60 s, no recording), {name}: {best[name]:.2f} s, "
+              f"{best[name] / base_time:.3f}x ideal actuators in still water (goal <= 1.3x)")
 
 
 if __name__ == "__main__":

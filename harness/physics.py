@@ -130,6 +130,11 @@ class Simulation:
             self.hydrodynamics.thruster_forces = self.thrusters
             self._bias = hydrodynamics.dispatch_bias
             self._thr_act = self.model.actuator_actadr[self.index.thruster]  # (N, 5)
+            ids = self.index.thruster.ravel()
+            in_order = (np.array_equal(ids, np.arange(self.model.nu))
+                        and np.array_equal(self._thr_act.ravel(), np.arange(self.model.na)))
+            # views of ctrl and act, (N, 5), when the thrusters are all the actuators in vessel order (they are)
+            self._thr_views = (self.data.ctrl.reshape(-1, 5), self.data.act.reshape(-1, 5)) if in_order else None
         self._native = None
         self.hydrodynamics_backend = "numpy"
         if ph.hydrodynamics == "native":
@@ -185,10 +190,16 @@ class Simulation:
     def command(self, command: np.ndarray) -> None:
         """Set the thrusters' commands (N, 5) = [n1, n2, n3 (rev/s), delta1, delta2 (rad)] (held until changed; MuJoCo
         clamps them to their limits before the lags)."""
-        self.data.ctrl[self.index.thruster] = command
+        if self._thr_views is not None:
+            self._thr_views[0][:] = command
+        else:
+            self.data.ctrl[self.index.thruster] = command
 
     def actuator_state(self) -> np.ndarray:
-        """(N, 5): the thrusters' actual [n1, n2, n3 (rev/s), delta1, delta2 (rad)], their lagged activations."""
+        """(N, 5): the thrusters' actual [n1, n2, n3 (rev/s), delta1, delta2 (rad)], their lagged activations (a
+        copy)."""
+        if self._thr_views is not None:
+            return self._thr_views[1].copy()
         return self.data.act[self._thr_act]
 
     def thruster_forces(self) -> np.ndarray:
@@ -198,12 +209,16 @@ class Simulation:
 
         return forces(self.actuator_state(), self.relative_surge(), self.thrusters.params)
 
-    def relative_surge(self) -> np.ndarray:
-        """(N,): u_r, each vessel's surge speed relative to the water now, m/s."""
-        from harness.thrusters import relative_surge
-
-        vc = None if self.current is None else self.current.velocity(self.data.time)
-        return relative_surge(self.data.qpos[self.index.qpos[:, 2]], self.data.qvel[self.index.dof[:, :2]], vc)
+    def relative_surge(self, eta: np.ndarray | None = None, nu: np.ndarray | None = None) -> np.ndarray:
+        """(N,): u_r, each vessel's surge speed relative to the water now, m/s (from the state now, or from its
+        ``eta`` and ``nu`` (N, 3) when the caller has them: u_r = u - (R(psi)^T V_c)_x)."""
+        if eta is None or nu is None:
+            eta, nu, _ = self.state()
+        if self.current is None:
+            return nu[:, 0].copy()
+        vc = self.current.velocity(self.data.time)
+        psi = eta[:, 2]
+        return nu[:, 0] - (np.cos(psi) * vc[0] + np.sin(psi) * vc[1])
 
     def step(self, n: int = 1) -> None:
         """Advance ``n`` physics steps, with the hydrodynamics callback installed."""

@@ -130,3 +130,115 @@ def test_commands_are_clamped_to_the_limits_and_lagged_from_rest():
         np.testing.assert_allclose(tr.actuator[k, 0], limits * (1.0 - np.exp(-tr.t[k] / lags)), rtol=1e-6)
     # commanded directly, the recorded tau is what the actuators give: B f of the recorded forces
     np.testing.assert_allclose(tr.tau[:, 0], tr.thrust[:, 0] @ thrusters.allocation_matrix().T, atol=1e-12)
+
+
+# --- scenarios, the registry's flag, the closed loop ------------------------------------------------------------------
+
+@pytest.mark.parametrize("change, message", [
+    ({"fleet": {"actuators": "tau"}}, 'controller.segments[0].command: commands drive thrusters; set fleet.actuators = '
+                                      '"thrusters"'),
+    ({"physics": {"actuation": "callback"}}, 'physics.actuation: "callback" applies an ideal tau; thrusters are MuJoCo '
+                                             'actuators'),
+    ({"fleet": {"allocation": "qp"}}, "fleet.allocation"),
+    ({"fleet": {"propeller_time_constant": 0.0}}, "fleet.propeller_time_constant"),
+    ({"controller": {"segments": [{"start": 0.0, "command": [1.0, 2.0, 3.0]}]}}, "controller.segments[0].command: "
+                                                                                  "expected 5 finite numbers"),
+    ({"controller": {"segments": [{"start": 0.0, "command": [1.0] * 5}, {"start": 1.0, "tau": [1.0, 0.0, 0.0]}]}},
+     "not a mix"),
+    ({"controller": {"segments": [{"start": 0.0, "command": [1.0] * 5, "tau": [1.0, 0.0, 0.0]}]}}, "not both"),
+])
+def test_thruster_input_mistakes_name_their_key(change, message):
+    from harness.scenario import parse
+    from harness.schema import ScenarioError
+
+    doc = {"duration": 1.0, "fleet": {"initial_eta": [[0.0, 0.0, 0.0]], "actuators": "thrusters"},
+           "physics": {}, "controller": {"kind": "open_loop", "segments": [{"start": 0.0, "command": [1.0] * 5}]}}
+    for section, values in change.items():
+        doc[section] = {**doc[section], **values}
+    with pytest.raises(ScenarioError) as info:
+        parse(doc)
+    assert message in str(info.value)
+
+
+def test_thruster_fields_are_refused_without_thrusters():
+    from harness.scenario import parse
+    from harness.schema import ScenarioError
+
+    with pytest.raises(ScenarioError, match="fleet.allocation"):
+        parse({"duration": 1.0, "fleet": {"initial_eta": [[0.0, 0.0, 0.0]], "allocation": "wls"},
+               "controller": {"kind": "open_loop", "segments": [{"start": 0.0, "tau": [1.0, 0.0, 0.0]}]}})
+
+
+def test_the_cli_refuses_commands_for_a_fleet_on_ideal_motors_in_one_line(tmp_path):
+    import subprocess
+    import sys
+
+    bad = tmp_path / "bad.toml"
+    bad.write_text('duration = 1.0\n[fleet]\ninitial_eta = [[0.0, 0.0, 0.0]]\n[controller]\nkind = "open_loop"\n'
+                   'segments = [{ start = 0.0, command = [10.0, 10.0, 0.0, 0.0, 0.0] }]\n')
+    result = subprocess.run([sys.executable, "-m", "harness.cli", "run", str(bad), "--out", str(tmp_path / "r")],
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2
+    assert result.stderr.strip().splitlines() == [
+        f'error: {bad}: controller.segments[0].command: commands drive thrusters; set fleet.actuators = "thrusters" '
+        "(or give tau)"]
+    assert not (tmp_path / "r").exists()
+
+
+class _DirectController:
+    commands = "actuators"
+
+    def reset(self, n_vessels, control_period):
+        self.n = n_vessels
+
+    def act(self, observations):
+        return np.tile([10.0, 10.0, 0.0, 0.0, 0.0], (observations.n, 1))
+
+
+def direct_controller(context):
+    return _DirectController()
+
+
+def test_the_registry_checks_a_controllers_declared_commands():
+    """A controller that declares commands = "actuators" runs on thrusters (its commands bypass the allocation) and is
+    refused, by key, on the ideal motors."""
+    from harness.registry import make_controller
+    from harness.runner import execute
+    from harness.scenario import parse
+    from harness.schema import ScenarioError
+
+    def doc(actuators):
+        return {"duration": 2.0, "fleet": {"initial_eta": [[0.0, 0.0, 0.0]], "actuators": actuators},
+                "controller": {"kind": "python", "factory": "tests.test_thrusters:direct_controller"}}
+
+    with pytest.raises(ScenarioError, match="commands the actuators directly"):
+        make_controller(parse(doc("tau")))
+    result = execute(parse(doc("thrusters")))
+    assert result.fault is None
+    np.testing.assert_allclose(result.trajectory.command[:, 0], np.tile([10.0, 10.0, 0.0, 0.0, 0.0], (21, 1)))
+    assert result.metrics["thrusters"]["allocated"] == 0 and result.metrics["thrusters"]["allocation_error"] is None
+    # and a controller that returns the wrong width is a fault of the run, not a crash
+    class Wrong(_DirectController):
+        def act(self, observations):
+            return np.zeros((observations.n, 3))
+
+    result = execute(parse(doc("thrusters")), Wrong())
+    assert result.fault.kind == "controller_output" and "expected (1, 5)" in result.fault.message
+
+
+def test_a_closed_loop_on_thrusters_reports_its_allocation():
+    """The bundled slow line on thrusters, 10 s: the allocation error and saturated fraction in summary.json's
+    metrics, the actuators' record in the trajectory, and the claims judged so far hold."""
+    from harness.resources import bundled_scenarios
+    from harness.runner import execute
+    from harness.scenario import load
+
+    result = execute(load(bundled_scenarios()["slow_thrusters_current"]).with_duration(10.0))
+    m = result.metrics["thrusters"]
+    assert m["allocation"] == "wls" and m["allocated"] == 8 * 1001
+    err = m["allocation_error"]
+    assert 0.0 <= err["median"] <= err["p95"] <= err["max"] and 0.0 <= m["saturated_fraction"] <= 1.0
+    tr = result.trajectory
+    assert tr.command.shape == tr.actuator.shape == tr.thrust.shape == (101, 8, 5)
+    assert np.all(np.abs(tr.actuator) <= np.array([P.n_max, P.n_max, P.n3_max, P.delta_max, P.delta_max]) + 1e-9)
+    assert result.verdicts["no_collision"].passed and result.verdicts["connectivity"].passed
