@@ -38,6 +38,7 @@ except ImportError:  # pragma: no cover - numba is a dependency; without it the 
         return args[0] if args and callable(args[0]) else (lambda f: f)
 
 METHODS = ("wls", "pseudo_inverse")
+_STILL = np.zeros(2)
 
 #: lambda of the ``wls`` cost ||B f - tau||^2 + lambda ||f||^2.
 REGULARISATION = 1e-8
@@ -167,13 +168,16 @@ def _thrust(n, u_r, p):
 
 
 @njit(cache=True)
-def allocate(p, peaks, B, H, Hinv, pinv, wls, tau, actual, u_r, command, f, error, saturated, lb, ub, u_rud):
-    """The whole allocation of one period for N vessels (the module docstring's steps 1-3), in place: command, f
-    (N, 5), error (N,), saturated (N,) out; lb, ub (N, 5) and u_rud (N, 2) scratch, left holding the box and the
-    rudders' inflow. p: :data:`NUMBERS`; peaks: c_max ahead and astern. Returns the rows that did not converge."""
+def allocate(p, peaks, B, H, Hinv, pinv, wls, tau, actual, eta, nu, vc, u_r, command, f, error, saturated, lb, ub,
+             u_rud):
+    """The whole allocation of one period for N vessels (the module docstring's steps 1-3), in place: u_r (N,),
+    command, f (N, 5), error (N,), saturated (N,) out; lb, ub (N, 5) and u_rud (N, 2) scratch, left holding the box
+    and the rudders' inflow. u_r = u - (R(psi)^T V_c)_x from eta, nu (N, 3) and the current's V_c (2,). p:
+    :data:`NUMBERS`; peaks: c_max ahead and astern. Returns the rows that did not converge."""
     N = len(u_r)
     g = np.empty((N, 5))
     for i in range(N):
+        u_r[i] = nu[i, 0] - (np.cos(eta[i, 2]) * vc[0] + np.sin(eta[i, 2]) * vc[1])
         u = u_r[i]
         lb[i, 0] = lb[i, 1] = _thrust(-p[12], u, p)
         ub[i, 0] = ub[i, 1] = _thrust(p[12], u, p)
@@ -239,7 +243,7 @@ def allocate(p, peaks, B, H, Hinv, pinv, wls, tau, actual, u_r, command, f, erro
 class Allocation:
     """One period's allocation for every vessel: the commands (N, 5) [n1, n2, n3, delta1, delta2] (rev/s, rad), the
     forces asked f (N, 5), the allocation error ||B f - tau|| (N,), whether it was saturated (N,), and the box
-    (lb, ub (N, 5)) and rudder inflow (N, 2) it used."""
+    (lb, ub (N, 5)), rudder inflow (N, 2) and relative surge speeds (N,) it used."""
 
     command: np.ndarray
     forces: np.ndarray
@@ -248,6 +252,7 @@ class Allocation:
     lb: np.ndarray
     ub: np.ndarray
     u_rud: np.ndarray
+    u_r: np.ndarray
 
 
 class Allocator:
@@ -268,18 +273,25 @@ class Allocator:
         self._peaks = np.array([_peak_lift(p.L_d_ahead, p.L_dd_ahead, p.delta_max),
                                 _peak_lift(p.L_d_astern, p.L_dd_astern, p.delta_max)])
 
-    def __call__(self, tau: np.ndarray, actual: np.ndarray, u_r: np.ndarray) -> Allocation:
-        """The allocation of tau (N, 3) at the actual [n1, n2, n3, delta1, delta2] (N, 5) and u_r (N,). Its arrays
-        are reused by the next call: copy what must outlive it."""
-        n = len(u_r)
+    def __call__(self, tau: np.ndarray, actual: np.ndarray, u_r: np.ndarray | None = None, *, eta=None, nu=None,
+                 current=None) -> Allocation:
+        """The allocation of tau (N, 3) at the actual [n1, n2, n3, delta1, delta2] (N, 5) and the relative surge
+        speeds: u_r (N,), or the state eta, nu (N, 3) and the current's earth-frame velocity (2,; None: still
+        water), from which :func:`allocate` computes them. Its arrays are reused by the next call: copy what must
+        outlive it."""
+        n = len(tau)
         out = self._out
         if out is None or len(out.error) != n:
             out = self._out = Allocation(np.empty((n, 5)), np.empty((n, 5)), np.empty(n), np.empty(n, dtype=np.bool_),
-                                         np.empty((n, 5)), np.empty((n, 5)), np.empty((n, 2)))
+                                         np.empty((n, 5)), np.empty((n, 5)), np.empty((n, 2)), np.empty(n))
+        if u_r is not None:  # given: as the surge speed of a state with psi = 0 in still water
+            eta, nu, current = np.zeros((n, 3)), np.zeros((n, 3)), None
+            nu[:, 0] = u_r
+        vc = _STILL if current is None else np.asarray(current, dtype=float)
         self.failed = allocate(self._p, self._peaks, self.B, self.H, self._Hinv, self._pinv, self.method == "wls",
-                 np.ascontiguousarray(tau, dtype=float), np.ascontiguousarray(actual, dtype=float),
-                 np.ascontiguousarray(u_r, dtype=float), out.command, out.forces, out.error, out.saturated, out.lb,
-                 out.ub, out.u_rud)
+                               np.ascontiguousarray(tau, dtype=float), np.ascontiguousarray(actual, dtype=float),
+                               np.ascontiguousarray(eta, dtype=float), np.ascontiguousarray(nu, dtype=float), vc,
+                               out.u_r, out.command, out.forces, out.error, out.saturated, out.lb, out.ub, out.u_rud)
         return out
 
 

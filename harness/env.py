@@ -272,7 +272,9 @@ class FleetEnv:
             self._saturated += int(np.any(clipped != tau, axis=1).sum())
             tau = clipped
         if thrusters and not commands:
-            allocation = self._allocator(tau, sim.actuator_state(), sim.relative_surge(self._eta, self._nu))
+            current = sim.current
+            allocation = self._allocator(tau, sim.actuator_state(), eta=self._eta, nu=self._nu,
+                                         current=None if current is None else current.velocity(t))
             command = allocation.command
             self._allocation_error[k] = allocation.error
             self._allocation_saturated += int(allocation.saturated.sum())
