@@ -3,7 +3,8 @@
 * the paper scenario (120 s, no recording) with a constant and with a Gauss-Markov ocean current, against the same
   run without one;
 * the paper's fleet on CyberShip II's thrusters in a cross current (``slow_thrusters_current``: 8 vessels, 60 s, the
-  scenario that passes on thrusters), against the same run on the three ideal motors in still water.
+  scenario that passes on thrusters), and the same in waves (``slow_thrusters_waves``), against the same run on the
+  three ideal motors in still water.
 
 Interleaved, best of ``--repeat`` of each (the machine drifts by up to 2x within minutes), in one process after a
 warm-up run, so that numba's compilation and the model's first build are not counted.
@@ -57,7 +58,9 @@ def main() -> None:
     thrusters = tomllib.loads(bundled_scenarios()["slow_thrusters_current"].read_text())
     ideal = {**thrusters, "fleet": {**thrusters["fleet"], "actuators": "tau"}}
     ideal.pop("current")
-    pair = {"ideal actuators, still water": parse(ideal), "thrusters, current": parse(thrusters)}
+    waves = tomllib.loads(bundled_scenarios()["slow_thrusters_waves"].read_text())
+    pair = {"ideal actuators, still water": parse(ideal), "thrusters, current": parse(thrusters),
+            "thrusters, current and waves": parse(waves)}
     for scenario in pair.values():
         runner.execute(scenario.with_duration(5.0))
     best = {name: float("inf") for name in pair}
@@ -69,7 +72,7 @@ def main() -> None:
             assert result.passed, name
     base_time = best["ideal actuators, still water"]
     for name in pair:
-        print(f"slow_thrusters_current (8 vessels, 60 s, no recording), {name}: {best[name]:.2f} s, "
+        print(f"{pair[name].name} (8 vessels, 60 s, no recording), {name}: {best[name]:.2f} s, "
               f"{best[name] / base_time:.3f}x ideal actuators in still water (goal <= 1.3x)")
 
 

@@ -12,6 +12,8 @@ eq. (2), ``M_RB nu_dot + C_RB(nu) nu``. This module adds everything else in eq. 
 * the added-mass Coriolis terms ``C_A(nu) nu = C(nu) nu - C_RB(nu) nu`` (C of eq. (2), C_RB of the rigid body);
 * the full nonlinear damping ``D(nu) nu`` with every coefficient of :class:`harness.params.VesselParameters`;
 * the environmental force ``R(psi)^T d(t)``, with d in the earth frame (:mod:`harness.disturbances`);
+* the waves' first-order loads and slowly varying drift (``[waves]``, :mod:`harness.waves`), which depend on the
+  heading;
 * an ocean current (``[current]``), earth-fixed and irrotational with velocity V_c: the motion is then
   ``M_RB nu_dot + C_RB(nu) nu + M_A nu_r_dot + C_A(nu_r) nu_r + D(nu_r) nu_r = tau + R^T d`` with
   ``nu_r = nu - nu_c``, ``nu_c = R(psi)^T [V_c, 0]`` (the relative-velocity form of Fossen's Handbook of Marine
@@ -124,9 +126,11 @@ class Hydrodynamics:
     """
 
     def __init__(self, model, index, params: VesselParameters, disturbance: Disturbance | None = None, *,
-                 current=None):
+                 current=None, waves=None):
         self.params = params
         self.disturbance = disturbance
+        #: The waves (:class:`harness.waves.Waves`: ``loads(t, psi)``, earth frame), or None (calm water).
+        self.waves = waves
         #: The ocean current (:mod:`harness.disturbances`: ``velocity(t)`` and ``acceleration(t)``, earth frame,
         #: m/s and m/s^2), or None (still water).
         self.current = current
@@ -199,6 +203,8 @@ class Hydrodynamics:
             dist = self.disturbance.force(d.time)
             if dist is not None:
                 gen += dist  # R (R^T d) = d: an earth-frame force enters the world-frame joints as it is
+        if self.waves is not None:
+            gen += self.waves.loads(d.time, psi)
         d.qfrc_passive[self._dof] += gen
         # R M R^T, lower triangle (0,0) (1,0) (1,1) (2,0) (2,1) (2,2); M = [[m11,0,0],[0,m22,m23],[0,m23,m33]].
         m11, m22, m23 = self._m11, self._m22, self._m23

@@ -28,7 +28,7 @@ import weakref
 import numpy as np
 
 MAX_SIMS = 256
-NI, NF = 31, 8  # int and float slots per registered simulation
+NI, NF = 34, 8  # int and float slots per registered simulation
 _IREG = np.zeros((MAX_SIMS, NI), dtype=np.int64)
 _FREG = np.zeros((MAX_SIMS, NF), dtype=np.float64)
 _KEEP: dict[int, tuple] = {}  # address -> (token, the arrays its row points into), kept alive while registered
@@ -49,6 +49,9 @@ CUR_X, CUR_Y, CUR_PERIOD = 1, 2, 3  # a constant current's earth-frame velocity 
 CUR_PTR, CUR_S = 24, 25  # a Gauss-Markov current's samples and tangents (S, 4) and S, or 0
 THR, ACT, THR_N, NACT, THR_P = 26, 27, 28, 29, 30  # thrusters: the actuator table (nu, 4): vessel, slot (0-4, or -1),
 #  its activation address, the activation of the propeller in front (rudders); mjData.act; nu; na; the maps' numbers
+WAV_PTR, WAV_S, WAV_P = 31, 32, 33  # waves: samples (S, N, 2) of [y, w_p z] and S; [K_X, K_Y, K_N, beta, drift
+#  gain, length, beam, k_p] (harness.waves.Waves)
+WAV_PERIOD = 4  # float slot: the waves' sampling period
 THRUSTER_NUMBERS = ("Tp_nn", "Tp_nu", "Tm_nn", "Tm_nu", "T3_nn", "k_u", "rho", "propeller_diameter", "L_d_ahead",
                     "L_dd_ahead", "L_d_astern", "L_dd_astern")  # the order of the THR_P array
 KINDS = {"none": 0, "constant": 1, "sinusoidal": 2, "gauss_markov": 3}
@@ -245,6 +248,15 @@ def native_handler(model, data, hydro) -> object | None:
         _FREG[e, CUR_PERIOD] = current.period
     elif current is not None:
         return None  # a current the compiled callback does not know: the numpy path
+    waves = hydro.waves
+    _FREG[e, WAV_PERIOD] = 0.0
+    if waves is not None:
+        samples = np.ascontiguousarray(waves.samples, dtype=np.float64)
+        numbers = np.array([*waves.gain, waves.direction, waves.drift_gain, waves.length, waves.beam,
+                            waves.wavenumber], dtype=np.float64)
+        keep += [samples, numbers]
+        row[WAV_PTR], row[WAV_S], row[WAV_P] = samples.ctypes.data, len(samples), numbers.ctypes.data
+        _FREG[e, WAV_PERIOD] = waves.period
     forces = getattr(hydro, "thruster_forces", None)
     if forces is not None:  # the fleet's thrusters (harness.thrusters.ThrusterForces): the same table, compiled
         table = np.full((model.nu, 4), -1, dtype=np.int64)

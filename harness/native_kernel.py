@@ -22,7 +22,8 @@ from harness.hydrodynamics import CONTACT_CAPACITY
 from harness.native import (CCOUNT, CLOG, COEF, CON_DIST, CON_G1, CON_G2, CON_OFF, CON_SIZE, CUR_PERIOD, CUR_PTR, CUR_S, CUR_X, CUR_Y,
                             DA, DB, DC,
                             DD, DK, DKIND, DOF, D_PTR, MAX_SIMS, MBUF, MPOS, N, NCON_OFF, NF, NI, PERIOD, PSI,
-                            QFRC, QPOS, QVEL, TAU, TIME_OFF, THR, ACT, THR_N, NACT, THR_P)
+                            QFRC, QPOS, QVEL, TAU, TIME_OFF, THR, ACT, THR_N, NACT, THR_P, WAV_P, WAV_PERIOD,
+                            WAV_PTR, WAV_S)
 
 #: The registry's layout as this process defines it (in harness.native and harness.hydrodynamics). numba freezes
 #: these values into the code it caches and invalidates the cache only when this file changes, so
@@ -30,7 +31,7 @@ from harness.native import (CCOUNT, CLOG, COEF, CON_DIST, CON_G1, CON_G2, CON_OF
 #: the native path when the two differ (a stale cache), rather than read the registry with another layout.
 LAYOUT = (MAX_SIMS, NI, NF, D_PTR, N, QPOS, QVEL, QFRC, MBUF, PSI, DOF, MPOS, COEF, TIME_OFF, DKIND, DA, DB, DC, DD,
           DK, TAU, CLOG, CCOUNT, NCON_OFF, CON_OFF, CON_SIZE, CON_G1, CON_G2, CON_DIST, PERIOD, CONTACT_CAPACITY,
-          CUR_X, CUR_Y, CUR_PERIOD, CUR_PTR, CUR_S, THR, ACT, THR_N, NACT, THR_P)
+          CUR_X, CUR_Y, CUR_PERIOD, CUR_PTR, CUR_S, THR, ACT, THR_N, NACT, THR_P, WAV_PTR, WAV_S, WAV_P, WAV_PERIOD)
 
 
 @njit(cache=True)
@@ -38,7 +39,7 @@ def compiled_layout():
     """:data:`LAYOUT` as the compiled code has it."""
     return (MAX_SIMS, NI, NF, D_PTR, N, QPOS, QVEL, QFRC, MBUF, PSI, DOF, MPOS, COEF, TIME_OFF, DKIND, DA, DB, DC, DD,
             DK, TAU, CLOG, CCOUNT, NCON_OFF, CON_OFF, CON_SIZE, CON_G1, CON_G2, CON_DIST, PERIOD, CONTACT_CAPACITY,
-            CUR_X, CUR_Y, CUR_PERIOD, CUR_PTR, CUR_S, THR, ACT, THR_N, NACT, THR_P)
+            CUR_X, CUR_Y, CUR_PERIOD, CUR_PTR, CUR_S, THR, ACT, THR_N, NACT, THR_P, WAV_PTR, WAV_S, WAV_P, WAV_PERIOD)
 
 
 SLOTS = "cybership_native_slots"  # int64[3]: the addresses of the int registry, the float registry, the layout
@@ -233,6 +234,27 @@ def apply(m, d):
             g0 += samples[k, i, 0] + frac * (samples[k + 1, i, 0] - samples[k, i, 0])
             g1 += samples[k, i, 1] + frac * (samples[k + 1, i, 1] - samples[k, i, 1])
             g2 += samples[k, i, 2] + frac * (samples[k + 1, i, 2] - samples[k, i, 2])
+        if ireg[e, WAV_PTR] != 0:  # harness.waves.Waves.loads
+            S = ireg[e, WAV_S]
+            ws = carray(as_pointer(ireg[e, WAV_PTR]), (S, n, 2), np.float64)
+            wp = carray(as_pointer(ireg[e, WAV_P]), (8,), np.float64)
+            x = min(max(t / freg[e, WAV_PERIOD], 0.0), S - 1.0)
+            k = int(np.floor(x))
+            if k > S - 2:
+                k = S - 2
+            q = x - k
+            y = ws[k, i, 0] + q * (ws[k + 1, i, 0] - ws[k, i, 0])
+            yq = ws[k, i, 1] + q * (ws[k + 1, i, 1] - ws[k, i, 1])
+            chi = wp[3] - psi
+            a = 0.5 * wp[7] * wp[5] * np.cos(chi)
+            b = 0.5 * wp[7] * wp[6] * np.sin(chi)
+            gl = (np.sin(a) / a if a != 0.0 else 1.0) * (np.sin(b) / b if b != 0.0 else 1.0)
+            X = wp[0] * gl * np.cos(chi) * y
+            Y = wp[1] * gl * np.sin(chi) * y
+            drift = wp[4] * (wp[5] * abs(np.sin(chi)) + wp[6] * abs(np.cos(chi))) * (y * y + yq * yq)
+            g0 += c * X - s * Y + drift * np.cos(wp[3])
+            g1 += s * X + c * Y + drift * np.sin(wp[3])
+            g2 += wp[2] * np.sin(2.0 * chi) * y
         qfrc[dof[i, 0]] += g0
         qfrc[dof[i, 1]] += g1
         qfrc[dof[i, 2]] += g2

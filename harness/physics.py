@@ -117,8 +117,12 @@ class Simulation:
         )
         self.current = make_current(scenario.current.kind, scenario.current.params, seed=scenario.seed,
                                     duration=scenario.duration)
+        from harness.waves import make_waves
+
+        self.waves = make_waves(scenario.waves.kind, scenario.waves.params, vessel=self.params, n=scenario.fleet.n,
+                                period=ph.timestep, duration=scenario.duration, seed=scenario.seed)
         self.hydrodynamics = hydrodynamics.Hydrodynamics(self.model, self.index, self.params, self.disturbance,
-                                                         current=self.current)
+                                                         current=self.current, waves=self.waves)
         self.hydrodynamics.apply_tau = self.index.actuator is None and self.index.thruster is None
         #: The thrusters' forces (``fleet.actuators = "thrusters"``): MuJoCo's actuator-bias callback, or None.
         self.thrusters = None

@@ -45,7 +45,7 @@ BUNDLED_KINDS = ("open_loop", "region_tracking", "backstepping")
 OPEN_LOOP = "open_loop"  # the one bundled kind that does not close the loop: the paper's conditions do not apply
 NEEDS_TARGET = ("region_tracking", "backstepping")  # bundled kinds whose factories need target_radius
 DISTURBANCE_KINDS = ("none", "constant", "sinusoidal", "gauss_markov")
-SECTIONS = ("physics", "fleet", "truth", "target", "controller", "disturbance", "current", "sensors", "links",
+SECTIONS = ("physics", "fleet", "truth", "target", "controller", "disturbance", "current", "waves", "sensors", "links",
             "verdicts")
 REQUIRED_SECTIONS = ("fleet", "controller")
 
@@ -55,6 +55,7 @@ _SIN = ("disturbance.kind", ("sinusoidal",))
 _GM = ("disturbance.kind", ("gauss_markov",))
 _CUR = ("current.kind", ("constant", "gauss_markov"))
 _THR = ("fleet.actuators", ("thrusters",))
+_WAV = ("waves.kind", ("jonswap",))
 _CUR_GM = ("current.kind", ("gauss_markov",))
 _CL = ("controller.kind", NEEDS_TARGET)
 _PLUGIN = ("controller.kind", AnyKindBut(BUNDLED_KINDS))
@@ -226,6 +227,23 @@ FIELDS: tuple[Field, ...] = (
           positive=True, when=_CUR_GM),
     Field("current.period", "float", 1.0, "s", "sampling period (a cubic spline between samples); a multiple of "
           "physics.timestep", positive=True, when=_CUR_GM),
+    Field("waves.kind", "str", "none", "", "none or jonswap: a seeded sea state of the truth model, given at full "
+          "scale and Froude-scaled to the model (first-order wave loads and a slowly varying drift; see 'Waves')",
+          choices=("none", "jonswap")),
+    Field("waves.significant_height", "float", REQUIRED, "m", "Hs of the sea state, full scale", positive=True,
+          when=_WAV),
+    Field("waves.peak_period", "float", REQUIRED, "s", "Tp of the sea state, full scale", positive=True, when=_WAV),
+    Field("waves.scale", "float", 70.0, "-", "the model's Froude scale 1:scale (CyberShip II: 1:70 of a supply "
+          "vessel): Hs / scale and Tp / sqrt(scale) at model scale", positive=True, when=_WAV),
+    Field("waves.direction", "float", 0.0, "rad", "beta, the direction the waves travel toward (earth frame, from "
+          "the x axis)", when=_WAV),
+    Field("waves.peak_enhancement", "float", 3.3, "-", "gamma of the JONSWAP spectrum, 1 to 7", positive=True,
+          when=_WAV),
+    Field("waves.gain", "vec3", None, "N/m, N/m, N m/m", "[K_X, K_Y, K_N]: the first-order loads per metre of "
+          "wave elevation (surge at cos chi, sway at sin chi, yaw at sin 2 chi; chi = beta - psi)", when=_WAV,
+          default_doc="[m w_p^2, m w_p^2, 0] (Froude-Krylov of a long wave)"),
+    Field("waves.drift_coefficient", "float", 1.0, "-", "C of the mean drift 1/2 rho g C L_p A^2 (the reflection "
+          "coefficient squared: 1, a wall, is the upper bound)", nonnegative=True, when=_WAV),
     Field("sensors.eta_sigma", "vec3", (0.0, 0.0, 0.0), "m, m, rad",
           "standard deviation of the noise on each vessel's measurement of its own eta (every control step)"),
     Field("sensors.nu_sigma", "vec3", (0.0, 0.0, 0.0), "m/s, m/s, rad/s",
@@ -312,6 +330,7 @@ class Scenario:
     controller: ControllerSpec
     disturbance: Section
     current: Section = field(default_factory=lambda: Section("none", {}))  # [current]: the ocean current
+    waves: Section = field(default_factory=lambda: Section("none", {}))  # [waves]: the sea state
     sensors: dict = field(default_factory=lambda: {"eta_sigma": np.zeros(3), "nu_sigma": np.zeros(3)})
     links: dict = field(default_factory=lambda: {"delay": 0.0, "drop_probability": 0.0, "drop_burst": None,
                                                  "eta_sigma": np.zeros(3), "nu_sigma": np.zeros(3)})
@@ -440,6 +459,9 @@ def _assemble(values: dict, problems: list[str], source, default_name) -> Scenar
     if segments and len(segments[0][1]) == 5 and not thrusters:
         problems.append('controller.segments[0].command: commands drive thrusters; set fleet.actuators = "thrusters" '
                         "(or give tau)")
+    gamma = v.get("waves.peak_enhancement")
+    if gamma is not None and not 1.0 <= gamma <= 7.0:
+        problems.append(f"waves.peak_enhancement: JONSWAP's gamma is between 1 and 7, got {gamma!r}")
     if thrusters and v["physics.actuation"] == "callback":
         problems.append('physics.actuation: "callback" applies an ideal tau; thrusters are MuJoCo actuators (use '
                         '"actuators")')
@@ -492,6 +514,7 @@ def _assemble(values: dict, problems: list[str], source, default_name) -> Scenar
         controller=_controller(v),
         disturbance=section("disturbance"),
         current=section("current"),
+        waves=section("waves"),
         sensors={k: np.asarray(v[f"sensors.{k}"], float) for k in ("eta_sigma", "nu_sigma")},
         links={k: (np.asarray(v[f"links.{k}"], float) if k.endswith("sigma") else
                    None if v[f"links.{k}"] is None else float(v[f"links.{k}"]))
