@@ -23,8 +23,8 @@ class OpenLoop:
     def __init__(self, segments: Sequence[tuple[float, Sequence[float]]]):
         self._starts = np.array([float(s) for s, _ in segments])
         width = len(segments[0][1]) if len(segments) else 3
-        if width not in (3, 5):
-            raise ValueError("a segment gives tau (3 values) or thruster commands (5 values)")
+        if width not in (3, 5) or any(len(values) != width for _, values in segments):
+            raise ValueError("every segment gives tau (3 values), or every segment gives thruster commands (5 values)")
         self.commands = "actuators" if width == 5 else "tau"
         self._taus = np.array([np.asarray(tau, dtype=float) for _, tau in segments]).reshape(len(segments), width)
         if np.any(np.diff(self._starts) <= 0):

@@ -10,10 +10,10 @@ For each vessel, from the actual propeller speeds n and the relative surge speed
    ahead, where CyberShip II's lift curve peaks below the 35-degree limit). A rudder whose propeller pushes backward
    (T < 0) is asked for no lift.
 2. **f.** ``wls`` (the default): min ||B f - tau||^2 + lambda ||f||^2 over the box, lambda = :data:`REGULARISATION`
-   (N^-2 against N^2: it picks the least-force f among the exact ones without moving tau measurably). Solved by a
-   compiled primal active-set method (:func:`box_least_squares`, batched over vessels: about 1 us a vessel), tested
-   against scipy's ``lsq_linear`` (bounded-variable least squares) to 1e-9 N; ``lsq_linear`` itself costs about
-   0.5 ms a call, 96 000 calls in a paper run. ``pseudo_inverse`` (the baseline): f = B^+ tau, clipped to the box.
+   (it picks the least-force f among the exact ones, moving tau by about 1e-8). Solved by a compiled primal
+   active-set method (:func:`box_least_squares`, batched over vessels: 5 us a period for 8 vessels), tested against
+   scipy's ``lsq_linear`` (bounded-variable least squares): the same cost to 1e-12, f to 1e-5 N (measured 4e-7 N,
+   where the cost is nearly flat); ``lsq_linear`` itself costs about 0.3 ms a call, and a paper run has 96 000. ``pseudo_inverse`` (the baseline): f = B^+ tau, clipped to the box.
 3. **The commands**, by inverting the maps at u_r: n from T on its forward or reverse branch, n3 from T3, delta from
    L at the inflow of step 1 (:func:`commands`).
 
@@ -29,7 +29,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from harness.params import CYBERSHIP2_THRUSTERS, ThrusterParameters
-from harness.thrusters import allocation_matrix
+from harness.thrusters import allocation_matrix, numbers
+from harness.thrusters_compiled import (DELTA_MAX, N3_MAX, N_MAX, T3_NN, TM_NN, TM_NU, TP_NN, TP_NU, inflow,
+                                        lift_coefficients, propeller, surge_relative)
 
 try:
     from numba import njit
@@ -152,41 +154,24 @@ def box_least_squares(H, Hinv, g, lb, ub, x):
     return failed
 
 
-#: The numbers the compiled allocation reads, in this order (:class:`harness.params.ThrusterParameters`).
-NUMBERS = ("Tp_nn", "Tp_nu", "Tm_nn", "Tm_nu", "T3_nn", "k_u", "rho", "propeller_diameter", "L_d_ahead", "L_dd_ahead",
-           "L_d_astern", "L_dd_astern", "n_max", "n3_max", "delta_max")
-
-
-@njit(cache=True)
-def _thrust(n, u_r, p):
-    """The main propeller's map (harness.thrusters.propeller_thrust), for one n and u_r."""
-    if n >= max(0.0, p[1] * u_r / p[0]):
-        return p[0] * abs(n) * n - p[1] * abs(n) * u_r
-    if n <= min(0.0, p[3] * u_r / p[2]):
-        return p[2] * abs(n) * n - p[3] * abs(n) * u_r
-    return 0.0
-
-
 @njit(cache=True)
 def allocate(p, peaks, B, H, Hinv, pinv, wls, tau, actual, eta, nu, vc, u_r, command, f, error, saturated, lb, ub,
              u_rud):
     """The whole allocation of one period for N vessels (the module docstring's steps 1-3), in place: u_r (N,),
     command, f (N, 5), error (N,), saturated (N,) out; lb, ub (N, 5) and u_rud (N, 2) scratch, left holding the box
     and the rudders' inflow. u_r = u - (R(psi)^T V_c)_x from eta, nu (N, 3) and the current's V_c (2,). p:
-    :data:`NUMBERS`; peaks: c_max ahead and astern. Returns the rows that did not converge."""
+    :func:`harness.thrusters.numbers`; peaks: c_max ahead and astern. Returns the rows that did not converge."""
     N = len(u_r)
     g = np.empty((N, 5))
     for i in range(N):
-        u_r[i] = nu[i, 0] - (np.cos(eta[i, 2]) * vc[0] + np.sin(eta[i, 2]) * vc[1])
+        u_r[i] = surge_relative(eta[i, 2], nu[i, 0], vc[0], vc[1])
         u = u_r[i]
-        lb[i, 0] = lb[i, 1] = _thrust(-p[12], u, p)
-        ub[i, 0] = ub[i, 1] = _thrust(p[12], u, p)
-        lb[i, 2], ub[i, 2] = -p[4] * p[13] ** 2, p[4] * p[13] ** 2
+        lb[i, 0] = lb[i, 1] = propeller(-p[N_MAX], u, p)
+        ub[i, 0] = ub[i, 1] = propeller(p[N_MAX], u, p)
+        lb[i, 2], ub[i, 2] = -p[T3_NN] * p[N3_MAX] ** 2, p[T3_NN] * p[N3_MAX] ** 2
         for k in range(2):
-            T = _thrust(actual[i, k], u, p)
-            w = u
-            if u >= 0.0:
-                w = u + p[5] * (np.sqrt(max(0.0, 8.0 * T / (np.pi * p[6] * p[7] ** 2) + u * u)) - u)
+            T = propeller(actual[i, k], u, p)
+            w = inflow(T, u, p)
             u_rud[i, k] = w
             peak = 0.0 if T < 0.0 else (peaks[0] if w >= 0.0 else peaks[1]) * w * w
             lb[i, 3 + k], ub[i, 3 + k] = -peak, peak
@@ -218,24 +203,24 @@ def allocate(p, peaks, B, H, Hinv, pinv, wls, tau, actual, eta, nu, vc, u_r, com
                 sat = True
         saturated[i] = sat
         u = u_r[i]
-        for k in range(2):  # n from T, on the branch of T's sign
+        for k in range(2):  # n from T, on the branch of T's sign (the propeller map inverted)
             T = f[i, k]
             if T > 0.0:
-                n = (p[1] * u + np.sqrt((p[1] * u) ** 2 + 4.0 * p[0] * T)) / (2.0 * p[0])
+                n = (p[TP_NU] * u + np.sqrt((p[TP_NU] * u) ** 2 + 4.0 * p[TP_NN] * T)) / (2.0 * p[TP_NN])
             elif T < 0.0:
-                n = (p[3] * u - np.sqrt((p[3] * u) ** 2 - 4.0 * p[2] * T)) / (2.0 * p[2])
+                n = (p[TM_NU] * u - np.sqrt((p[TM_NU] * u) ** 2 - 4.0 * p[TM_NN] * T)) / (2.0 * p[TM_NN])
             else:
                 n = 0.0
-            command[i, k] = min(max(n, -p[12]), p[12])
-        n3 = np.sqrt(abs(f[i, 2]) / p[4])
-        command[i, 2] = min(n3, p[13]) * (1.0 if f[i, 2] >= 0.0 else -1.0)
-        for k in range(2):  # delta from L at the inflow of the bounds
+            command[i, k] = min(max(n, -p[N_MAX]), p[N_MAX])
+        n3 = np.sqrt(abs(f[i, 2]) / p[T3_NN])
+        command[i, 2] = min(n3, p[N3_MAX]) * (1.0 if f[i, 2] >= 0.0 else -1.0)
+        for k in range(2):  # delta from L at the inflow of the bounds (the lift map inverted)
             w = u_rud[i, k]
             q = abs(w) * w
-            L_d, L_dd = (p[8], p[9]) if w >= 0.0 else (p[10], p[11])
+            L_d, L_dd = lift_coefficients(w, p)
             c = f[i, 3 + k] / q if q != 0.0 else 0.0
             mag = (L_d - np.sqrt(max(0.0, L_d * L_d - 4.0 * L_dd * abs(c)))) / (2.0 * L_dd)
-            command[i, 3 + k] = min(mag, p[14]) * (1.0 if c >= 0.0 else -1.0)
+            command[i, 3 + k] = min(mag, p[DELTA_MAX]) * (1.0 if c >= 0.0 else -1.0)
     return failed
 
 
@@ -269,7 +254,7 @@ class Allocator:
         self._out: Allocation | None = None
         self._pinv = np.linalg.pinv(self.B)
         p = params
-        self._p = np.array([getattr(p, name) for name in NUMBERS], dtype=float)
+        self._p = numbers(p)
         self._peaks = np.array([_peak_lift(p.L_d_ahead, p.L_dd_ahead, p.delta_max),
                                 _peak_lift(p.L_d_astern, p.L_dd_astern, p.delta_max)])
 

@@ -92,8 +92,8 @@ class InformationStructureCheck:
 
     def _probe(self, snapshot, obs: Observations, tau: np.ndarray, k: int, random_state) -> None:
         n = obs.n
-        if tau.shape != (n, 3):
-            return  # the harness reports a malformed tau itself
+        if tau.ndim != 2 or tau.shape[0] != n or tau.shape[1] not in (3, 5):
+            return  # the harness reports a malformed tau (or malformed thruster commands) itself
         self.checked_steps.append(obs.t)
         self._random_state = random_state
         for i in range(n):

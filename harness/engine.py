@@ -232,7 +232,7 @@ def _save_run(out: Path, run, outcome: dict) -> None:
         tmp.write_text(run.text)
     write_json_atomic(folder / "summary.json", outcome["summary"])
     a = outcome["trajectory"]
-    Trajectory(a["t"], a["eta"], a["nu"], a["tau"], a.get("q0")).save(folder / "trajectory.npz")
+    Trajectory(**a).save(folder / "trajectory.npz")
     if "recording" in outcome:
         _save_recording(folder, outcome["recording"])
 

@@ -232,6 +232,7 @@ class FleetEnv:
             self._allocator = Allocator(thruster_parameters(sc), sc.fleet.thrusters["allocation"])
             self._allocation_error = np.full((self.n_control + 1, n), np.nan)  # NaN: a period given commands
             self._allocation_saturated = 0
+            self._allocation_unconverged = 0
             self._allocated = 0
         self._row = 0
         self._k = 0
@@ -278,6 +279,7 @@ class FleetEnv:
             command = allocation.command
             self._allocation_error[k] = allocation.error
             self._allocation_saturated += int(allocation.saturated.sum())
+            self._allocation_unconverged += self._allocator.failed
             self._allocated += self.n
         final = k == self.n_control
         recorded = self._row < len(self._record_steps) and self._record_steps[self._row] == k
@@ -371,14 +373,17 @@ class FleetEnv:
         }
 
     def _thruster_metrics(self) -> dict:
-        """The allocation's record (summary.json ``metrics.thrusters``): the method, the error ||B f - tau|| of
-        every allocated vessel and period (N and N m in one norm) as mean, median, 95th percentile and maximum, the
+        """The allocation's record (summary.json ``metrics.thrusters``): the method, the vessel-periods allocated (the
+        final time's included) and those whose active set did not converge (kept feasible; expected 0), the error
+        ||B f - tau|| of every allocated vessel and period (N and N m in one norm) as mean, median, 95th percentile
+        and maximum, the
         saturated fraction (periods whose allocation without limits would cross one), and each actuator's largest
         actual |n| or |delta|."""
         errors = self._allocation_error[:self._k + 1]
         errors = errors[np.isfinite(errors)]
         traj = self.trajectory()
         out = {"allocation": self._allocator.method, "allocated": int(self._allocated),
+               "unconverged": int(self._allocation_unconverged),
                "allocation_error": None, "saturated_fraction": None,
                "max_abs_actuator": (np.abs(traj.actuator).max(axis=(0, 1)).tolist() if len(traj.t) else None)}
         if len(errors):

@@ -52,8 +52,6 @@ THR, ACT, THR_N, NACT, THR_P = 26, 27, 28, 29, 30  # thrusters: the actuator tab
 WAV_PTR, WAV_S, WAV_P = 31, 32, 33  # waves: samples (S, N, 2) of [y, w_p z] and S; [K_X, K_Y, K_N, beta, drift
 #  gain, length, beam, k_p] (harness.waves.Waves)
 WAV_PERIOD = 4  # float slot: the waves' sampling period
-THRUSTER_NUMBERS = ("Tp_nn", "Tp_nu", "Tm_nn", "Tm_nu", "T3_nn", "k_u", "rho", "propeller_diameter", "L_d_ahead",
-                    "L_dd_ahead", "L_d_astern", "L_dd_astern")  # the order of the THR_P array
 KINDS = {"none": 0, "constant": 1, "sinusoidal": 2, "gauss_markov": 3}
 
 
@@ -265,7 +263,9 @@ def native_handler(model, data, hydro) -> object | None:
         table[ours, 2] = model.actuator_actadr[ours]
         front = forces.slot_of >= 3  # a rudder's propeller: slot - 3
         table[front, 3] = forces._act[forces.vessel_of[front], forces.slot_of[front] - 3]
-        numbers = np.array([getattr(forces.params, name) for name in THRUSTER_NUMBERS], dtype=np.float64)
+        from harness.thrusters import numbers as thruster_numbers
+
+        numbers = thruster_numbers(forces.params)  # harness.thrusters.NUMBERS
         keep += [table, numbers]
         row[THR], row[THR_P] = table.ctypes.data, numbers.ctypes.data
         row[ACT], row[THR_N], row[NACT] = data.act.ctypes.data, model.nu, model.na

@@ -19,6 +19,7 @@ from numba.core import cgutils
 from numba.extending import intrinsic
 
 from harness.hydrodynamics import CONTACT_CAPACITY
+from harness.thrusters_compiled import T3_NN, inflow, lift, propeller, surge_relative
 from harness.native import (CCOUNT, CLOG, COEF, CON_DIST, CON_G1, CON_G2, CON_OFF, CON_SIZE, CUR_PERIOD, CUR_PTR, CUR_S, CUR_X, CUR_Y,
                             DA, DB, DC,
                             DD, DK, DKIND, DOF, D_PTR, MAX_SIMS, MBUF, MPOS, N, NCON_OFF, NF, NI, PERIOD, PSI,
@@ -290,16 +291,6 @@ def passive(m, d):
 
 
 @njit(cache=True, fastmath=False)
-def _propeller(n, u_r, p):
-    """harness.thrusters.propeller_thrust, p = THRUSTER_NUMBERS."""
-    if n >= max(0.0, p[1] * u_r / p[0]):
-        return p[0] * abs(n) * n - p[1] * abs(n) * u_r
-    if n <= min(0.0, p[3] * u_r / p[2]):
-        return p[2] * abs(n) * n - p[3] * abs(n) * u_r
-    return 0.0
-
-
-@njit(cache=True, fastmath=False)
 def thrust(m, d, a):
     """The force (N) of actuator ``a`` of the mjData at address d: harness.thrusters.ThrusterForces, compiled."""
     ireg = carray(as_pointer(_slot(0)), (MAX_SIMS, NI), np.int64)
@@ -317,23 +308,18 @@ def thrust(m, d, a):
     psi_idx = carray(as_pointer(ireg[e, PSI]), (n,), np.int64)
     dof = carray(as_pointer(ireg[e, DOF]), (n, 3), np.int64)
     act = carray(as_pointer(ireg[e, ACT]), (ireg[e, NACT],), np.float64)
-    p = carray(as_pointer(ireg[e, THR_P]), (12,), np.float64)
+    p = carray(as_pointer(ireg[e, THR_P]), (15,), np.float64)  # harness.thrusters.NUMBERS
     t = carray(as_pointer(d + ireg[e, TIME_OFF]), (1,), np.float64)[0]
     vcx, vcy, acx, acy = _current(ireg, freg, e, t)
     psi = qpos[psi_idx[i]]
-    u_r = np.cos(psi) * (qvel[dof[i, 0]] - vcx) + np.sin(psi) * (qvel[dof[i, 1]] - vcy)
+    u = np.cos(psi) * qvel[dof[i, 0]] + np.sin(psi) * qvel[dof[i, 1]]  # eq. (1): u = (R^T eta_dot)_x
+    u_r = surge_relative(psi, u, vcx, vcy)
     x = act[table[a, 2]]
     if k <= 1:
-        return _propeller(x, u_r, p)
+        return propeller(x, u_r, p)
     if k == 2:
-        return p[4] * abs(x) * x
-    u_rud = u_r
-    if u_r >= 0.0:
-        T = _propeller(act[table[a, 3]], u_r, p)
-        u_rud = u_r + p[5] * (np.sqrt(max(0.0, 8.0 * T / (np.pi * p[6] * p[7] ** 2) + u_r * u_r)) - u_r)
-    if u_rud >= 0.0:
-        return (p[8] * x - p[9] * abs(x) * x) * abs(u_rud) * u_rud
-    return (p[10] * x - p[11] * abs(x) * x) * abs(u_rud) * u_rud
+        return p[T3_NN] * abs(x) * x
+    return lift(x, inflow(propeller(act[table[a, 3]], u_r, p), u_r, p), p)
 
 
 @cfunc(types.float64(types.intp, types.intp, types.int32), cache=True)

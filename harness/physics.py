@@ -120,7 +120,7 @@ class Simulation:
         from harness.waves import make_waves
 
         self.waves = make_waves(scenario.waves.kind, scenario.waves.params, vessel=self.params, n=scenario.fleet.n,
-                                period=ph.timestep, duration=scenario.duration, seed=scenario.seed)
+                                duration=scenario.duration, seed=scenario.seed)
         self.hydrodynamics = hydrodynamics.Hydrodynamics(self.model, self.index, self.params, self.disturbance,
                                                          current=self.current, waves=self.waves)
         self.hydrodynamics.apply_tau = self.index.actuator is None and self.index.thruster is None
@@ -183,7 +183,11 @@ class Simulation:
 
     def apply(self, tau: np.ndarray) -> None:
         """Set the body-frame forces tau (N, 3) = [X, Y, N] (held until changed): on the motors, or, for a fleet built
-        without motors (``physics.actuation = "callback"``), in the buffer the hydrodynamics callback applies."""
+        without motors (``physics.actuation = "callback"``), in the buffer the hydrodynamics callback applies. A
+        fleet on thrusters takes commands instead (:meth:`command`; tau is allocated by :class:`harness.env.FleetEnv`)."""
+        if self.thrusters is not None:
+            raise RuntimeError("this fleet is on thrusters (fleet.actuators = \"thrusters\"): it takes commands "
+                               "(Simulation.command), and FleetEnv allocates tau to them")
         if self.index.actuator is None:
             self.hydrodynamics.tau[:] = tau  # in place: the native callback holds this buffer's address
         elif self._ctrl_in_order:  # the motors are ctrl 0 .. 3N - 1 in vessel order: one contiguous copy
@@ -216,13 +220,11 @@ class Simulation:
     def relative_surge(self, eta: np.ndarray | None = None, nu: np.ndarray | None = None) -> np.ndarray:
         """(N,): u_r, each vessel's surge speed relative to the water now, m/s (from the state now, or from its
         ``eta`` and ``nu`` (N, 3) when the caller has them: u_r = u - (R(psi)^T V_c)_x)."""
+        from harness.thrusters import relative_surge
+
         if eta is None or nu is None:
             eta, nu, _ = self.state()
-        if self.current is None:
-            return nu[:, 0].copy()
-        vc = self.current.velocity(self.data.time)
-        psi = eta[:, 2]
-        return nu[:, 0] - (np.cos(psi) * vc[0] + np.sin(psi) * vc[1])
+        return relative_surge(eta[:, 2], nu[:, 0], None if self.current is None else self.current.velocity(self.data.time))
 
     def step(self, n: int = 1) -> None:
         """Advance ``n`` physics steps, with the hydrodynamics callback installed."""
@@ -263,11 +265,14 @@ class Simulation:
 
         x = [qpos, qvel] = [eta, eta_dot] of every vessel, in MuJoCo's coordinates (eta_dot = R(psi) nu, eq. (1));
         u = the motors' ctrl, the body-frame tau = [X, Y, N] of every vessel. A is (6N, 6N) and B (6N, 3N); with
-        ``physics.actuation = "callback"`` the fleet has no motors and B has no columns.
+        ``physics.actuation = "callback"`` the fleet has no motors and B has no columns. On thrusters x also holds
+        their activations (the actual n and delta, after the velocities: A is (11N, 11N)) and u their commands
+        (B is (11N, 5N)).
 
         How: MuJoCo's finite differences (``mjd_transitionFD``, which does not difference RK4) of one semi-implicit
-        Euler step of length h, v+ = v + h a(x, u), q+ = q + h v+; so da/dx = (dv+/dx - [0 I]) / h and
-        da/du = (dv+/du) / h, and A = [[0, I], [da/dq, da/dv]], B = [[0], [da/du]]. The integrator is set back, and
+        Euler step of length h, v+ = v + h a(x, u), q+ = q + h v+ (and act+ = act + h act_dot); so da/dx =
+        (dv+/dx - [0 I 0]) / h and da/du = (dv+/du) / h, and A = [[0, I, 0], [da/dq, da/dv, da/dact],
+        [dact_dot/dx]], B = [[0], [da/du], [dact_dot/du]]. The integrator is set back, and
         the state, time and derived quantities are left as they were, and so is the run's contact log.
         """
         m, d = self.model, self.data
@@ -284,8 +289,10 @@ class Simulation:
             self.hydrodynamics.contact_count[0] = pending  # the perturbed states' contacts are not the run's
         h = m.opt.timestep
         A, B = np.zeros((nx, nx)), np.zeros((nx, m.nu))
-        A[:nv, nv:] = np.eye(nv)
-        A[nv:] = (Ad[nv:] - np.hstack([np.zeros((nv, nv)), np.eye(nv)])) / h
+        A[:nv, nv:2 * nv] = np.eye(nv)
+        shift = np.zeros((nx - nv, nx))  # the identity part of the step's v+ and act+
+        shift[:, nv:] = np.eye(nx - nv)
+        A[nv:] = (Ad[nv:] - shift) / h
         B[nv:] = Bd[nv:] / h
         return A, B
 

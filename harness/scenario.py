@@ -244,6 +244,9 @@ FIELDS: tuple[Field, ...] = (
           default_doc="[m w_p^2, m w_p^2, 0] (Froude-Krylov of a long wave)"),
     Field("waves.drift_coefficient", "float", 1.0, "-", "C of the mean drift 1/2 rho g C L_p A^2 (the reflection "
           "coefficient squared: 1, a wall, is the upper bound)", nonnegative=True, when=_WAV),
+    Field("waves.period", "float", 0.01, "s", "sampling period of the wave elevation (linear between samples, the "
+          "same sea at every physics timestep); a multiple of physics.timestep, at most a twentieth of the "
+          "model-scale peak period", positive=True, when=_WAV),
     Field("sensors.eta_sigma", "vec3", (0.0, 0.0, 0.0), "m, m, rad",
           "standard deviation of the noise on each vessel's measurement of its own eta (every control step)"),
     Field("sensors.nu_sigma", "vec3", (0.0, 0.0, 0.0), "m/s, m/s, rad/s",
@@ -365,6 +368,9 @@ class Scenario:
             if "period" in self.current.params:
                 problems += check_multiple(self.current.params["period"], timestep, "current.period",
                                            "physics.timestep")
+            if "period" in self.waves.params:
+                problems += check_multiple(self.waves.params["period"], timestep, "waves.period",
+                                           "physics.timestep")
         if problems:
             raise ScenarioError(problems, self.source)
         return dataclasses.replace(self, physics=dataclasses.replace(self.physics, timestep=float(timestep)))
@@ -426,6 +432,13 @@ def _assemble(values: dict, problems: list[str], source, default_name) -> Scenar
         problems += check_multiple(v["disturbance.period"], timestep, "disturbance.period", "physics.timestep")
     if "current.period" in v:
         problems += check_multiple(v["current.period"], timestep, "current.period", "physics.timestep")
+    if "waves.period" in v:
+        problems += check_multiple(v["waves.period"], timestep, "waves.period", "physics.timestep")
+        tp, scale = v.get("waves.peak_period"), v.get("waves.scale")
+        model_tp = tp / math.sqrt(scale) if isinstance(tp, float) and isinstance(scale, float) else math.inf
+        if v["waves.period"] > model_tp / 20.0:
+            problems.append(f"waves.period: at most a twentieth of the model-scale peak period Tp / sqrt(scale) = "
+                            f"{model_tp:.4g} s, so that the waves are resolved; got {v['waves.period']!r}")
     if v.get("links.delay"):
         problems += check_multiple(v["links.delay"], control_period, "links.delay", "physics.control_period")
     p_drop, burst = v.get("links.drop_probability", 0.0), v.get("links.drop_burst")

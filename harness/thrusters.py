@@ -77,14 +77,23 @@ def forces(command_state, u_r, p: ThrusterParameters = CYBERSHIP2_THRUSTERS) -> 
     return np.stack([T1, T2, T3, L1, L2], axis=1)
 
 
-def relative_surge(psi, eta_dot, current_velocity=None) -> np.ndarray:
-    """u_r (N,) = (R(psi)^T (eta_dot - [V_c, 0]))_x, the surge speed relative to the water, m/s (eq. (1) with the
-    current's earth-frame velocity V_c, m/s; still water when None)."""
-    psi, eta_dot = np.asarray(psi, float), np.asarray(eta_dot, float)
-    vx, vy = eta_dot[..., 0], eta_dot[..., 1]
-    if current_velocity is not None:
-        vx, vy = vx - current_velocity[0], vy - current_velocity[1]
-    return np.cos(psi) * vx + np.sin(psi) * vy
+#: The numbers the compiled maps read (:mod:`harness.thrusters_compiled`), in this order (:func:`numbers`).
+NUMBERS = ("Tp_nn", "Tp_nu", "Tm_nn", "Tm_nu", "T3_nn", "k_u", "rho", "propeller_diameter", "L_d_ahead", "L_dd_ahead",
+           "L_d_astern", "L_dd_astern", "n_max", "n3_max", "delta_max")
+
+
+def numbers(p: ThrusterParameters = CYBERSHIP2_THRUSTERS) -> np.ndarray:
+    """The :data:`NUMBERS` of a table, as the compiled maps take them."""
+    return np.array([getattr(p, name) for name in NUMBERS], dtype=np.float64)
+
+
+def relative_surge(psi, u, current_velocity=None) -> np.ndarray:
+    """u_r = u - (R(psi)^T [V_c, 0])_x, the surge speed relative to the water (m/s), of the body-frame surge speed u
+    (m/s) at heading psi in a current of earth-frame velocity V_c (m/s; still water when None)."""
+    psi, u = np.asarray(psi, float), np.asarray(u, float)
+    if current_velocity is None:
+        return u.copy()
+    return u - (np.cos(psi) * current_velocity[0] + np.sin(psi) * current_velocity[1])
 
 
 class ThrusterForces:
@@ -112,5 +121,7 @@ class ThrusterForces:
         if i < 0:
             return 0.0
         vc = None if self.current is None else self.current.velocity(d.time)
-        u_r = relative_surge(d.qpos[self._psi[i]], d.qvel[self._dof[i, :2]], vc)
+        psi = d.qpos[self._psi[i]]
+        xd, yd = d.qvel[self._dof[i, 0]], d.qvel[self._dof[i, 1]]
+        u_r = relative_surge(psi, np.cos(psi) * xd + np.sin(psi) * yd, vc)  # eq. (1): u = (R^T eta_dot)_x
         return float(forces(d.act[self._act[i]][None], np.array([u_r]), self.params)[0, self.slot_of[actuator]])

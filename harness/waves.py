@@ -12,9 +12,10 @@ h(s) = K_w s / (s^2 + 2 lambda w_p s + w_p^2) driven by white noise, with lambda
 shape by nonlinear least squares (scipy's ``least_squares``, on Fossen's Pyy(w) = 4 (lambda w_p sigma)^2 w^2 /
 ((w_p^2 - w^2)^2 + 4 (lambda w_p w)^2), sigma^2 = max S) and K_w set so that the variance of y is the spectrum's
 m0 = Hs_m^2 / 16 (:class:`SeaState`). It is sampled exactly (the discrete-time equivalent, Van Loan's method, with
-scipy's ``expm``) every physics timestep from the stationary distribution, independently for each vessel (the
-fleet spans several wavelengths: 1.8 m at the default sea state's model-scale peak), from PCG64([seed, 3]), and
-linearly interpolated between samples.
+scipy's ``expm``) every ``period`` s (10 ms by default, whatever the physics timestep, so that a finer timestep sees
+the same sea) from the stationary distribution, independently for each vessel (the fleet spans several
+wavelengths: 0.56 m at a full-scale Tp of 5 s, 1.8 m at 9 s), from PCG64([seed, 3]), and linearly interpolated
+between samples.
 
 **The loads.** With chi = beta - psi the angle of the waves' direction of travel beta (earth frame) from the bow:
 
@@ -23,7 +24,7 @@ linearly interpolated between samples.
   volume, rho g k_p V with k_p = w_p^2 / g and rho V = m) and K_N = 0 (no yaw moment is estimated). G(chi) =
   sinc(k_p L cos(chi) / 2) sinc(k_p B sin(chi) / 2), sinc(x) = sin(x) / x, is the Froude-Krylov pressure of a
   wave of the peak wave number averaged over the waterplane of a box L x B: a hull longer than the waves feels
-  little of them (k_p L / 2 = 7 at the default model-scale Tp of 0.6 s in following seas: G = 0.09);
+  little of them (k_p L / 2 = 7 at a model-scale Tp of 0.6 s in following seas: G = 0.10);
 * second order, a slowly varying mean drift along beta (earth frame): F_d = 1/2 rho g C L_p(chi) A(t)^2, with
   A(t)^2 = y^2 + (y_dot / w_p)^2 the squared envelope of the narrow-band y (Newman's approximation of the slowly
   varying drift by the wave groups; w_p z, z the integral of y, stands for y_dot / w_p, which white noise does not
@@ -31,7 +32,9 @@ linearly interpolated between samples.
   (``drift_coefficient``) Longuet-Higgins' reflection coefficient squared (1: a wall, which reflects all of a short
   wave). Its mean is 1/2 rho g C L_p 2 m0.
 
-Not modelled: the waves' direction spreading, their phase across the fleet (each vessel has its own realisation),
+Not modelled: the encounter frequency (each vessel's realisation is taken at a fixed point: a vessel at 0.3 m/s
+against a phase speed of 0.93 m/s at Tp_m = 0.6 s would meet the waves +-30 % faster or slower in head or following
+seas), the waves' direction spreading, their phase across the fleet (each vessel has its own realisation),
 wave-frequency motion of the hull in heave, roll and pitch (the body is planar), the waves' effect on the
 propellers and rudders, radiation and diffraction beyond the gains, and the coupling of the drift with the current.
 """
@@ -192,7 +195,7 @@ def default_gain(sea: SeaState, mass: float) -> np.ndarray:
     return np.array([k, k, 0.0])
 
 
-def make_waves(kind: str, params: dict, *, vessel, n: int, period: float, duration: float, seed: int):
+def make_waves(kind: str, params: dict, *, vessel, n: int, duration: float, seed: int):
     """The waves of a validated ``[waves]`` table (None without waves). ``vessel`` is the truth model's
     :class:`harness.params.VesselParameters` (its mass, length and beam)."""
     if kind == "none":
@@ -204,4 +207,4 @@ def make_waves(kind: str, params: dict, *, vessel, n: int, period: float, durati
     gain = params.get("gain")
     return Waves(sea, direction=params["direction"], gain=default_gain(sea, vessel.m) if gain is None else gain,
                  drift_coefficient=params["drift_coefficient"], length=vessel.length, beam=vessel.beam, n=n,
-                 period=period, duration=duration, seed=seed)
+                 period=params["period"], duration=duration, seed=seed)

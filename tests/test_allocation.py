@@ -109,3 +109,20 @@ def test_the_pseudo_inverse_baseline():
 def test_an_unknown_method_is_refused():
     with pytest.raises(ValueError, match="pseudo_inverse"):
         Allocator(method="qp")
+
+
+def test_the_relative_surge_speed_is_computed_from_the_state_and_the_current():
+    """What FleetEnv passes (eta, nu and the current's velocity) gives the allocation of u_r = u - (R^T V_c)_x."""
+    rng = np.random.default_rng(5)
+    n = 20
+    eta = np.column_stack([rng.normal(size=(n, 2)), rng.uniform(-np.pi, np.pi, n)])
+    nu = rng.normal(0.0, 0.4, (n, 3))
+    vc = np.array([0.12, -0.07])
+    tau, actual, _ = random_cases(n, seed=6)
+    u_r = nu[:, 0] - (np.cos(eta[:, 2]) * vc[0] + np.sin(eta[:, 2]) * vc[1])
+    a = Allocator()(tau, actual, eta=eta, nu=nu, current=vc)
+    got = (a.u_r.copy(), a.command.copy(), a.forces.copy())
+    b = Allocator()(tau, actual, u_r)
+    np.testing.assert_allclose(got[0], u_r, atol=1e-15)
+    np.testing.assert_allclose(got[1], b.command, atol=1e-12)
+    np.testing.assert_allclose(got[2], b.forces, atol=1e-12)

@@ -47,9 +47,12 @@ def test_bow_thrust_rudder_inflow_and_lift():
 def test_the_allocation_matrix_is_the_issues_b():
     B = np.array([[1, 1, 0, 0, 0], [0, 0, 1, 1, 1], [0.078, -0.078, 0.466, -0.549, -0.549]], float)
     np.testing.assert_allclose(thrusters.allocation_matrix(), B, rtol=0, atol=1e-15)
-    f = thrusters.forces([[20.0, 10.0, 30.0, 0.2, -0.1]], [0.3])
-    assert f.shape == (1, 5)
-    assert f[0, 3] == pytest.approx(thrusters.rudder_lift(0.2, thrusters.rudder_inflow(f[0, 0], 0.3)), abs=0)
+    from tests.reference import issue_forces
+
+    f = thrusters.forces([[20.0, 10.0, 30.0, 0.2, -0.1], [-25.0, 5.0, -40.0, -0.4, 0.5]], [0.3, -0.2])
+    assert f.shape == (2, 5)
+    np.testing.assert_allclose(f[0], issue_forces([20.0, 10.0, 30.0, 0.2, -0.1], 0.3), rtol=1e-14, atol=1e-15)
+    np.testing.assert_allclose(f[1], issue_forces([-25.0, 5.0, -40.0, -0.4, 0.5], -0.2), rtol=1e-14, atol=1e-15)
     tau = thrusters.allocation_matrix() @ f[0]
     assert tau[0] == pytest.approx(f[0, 0] + f[0, 1]) and tau[2] == pytest.approx(
         0.078 * (f[0, 0] - f[0, 1]) + 0.466 * f[0, 2] - 0.549 * (f[0, 3] + f[0, 4]))
@@ -235,10 +238,55 @@ def test_a_closed_loop_on_thrusters_reports_its_allocation():
 
     result = execute(load(bundled_scenarios()["slow_thrusters_current"]).with_duration(10.0))
     m = result.metrics["thrusters"]
-    assert m["allocation"] == "wls" and m["allocated"] == 8 * 1001
+    assert m["allocation"] == "wls" and m["allocated"] == 8 * 1001 and m["unconverged"] == 0
     err = m["allocation_error"]
-    assert 0.0 <= err["median"] <= err["p95"] <= err["max"] and 0.0 <= m["saturated_fraction"] <= 1.0
+    # this tau is within the ship's reach (README: median 2.9e-9, max 2.6e-7 over 60 s): met to the regularisation
+    assert err["median"] < 1e-7 and err["max"] < 1e-5 and m["saturated_fraction"] < 0.05
     tr = result.trajectory
     assert tr.command.shape == tr.actuator.shape == tr.thrust.shape == (101, 8, 5)
     assert np.all(np.abs(tr.actuator) <= np.array([P.n_max, P.n_max, P.n3_max, P.delta_max, P.delta_max]) + 1e-9)
     assert result.verdicts["no_collision"].passed and result.verdicts["connectivity"].passed
+
+
+def test_a_thruster_fleet_refuses_tau_and_linearises_with_its_lags():
+    """Simulation.apply(tau) is refused on thrusters (FleetEnv allocates); linearise() covers the activations: their
+    rows are the lags, d(act_dot)/d(act) = -1/T and d(act_dot)/d(ctrl) = 1/T, and a propeller's actual n moves surge."""
+    from harness.physics import Simulation
+
+    sim = Simulation(thruster_scenario([(0.0, [20.0, 20.0, 0.0, 0.0, 0.0])], 1.0, propeller_time_constant=0.4,
+                                       rudder_time_constant=0.2))
+    try:
+        with pytest.raises(RuntimeError, match="thrusters"):
+            sim.apply(np.zeros((1, 3)))
+        sim.command(np.array([[20.0, 20.0, 10.0, 0.0, 0.0]]))  # rudders amidships: no lift to depend on n
+        sim.step(50)
+        A, B = sim.linearise()
+        nv, na = sim.model.nv, sim.model.na
+        assert A.shape == (2 * nv + na, 2 * nv + na) and B.shape == (2 * nv + na, 5)
+        lags = np.array([0.4, 0.4, 0.4, 0.2, 0.2])
+        np.testing.assert_allclose(np.diag(A[2 * nv:, 2 * nv:]), -1.0 / lags, rtol=1e-6)
+        np.testing.assert_allclose(np.diag(B[2 * nv:]), 1.0 / lags, rtol=1e-6)
+        # d(eta_ddot)/d(n1) = R(psi) M^-1 [1, 0, 0.078] dT/dn1, dT/dn = 2 Tp_nn n - Tp_nu u_r (the forward branch)
+        from harness.params import CYBERSHIP2
+        from tests.reference import rotation
+
+        n1, u_r, psi = sim.actuator_state()[0, 0], sim.relative_surge()[0], sim.eta()[0, 2]
+        dT = 2 * P.Tp_nn * n1 - P.Tp_nu * u_r
+        expected = rotation(psi) @ np.linalg.solve(CYBERSHIP2.mass_matrix, [1.0, 0.0, 0.078]) * dT
+        np.testing.assert_allclose(A[nv:nv + 3, 2 * nv], expected, rtol=1e-5, atol=1e-9)
+    finally:
+        sim.close()
+
+
+def test_a_campaign_run_folder_keeps_the_thrusters_record(tmp_path):
+    from types import SimpleNamespace
+
+    from harness.engine import _save_run
+    from harness.runner import execute
+
+    result = execute(thruster_scenario([(0.0, [20.0, 20.0, 0.0, 0.0, 0.0])], 0.5))
+    _save_run(tmp_path, SimpleNamespace(id="r1", text="name = 'x'\n"),
+              {"summary": result.summary(), "trajectory": result.trajectory.arrays()})
+    with np.load(tmp_path / "runs" / "r1" / "trajectory.npz") as npz:
+        assert {"command", "actuator", "thrust"} <= set(npz.files)
+        np.testing.assert_array_equal(npz["actuator"], result.trajectory.actuator)

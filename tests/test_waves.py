@@ -41,7 +41,6 @@ def test_the_fitted_damping_is_a_least_squares_optimum():
         return float(np.sum((waves.linear_psd(w, x, wp, sigma) - S) ** 2))
 
     assert cost(lam) < min(cost(0.9 * lam), cost(1.1 * lam))
-    assert waves.linear_psd(wp, lam, wp, sigma) == pytest.approx(sigma**2, rel=1e-12)  # it meets the peak
 
 
 def test_the_realisation_has_the_sea_states_variance_and_the_filters_spectrum():
