@@ -136,6 +136,9 @@ class Step:
     contact_points: np.ndarray  # (K, 2) m, where MuJoCo's last evaluation (an integrator stage) found hull contacts
     recorded: bool  # a sample of trajectory.npz (every physics.record_period, and the final time)
     final: bool  # the final time: the physics does not advance after it
+    actuator: np.ndarray | None = None  # (N, 5) thrusters' actual n1, n2, n3 (rev/s), delta1, delta2 (rad); recorded
+    #                                     steps of a fleet on thrusters only
+    thrust: np.ndarray | None = None  # (N, 5) their forces T1, T2, T3, L1, L2 (N), the same steps
 
 
 _NO_POINTS = np.zeros((0, 2))
@@ -283,15 +286,17 @@ class FleetEnv:
             self._allocated += self.n
         final = k == self.n_control
         recorded = self._row < len(self._record_steps) and self._record_steps[self._row] == k
-        step = Step(k, t, self._eta, self._nu, tau, self._tstate, self._points, recorded, final)
+        actual = thrust = None
+        if thrusters and recorded:  # the actuators' record (the trajectory's, and the recording's)
+            actual, thrust = sim.actuator_state(), sim.thruster_forces()
+        step = Step(k, t, self._eta, self._nu, tau, self._tstate, self._points, recorded, final, actual, thrust)
         if recorded:
             tr, row = self._traj, self._row
             tr.t[row], tr.eta[row], tr.nu[row], tr.tau[row] = t, self._eta, self._nu, tau
             if tr.q0 is not None:
                 tr.q0[row] = self._tstate.q0
             if thrusters:
-                tr.command[row], tr.actuator[row], tr.thrust[row] = (command, sim.actuator_state(),
-                                                                    sim.thruster_forces())
+                tr.command[row], tr.actuator[row], tr.thrust[row] = command, actual, thrust
             self._row += 1
         clock = time.perf_counter
         timing = self.timing

@@ -10,6 +10,9 @@ Entities (vessels numbered from 1, as in the paper):
 * ``map/links``: the initial communication links G, coloured from green (short) to red (||q_ij|| = R);
 * ``map/contacts``: MuJoCo hull contacts;
 * ``tau/<i>/X|Y|N``: the tau applied;
+* on thrusters (``fleet.actuators = "thrusters"``): ``thrusters/n/<i>/n1|n2|n3`` (rev/s) and
+  ``thrusters/delta/<i>/delta1|delta2`` (rad), the actuators' actual values, and ``thrusters/force/<i>/T1|T2|T3|L1|L2``
+  (N), their forces;
 * ``verdicts/<name>``: each verdict's margin as the judge (:class:`harness.verdicts.Monitor`) has it at that time,
   judged on every control step and sampled at the record period: the last sample is ``summary.json``'s margin;
 * ``controller/...``: **the controller's own diagnostics** (:class:`controllers.base.Diagnostics`), when it offers
@@ -53,7 +56,7 @@ def circle(radius: float, n: int = 48) -> np.ndarray:
 
 def blueprint():
     """The default layout: the map (Figs. 4-5) beside the verdict margins, the controller's own potentials (Fig. 6),
-    and tabs for tau, ||W_hat|| and alpha."""
+    and tabs for tau, ||W_hat||, alpha and (on thrusters) the actuators."""
     import rerun.blueprint as rrb
 
     own = "/controller/potentials"
@@ -70,6 +73,9 @@ def blueprint():
                     rrb.TimeSeriesView(origin="/tau", name="tau"),
                     rrb.TimeSeriesView(origin="/controller/W_norm", name="||W_hat|| (the controller's own)"),
                     rrb.TimeSeriesView(origin="/controller/alpha", name="alpha (the controller's own)"),
+                    rrb.TimeSeriesView(origin="/thrusters/n", name="thrusters: actual n (rev/s)"),
+                    rrb.TimeSeriesView(origin="/thrusters/delta", name="rudders: actual delta (rad)"),
+                    rrb.TimeSeriesView(origin="/thrusters/force", name="thrusters and rudders: forces f (N)"),
                 ),
                 row_shares=[2, 2, 2, 2],
             ),
@@ -142,12 +148,14 @@ class Recorder:
         self.scenario = scenario
         self.g_edges = np.asarray(g_edges, dtype=int).reshape(-1, 2)
 
-    def sample(self, t, eta, nu, tau, q0, margins: dict, diagnostics: dict, contacts) -> None:
+    def sample(self, t, eta, nu, tau, q0, margins: dict, diagnostics: dict, contacts, *, actuators=None) -> None:
         """One recorded step: the state, the tau applied, the judge's margins so far (:meth:`Monitor.margins`), the
-        controller's checked diagnostics (:func:`diagnostics_of`) and the contact points (K, 2)."""
+        controller's checked diagnostics (:func:`diagnostics_of`), the contact points (K, 2) and, on thrusters,
+        (actual, forces), each (N, 5)."""
         self.rows.append({
             "t": float(t), "eta": eta.copy(), "tau": tau.copy(), "q0": None if q0 is None else np.array(q0, float),
             "margins": dict(margins), "diagnostics": diagnostics, "contacts": np.array(contacts, float).reshape(-1, 2),
+            "actuators": None if actuators is None else (np.array(actuators[0], float), np.array(actuators[1], float)),
         })
 
     def finish(self, verdicts: dict, t_end: float | None = None) -> None:
@@ -187,6 +195,9 @@ class Recorder:
         out = {"t": t, "eta": np.array([r["eta"] for r in rows]), "tau": np.array([r["tau"] for r in rows])}
         if rows and rows[0]["q0"] is not None:
             out["q0"] = np.array([r["q0"] for r in rows])
+        if rows and rows[0].get("actuators") is not None:
+            out["actuator"] = np.array([r["actuators"][0] for r in rows])
+            out["thrust"] = np.array([r["actuators"][1] for r in rows])
         names = list(dict.fromkeys(k for r in rows for k in r["margins"]))
         out["margins"] = {k: np.array([r["margins"].get(k, np.nan) for r in rows], float) for k in names}
         offered = {k for r in rows for k in r["diagnostics"]}
@@ -247,6 +258,14 @@ class Recorder:
             rec.log(f"{base}/trail", rr.LineStrips2D.from_fields(colors=col, radii=0.02), static=True)
             for k, axis in enumerate("XYN"):
                 series(f"tau/{i + 1}/{axis}", tau[:, i, k], col, f"tau_{axis} {i + 1}")
+        if "actuator" in a:  # the thrusters: actual n and delta, and their forces
+            names = (("n", "n1"), ("n", "n2"), ("n", "n3"), ("delta", "delta1"), ("delta", "delta2"))
+            for i in range(n):
+                col = vessel_colour(i)
+                for k, (group, name) in enumerate(names):
+                    series(f"thrusters/{group}/{i + 1}/{name}", a["actuator"][:, i, k], col, f"{name} {i + 1}")
+                for k, name in enumerate(("T1", "T2", "T3", "L1", "L2")):
+                    series(f"thrusters/force/{i + 1}/{name}", a["thrust"][:, i, k], col, f"{name} {i + 1}")
         if len(self.g_edges) and R is not None:
             q = eta[:, :, :2]
             ends = np.stack([q[:, self.g_edges[:, 0]], q[:, self.g_edges[:, 1]]], axis=2)  # (T, K, 2, 2)

@@ -95,7 +95,8 @@ class NullRecorder:
 
     def start(self, scenario: Scenario, g_edges: np.ndarray) -> None: ...
 
-    def sample(self, t: float, eta, nu, tau, q0, margins: dict, diagnostics: dict, contacts: np.ndarray) -> None: ...
+    def sample(self, t: float, eta, nu, tau, q0, margins: dict, diagnostics: dict, contacts: np.ndarray, *,
+               actuators=None) -> None: ...
 
     def finish(self, verdicts: dict, t_end: float) -> None: ...
 
@@ -116,7 +117,8 @@ class _RecorderFeed:
 
         self.recorder.sample(step.t, step.eta, step.nu, step.tau, None if step.target is None else step.target.q0,
                              self.monitor.margins(), diagnostics_of(self.controller, len(step.eta)),
-                             step.contact_points)
+                             step.contact_points,
+                             actuators=None if step.actuator is None else (step.actuator, step.thrust))
 
 
 def execute(scenario: Scenario, controller=None, *, params: VesselParameters | None = None, recorder=None,

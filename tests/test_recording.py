@@ -197,3 +197,21 @@ def test_a_run_stopped_by_a_fault_ends_every_margin_series_at_summarys(tmp_path)
         expected = -math.inf if verdict["margin"] == "-inf" else verdict["margin"]
         assert np.array(margins)[-1, 0] == expected, name
         assert t[-1] == pytest.approx(2.05, abs=1e-9)
+
+
+def test_a_thruster_run_records_its_actuators(tmp_path):
+    """On thrusters the recording holds the actuators' actual values and forces, read back equal to the trajectory's
+    (which the thruster tests check against the independent integration)."""
+    from tests.test_thrusters import thruster_scenario
+
+    path = tmp_path / "recording.rrd"
+    result = runner.execute(thruster_scenario(duration=3.0), recorder=Recorder(path))
+    tr = result.trajectory
+    t, n2 = _columns(path, "/thrusters/n/1/n2")
+    np.testing.assert_allclose(t, tr.t, atol=1e-9)
+    np.testing.assert_array_equal(np.array(n2)[:, 0], tr.actuator[:, 0, 1])
+    _, delta1 = _columns(path, "/thrusters/delta/1/delta1")
+    np.testing.assert_array_equal(np.array(delta1)[:, 0], tr.actuator[:, 0, 3])
+    _, lift = _columns(path, "/thrusters/force/1/L1")
+    np.testing.assert_array_equal(np.array(lift)[:, 0], tr.thrust[:, 0, 3])
+    assert np.abs(tr.thrust[-1, 0, 3]) > 0.01  # rudder 1 over, in the slipstream: it lifts
