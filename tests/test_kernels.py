@@ -95,13 +95,15 @@ os.environ["MUJOCO_GL"] = "disable"
 from harness import runner
 from harness.scenario import load
 from harness.resources import bundled_scenarios
-from harness import native_kernel, kernels
+from harness import native_kernel, kernels, allocation, thrusters_compiled
 from controllers import region_tracking_kernel
 result = runner.execute(load(bundled_scenarios()["paper_2014"]).with_duration(0.05))
+ship = runner.execute(load(bundled_scenarios()["slow_thrusters_waves"]).with_duration(0.05))  # thrusters and waves
+assert ship.metrics["hydrodynamics_backend"] == "native"
 KERNELS = (kernels.observe_edges, kernels.measure_step, kernels.fleet_state, kernels.all_finite, kernels.any_nonzero,
-           region_tracking_kernel.step, native_kernel.compiled_layout)
+           region_tracking_kernel.step, native_kernel.compiled_layout, allocation.allocate)
 print(json.dumps({"backend": result.metrics["hydrodynamics_backend"],
-                  "callback_hits": native_kernel.passive.cache_hits,
+                  "callback_hits": native_kernel.passive.cache_hits + native_kernel.actuator_bias.cache_hits,
                   "hits": {f.__name__: sum(f.stats.cache_hits.values()) for f in KERNELS},
                   "misses": {f.__name__: sum(f.stats.cache_misses.values()) for f in KERNELS}}))
 """
@@ -109,7 +111,8 @@ print(json.dumps({"backend": result.metrics["hydrodynamics_backend"],
 
 def test_a_second_process_loads_every_kernel_from_numbas_disk_cache(tmp_path):
     """The first process with an empty cache compiles (misses); the second loads everything (hits, no misses). The
-    callback's cached object holds its body (``apply``), so the callback's own hit covers both."""
+    callbacks' cached objects hold their bodies (``apply``, ``thrust`` and the maps they call), so the callbacks' own
+    hits cover them; the allocation's is counted itself (its active set inside it)."""
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"))
 
     def probe():
@@ -120,5 +123,5 @@ def test_a_second_process_loads_every_kernel_from_numbas_disk_cache(tmp_path):
     first, second = probe(), probe()
     assert first["backend"] == second["backend"] == "native"
     assert first["callback_hits"] == 0 and all(v >= 1 for v in first["misses"].values()), first
-    assert second["callback_hits"] == 1, second
+    assert second["callback_hits"] == 2, second  # the passive callback and the thrusters' actuator bias
     assert all(v >= 1 for v in second["hits"].values()) and not any(second["misses"].values()), second
