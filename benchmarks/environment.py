@@ -27,13 +27,29 @@ CURRENTS = {
 }
 
 
+def best_times(scenarios: dict, repeat: int, must_pass) -> dict:
+    """The best wall time of each scenario over ``repeat`` interleaved rounds, after a 5 s warm-up run of each
+    (numba compiles the callbacks' kernels for their layouts once); ``must_pass(name)`` says which must pass."""
+    from harness import runner
+
+    for scenario in scenarios.values():
+        runner.execute(scenario.with_duration(5.0))
+    best = {name: float("inf") for name in scenarios}
+    for _ in range(repeat):
+        for name, scenario in scenarios.items():
+            start = time.perf_counter()
+            result = runner.execute(scenario)
+            best[name] = min(best[name], time.perf_counter() - start)
+            assert result.passed or not must_pass(name), name
+    return best
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
     import tomllib
 
-    from harness import runner
     from harness.resources import bundled_scenarios
     from harness.scenario import parse
 
@@ -44,14 +60,7 @@ def main() -> None:
         if current is not None:
             document["current"] = current
         scenarios[name] = parse(document)
-        runner.execute(scenarios[name].with_duration(5.0))  # warm: compile the callback's kernel for this layout
-    best = {name: float("inf") for name in CURRENTS}
-    for _ in range(args.repeat):
-        for name, scenario in scenarios.items():
-            start = time.perf_counter()
-            result = runner.execute(scenario)
-            best[name] = min(best[name], time.perf_counter() - start)
-            assert result.passed or name != "still water"
+    best = best_times(scenarios, args.repeat, lambda name: name == "still water")
     for name in CURRENTS:
         print(f"paper_2014 (120 s, no recording), {name}: {best[name]:.2f} s, "
               f"{best[name] / best['still water']:.3f}x still water (goal <= 1.3x)")
@@ -61,15 +70,7 @@ def main() -> None:
     waves = tomllib.loads(bundled_scenarios()["slow_thrusters_waves"].read_text())
     pair = {"ideal actuators, still water": parse(ideal), "thrusters, current": parse(thrusters),
             "thrusters, current and waves": parse(waves)}
-    for scenario in pair.values():
-        runner.execute(scenario.with_duration(5.0))
-    best = {name: float("inf") for name in pair}
-    for _ in range(args.repeat):
-        for name, scenario in pair.items():
-            start = time.perf_counter()
-            result = runner.execute(scenario)
-            best[name] = min(best[name], time.perf_counter() - start)
-            assert result.passed, name
+    best = best_times(pair, args.repeat, lambda name: True)
     base_time = best["ideal actuators, still water"]
     for name in pair:
         print(f"{pair[name].name} (8 vessels, 60 s, no recording), {name}: {best[name]:.2f} s, "
