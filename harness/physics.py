@@ -134,6 +134,9 @@ class Simulation:
             self.hydrodynamics.thruster_forces = self.thrusters
             self._bias = hydrodynamics.dispatch_bias
             self._thr_act = self.model.actuator_actadr[self.index.thruster]  # (N, 5)
+            from harness.thrusters import numbers
+
+            self._thr_numbers = numbers(self.thrusters.params)
             ids = self.index.thruster.ravel()
             in_order = (np.array_equal(ids, np.arange(self.model.nu))
                         and np.array_equal(self._thr_act.ravel(), np.arange(self.model.na)))
@@ -212,10 +215,12 @@ class Simulation:
 
     def thruster_forces(self) -> np.ndarray:
         """(N, 5): f = [T1, T2, T3, L1, L2] (N) at the state now (the maps of :meth:`actuator_state` at
-        :meth:`relative_surge`; MuJoCo's ``actuator_force`` holds those of its last integrator stage)."""
-        from harness.thrusters import forces
+        :meth:`relative_surge`, compiled: :func:`harness.thrusters_compiled.forces`; MuJoCo's ``actuator_force``
+        holds those of its last integrator stage)."""
+        from harness.thrusters_compiled import forces
 
-        return forces(self.actuator_state(), self.relative_surge(), self.thrusters.params)
+        actual = self.actuator_state()
+        return forces(actual, self.relative_surge(), self._thr_numbers, np.empty_like(actual))
 
     def relative_surge(self, eta: np.ndarray | None = None, nu: np.ndarray | None = None) -> np.ndarray:
         """(N,): u_r, each vessel's surge speed relative to the water now, m/s (from the state now, or from its

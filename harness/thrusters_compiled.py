@@ -54,3 +54,17 @@ def lift(delta, u_rud, p):
 def surge_relative(psi, u, vx, vy):
     """harness.thrusters.relative_surge: u - (R(psi)^T [V_c, 0])_x."""
     return u - (np.cos(psi) * vx + np.sin(psi) * vy)
+
+
+@njit(cache=True)
+def forces(actual, u_r, p, out):
+    """harness.thrusters.forces, into out (N, 5): f = [T1, T2, T3, L1, L2] of the actual [n1, n2, n3, delta1,
+    delta2] (N, 5) at u_r (N,)."""
+    for i in range(len(u_r)):
+        u = u_r[i]
+        T1, T2 = propeller(actual[i, 0], u, p), propeller(actual[i, 1], u, p)
+        out[i, 0], out[i, 1] = T1, T2
+        out[i, 2] = p[T3_NN] * abs(actual[i, 2]) * actual[i, 2]
+        out[i, 3] = lift(actual[i, 3], inflow(T1, u, p), p)
+        out[i, 4] = lift(actual[i, 4], inflow(T2, u, p), p)
+    return out

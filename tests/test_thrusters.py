@@ -290,3 +290,16 @@ def test_a_campaign_run_folder_keeps_the_thrusters_record(tmp_path):
     with np.load(tmp_path / "runs" / "r1" / "trajectory.npz") as npz:
         assert {"command", "actuator", "thrust"} <= set(npz.files)
         np.testing.assert_array_equal(npz["actuator"], result.trajectory.actuator)
+
+
+def test_the_compiled_maps_are_the_numpy_ones():
+    """harness.thrusters_compiled.forces (what the recorded thrust and the native callback use) against the numpy
+    reference over every branch: ahead, astern, the dead band, both inflows."""
+    from harness.thrusters_compiled import forces
+
+    rng = np.random.default_rng(9)
+    actual = rng.uniform(-1.0, 1.0, (2000, 5)) * np.array([P.n_max, P.n_max, P.n3_max, P.delta_max, P.delta_max])
+    actual[:200, :2] = rng.uniform(-2.0, 0.2, (200, 2))  # near and in the dead band
+    u_r = rng.uniform(-0.8, 1.2, 2000)
+    np.testing.assert_allclose(forces(actual, u_r, thrusters.numbers(P), np.empty((2000, 5))),
+                               thrusters.forces(actual, u_r), rtol=1e-13, atol=1e-15)
