@@ -230,9 +230,8 @@ class FleetEnv:
         self._allocator = None
         if thrusters:
             from harness.allocation import Allocator
-            from harness.physics import thruster_parameters
 
-            self._allocator = Allocator(thruster_parameters(sc), sc.fleet.thrusters["allocation"])
+            self._allocator = Allocator(self._sim.thrusters.params, sc.fleet.thrusters["allocation"])
             self._allocation_error = np.full((self.n_control + 1, n), np.nan)  # NaN: a period given commands
             self._allocation_saturated = 0
             self._allocation_unconverged = 0
@@ -266,10 +265,16 @@ class FleetEnv:
             self.stop(Fault("non_finite_tau", t, (bad + 1).tolist(), "the controller returned NaN or inf"))
             return self._obs
         sim = self._sim
-        command = None
+        final = k == self.n_control
+        recorded = self._row < len(self._record_steps) and self._record_steps[self._row] == k
+        command = actual = thrust = None
+        if thrusters:  # the actuators now: for the allocation, and for the record and direct commands
+            actual = sim.actuator_state()
+            if commands or recorded:
+                thrust = sim.thruster_forces(actual)
         if commands:  # the actuators, commanded directly; tau is what they give now
             command = tau
-            tau = sim.thruster_forces() @ self._allocator.B.T
+            tau = thrust @ self._allocator.B.T
         limits = self.scenario.fleet.thrust_limits
         if limits is not None and not commands:
             clipped = np.clip(tau, -limits, limits)
@@ -277,18 +282,15 @@ class FleetEnv:
             tau = clipped
         if thrusters and not commands:
             current = sim.current
-            allocation = self._allocator(tau, sim.actuator_state(), eta=self._eta, nu=self._nu,
+            allocation = self._allocator(tau, actual, eta=self._eta, nu=self._nu,
                                          current=None if current is None else current.velocity(t))
             command = allocation.command
             self._allocation_error[k] = allocation.error
             self._allocation_saturated += int(allocation.saturated.sum())
             self._allocation_unconverged += self._allocator.failed
             self._allocated += self.n
-        final = k == self.n_control
-        recorded = self._row < len(self._record_steps) and self._record_steps[self._row] == k
-        actual = thrust = None
-        if thrusters and recorded:  # the actuators' record (the trajectory's, and the recording's)
-            actual, thrust = sim.actuator_state(), sim.thruster_forces()
+        if not recorded:  # the Step carries the actuators' record on recorded steps only
+            actual = thrust = None
         step = Step(k, t, self._eta, self._nu, tau, self._tstate, self._points, recorded, final, actual, thrust)
         if recorded:
             tr, row = self._traj, self._row

@@ -213,13 +213,14 @@ class Simulation:
             return self._thr_views[1].copy()
         return self.data.act[self._thr_act]
 
-    def thruster_forces(self) -> np.ndarray:
+    def thruster_forces(self, actual: np.ndarray | None = None) -> np.ndarray:
         """(N, 5): f = [T1, T2, T3, L1, L2] (N) at the state now (the maps of :meth:`actuator_state` at
         :meth:`relative_surge`, compiled: :func:`harness.thrusters_compiled.forces`; MuJoCo's ``actuator_force``
-        holds those of its last integrator stage)."""
+        holds those of its last integrator stage). ``actual`` is :meth:`actuator_state` when the caller has it."""
         from harness.thrusters_compiled import forces
 
-        actual = self.actuator_state()
+        if actual is None:
+            actual = self.actuator_state()
         return forces(actual, self.relative_surge(), self._thr_numbers, np.empty_like(actual))
 
     def relative_surge(self, eta: np.ndarray | None = None, nu: np.ndarray | None = None) -> np.ndarray:
