@@ -38,7 +38,7 @@ high = 1.1
 
 LOOP = """
 import sys, time
-from harness import engine
+from harness.campaigns import engine
 from harness.resources import bundled_scenarios
 text = bundled_scenarios()["paper_2014"].read_text()
 engine.run_text(text)  # warm: numba's cache loaded, the model built once
@@ -59,7 +59,7 @@ def plain(runs: int, processes: int) -> float:
 
 def rate(runs: int, workers: int) -> tuple[float, float]:
     """(runs per minute between the first and the last finished run, wall time of the whole campaign in s)."""
-    from harness import campaign, engine
+    from harness.campaigns import campaign, engine
 
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "c.toml"

@@ -17,10 +17,10 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import numpy as np  # noqa: E402
 
-from harness.registry import make_controller  # noqa: E402
-from harness.neighbours import InformationStructure  # noqa: E402
-from harness.scenario import parse  # noqa: E402
-from harness.target import target_of  # noqa: E402
+from harness.scenarios.registry import make_controller  # noqa: E402
+from harness.loop.neighbours import InformationStructure  # noqa: E402
+from harness.scenarios.scenario import parse  # noqa: E402
+from harness.scenarios.target import target_of  # noqa: E402
 
 
 def lattice_scenario(n: int, spacing: float = 2.0):

@@ -30,7 +30,7 @@ CURRENTS = {
 def best_times(scenarios: dict, repeat: int, must_pass) -> dict:
     """The best wall time of each scenario over ``repeat`` interleaved rounds, after a 5 s warm-up run of each
     (numba compiles the callbacks' kernels for their layouts once); ``must_pass(name)`` says which must pass."""
-    from harness import runner
+    from harness.loop import runner
 
     for scenario in scenarios.values():
         runner.execute(scenario.with_duration(5.0))
@@ -51,7 +51,7 @@ def main() -> None:
     import tomllib
 
     from harness.resources import bundled_scenarios
-    from harness.scenario import parse
+    from harness.scenarios.scenario import parse
 
     base = tomllib.loads(bundled_scenarios()["paper_2014"].read_text())
     scenarios = {}

@@ -28,7 +28,7 @@ def main() -> None:
     ap.add_argument("--reps", type=int, default=10)
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args()
-    from harness import campaign, engine, falsify
+    from harness.campaigns import campaign, engine, falsify
 
     rows = []
     with engine.connect(args.workers) as client:

@@ -17,8 +17,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from harness import physics  # noqa: E402
-from harness.scenario import parse  # noqa: E402
+from harness.truth import physics  # noqa: E402
+from harness.scenarios.scenario import parse  # noqa: E402
 
 
 def lattice(n: int, spacing: float = 2.5) -> list[list[float]]:

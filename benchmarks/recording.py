@@ -14,10 +14,10 @@ from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from harness import runner  # noqa: E402
-from harness.recording import Recorder  # noqa: E402
+from harness.loop import runner  # noqa: E402
+from harness.outputs.recording import Recorder  # noqa: E402
 from harness.resources import bundled_scenarios  # noqa: E402
-from harness.scenario import load  # noqa: E402
+from harness.scenarios.scenario import load  # noqa: E402
 
 
 def main() -> None:

@@ -47,10 +47,10 @@ def _timed(cmd, env=None) -> float:
 
 
 def paper_slope():
-    from harness import runner
-    from harness.recording import Recorder
+    from harness.loop import runner
+    from harness.outputs.recording import Recorder
     from harness.resources import bundled_scenarios
-    from harness.scenario import load
+    from harness.scenarios.scenario import load
 
     scenario = load(bundled_scenarios()["paper_2014"])
     runner.execute(scenario.with_duration(0.1))  # compile or load the kernels first
@@ -79,9 +79,9 @@ def open_loop_ratio():
     import mujoco
     import numpy as np
 
-    from harness import runner
-    from harness.physics import Simulation
-    from harness.scenario import parse
+    from harness.loop import runner
+    from harness.truth.physics import Simulation
+    from harness.scenarios.scenario import parse
 
     eta = [[2.5 * (i % 3), 2.5 * (i // 3), 0.0] for i in range(8)]
     doc = {"duration": 20.0, "physics": {"timestep": 0.001, "integrator": "Euler", "control_period": 0.01},
@@ -106,9 +106,9 @@ def open_loop_ratio():
 
 
 def lattice_1024():
-    from harness import runner
+    from harness.loop import runner
     from harness.resources import bundled_scenarios
-    from harness.scenario import load
+    from harness.scenarios.scenario import load
 
     start = time.perf_counter()
     big = load(bundled_scenarios()["lattice"], vessels=1024).with_duration(10.0)

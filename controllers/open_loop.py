@@ -46,5 +46,5 @@ class OpenLoop:
 
 
 def open_loop(context, *, segments) -> OpenLoop:
-    """Factory of kind ``open_loop`` (see :mod:`harness.registry`): the same segments for every vessel."""
+    """Factory of kind ``open_loop`` (see :mod:`harness.scenarios.registry`): the same segments for every vessel."""
     return OpenLoop(segments)

@@ -253,7 +253,7 @@ def _kernel():
 _KERNEL = None
 
 
-# --- factories (registered as the kinds region_tracking and backstepping, see harness.registry) -----------------
+# --- factories (registered as the kinds region_tracking and backstepping, see harness.scenarios.registry) -----------------
 
 #: Keywords of the factories that shape the potentials (eqs. (8)-(10)); the rest are :class:`Gains`.
 POTENTIAL_KEYWORDS = ("heading_gain", "region_smoothing", "collision_gain", "connectivity_gain")

@@ -22,8 +22,8 @@ class InputError(Exception):
 
 
 def _parser() -> argparse.ArgumentParser:
-    from harness.engine import RECORD_MODES
-    from harness.falsify import OPTIMIZERS
+    from harness.campaigns.engine import RECORD_MODES
+    from harness.campaigns.falsify import OPTIMIZERS
 
     parser = argparse.ArgumentParser(
         prog="cybership-harness",
@@ -119,7 +119,7 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _check_steps() -> int:
-    from harness.conformance import DEFAULT_STEPS
+    from harness.loop.conformance import DEFAULT_STEPS
 
     return DEFAULT_STEPS
 
@@ -157,8 +157,8 @@ def _output_dir(out: Path | None, name: str, overwrite: bool) -> Path:
 
 
 def _cmd_run(args) -> int:
-    from harness import scenario as scenario_mod
-    from harness.scenario import BUNDLED_KINDS
+    from harness.scenarios import scenario as scenario_mod
+    from harness.scenarios.scenario import BUNDLED_KINDS
 
     if args.check_steps is not None and args.check_steps < 1:
         raise InputError(f"--check-steps: expected an integer >= 1, got {args.check_steps}")
@@ -170,7 +170,7 @@ def _cmd_run(args) -> int:
     if args.seed is not None:
         scenario = scenario.with_seed(args.seed)
 
-    from harness import registry
+    from harness.scenarios import registry
 
     made = registry.make_controller(scenario)  # before anything is written: a bad controller is bad input
     _check_junit(args.junit, args.out)
@@ -178,10 +178,10 @@ def _cmd_run(args) -> int:
     for line in scenario.warnings:  # they do not stop the run; summary.json keeps them too
         print(f"warning: {scenario.source}: {line}", file=sys.stderr)
 
-    from harness import runner
+    from harness.loop import runner
     from harness.files import atomic_path, write_json_atomic
-    from harness.progress import Progress
-    from harness.verdicts import table
+    from harness.outputs.progress import Progress
+    from harness.judge.verdicts import table
 
     origin = f" ({made.distribution} {made.version})" if made.distribution and made.kind not in BUNDLED_KINDS else ""
     name = made.kind if made.kind != registry.PYTHON else made.factory
@@ -189,7 +189,7 @@ def _cmd_run(args) -> int:
           f"controller {name}{origin}, disturbance {scenario.disturbance.kind}")
     recorder = None
     if not args.no_recording or args.spawn:
-        from harness.recording import Recorder
+        from harness.outputs.recording import Recorder
 
         recorder = Recorder(None if args.no_recording else out / "recording.rrd", spawn=args.spawn)
     steps = None
@@ -222,7 +222,7 @@ def _cmd_run(args) -> int:
     written = [f"{out}/{w}" for w in ["trajectory.npz", "summary.json", "timing.json"]
                + ([] if args.no_recording else ["recording.rrd"])]
     if args.junit is not None:
-        from harness import junit
+        from harness.outputs import junit
 
         args.junit.parent.mkdir(parents=True, exist_ok=True)
         junit.write(args.junit, scenario.name, junit.run_cases(scenario.name, result.summary(), wall))
@@ -244,7 +244,7 @@ def _scenario_copy(scenario, controller: str | None = None, folder: Path | None 
 
     import tomli_w
 
-    from harness.scenario import with_controller, with_vessels
+    from harness.scenarios.scenario import with_controller, with_vessels
 
     text = Path(scenario.source).read_text(encoding="utf-8")
     document = tomllib.loads(text)
@@ -303,7 +303,7 @@ def _replace_table(text: str, name: str, replacement: str) -> str:
 
 
 def _cmd_controllers(args) -> int:
-    from harness.registry import PYTHON, registered
+    from harness.scenarios.registry import PYTHON, registered
 
     rows = registered()
     width = max([len(r["kind"]) for r in rows] + [len(PYTHON)])
@@ -315,7 +315,7 @@ def _cmd_controllers(args) -> int:
 
 
 def _cmd_plot(args) -> int:
-    from harness.plots import PlotError, plot_run
+    from harness.outputs.plots import PlotError, plot_run
 
     try:
         written = plot_run(args.run_dir)
@@ -328,7 +328,7 @@ def _cmd_plot(args) -> int:
 
 def _cmd_scenarios(args) -> int:
     from harness.resources import bundled_scenarios
-    from harness.scenario import ScenarioError, load
+    from harness.scenarios.scenario import ScenarioError, load
 
     for name, path in bundled_scenarios().items():
         try:
@@ -340,14 +340,14 @@ def _cmd_scenarios(args) -> int:
 
 
 def _cmd_fields(args) -> int:
-    from harness.scenario import fields_markdown
+    from harness.scenarios.scenario import fields_markdown
 
     print(fields_markdown())
     return EXIT_OK
 
 
 def _cmd_models(args) -> int:
-    from harness.fleet import generated_models, write_models
+    from harness.truth.fleet import generated_models, write_models
     from harness.resources import models_dir
 
     if args.write:
@@ -363,8 +363,8 @@ def _cmd_models(args) -> int:
 
 
 def _cmd_convergence(args) -> int:
-    from harness import convergence
-    from harness import scenario as scenario_mod
+    from harness.campaigns import convergence
+    from harness.scenarios import scenario as scenario_mod
 
     reference = convergence.REFERENCE if args.reference is None else args.reference
     tolerance = convergence.TOLERANCE if args.tolerance is None else args.tolerance
@@ -423,9 +423,9 @@ def _check_controllers(spec, controllers=(None,)) -> None:
     bad input (one line, exit 2), not a campaign of failed runs."""
     import tomllib
 
-    from harness import registry
-    from harness.campaign import make_run, samples
-    from harness.scenario import parse
+    from harness.scenarios import registry
+    from harness.campaigns.campaign import make_run, samples
+    from harness.scenarios.scenario import parse
 
     rows = samples(spec) if spec.runs else [{}]
     for controller in controllers:
@@ -443,9 +443,9 @@ def _campaign_args(args) -> None:
 
 
 def _run_campaign(args, spec, controllers=None) -> dict:
-    from harness import engine
-    from harness.progress import CampaignProgress
-    from harness.runner import sigint_flag
+    from harness.campaigns import engine
+    from harness.outputs.progress import CampaignProgress
+    from harness.loop.runner import sigint_flag
 
     _make_out(args.out)
     try:
@@ -489,7 +489,7 @@ def _campaign_junit(path: Path | None, out: Path, suite: str) -> None:
 
     import pyarrow.parquet as pq
 
-    from harness import junit
+    from harness.outputs import junit
 
     cases = []
     for row in pq.read_table(out / "results.parquet").to_pylist():
@@ -502,7 +502,7 @@ def _campaign_junit(path: Path | None, out: Path, suite: str) -> None:
 
 
 def _cmd_campaign(args) -> int:
-    from harness import campaign as campaign_mod
+    from harness.campaigns import campaign as campaign_mod
 
     _campaign_args(args)
     spec = campaign_mod.load(args.file)
@@ -517,8 +517,8 @@ def _cmd_campaign(args) -> int:
 
 
 def _cmd_compare(args) -> int:
-    from harness import campaign as campaign_mod
-    from harness.scenario import with_controller
+    from harness.campaigns import campaign as campaign_mod
+    from harness.scenarios.scenario import with_controller
 
     _campaign_args(args)
     controllers = list(dict.fromkeys(args.controller))
@@ -544,9 +544,9 @@ def _cmd_compare(args) -> int:
 
 
 def _cmd_falsify(args) -> int:
-    from harness import campaign as campaign_mod
-    from harness import falsify
-    from harness.runner import sigint_flag
+    from harness.campaigns import campaign as campaign_mod
+    from harness.campaigns import falsify
+    from harness.loop.runner import sigint_flag
 
     _cluster_args(args)
     budget = falsify.DEFAULT_BUDGET if args.budget is None else args.budget
@@ -564,12 +564,12 @@ def _cmd_falsify(args) -> int:
     falsify.check(spec)
     _check_controllers(spec)
     _make_out(out)
-    from harness.campaign import dimensions
+    from harness.campaigns.campaign import dimensions
 
     dims = dimensions(spec)
     print(f"falsify {spec.name}: {args.optimizer} over {dims} dimensions of {spec.scenario.name}, objective "
           f"{args.objective}, budget {budget} simulations, seed {args.seed}", flush=True)
-    from harness.engine import ConnectError
+    from harness.campaigns.engine import ConnectError
 
     try:
         with sigint_flag() as interrupted:
@@ -611,7 +611,7 @@ def _cmd_falsify(args) -> int:
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
     if args.command == "run":
-        from harness.runner import sigint_flag
+        from harness.loop.runner import sigint_flag
 
         with sigint_flag():  # Ctrl-C from here on stops the run between steps, with its results written
             return _dispatch(args)
@@ -619,7 +619,7 @@ def main(argv=None) -> int:
 
 
 def _dispatch(args) -> int:
-    from harness.scenario import ScenarioError
+    from harness.scenarios.scenario import ScenarioError
 
     try:
         return {"run": _cmd_run, "plot": _cmd_plot, "scenarios": _cmd_scenarios, "fields": _cmd_fields,

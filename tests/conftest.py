@@ -13,8 +13,9 @@ for _var in ("XDG_CONFIG_HOME", "XDG_DATA_HOME", "XDG_CACHE_HOME"):
 
 import pytest  # noqa: E402
 
-from harness import physics, runner  # noqa: E402
-from harness.registry import make_controller  # noqa: E402
+from harness.truth import physics  # noqa: E402
+from harness.loop import runner
+from harness.scenarios.registry import make_controller  # noqa: E402
 
 
 @pytest.fixture(autouse=True)
@@ -42,7 +43,7 @@ def paper_result():
     import numpy as np
 
     from harness.resources import bundled_scenarios
-    from harness.scenario import load
+    from harness.scenarios.scenario import load
 
     scenario = load(bundled_scenarios()["paper_2014"])
     ctrl = make_controller(scenario).controller

@@ -9,8 +9,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from harness.params import CYBERSHIP2, VesselParameters
-from harness.scenario import parse
+from harness.truth.params import CYBERSHIP2, VesselParameters
+from harness.scenarios.scenario import parse
 
 
 def rotation(psi: float) -> np.ndarray:

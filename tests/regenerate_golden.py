@@ -35,9 +35,9 @@ def golden_view(summary: dict) -> dict:
 
 
 def main() -> None:
-    from harness import runner
+    from harness.loop import runner
     from harness.resources import bundled_scenarios
-    from harness.scenario import load
+    from harness.scenarios.scenario import load
 
     result = runner.execute(load(bundled_scenarios()["paper_2014"]))
     GOLDEN.parent.mkdir(exist_ok=True)

@@ -1,5 +1,5 @@
-"""Thrust allocation (harness/allocation.py) against scipy's bounded-variable least squares, the maps it inverts
-(harness/thrusters.py) and values worked out by hand."""
+"""Thrust allocation (harness/truth/allocation.py) against scipy's bounded-variable least squares, the maps it inverts
+(harness/truth/thrusters.py) and values worked out by hand."""
 
 from __future__ import annotations
 
@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 from scipy.optimize import lsq_linear
 
-from harness import thrusters
-from harness.allocation import REGULARISATION, Allocator, box_least_squares
-from harness.params import CYBERSHIP2_THRUSTERS as P
+from harness.truth import thrusters
+from harness.truth.allocation import REGULARISATION, Allocator, box_least_squares
+from harness.truth.params import CYBERSHIP2_THRUSTERS as P
 
 LIMITS = np.array([P.n_max, P.n_max, P.n3_max, P.delta_max, P.delta_max])
 

@@ -1,4 +1,4 @@
-"""Campaign files (harness/campaign.py): validation with key paths, sampling that depends only on (seed, k), runs
+"""Campaign files (harness/campaigns/campaign.py): validation with key paths, sampling that depends only on (seed, k), runs
 that are complete scenarios checked by the scenario rules. (The Dask engine is the next step of issue 13.)"""
 
 from __future__ import annotations
@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from harness import campaign
-from harness.scenario import ScenarioError, parse
+from harness.campaigns import campaign
+from harness.scenarios.scenario import ScenarioError, parse
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "campaigns" / "paper_monte_carlo.toml"

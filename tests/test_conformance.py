@@ -13,11 +13,11 @@ import tomllib
 import numpy as np
 import pytest
 
-from harness import runner
-from harness.conformance import DEFAULT_STEPS, InformationStructureCheck
-from harness.registry import make_controller
+from harness.loop import runner
+from harness.loop.conformance import DEFAULT_STEPS, InformationStructureCheck
+from harness.scenarios.registry import make_controller
 from harness.resources import bundled_scenarios
-from harness.scenario import load, parse
+from harness.scenarios.scenario import load, parse
 
 PAPER = load(bundled_scenarios()["paper_2014"]).with_duration(3.0)
 

@@ -1,13 +1,13 @@
-"""The timestep of the bundled scenarios is chosen by evidence: the convergence study (harness/convergence.py)."""
+"""The timestep of the bundled scenarios is chosen by evidence: the convergence study (harness/campaigns/convergence.py)."""
 
 from __future__ import annotations
 
 import math
 
-from harness import convergence
+from harness.campaigns import convergence
 from harness.cli import main
 from harness.resources import bundled_scenarios
-from harness.scenario import load
+from harness.scenarios.scenario import load
 
 
 def test_the_paper_scenario_at_its_timestep_stays_within_1e_4_m_of_half_of_it():

@@ -17,9 +17,9 @@ import tomllib
 import numpy as np
 import pytest
 
-from harness import runner
+from harness.loop import runner
 from harness.resources import bundled_scenarios
-from harness.scenario import parse
+from harness.scenarios.scenario import parse
 
 DISTURBANCE = {"kind": "gauss_markov", "mean": [0.2, 0.0, 0.0], "sigma": [1.0, 1.0, 0.1], "time_constant": 2.0,
                "period": 0.1}
@@ -138,7 +138,7 @@ def test_seed_on_the_command_line_and_the_run_folder_reproduces_the_run(tmp_path
 
 
 def test_a_bad_seed_is_refused():
-    from harness.scenario import ScenarioError
+    from harness.scenarios.scenario import ScenarioError
 
     scenario = parse(_document(1))
     with pytest.raises(ScenarioError, match=r"seed: expected an integer >= 0, got -1"):

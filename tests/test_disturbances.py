@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from harness import runner
-from harness.disturbances import GaussMarkovDisturbance, make_disturbance
-from harness.scenario import parse
+from harness.loop import runner
+from harness.truth.disturbances import GaussMarkovDisturbance, make_disturbance
+from harness.scenarios.scenario import parse
 
 
 def test_constant_takes_one_row_for_all_or_a_row_per_vessel():

@@ -1,4 +1,4 @@
-"""The campaign engine on a real Dask LocalCluster (harness/engine.py, `cybership-harness campaign`)."""
+"""The campaign engine on a real Dask LocalCluster (harness/campaigns/engine.py, `cybership-harness campaign`)."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import pyarrow.parquet as pq
 import pytest
 from scipy.stats import binomtest
 
-from harness import campaign, engine
+from harness.campaigns import campaign, engine
 from harness.cli import main
 
 SMALL = """name = "small"

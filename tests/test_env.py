@@ -16,11 +16,11 @@ import numpy as np
 import pytest
 
 from controllers.base import Observations
-from harness.dm_env_adapter import TARGET_FIELDS, DmEnv, observations_from
-from harness.env import FleetEnv
-from harness.registry import make_controller
+from harness.loop.dm_env_adapter import TARGET_FIELDS, DmEnv, observations_from
+from harness.loop.env import FleetEnv
+from harness.scenarios.registry import make_controller
 from harness.resources import bundled_scenarios
-from harness.scenario import load, parse
+from harness.scenarios.scenario import load, parse
 
 DURATION = "2"
 
@@ -234,7 +234,7 @@ def test_a_seeded_episode_reproduces_run_seed_bit_for_bit(tmp_path):
 
 
 def test_the_dm_env_verdicts_and_reward_are_the_runs():
-    from harness import runner
+    from harness.loop import runner
 
     document = tomllib.loads(bundled_scenarios()["paper_2014"].read_text())
     document["duration"] = 1.0

@@ -1,4 +1,4 @@
-"""Falsification (harness/falsify.py, `cybership-harness falsify`): the search on a synthetic problem whose failing
+"""Falsification (harness/campaigns/falsify.py, `cybership-harness falsify`): the search on a synthetic problem whose failing
 region is known, determinism under a seed, the counterexample replayed in a fresh process, and bad input."""
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import pyarrow.parquet as pq
 import pytest
 from scipy.stats import binomtest
 
-from harness import falsify
+from harness.campaigns import falsify
 from harness.cli import main
 from tests.reference import head_on_text
 

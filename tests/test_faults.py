@@ -11,7 +11,7 @@ import time
 
 import numpy as np
 
-from harness import runner
+from harness.loop import runner
 from rerun.chunk import RrdReader
 from tests.reference import single_vessel_scenario
 
@@ -144,9 +144,9 @@ def test_a_reset_that_raises_or_an_act_that_exits_is_a_fault_not_a_crash():
 
 def test_what_a_controller_calls_p_or_diagnostics_cannot_break_the_judge_or_the_recording(tmp_path):
     """A gain named ``p`` means nothing to the judge, and diagnostics of the wrong shape are not recorded."""
-    from harness.recording import Recorder
+    from harness.outputs.recording import Recorder
     from harness.resources import bundled_scenarios
-    from harness.scenario import load
+    from harness.scenarios.scenario import load
     from types import SimpleNamespace
 
     class Odd(Plain):

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from scipy.spatial.distance import pdist, squareform
 
-from harness import geometry
-from harness.geometry import DIRECT_BELOW, closest_pair, components, pairs_within
+from harness.truth import geometry
+from harness.truth.geometry import DIRECT_BELOW, closest_pair, components, pairs_within
 
 
 def _reference_pairs(q, radius):
@@ -50,7 +50,7 @@ def test_a_bound_prunes_the_closest_pair_search_without_changing_the_answer():
     without it when no pair is within it)."""
     from scipy.spatial.distance import pdist, squareform
 
-    from harness.geometry import closest_pair
+    from harness.truth.geometry import closest_pair
 
     rng = np.random.default_rng(11)
     for _ in range(20):

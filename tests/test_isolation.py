@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from harness import physics
+from harness.truth import physics
 from tests.reference import single_vessel_scenario
 
 A = single_vessel_scenario((0, 0, 0), (0, 0, 0), [(0.0, (2.0, 0.5, 0.3))], 5.0,

@@ -1,4 +1,4 @@
-"""JUnit XML of the verdicts (harness/junit.py, `--junit FILE` on run; campaign and compare in test_engine.py),
+"""JUnit XML of the verdicts (harness/outputs/junit.py, `--junit FILE` on run; campaign and compare in test_engine.py),
 read back with the standard library's XML parser and checked against the run's summary.json."""
 
 from __future__ import annotations

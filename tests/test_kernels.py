@@ -1,4 +1,5 @@
-"""The compiled per-step work (harness/kernels.py, harness/native_kernel.py) against independent computations, and
+"""The compiled per-step work (harness/truth/state.py, harness/loop/observe.py,
+harness/judge/measures.py, harness/truth/native_kernel.py) against independent computations, and
 numba's on-disk cache: a second process loads, it does not compile."""
 
 from __future__ import annotations
@@ -13,8 +14,10 @@ import pytest
 from scipy.spatial import cKDTree
 from scipy.spatial.distance import pdist, squareform
 
-from harness.kernels import all_finite, any_nonzero, fleet_state, measure_step
-from harness.neighbours import InformationStructure
+from harness.judge.measures import measure_step
+from harness.loop.observe import observe_edges
+from harness.truth.state import all_finite, any_nonzero, fleet_state
+from harness.loop.neighbours import InformationStructure
 
 
 @pytest.mark.parametrize("n", [1, 2, 8, 20, 40, 200])
@@ -92,15 +95,18 @@ def test_the_fleet_state_and_the_checks_of_a_step():
 _PROBE = """
 import json, os
 os.environ["MUJOCO_GL"] = "disable"
-from harness import runner
-from harness.scenario import load
+from harness.loop import runner
+from harness.scenarios.scenario import load
 from harness.resources import bundled_scenarios
-from harness import native_kernel, kernels, allocation, thrusters_compiled
+from harness.truth import native_kernel, allocation, thrusters_compiled
+from harness.judge.measures import measure_step
+from harness.loop.observe import observe_edges
+from harness.truth.state import all_finite, any_nonzero, fleet_state
 from controllers import region_tracking_kernel
 result = runner.execute(load(bundled_scenarios()["paper_2014"]).with_duration(0.05))
 ship = runner.execute(load(bundled_scenarios()["slow_thrusters_waves"]).with_duration(0.05))  # thrusters and waves
 assert ship.metrics["hydrodynamics_backend"] == "native"
-KERNELS = (kernels.observe_edges, kernels.measure_step, kernels.fleet_state, kernels.all_finite, kernels.any_nonzero,
+KERNELS = (observe_edges, measure_step, fleet_state, all_finite, any_nonzero,
            region_tracking_kernel.step, native_kernel.compiled_layout, allocation.allocate)
 print(json.dumps({"backend": result.metrics["hydrodynamics_backend"],
                   "callback_hits": native_kernel.passive.cache_hits + native_kernel.actuator_bias.cache_hits,

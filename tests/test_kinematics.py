@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 import controllers.base as controller_side
-import harness.kinematics as harness_side
+import harness.truth.kinematics as harness_side
 
 finite = st.floats(-1e3, 1e3, allow_nan=False)
 

@@ -1,4 +1,4 @@
-"""Imperfect links and sensors ([links], [sensors]; harness/neighbours.py Channel): delays, losses and noise as
+"""Imperfect links and sensors ([links], [sensors]; harness/loop/neighbours.py Channel): delays, losses and noise as
 stated, the verdicts on the true states, the information structure still checked, and bad input."""
 
 from __future__ import annotations
@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 from controllers.base import Observations
-from harness.env import FleetEnv
-from harness.neighbours import Channel
+from harness.loop.env import FleetEnv
+from harness.loop.neighbours import Channel
 from harness.resources import bundled_scenarios
-from harness.scenario import ScenarioError, parse
+from harness.scenarios.scenario import ScenarioError, parse
 
 H = 0.01  # s, the paper scenario's control period
 
@@ -120,7 +120,7 @@ def test_the_same_seed_gives_the_same_channel_and_perfect_links_make_none():
 
 
 def test_the_information_structure_is_still_checked_over_imperfect_links():
-    from harness import runner
+    from harness.loop import runner
 
     scenario = parse(paper(links={"delay": 2 * H, "drop_probability": 0.2, "drop_burst": 2.0,
                                   "eta_sigma": [0.01, 0.01, 0.005]}, sensors={"eta_sigma": [0.005, 0.005, 0.002]}))

@@ -8,9 +8,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from harness import hydrodynamics, physics
-from harness.fleet import FLEET_FILE, PAPER_INITIAL_ETA, VESSEL_FILE, FleetIndex, generated_models
-from harness.params import CYBERSHIP2 as P
+from harness.truth import hydrodynamics, physics
+from harness.truth.fleet import FLEET_FILE, PAPER_INITIAL_ETA, VESSEL_FILE, FleetIndex, generated_models
+from harness.truth.params import CYBERSHIP2 as P
 from harness.resources import models_dir
 from tests.reference import matrices, rotation, single_vessel_scenario
 
@@ -29,7 +29,7 @@ def test_committed_model_files_are_what_the_builder_writes_today(name):
 def test_the_generated_fleet_has_no_empty_default_classes_and_compiles_to_the_same_model(tmp_path):
     """PyMJCF leaves an empty <default class="vessel_k/"/> per attached vessel; the generated text drops them, and
     the compiled model is byte for byte the one PyMJCF's own text gives."""
-    from harness.fleet import build_fleet, fleet_text
+    from harness.truth.fleet import build_fleet, fleet_text
 
     arena = build_fleet(PAPER_INITIAL_ETA)
     raw = arena.to_xml_string(precision=17)
@@ -48,12 +48,12 @@ def test_the_generated_fleet_has_no_empty_default_classes_and_compiles_to_the_sa
 
 @pytest.mark.parametrize("case", ["paper", "moving_no_motors_euler", "other_vessel"])
 def test_the_mjspec_fleet_a_run_compiles_is_the_pymjcf_fleet_byte_for_byte(tmp_path, case):
-    """harness.fleet.fleet_spec (what a run compiles) against build_fleet (what writes the generated files): the
+    """harness.truth.fleet.fleet_spec (what a run compiles) against build_fleet (what writes the generated files): the
     same model, compared as MuJoCo's binary model files, names and keyframe included."""
     import dataclasses
 
-    from harness.fleet import build_fleet, fleet_spec, fleet_text
-    from harness.params import CYBERSHIP2
+    from harness.truth.fleet import build_fleet, fleet_spec, fleet_text
+    from harness.truth.params import CYBERSHIP2
 
     rng = np.random.default_rng(2)
     eta = np.array(PAPER_INITIAL_ETA, float)
@@ -92,7 +92,7 @@ _ORIENTED_VESSEL = """<mujoco model="oriented"><compiler angle="radian"/><worldb
 
 def test_the_mjspec_fleet_copies_orientations_references_and_joint_options_as_pymjcf_does(tmp_path):
     """Euler, zaxis and axis-angle orientations, a refsite and a joint's damping survive the copy (byte for byte)."""
-    from harness.fleet import build_fleet, fleet_spec, fleet_text
+    from harness.truth.fleet import build_fleet, fleet_spec, fleet_text
 
     def mjb(model) -> bytes:
         path = tmp_path / "m.mjb"
@@ -107,7 +107,7 @@ def test_the_mjspec_fleet_copies_orientations_references_and_joint_options_as_py
 
 
 def test_the_mjspec_fleet_refuses_vessel_elements_it_would_not_copy():
-    from harness.fleet import fleet_spec
+    from harness.truth.fleet import fleet_spec
 
     extra = _ORIENTED_VESSEL.replace("<worldbody>", '<worldbody><geom name="buoy" type="sphere" size="0.1"/>')
     with pytest.raises(ValueError, match="worldbody geoms"):
@@ -224,10 +224,10 @@ def _one_vessel(psi, nu=(0.0, 0.0, 0.0), disturbance=None):
 
 
 def test_models_readme_gives_the_parameter_table_as_it_is():
-    from harness.params import parameter_markdown
+    from harness.truth.params import parameter_markdown
 
     text = (models_dir() / "README.md").read_text() if (models_dir() / "README.md").exists() else ""
-    assert parameter_markdown() in text, "models/README.md's table is stale: paste harness.params.parameter_markdown()"
+    assert parameter_markdown() in text, "models/README.md's table is stale: paste harness.truth.params.parameter_markdown()"
 
 
 @pytest.mark.parametrize("backend", ["native", "numpy"])

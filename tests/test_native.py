@@ -7,7 +7,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from harness import native, physics, runner
+from harness.truth import native, physics
+from harness.loop import runner
 from tests.reference import single_vessel_scenario
 
 DISTURBANCES = {
@@ -94,7 +95,7 @@ def test_both_paths_log_the_same_contacts_at_every_stage():
     numpy one through the bindings; the logs (time, geoms, dist of every contact at every RK4 stage) are the same."""
     import math
 
-    from harness.scenario import parse
+    from harness.scenarios.scenario import parse
 
     doc = {"name": "bump", "duration": 10.0, "physics": {"timestep": 0.01},
            "fleet": {"initial_eta": [[0.0, 0.0, 0.0], [5.0, 0.0, math.pi]]},
@@ -119,10 +120,10 @@ def test_both_paths_log_the_same_contacts_at_every_stage():
 def test_a_cached_callback_compiled_for_another_registry_layout_is_refused(monkeypatch):
     """numba freezes the registry's layout into its cache and sees changes only to native_kernel.py itself: a layout
     changed elsewhere must send the run down the numpy path, not read the registry with the old offsets."""
-    from harness import native, native_kernel
+    from harness.truth import native, native_kernel, native_layout
 
-    assert tuple(native_kernel.compiled_layout()) == native_kernel.LAYOUT  # today's cache is today's layout
-    monkeypatch.setattr(native_kernel, "LAYOUT", native_kernel.LAYOUT[:-1] + (native_kernel.LAYOUT[-1] + 1,))
+    assert native_kernel.compiled_layout() == native_layout.LAYOUT_ID  # today's cache is today's layout
+    monkeypatch.setattr(native, "LAYOUT_ID", native_layout.LAYOUT_ID + 1)  # as if a slot had been declared since
     monkeypatch.setattr(native_kernel.passive._cache, "flush", lambda: None, raising=False)  # keep the real cache
     monkeypatch.setattr(native_kernel.apply._cache, "flush", lambda: None, raising=False)
     monkeypatch.setattr(native_kernel.compiled_layout._cache, "flush", lambda: None, raising=False)

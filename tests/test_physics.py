@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from harness import physics, runner
-from harness.params import CYBERSHIP2
+from harness.truth import physics
+from harness.loop import runner
+from harness.truth.params import CYBERSHIP2
 from tests.reference import integrate, single_vessel_scenario
 
 DURATION = 30.0
@@ -180,8 +181,8 @@ _TRUTH_GROUPS = {
 def test_a_mismatched_truth_model_is_the_independent_integration_of_its_scaled_coefficients(factors):
     """[truth] factors scale the truth model: MuJoCo agrees with eqs. (1)-(2) integrated with the scaled table (to
     1e-5 m over 30 s), and not with the unscaled one; the controller's nominal model stays the table's."""
-    from harness.params import CYBERSHIP2
-    from harness.registry import context_for
+    from harness.truth.params import CYBERSHIP2
+    from harness.scenarios.registry import context_for
 
     case = CASES["moving_start_rotated"]
     force = case["force"]
@@ -201,7 +202,7 @@ def test_a_mismatched_truth_model_is_the_independent_integration_of_its_scaled_c
 
 
 def test_truth_factors_are_validated_with_their_key_paths():
-    from harness.scenario import ScenarioError
+    from harness.scenarios.scenario import ScenarioError
 
     case = CASES["turning_manoeuvre"]
     for truth, key in (({"mass": 0.0}, "truth.mass"), ({"linear_damping": -1.0}, "truth.linear_damping"),
@@ -280,7 +281,7 @@ def test_a_vessel_without_thrust_drifts_with_the_current():
     ({"kind": "none", "speed": 0.1}, "current.speed"),
 ])
 def test_a_bad_current_is_one_line_with_its_key_path(current, expected):
-    from harness.schema import ScenarioError
+    from harness.scenarios.schema import ScenarioError
 
     with pytest.raises(ScenarioError) as info:
         single_vessel_scenario((0, 0, 0), (0, 0, 0), [(0.0, (0, 0, 0))], 1.0, current=current)
@@ -295,7 +296,7 @@ GM_CURRENT = {"kind": "gauss_markov", "speed": 0.15, "direction": 0.5, "speed_si
 def test_a_gauss_markov_current_matches_the_independent_integration(backend):
     """A changing current adds M_A R^T V_c_dot: MuJoCo against eq. (2) in nu_r with nu_c_dot = -S(r) nu_c +
     R^T V_c_dot (tests/reference.py), driven by the same current signal, to 1e-5 m over 30 s."""
-    from harness.disturbances import make_current
+    from harness.truth.disturbances import make_current
 
     case = CASES["turning_manoeuvre"]
     scenario = single_vessel_scenario(case["eta0"], case["nu0"], case["segments"], DURATION, current=GM_CURRENT,
@@ -317,7 +318,7 @@ def test_the_gauss_markov_current_has_its_stated_statistics_and_seed():
     """Speed and direction are first-order Gauss-Markov: over a long record their means, stationary standard
     deviations and the correlation at lag T are the stated ones (each within 3 standard errors); the seed repeats
     the record and another seed changes it."""
-    from harness.disturbances import GaussMarkovCurrent
+    from harness.truth.disturbances import GaussMarkovCurrent
 
     T, period, duration = 5.0, 0.5, 100_000.0
     current = GaussMarkovCurrent(1.0, 0.5, 0.05, 0.3, T, period, duration, seed=3)

@@ -9,7 +9,7 @@ import subprocess
 import sys
 from types import SimpleNamespace
 
-from harness.progress import CampaignProgress, Progress
+from harness.outputs.progress import CampaignProgress, Progress
 
 
 class Clock:

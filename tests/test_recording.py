@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 from rerun.chunk import RrdReader
 
-from harness import runner
-from harness.recording import Recorder, hull_outline
+from harness.loop import runner
+from harness.outputs.recording import Recorder, hull_outline
 from harness.resources import bundled_scenarios
-from harness.scenario import parse
-from harness.target import target_of
+from harness.scenarios.scenario import parse
+from harness.scenarios.target import target_of
 
 
 @pytest.fixture(scope="module")

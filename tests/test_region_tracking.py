@@ -10,13 +10,13 @@ from scipy.integrate import solve_ivp
 
 from controllers.potentials import fleet_potentials
 from controllers.rbf import RBFNetwork, adapt
-from harness import runner
-from harness.neighbours import InformationStructure
-from harness.params import CYBERSHIP2
-from harness.registry import make_controller
+from harness.loop import runner
+from harness.loop.neighbours import InformationStructure
+from harness.truth.params import CYBERSHIP2
+from harness.scenarios.registry import make_controller
 from harness.resources import bundled_scenarios
-from harness.scenario import load
-from harness.target import target_of
+from harness.scenarios.scenario import load
+from harness.scenarios.target import target_of
 
 PAPER = load(bundled_scenarios()["paper_2014"])
 
@@ -223,7 +223,7 @@ def _coarse(kind=None, **controller):
     """The paper scenario at a 0.01 s physics step and 60 s: the same qualitative result, at a sixth of the cost."""
     import tomllib
 
-    from harness.scenario import parse
+    from harness.scenarios.scenario import parse
 
     doc = tomllib.loads(bundled_scenarios()["paper_2014"].read_text())
     doc["duration"] = 60.0

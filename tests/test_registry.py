@@ -17,9 +17,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from harness import registry
+from harness.scenarios import registry
 from harness.resources import bundled_scenarios
-from harness.scenario import ScenarioError, load, parse
+from harness.scenarios.scenario import ScenarioError, load, parse
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "pd_formation"
@@ -112,7 +112,7 @@ def test_the_context_tells_the_factory_the_scenario(module):
 
 
 def test_a_python_factory_drives_the_run_with_its_keywords(module):
-    from harness import runner
+    from harness.loop import runner
 
     for gain in (1.0, 3.0):
         result = runner.execute(parse(_doc({"kind": "python", "factory": f"{module}:make", "params": {"gain": gain}})))
@@ -206,7 +206,7 @@ def test_a_bad_controller_exits_2_with_one_line_and_writes_nothing(tmp_path):
 
 
 def test_controller_override_by_a_bundled_name_keeps_the_gains_that_kind_takes():
-    from harness.scenario import BUNDLED_KINDS
+    from harness.scenarios.scenario import BUNDLED_KINDS
 
     scenario = load(bundled_scenarios()["paper_2014"], controller="backstepping")
     assert scenario.controller.kind == "backstepping" and scenario.controller.origin == "--controller"

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from harness.resources import bundled_scenarios
-from harness.scenario import FIELDS, ScenarioError, fields_markdown, load, parse
+from harness.scenarios.scenario import FIELDS, ScenarioError, fields_markdown, load, parse
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 
@@ -163,7 +163,7 @@ def test_readme_documents_every_field_with_unit_and_default():
 def test_the_lattice_family_is_sized_on_the_command_line_and_its_region_scales():
     import math
 
-    from harness.geometry import components, pairs_within
+    from harness.truth.geometry import components, pairs_within
 
     s = load(bundled_scenarios()["lattice"], vessels=100)
     assert s.fleet.n == 100

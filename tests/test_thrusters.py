@@ -1,4 +1,4 @@
-"""CyberShip II's thruster and rudder maps (harness/thrusters.py) against values worked out by hand from the maps
+"""CyberShip II's thruster and rudder maps (harness/truth/thrusters.py) against values worked out by hand from the maps
 of issue 15 (Skjetne, Smogeli & Fossen 2004), and the allocation matrix against the issue's B."""
 
 from __future__ import annotations
@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from harness import thrusters
-from harness.params import CYBERSHIP2_THRUSTERS as P
+from harness.truth import thrusters
+from harness.truth.params import CYBERSHIP2_THRUSTERS as P
 
 
 def test_propeller_thrust_ahead_astern_and_in_the_dead_band():
@@ -74,7 +74,7 @@ CURRENT = {"kind": "constant", "speed": 0.15, "direction": 1.2}
 
 
 def thruster_scenario(segments=MANOEUVRE, duration=30.0, *, hydrodynamics="native", timestep=0.01, **fleet):
-    from harness.scenario import parse
+    from harness.scenarios.scenario import parse
 
     return parse({
         "name": "thruster-manoeuvre", "duration": duration,
@@ -90,7 +90,7 @@ def test_an_open_loop_thruster_manoeuvre_in_a_current_agrees_with_an_independent
     """Issue 15's done-when: MuJoCo (RK4, 10 ms, the compiled callbacks) against scipy's DOP853 at 1e-12 of eq. (2) in
     relative velocity with the issue's maps, B and lags written out again (tests/reference.py), to 1e-5 m over 30 s
     (measured: 3.6e-7 m)."""
-    from harness.runner import execute
+    from harness.loop.runner import execute
     from tests.reference import integrate_thrusters
 
     result = execute(thruster_scenario())
@@ -110,7 +110,7 @@ def test_an_open_loop_thruster_manoeuvre_in_a_current_agrees_with_an_independent
 
 
 def test_the_numpy_thruster_callback_gives_what_the_compiled_one_gives():
-    from harness.runner import execute
+    from harness.loop.runner import execute
 
     segments = [(0.0, [30.0, -10.0, -70.0, 0.5, -0.3])]
     a = execute(thruster_scenario(segments, 1.0, hydrodynamics="numpy"))
@@ -121,7 +121,7 @@ def test_the_numpy_thruster_callback_gives_what_the_compiled_one_gives():
 
 
 def test_commands_are_clamped_to_the_limits_and_lagged_from_rest():
-    from harness.runner import execute
+    from harness.loop.runner import execute
 
     result = execute(thruster_scenario([(0.0, [90.0, -90.0, 500.0, 2.0, -2.0])], 1.0, propeller_time_constant=0.5,
                                        rudder_time_constant=0.1, bow_thruster_limit=80.0))
@@ -151,8 +151,8 @@ def test_commands_are_clamped_to_the_limits_and_lagged_from_rest():
     ({"controller": {"segments": [{"start": 0.0, "command": [1.0] * 5, "tau": [1.0, 0.0, 0.0]}]}}, "not both"),
 ])
 def test_thruster_input_mistakes_name_their_key(change, message):
-    from harness.scenario import parse
-    from harness.schema import ScenarioError
+    from harness.scenarios.scenario import parse
+    from harness.scenarios.schema import ScenarioError
 
     doc = {"duration": 1.0, "fleet": {"initial_eta": [[0.0, 0.0, 0.0]], "actuators": "thrusters"},
            "physics": {}, "controller": {"kind": "open_loop", "segments": [{"start": 0.0, "command": [1.0] * 5}]}}
@@ -164,8 +164,8 @@ def test_thruster_input_mistakes_name_their_key(change, message):
 
 
 def test_thruster_fields_are_refused_without_thrusters():
-    from harness.scenario import parse
-    from harness.schema import ScenarioError
+    from harness.scenarios.scenario import parse
+    from harness.scenarios.schema import ScenarioError
 
     with pytest.raises(ScenarioError, match="fleet.allocation"):
         parse({"duration": 1.0, "fleet": {"initial_eta": [[0.0, 0.0, 0.0]], "allocation": "wls"},
@@ -205,10 +205,10 @@ def direct_controller(context):
 def test_the_registry_checks_a_controllers_declared_commands():
     """A controller that declares commands = "actuators" runs on thrusters (its commands bypass the allocation) and is
     refused, by key, on the ideal motors."""
-    from harness.registry import make_controller
-    from harness.runner import execute
-    from harness.scenario import parse
-    from harness.schema import ScenarioError
+    from harness.scenarios.registry import make_controller
+    from harness.loop.runner import execute
+    from harness.scenarios.scenario import parse
+    from harness.scenarios.schema import ScenarioError
 
     def doc(actuators):
         return {"duration": 2.0, "fleet": {"initial_eta": [[0.0, 0.0, 0.0]], "actuators": actuators},
@@ -233,8 +233,8 @@ def test_a_closed_loop_on_thrusters_reports_its_allocation():
     """The bundled slow line on thrusters, 10 s: the allocation error and saturated fraction in summary.json's
     metrics, the actuators' record in the trajectory, and the claims judged so far hold."""
     from harness.resources import bundled_scenarios
-    from harness.runner import execute
-    from harness.scenario import load
+    from harness.loop.runner import execute
+    from harness.scenarios.scenario import load
 
     result = execute(load(bundled_scenarios()["slow_thrusters_current"]).with_duration(10.0))
     m = result.metrics["thrusters"]
@@ -251,7 +251,7 @@ def test_a_closed_loop_on_thrusters_reports_its_allocation():
 def test_a_thruster_fleet_refuses_tau_and_linearises_with_its_lags():
     """Simulation.apply(tau) is refused on thrusters (FleetEnv allocates); linearise() covers the activations: their
     rows are the lags, d(act_dot)/d(act) = -1/T and d(act_dot)/d(ctrl) = 1/T, and a propeller's actual n moves surge."""
-    from harness.physics import Simulation
+    from harness.truth.physics import Simulation
 
     sim = Simulation(thruster_scenario([(0.0, [20.0, 20.0, 0.0, 0.0, 0.0])], 1.0, propeller_time_constant=0.4,
                                        rudder_time_constant=0.2))
@@ -267,7 +267,7 @@ def test_a_thruster_fleet_refuses_tau_and_linearises_with_its_lags():
         np.testing.assert_allclose(np.diag(A[2 * nv:, 2 * nv:]), -1.0 / lags, rtol=1e-6)
         np.testing.assert_allclose(np.diag(B[2 * nv:]), 1.0 / lags, rtol=1e-6)
         # d(eta_ddot)/d(n1) = R(psi) M^-1 [1, 0, 0.078] dT/dn1, dT/dn = 2 Tp_nn n - Tp_nu u_r (the forward branch)
-        from harness.params import CYBERSHIP2
+        from harness.truth.params import CYBERSHIP2
         from tests.reference import rotation
 
         n1, u_r, psi = sim.actuator_state()[0, 0], sim.relative_surge()[0], sim.eta()[0, 2]
@@ -281,8 +281,8 @@ def test_a_thruster_fleet_refuses_tau_and_linearises_with_its_lags():
 def test_a_campaign_run_folder_keeps_the_thrusters_record(tmp_path):
     from types import SimpleNamespace
 
-    from harness.engine import _save_run
-    from harness.runner import execute
+    from harness.campaigns.engine import _save_run
+    from harness.loop.runner import execute
 
     result = execute(thruster_scenario([(0.0, [20.0, 20.0, 0.0, 0.0, 0.0])], 0.5))
     _save_run(tmp_path, SimpleNamespace(id="r1", text="name = 'x'\n"),
@@ -293,9 +293,9 @@ def test_a_campaign_run_folder_keeps_the_thrusters_record(tmp_path):
 
 
 def test_the_compiled_maps_are_the_numpy_ones():
-    """harness.thrusters_compiled.forces (what the recorded thrust and the native callback use) against the numpy
+    """harness.truth.thrusters_compiled.forces (what the recorded thrust and the native callback use) against the numpy
     reference over every branch: ahead, astern, the dead band, both inflows."""
-    from harness.thrusters_compiled import forces
+    from harness.truth.thrusters_compiled import forces
 
     rng = np.random.default_rng(9)
     actual = rng.uniform(-1.0, 1.0, (2000, 5)) * np.array([P.n_max, P.n_max, P.n3_max, P.delta_max, P.delta_max])

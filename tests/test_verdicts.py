@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from harness import runner
-from harness.scenario import parse
-from harness.verdicts import Monitor
+from harness.loop import runner
+from harness.scenarios.scenario import parse
+from harness.judge.verdicts import Monitor
 
 
 def _open_loop(eta, tau, duration, **extra):
@@ -191,7 +191,7 @@ class ContactsAtControlSteps:
 def test_a_graze_shorter_than_a_control_period_fails_no_collision():
     """Vessel 2, bow first at 3 m/s, sweeps past vessel 1's bow with 2 mm of overlap: the hulls touch for about half
     a second, all of it between two control steps 2 s apart. At the control steps themselves nothing touches."""
-    from harness.env import FleetEnv
+    from harness.loop.env import FleetEnv
 
     doc = {"name": "graze", "duration": 4.0, "physics": {"timestep": 0.01, "control_period": 2.0, "record_period": 2.0},
            "fleet": {"initial_eta": [[0.0, 0.0, 0.0], [0.6275 + 0.145 - 0.002, -0.8225, math.pi / 2]],

@@ -1,4 +1,4 @@
-"""Waves (harness/waves.py): the Froude scaling and the JONSWAP spectrum by hand and by quadrature, the linear
+"""Waves (harness/truth/waves.py): the Froude scaling and the JONSWAP spectrum by hand and by quadrature, the linear
 approximation's realisation against its own spectrum (scipy's Welch estimate), the loads by hand, and a free vessel
 in waves against scipy's DOP853 of eq. (2) with the loads written out again."""
 
@@ -11,8 +11,8 @@ import pytest
 from scipy.integrate import quad, solve_ivp
 from scipy.signal import welch
 
-from harness import waves
-from harness.params import CYBERSHIP2 as P
+from harness.truth import waves
+from harness.truth.params import CYBERSHIP2 as P
 
 
 def test_froude_scaling_and_the_spectrum():
@@ -94,7 +94,7 @@ def test_the_loads_by_hand():
 
 
 def _scenario(hydrodynamics="native", duration=10.0, seed=0):
-    from harness.scenario import parse
+    from harness.scenarios.scenario import parse
 
     return parse({"duration": duration, "seed": seed,
                   "physics": {"timestep": 0.01, "control_period": 0.01, "record_period": 0.1,
@@ -108,7 +108,7 @@ def _scenario(hydrodynamics="native", duration=10.0, seed=0):
 def test_a_free_vessel_in_waves_agrees_with_an_independent_integration():
     """MuJoCo (RK4, 10 ms, compiled callback) against DOP853 (1e-11) of eq. (2) with the loads written out again
     from the same samples, integrated sample interval by sample interval: 10 s, to 1e-6 m."""
-    from harness.runner import execute
+    from harness.loop.runner import execute
     from tests.reference import matrices, rotation
 
     result = execute(_scenario())
@@ -142,7 +142,7 @@ def test_a_free_vessel_in_waves_agrees_with_an_independent_integration():
 
 
 def test_the_numpy_and_compiled_wave_loads_agree_and_the_seed_decides_the_sea():
-    from harness.runner import execute
+    from harness.loop.runner import execute
 
     a, b = execute(_scenario("numpy", 1.0)), execute(_scenario("native", 1.0))
     assert (a.simulation.hydrodynamics_backend, b.simulation.hydrodynamics_backend) == ("numpy", "native")
@@ -152,8 +152,8 @@ def test_the_numpy_and_compiled_wave_loads_agree_and_the_seed_decides_the_sea():
 
 
 def test_bad_waves_name_their_key():
-    from harness.scenario import parse
-    from harness.schema import ScenarioError
+    from harness.scenarios.scenario import parse
+    from harness.scenarios.schema import ScenarioError
 
     base = {"duration": 1.0, "fleet": {"initial_eta": [[0.0, 0.0, 0.0]]},
             "controller": {"kind": "open_loop", "segments": [{"start": 0.0, "tau": [0.0, 0.0, 0.0]}]}}

@@ -1,0 +1,427 @@
+"""Campaign files: a scenario and the uncertainty it is run across, sampled into complete run scenarios.
+
+A campaign file is TOML::
+
+    name = "paper_monte_carlo"
+    scenario = "paper_2014"            # a bundled scenario's name, or a path relative to this file
+    sampler = "monte_carlo"            # monte_carlo | sobol | grid
+    runs = 200                         # monte_carlo and sobol; a grid has the product of its axes
+    seed = 7                           # run k's draws depend only on (seed, k)
+    duration = 60.0                    # optional: overrides the scenario's duration
+
+    [[vary]]
+    key = "fleet.initial_eta"          # any numeric scenario field, by its key path
+    offset = [0.3, 0.3, 0.2]           # additive, uniform in [-offset, +offset], element-wise, every row
+
+    [[vary]]
+    key = "disturbance.force"          # absolute, uniform in the box [low, high]
+    low = [-1.0, -1.0, 0.0]
+    high = [1.0, 1.0, 0.0]
+
+    [[vary]]
+    key = "target.speed"
+    values = [0.5, 1.0, 1.5]           # a discrete choice (an axis, with sampler = "grid")
+
+    [[vary]]
+    key = "seed"
+    values = "per_run"                 # every run its own seed for the random processes
+
+Every problem is one line naming its key path (``vary[1].low: ...``), raised together as a
+:class:`harness.scenarios.schema.ScenarioError`, as a scenario's are. :func:`expand` turns a campaign into its runs: each a
+complete scenario document, validated by the scenario rules; a sample that breaks them (vessels starting within L)
+is *refused*, with the rule, and never run. A run's id is a content hash of its complete scenario.
+
+Sampling. ``monte_carlo``: run k draws from ``numpy.random.default_rng([seed, k])``, axis by axis, so its values
+depend only on (seed, k), not on the number of runs. ``sobol``: scrambled Sobol points (``scipy.stats.qmc``,
+seeded), one dimension per continuous element and per discrete axis. ``grid``: the product of the ``values`` axes,
+in file order (the last axis fastest). ``values = "per_run"`` on ``seed`` gives run k the seed drawn from
+``numpy.random.SeedSequence([seed, k])``, whatever the sampler.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from harness.scenarios.schema import ScenarioError
+
+SAMPLERS = ("monte_carlo", "sobol", "grid")
+TOP_KEYS = ("name", "description", "scenario", "sampler", "runs", "seed", "duration", "vary")
+AXIS_KEYS = ("key", "offset", "low", "high", "values")
+PER_RUN = "per_run"
+
+
+@dataclass(frozen=True)
+class Axis:
+    """One ``[[vary]]`` entry: ``kind`` is offset, box, values or per_run."""
+
+    key: str
+    kind: str
+    offset: np.ndarray | None = None
+    base: np.ndarray | None = None  # the scenario file's value an offset is added to (every element its own draw)
+    low: np.ndarray | None = None
+    high: np.ndarray | None = None
+    values: tuple = ()
+
+    @property
+    def continuous_size(self) -> int:
+        """The uniform numbers one sample of this axis takes (element-wise offsets and boxes; 1 for a choice)."""
+        if self.kind == "offset":
+            return int(np.size(self.base))
+        if self.kind == "box":
+            return int(np.size(self.low))
+        return 1 if self.kind == "values" else 0
+
+
+@dataclass(frozen=True)
+class Campaign:
+    name: str
+    description: str
+    scenario: Path  # the scenario file
+    sampler: str
+    runs: int
+    seed: int
+    duration: float | None
+    axes: tuple[Axis, ...]
+    source: str
+    document: dict = field(repr=False, default_factory=dict)  # the scenario file's document
+
+
+@dataclass(frozen=True)
+class Run:
+    """One sampled run: its index, its id (a content hash of ``text``), the varied values (a column per key path
+    and element), and either the scenario text to run or the reason it was refused."""
+
+    index: int
+    id: str
+    values: dict
+    text: str
+    refused: str | None = None
+    seed: int = 0  # the seed of the run's random processes
+
+
+def load(path, search: bool = False) -> Campaign:
+    """Read and validate a campaign file (every problem one line with its key path; raises ScenarioError). With
+    ``search`` (``falsify``: the axes are a box to search), ``sampler`` and ``runs`` may be left out."""
+    from harness.resources import bundled_scenarios
+    from harness.scenarios.scenario import read_document
+
+    path = Path(path)
+    source = str(path)
+    try:
+        document = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ScenarioError(["no such file"], source) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError([f"cannot read: {exc}"], source) from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError([f"not valid TOML: {exc}"], source) from None
+    problems: list[str] = []
+    for key in document:
+        if key not in TOP_KEYS:
+            problems.append(f"{key}: unknown key (campaign keys: {', '.join(TOP_KEYS)})")
+    scenario_spec = document.get("scenario")
+    scenario_path = None
+    if not isinstance(scenario_spec, str):
+        problems.append("scenario: required, a bundled scenario's name or a path relative to this file")
+    else:
+        candidate = path.parent / scenario_spec
+        bundled = bundled_scenarios()
+        scenario_path = candidate if candidate.exists() else bundled.get(scenario_spec)
+        if scenario_path is None:
+            problems.append(f"scenario: {scenario_spec!r} is neither a file beside the campaign nor a bundled scenario "
+                            f"({', '.join(bundled)})")
+    sampler = document.get("sampler", "monte_carlo")
+    if sampler not in SAMPLERS and not search:
+        problems.append(f"sampler: expected one of {', '.join(SAMPLERS)}, got {sampler!r}")
+    seed = document.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        problems.append(f"seed: expected an integer >= 0, got {seed!r}")
+    duration = document.get("duration")
+    if duration is not None and (isinstance(duration, bool) or not isinstance(duration, (int, float))
+                                 or not duration > 0 or not math.isfinite(duration)):
+        problems.append(f"duration: expected a positive number of seconds, got {duration!r}")
+    base = None
+    if scenario_path is not None:
+        try:
+            base, _ = read_document(scenario_path)
+        except ScenarioError as exc:
+            problems += [f"scenario: {scenario_path}: {p}" for p in exc.problems]
+    axes = []
+    vary = document.get("vary", [])
+    if not isinstance(vary, list) or not all(isinstance(v, dict) for v in vary):
+        problems.append("vary: expected [[vary]] tables")
+        vary = []
+    for i, table in enumerate(vary):
+        axis = _axis(table, f"vary[{i}]", base, problems)
+        if axis is not None:
+            axes.append(axis)
+    keys = [a.key for a in axes]
+    for k in sorted({k for k in keys if keys.count(k) > 1}):
+        problems.append(f"vary: {k} is varied more than once")
+    runs = document.get("runs")
+    if search:  # falsify: the axes are a box to search; sampler and runs are not used
+        runs = 0
+    elif sampler == "grid":
+        if runs is not None:
+            problems.append("runs: not used with sampler = grid (a grid has the product of its axes)")
+        for i, axis in enumerate(axes):
+            if axis.kind in ("offset", "box"):
+                problems.append(f"vary[{i}]: a grid takes axes of values only (or sampler = monte_carlo or sobol)")
+        runs = math.prod(len(a.values) for a in axes if a.kind == "values") if axes else 1
+    elif isinstance(runs, bool) or not isinstance(runs, int) or runs < 1:
+        problems.append(f"runs: expected an integer >= 1, got {runs!r}")
+    if problems:
+        raise ScenarioError(problems, source)
+    return Campaign(str(document.get("name", path.stem)), str(document.get("description", "")), scenario_path,
+                    sampler, int(runs), int(seed), None if duration is None else float(duration), tuple(axes), source,
+                    base)
+
+
+def _axis(table: dict, where: str, base: dict | None, problems: list[str]) -> Axis | None:
+    from harness.scenarios.scenario import FIELDS
+
+    for key in table:
+        if key not in AXIS_KEYS:
+            problems.append(f"{where}.{key}: unknown key ([[vary]] keys: {', '.join(AXIS_KEYS)})")
+    key = table.get("key")
+    if not isinstance(key, str):
+        problems.append(f"{where}.key: required, the key path of a numeric scenario field (or seed)")
+        return None
+    numeric = {f.key: f.type for f in FIELDS if f.type in ("float", "int", "vec3", "vec3_or_rows3", "rows3")}
+    if key != "seed" and key not in numeric:
+        problems.append(f"{where}.key: {key} is not a numeric scenario field")
+        return None
+    given = [k for k in ("offset", "low", "values") if k in table]
+    if len(given) != 1 or ("high" in table) != ("low" in table):
+        problems.append(f"{where}: give exactly one of offset, low and high, or values")
+        return None
+    if "values" in table:
+        values = table["values"]
+        if values == PER_RUN:
+            if key != "seed":
+                problems.append(f'{where}.values: "per_run" is for key = "seed" only')
+                return None
+            return Axis(key, "per_run")
+        if not isinstance(values, list) or not values:
+            problems.append(f"{where}.values: expected a non-empty list (or \"per_run\" for seed)")
+            return None
+        kind = "int" if key == "seed" else numeric[key]
+        shapes = {np.shape(v) for v in values}
+        numbers = all(_is_number(x, integer=kind == "int") for v in values for x in np.ravel(np.asarray(v, object)))
+        if not numbers or len(shapes) != 1 or (kind in ("float", "int") and shapes != {()}):
+            problems.append(f"{where}.values: expected a list of {'integers' if kind == 'int' else 'numbers'}"
+                            + ("" if kind in ("float", "int") else " or of lists of numbers, all of one shape")
+                            + f" for {key}, got {values!r}")
+            return None
+        return Axis(key, "values", values=tuple(values))
+    if key == "seed":
+        problems.append(f'{where}: seed takes values = [...] or values = "per_run"')
+        return None
+    if numeric[key] == "int":
+        problems.append(f"{where}: {key} is an integer field: give values = [...] (a range would give fractions)")
+        return None
+    current = _get(base, key) if base is not None else None
+    if "offset" in table:
+        offset = _numbers(table["offset"], f"{where}.offset", problems)
+        if offset is None:
+            return None
+        if np.any(offset < 0):
+            problems.append(f"{where}.offset: must be >= 0 (uniform in [-offset, +offset])")
+        if current is None:
+            problems.append(f"{where}: {key} is not in the scenario file: an offset needs a value to offset")
+            return None
+        base_value = np.asarray(current, float)
+        try:
+            np.broadcast_to(offset, base_value.shape)
+        except ValueError:
+            problems.append(f"{where}.offset: {offset.size} numbers do not fit {key} (shape {list(base_value.shape)})")
+            return None
+        return Axis(key, "offset", offset=offset, base=base_value)
+    low = _numbers(table["low"], f"{where}.low", problems)
+    high = _numbers(table["high"], f"{where}.high", problems)
+    if low is None or high is None:
+        return None
+    if low.shape != high.shape:
+        problems.append(f"{where}: low and high differ in shape ({low.size} and {high.size} numbers)")
+        return None
+    if np.any(high < low):
+        problems.append(f"{where}.high: must be >= low, element-wise")
+    if numeric[key] == "float" and low.size != 1 or numeric[key] != "float" and low.size not in (1, 3):
+        problems.append(f"{where}.low: {low.size} numbers do not fit {key} ({numeric[key]})")
+    return Axis(key, "box", low=low, high=high)
+
+
+def _is_number(x, integer: bool = False) -> bool:
+    if isinstance(x, bool) or not isinstance(x, (int, float)):
+        return False
+    return isinstance(x, int) if integer else math.isfinite(x)
+
+
+def _numbers(value, where: str, problems: list[str]) -> np.ndarray | None:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        arr = None
+    if arr is None or arr.ndim > 1 or not np.all(np.isfinite(arr)) or isinstance(value, bool):
+        problems.append(f"{where}: expected a number or a list of numbers, got {value!r}")
+        return None
+    return arr
+
+
+def _get(document: dict, key: str):
+    node = document
+    for part in key.split("."):
+        if not isinstance(node, dict) or part not in node:
+            return None
+        node = node[part]
+    return node
+
+
+def _set(document: dict, key: str, value) -> None:
+    parts = key.split(".")
+    node = document
+    for part in parts[:-1]:
+        node = node.setdefault(part, {})
+    node[parts[-1]] = value
+
+
+def _uniforms(campaign: Campaign) -> np.ndarray:
+    """(runs, D) numbers in [0, 1): D = the continuous elements and the discrete choices of the axes."""
+    d = dimensions(campaign)
+    if campaign.sampler == "sobol" and d:
+        import warnings
+
+        from scipy.stats import qmc
+
+        with warnings.catch_warnings():  # not a power of 2: the balance properties weaken, the points are still fine
+            warnings.simplefilter("ignore", UserWarning)
+            return qmc.Sobol(d, scramble=True, seed=campaign.seed).random(campaign.runs)
+    return np.array([np.random.default_rng([campaign.seed, k]).random(d) for k in range(campaign.runs)]).reshape(
+        campaign.runs, d)
+
+
+def values_at(campaign: Campaign, u) -> dict:
+    """The values of one sample at the point ``u`` of the unit cube [0, 1]^D (D = the continuous elements and the
+    discrete choices of the axes, in file order): a dict key path -> the value the run's scenario gets (for an
+    offset axis, the file's value with the offsets added). Sampling and falsification both map through this."""
+    u = np.asarray(u, float)
+    row, c = {}, 0
+    for a in campaign.axes:
+        size = a.continuous_size
+        x = u[c:c + size]
+        c += size
+        if a.kind == "offset":  # every element of every row its own draw in [-offset, +offset]
+            row[a.key] = a.base + np.broadcast_to(a.offset, a.base.shape) * (2.0 * x.reshape(a.base.shape) - 1.0)
+        elif a.kind == "box":
+            row[a.key] = (a.low.ravel() + (a.high - a.low).ravel() * x).reshape(a.low.shape)
+        elif a.kind == "values":
+            row[a.key] = a.values[min(int(x[0] * len(a.values)), len(a.values) - 1)]
+    return row
+
+
+def dimensions(campaign: Campaign) -> int:
+    """D: the numbers in [0, 1) one sample takes."""
+    return sum(a.continuous_size for a in campaign.axes)
+
+
+def samples(campaign: Campaign) -> list[dict]:
+    """The values of every run (:func:`values_at` of the sampler's points; a grid's product of its axes)."""
+    if campaign.sampler == "grid":
+        axes = [a for a in campaign.axes if a.kind == "values"]
+        out = [{a.key: v for a, v in zip(axes, combo)} for combo in itertools.product(*(a.values for a in axes))]
+    else:
+        u = _uniforms(campaign)
+        out = [values_at(campaign, u[k]) for k in range(campaign.runs)]
+    for k, row in enumerate(out):
+        if any(a.kind == "per_run" for a in campaign.axes):
+            row["seed"] = int(np.random.SeedSequence([campaign.seed, k]).generate_state(1)[0] % (2**31))
+    return out
+
+
+def run_document(campaign: Campaign, row: dict, controller: str | None = None) -> dict:
+    """The complete scenario document of one run: the campaign's scenario with the row's values applied, and with
+    ``controller`` (``compare``: a registered name or ``package.module:callable``) in place of the file's. A python
+    controller's ``controller.path`` is made absolute (relative to the scenario file), so that the run's text runs
+    in any worker's folder; one without a path gets the scenario file's folder and the current folder, where
+    ``cybership-harness run`` would look."""
+    import copy
+
+    from harness.scenarios.scenario import with_controller
+
+    document = copy.deepcopy(campaign.document)
+    if controller is not None:
+        document = with_controller(document, controller)
+    table = document.get("controller")
+    if isinstance(table, dict) and isinstance(table.get("path"), list):
+        table["path"] = [str((Path(campaign.scenario).parent / p).resolve()) for p in table["path"]]
+    elif isinstance(table, dict) and table.get("kind") == "python":  # where `run` looks: the file's folder, then here
+        table["path"] = [str(Path(campaign.scenario).parent.resolve()), str(Path.cwd().resolve())]
+    if campaign.duration is not None:
+        document["duration"] = campaign.duration
+    for key, value in row.items():
+        _set(document, key, value.tolist() if isinstance(value, np.ndarray) else value)
+        _select_kind(document, key)
+    document["name"] = f"{campaign.name}-{{id}}"
+    return document
+
+
+def _select_kind(document: dict, key: str) -> None:
+    """A varied field of a section that has no kind (or ``none``) selects one: the one kind that takes the field
+    (``disturbance.force``: ``constant``), or ``constant`` when it is among several (``current.speed``)."""
+    from harness.scenarios.scenario import FIELDS
+
+    for f in FIELDS:
+        if f.key == key and f.when is not None:
+            selector, kinds = f.when
+            if not isinstance(kinds, tuple) or _get(document, selector) not in (None, "none"):
+                continue
+            if len(kinds) == 1:
+                _set(document, selector, kinds[0])
+            elif "constant" in kinds:
+                _set(document, selector, "constant")
+
+
+def columns(row: dict) -> dict:
+    """A row's values as table columns: one per key path and element (``disturbance.force[0]``)."""
+    out = {}
+    for key, value in row.items():
+        arr = np.asarray(value)
+        if arr.ndim == 0:
+            out[key] = arr.item() if isinstance(value, (np.ndarray, np.generic)) else value
+        else:
+            for idx in np.ndindex(arr.shape):
+                out[key + "".join(f"[{i}]" for i in idx)] = float(arr[idx])
+    return out
+
+
+def make_run(campaign: Campaign, index: int, row: dict, controller: str | None = None) -> Run:
+    """The run of one sample's values: its complete scenario, its content-hash id, and the rule it breaks if the
+    scenario rules refuse it."""
+    import tomli_w
+
+    from harness.scenarios.scenario import parse
+
+    document = run_document(campaign, row, controller)
+    body = tomli_w.dumps({key: value for key, value in document.items() if key != "name"})
+    run_id = hashlib.sha256(body.encode()).hexdigest()[:12]
+    document["name"] = document["name"].format(id=run_id)
+    text = tomli_w.dumps(document)
+    refused = None
+    try:
+        parse(document, source=f"{campaign.name} run {index}")
+    except ScenarioError as exc:
+        refused = "; ".join(exc.problems)
+    return Run(index, run_id, columns(row), text, refused, int(document.get("seed", 0)))
+
+
+def expand(campaign: Campaign, controller: str | None = None) -> list[Run]:
+    """Every run of the campaign, each validated by the scenario rules (a refused one says which rule); with
+    ``controller``, every run with that controller in place of the scenario file's (the same samples)."""
+    return [make_run(campaign, k, row, controller) for k, row in enumerate(samples(campaign))]

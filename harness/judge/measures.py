@@ -1,0 +1,67 @@
+"""What the judge measures of each control step, compiled (numba, cached on disk): the one implementation, called
+by :class:`harness.judge.verdicts.Monitor` and tested against numpy (distances, envelopes). Nothing here imports the
+code under test."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def measure_step(eta, nu, tau, q0, has_q0, g_edges, direct, r0, settled, half, first_entry, t, max_dist_settled,
+                 envelopes):
+    """What the judge takes from one control step (:meth:`harness.judge.verdicts.Monitor.update`).
+
+    Returns (finite, dmin, i, j, link, k, largest): whether eta, nu and tau are all finite; with ``direct``, the
+    closest pair's distance and pair (i < j; else dmin = inf, for the caller's KD-tree); the longest initial link's
+    length and index in ``g_edges`` (-inf, -1 without links); the largest magnitude of the positions, nu and tau.
+    With a target (``has_q0``): the first time each vessel is within r0 of q0 goes into ``first_entry`` (NaN until
+    then) and, when ``settled``, the largest distance into ``max_dist_settled``. When finite and ``settled``, the
+    envelopes of |nu| and |tau| of half ``half`` (0 or 1) of the settled window are raised: ``envelopes`` (2, N, 6).
+    """
+    n = eta.shape[0]
+    finite = True
+    largest = 0.0
+    for i in range(n):
+        for c in range(3):
+            if not (math.isfinite(eta[i, c]) and math.isfinite(nu[i, c]) and math.isfinite(tau[i, c])):
+                finite = False
+    dmin, bi, bj = np.inf, -1, -1
+    if direct and finite:
+        for i in range(n):
+            for j in range(i + 1, n):
+                dx = eta[i, 0] - eta[j, 0]
+                dy = eta[i, 1] - eta[j, 1]
+                d = math.sqrt(dx * dx + dy * dy)
+                if d < dmin:
+                    dmin, bi, bj = d, i, j
+    link, bk = -np.inf, -1
+    for k in range(g_edges.shape[0]):
+        dx = eta[g_edges[k, 0], 0] - eta[g_edges[k, 1], 0]
+        dy = eta[g_edges[k, 0], 1] - eta[g_edges[k, 1], 1]
+        d = math.sqrt(dx * dx + dy * dy)
+        if d > link:
+            link, bk = d, k
+    if has_q0:
+        for i in range(n):
+            dx = eta[i, 0] - q0[0]
+            dy = eta[i, 1] - q0[1]
+            d = math.sqrt(dx * dx + dy * dy)
+            if d <= r0 and math.isnan(first_entry[i]):
+                first_entry[i] = t
+            if settled and (d > max_dist_settled[i] or math.isnan(d)):  # NaN sticks, as np.maximum has it
+                max_dist_settled[i] = d
+    if finite:
+        for i in range(n):
+            largest = max(largest, abs(eta[i, 0]), abs(eta[i, 1]))
+            for c in range(3):
+                largest = max(largest, abs(nu[i, c]), abs(tau[i, c]))
+        if settled:
+            for i in range(n):
+                for c in range(3):
+                    envelopes[half, i, c] = max(envelopes[half, i, c], abs(nu[i, c]))
+                    envelopes[half, i, 3 + c] = max(envelopes[half, i, 3 + c], abs(tau[i, c]))
+    return finite, dmin, bi, bj, link, bk, largest

@@ -1,0 +1,300 @@
+"""rerun recordings of a run, on a ``sim_time`` timeline, with a default blueprint laid out like Figs. 4-6 of the paper.
+
+Entities (vessels numbered from 1, as in the paper):
+
+* ``map/target/path`` (static): the path of the region's centre q0(t); ``map/target/region``: the region's circle;
+* ``map/vessels/<i>/hull``: the hull outline (static, in the body frame), posed at every sample by a transform
+  (translation x, y and a rotation psi about z); ``map/vessels/<i>/trail``: its track so far (1 s resolution,
+  updated every second);
+  ``map/vessels/<i>/danger``: the danger circle of radius r;
+* ``map/links``: the initial communication links G, coloured from green (short) to red (||q_ij|| = R);
+* ``map/contacts``: MuJoCo hull contacts;
+* ``tau/<i>/X|Y|N``: the tau applied;
+* on thrusters (``fleet.actuators = "thrusters"``): ``thrusters/n/<i>/n1|n2|n3`` (rev/s) and
+  ``thrusters/delta/<i>/delta1|delta2`` (rad), the actuators' actual values, and ``thrusters/force/<i>/T1|T2|T3|L1|L2``
+  (N), their forces;
+* ``verdicts/<name>``: each verdict's margin as the judge (:class:`harness.judge.verdicts.Monitor`) has it at that time,
+  judged on every control step and sampled at the record period: the last sample is ``summary.json``'s margin;
+* ``controller/...``: **the controller's own diagnostics** (:class:`controllers.base.Diagnostics`), when it offers
+  them, recorded as it reports them and judged by nothing: ``controller/potentials/P_i0/<i>``,
+  ``controller/potentials/P_ij/<i>-<j>``, ``controller/potentials/Q_ij/<i>-<j>``, ``controller/potentials/V1``,
+  ``controller/W_norm/<i>`` and ``controller/alpha/<i>/u|v|r``.
+
+Samples are buffered at the record period and sent in columns (``send_columns``) when the run ends, so recording
+costs a fraction of the run (``benchmarks/recording.py``).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from harness.loop.diagnostics import PAIRED, PER_VESSEL
+
+
+APP_ID = "cybership-harness"
+TIMELINE = "sim_time"
+PALETTE = np.array([
+    [31, 119, 180], [255, 127, 14], [44, 160, 44], [214, 39, 40], [148, 103, 189], [140, 86, 75],
+    [227, 119, 194], [127, 127, 127], [188, 189, 34], [23, 190, 207],
+], dtype=np.uint8)
+
+
+def vessel_colour(i: int) -> np.ndarray:
+    return PALETTE[i % len(PALETTE)]
+
+
+def hull_outline(length: float, beam: float) -> np.ndarray:
+    """Closed outline of the hull in the body frame (a pointed bow), (6, 2)."""
+    a, b = length / 2, beam / 2
+    return np.array([[-a, -b], [a - b, -b], [a, 0.0], [a - b, b], [-a, b], [-a, -b]])
+
+
+def circle(radius: float, n: int = 48) -> np.ndarray:
+    phi = np.linspace(0.0, 2.0 * np.pi, n + 1)
+    return radius * np.stack([np.cos(phi), np.sin(phi)], axis=1)
+
+
+def blueprint():
+    """The default layout: the map (Figs. 4-5) beside the verdict margins, the controller's own potentials (Fig. 6),
+    and tabs for tau, ||W_hat||, alpha and (on thrusters) the actuators."""
+    import rerun.blueprint as rrb
+
+    own = "/controller/potentials"
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Spatial2DView(origin="/map", name="Fleet and target region (Figs. 4-5)"),
+            rrb.Vertical(
+                rrb.TimeSeriesView(origin="/verdicts", name="verdict margins (the judge)"),
+                rrb.TimeSeriesView(origin=f"{own}/P_i0", name="P_i0, target tracking (the controller's own, Fig. 6)"),
+                rrb.TimeSeriesView(origin=own, contents=[f"{own}/P_ij/**", f"{own}/Q_ij/**"],
+                                   name="P_ij and Q_ij (the controller's own, Fig. 6)"),
+                rrb.Tabs(
+                    rrb.TimeSeriesView(origin=f"{own}/V1", name="V1 (the controller's own)"),
+                    rrb.TimeSeriesView(origin="/tau", name="tau"),
+                    rrb.TimeSeriesView(origin="/controller/W_norm", name="||W_hat|| (the controller's own)"),
+                    rrb.TimeSeriesView(origin="/controller/alpha", name="alpha (the controller's own)"),
+                    rrb.TimeSeriesView(origin="/thrusters/n", name="thrusters: actual n (rev/s)"),
+                    rrb.TimeSeriesView(origin="/thrusters/delta", name="rudders: actual delta (rad)"),
+                    rrb.TimeSeriesView(origin="/thrusters/force", name="thrusters and rudders: forces f (N)"),
+                ),
+                row_shares=[2, 2, 2, 2],
+            ),
+            column_shares=[3, 2],
+        ),
+        collapse_panels=False,
+    )
+
+class Recorder:
+    """Buffers a run's samples and writes them to ``path`` (an .rrd file) and/or a spawned viewer."""
+
+    def __init__(self, path: Path | None = None, *, spawn: bool = False):
+        self.path = Path(path) if path is not None else None
+        self.spawn = spawn
+        self.rows: list[dict] = []
+        self.scenario = None
+        self.final: dict = {}  # the verdicts' margins at the end (finish)
+        self.t_end = None
+
+    # --- the runner's interface (see harness.loop.runner.NullRecorder) ---------------------------------------------------
+
+    def start(self, scenario, g_edges: np.ndarray) -> None:
+        self.scenario = scenario
+        self.g_edges = np.asarray(g_edges, dtype=int).reshape(-1, 2)
+
+    def sample(self, t, eta, nu, tau, q0, margins: dict, diagnostics: dict, contacts, *, actuators=None) -> None:
+        """One recorded step: the state, the tau applied, the judge's margins so far (:meth:`Monitor.margins`), the
+        controller's checked diagnostics (:func:`harness.loop.diagnostics.diagnostics_of`), the contact points (K, 2) and, on thrusters,
+        (actual, forces), each (N, 5)."""
+        self.rows.append({
+            "t": float(t), "eta": eta.copy(), "tau": tau.copy(), "q0": None if q0 is None else np.array(q0, float),
+            "margins": dict(margins), "diagnostics": diagnostics, "contacts": np.array(contacts, float).reshape(-1, 2),
+            "actuators": None if actuators is None else (np.array(actuators[0], float), np.array(actuators[1], float)),
+        })
+
+    def finish(self, verdicts: dict, t_end: float | None = None) -> None:
+        """Write the recording. ``verdicts`` are the run's, as of ``t_end`` (its last time, or the fault's): each
+        margin series ends with the verdict's margin there, so that it ends where ``summary.json`` does even when a
+        fault or the steps after the last sample moved it."""
+        import rerun as rr
+
+        self.final = {name: v.margin for name, v in verdicts.items()}
+        self.t_end = t_end
+
+        rec = rr.RecordingStream(APP_ID)
+        bp = blueprint()
+        if self.spawn:
+            rec.spawn(default_blueprint=bp)
+        tmp = None
+        if self.path is not None:
+            tmp = self.path.with_name(f".{self.path.name}.tmp")
+            rec.save(tmp, default_blueprint=bp)
+        try:
+            if self.rows:  # a run stopped before its first sample leaves a valid, empty recording
+                self._send(rec, verdicts)
+            rec.flush()
+        finally:
+            rec.disconnect()
+        if tmp is not None:
+            tmp.replace(self.path)
+
+    # --- the content --------------------------------------------------------------------------------------------------
+
+    def arrays(self) -> dict:
+        """The buffered samples as arrays (what is logged): t, eta, tau, q0; ``margins`` {verdict: (T,)} with NaN
+        before a verdict applies; and the diagnostics any sample offered, NaN (or no pairs) where one did not."""
+        rows = self.rows
+        t = np.array([r["t"] for r in rows])
+        n = rows[0]["eta"].shape[0] if rows else 0
+        out = {"t": t, "eta": np.array([r["eta"] for r in rows]), "tau": np.array([r["tau"] for r in rows])}
+        if rows and rows[0]["q0"] is not None:
+            out["q0"] = np.array([r["q0"] for r in rows])
+        if rows and rows[0].get("actuators") is not None:
+            out["actuator"] = np.array([r["actuators"][0] for r in rows])
+            out["thrust"] = np.array([r["actuators"][1] for r in rows])
+        names = list(dict.fromkeys(k for r in rows for k in r["margins"]))
+        out["margins"] = {k: np.array([r["margins"].get(k, np.nan) for r in rows], float) for k in names}
+        offered = {k for r in rows for k in r["diagnostics"]}
+        for name, tail in PER_VESSEL.items():
+            if name in offered:
+                out[name] = np.array([r["diagnostics"].get(name, np.full((n, *tail), np.nan)) for r in rows])
+        if "V1" in offered:
+            out["V1"] = np.array([r["diagnostics"].get("V1", np.nan) for r in rows])
+        for index, values in PAIRED.items():
+            if index in offered:
+                out[index], out[values] = _pair_series([r["diagnostics"].get(index, np.zeros((0, 2))) for r in rows],
+                                                       [r["diagnostics"].get(values, np.zeros(0)) for r in rows])
+        return out
+
+    def _send(self, rec, verdicts: dict) -> None:
+        import rerun as rr
+
+        a = self.arrays()
+        t, eta, tau = a["t"], a["eta"], a["tau"]
+        T, n = eta.shape[:2]
+        sc = self.scenario
+        r, R = sc.fleet.danger_radius, sc.fleet.communication_radius
+        times = [rr.TimeColumn(TIMELINE, duration=t)]
+
+        def series(path: str, values: np.ndarray, colour=None, name=None) -> None:
+            rec.send_columns(path, indexes=times, columns=rr.Scalars.columns(scalars=np.asarray(values, float)))
+            if colour is not None or name is not None:
+                rec.log(path, rr.SeriesLines(colors=colour, names=name), static=True)
+
+        from harness.truth.params import MODELS
+
+        p = MODELS[sc.fleet.model]
+        outline = hull_outline(p.length, p.beam)
+        ring = circle(r)
+        zeros = np.zeros(T)
+        stride = max(1, int(round(1.0 / sc.physics.record_period)))
+        # the trail changes once a second (and at the end), not at every sample: T / stride strips, not T
+        trail_rows = sorted(set(range(0, T, stride)) | {T - 1}) if T else []
+        trail_times = [rr.TimeColumn(TIMELINE, duration=t[trail_rows])]
+        for i in range(n):
+            col = vessel_colour(i)
+            base = f"map/vessels/{i + 1}"
+            # the hull outline once, in the body frame, posed by a transform per sample: eta_i = (x, y, psi), a
+            # rotation psi about z (eq. (1)); the danger circle by a translation. (Outlines per sample cost rerun a
+            # conversion each: most of a recording's time.)
+            position = np.stack([eta[:, i, 0], eta[:, i, 1], zeros], axis=1)
+            half = eta[:, i, 2] / 2.0
+            rotation = np.stack([zeros, zeros, np.sin(half), np.cos(half)], axis=1)  # quaternion x, y, z, w
+            rec.log(f"{base}/hull", rr.LineStrips2D([outline], colors=col, radii=0.03, labels=str(i + 1),
+                                                    show_labels=True), static=True)
+            rec.send_columns(f"{base}/hull", indexes=times,
+                             columns=rr.Transform3D.columns(translation=position, quaternion=rotation))
+            rec.log(f"{base}/danger", rr.LineStrips2D([ring], colors=np.append(col, 90).astype(np.uint8), radii=0.01),
+                    static=True)
+            rec.send_columns(f"{base}/danger", indexes=times, columns=rr.Transform3D.columns(translation=position))
+            trail = [np.vstack([eta[0:k + 1:stride, i, :2], eta[k, i, :2]]) for k in trail_rows]
+            rec.send_columns(f"{base}/trail", indexes=trail_times, columns=rr.LineStrips2D.columns(strips=trail))
+            rec.log(f"{base}/trail", rr.LineStrips2D.from_fields(colors=col, radii=0.02), static=True)
+            for k, axis in enumerate("XYN"):
+                series(f"tau/{i + 1}/{axis}", tau[:, i, k], col, f"tau_{axis} {i + 1}")
+        if "actuator" in a:  # the thrusters: actual n and delta, and their forces
+            names = (("n", "n1"), ("n", "n2"), ("n", "n3"), ("delta", "delta1"), ("delta", "delta2"))
+            for i in range(n):
+                col = vessel_colour(i)
+                for k, (group, name) in enumerate(names):
+                    series(f"thrusters/{group}/{i + 1}/{name}", a["actuator"][:, i, k], col, f"{name} {i + 1}")
+                for k, name in enumerate(("T1", "T2", "T3", "L1", "L2")):
+                    series(f"thrusters/force/{i + 1}/{name}", a["thrust"][:, i, k], col, f"{name} {i + 1}")
+        if len(self.g_edges) and R is not None:
+            q = eta[:, :, :2]
+            ends = np.stack([q[:, self.g_edges[:, 0]], q[:, self.g_edges[:, 1]]], axis=2)  # (T, K, 2, 2)
+            ratio = np.linalg.norm(ends[:, :, 0] - ends[:, :, 1], axis=2) / R
+            colours = _green_to_red(np.clip(ratio, 0.0, 1.0)).reshape(-1, 4)
+            K = len(self.g_edges)
+            rec.send_columns("map/links", indexes=times, columns=rr.LineStrips2D.columns(
+                strips=ends.reshape(-1, 2, 2), colors=colours).partition([K] * T))
+        contacts = [row["contacts"] for row in self.rows]
+        counts = [len(cp) for cp in contacts]
+        if sum(counts):
+            rec.send_columns("map/contacts", indexes=times, columns=rr.Points2D.columns(
+                positions=np.vstack([cp for cp in contacts if len(cp)])).partition(counts))
+            rec.log("map/contacts", rr.Points2D.from_fields(colors=[255, 0, 0], radii=0.08), static=True)
+        if "q0" in a:
+            r0 = sc.target.params["radius"]
+            rec.log("map/target/path", rr.LineStrips2D([a["q0"]], colors=[120, 120, 120], radii=0.02), static=True)
+            rec.send_columns("map/target/region", indexes=times,
+                             columns=rr.LineStrips2D.columns(strips=circle(r0, 96)[None] + a["q0"][:, None, :]))
+            rec.log("map/target/region", rr.LineStrips2D.from_fields(colors=[0, 0, 0], radii=0.04), static=True)
+        final = self.final
+        t_end = t[-1] if self.t_end is None else self.t_end
+        for name in list(dict.fromkeys([*a["margins"], *final])):  # the judge's, from when they apply
+            values = a["margins"].get(name, np.full(len(t), np.nan))
+            when, values = t[~np.isnan(values)], values[~np.isnan(values)]
+            if name in final:  # and at the end, summary.json's
+                keep = when < t_end - 1e-9
+                when, values = np.append(when[keep], t_end), np.append(values[keep], final[name])
+            rec.send_columns(f"verdicts/{name}", indexes=[rr.TimeColumn(TIMELINE, duration=when)],
+                             columns=rr.Scalars.columns(scalars=values))
+            rec.log(f"verdicts/{name}", rr.SeriesLines(names=f"{name} margin"), static=True)
+        own = "controller/potentials"  # the controller's own diagnostics, as it reports them
+        if "P_i0" in a:
+            for i in range(n):
+                series(f"{own}/P_i0/{i + 1}", a["P_i0"][:, i], vessel_colour(i), f"P_{i + 1},0")
+        if "pairs" in a:
+            for k in np.flatnonzero(np.any(a["P_ij"] > 0, axis=0)):
+                i, j = a["pairs"][k]
+                series(f"{own}/P_ij/{i + 1}-{j + 1}", a["P_ij"][:, k], None, f"P_{i + 1},{j + 1}")
+        if "links" in a:
+            for k, (i, j) in enumerate(a["links"]):
+                series(f"{own}/Q_ij/{i + 1}-{j + 1}", a["Q_ij"][:, k], None, f"Q_{i + 1},{j + 1}")
+        if "V1" in a:
+            series(f"{own}/V1", a["V1"], [0, 0, 0], "V1 (the controller's)")
+        if "w_norm" in a:
+            for i in range(n):
+                series(f"controller/W_norm/{i + 1}", a["w_norm"][:, i], vessel_colour(i), f"||W_{i + 1}||")
+        if "alpha" in a:
+            for i in range(n):
+                for k, axis in enumerate("uvr"):
+                    series(f"controller/alpha/{i + 1}/{axis}", a["alpha"][:, i, k], vessel_colour(i),
+                           f"alpha_{axis} {i + 1}")
+
+
+def _pair_series(pairs_per_sample: list, values_per_sample: list) -> tuple[np.ndarray, np.ndarray]:
+    """Pair potentials sampled over time, each sample for its own pairs, as (union of pairs (U, 2), values (T, U)),
+    zero where a pair was not listed (it was beyond r, where P_ij = 0)."""
+    lists = [np.asarray(p, dtype=int).reshape(-1, 2) for p in pairs_per_sample]
+    union = np.unique(np.vstack(lists), axis=0) if any(len(p) for p in lists) else np.zeros((0, 2), dtype=int)
+    out = np.zeros((len(lists), len(union)))
+    if len(union):
+        n = int(union.max()) + 1
+        keys = union[:, 0] * n + union[:, 1]
+        for k, (p, v) in enumerate(zip(lists, values_per_sample)):
+            if len(p):
+                out[k, np.searchsorted(keys, p[:, 0] * n + p[:, 1])] = v
+    return union, out
+
+
+def _green_to_red(x: np.ndarray) -> np.ndarray:
+    """RGBA (..., 4) uint8 from 0 (green) to 1 (red)."""
+    rgba = np.empty(x.shape + (4,), dtype=np.uint8)
+    rgba[..., 0] = (255 * x).astype(np.uint8)
+    rgba[..., 1] = (200 * (1 - x)).astype(np.uint8)
+    rgba[..., 2] = 40
+    rgba[..., 3] = 255
+    return rgba

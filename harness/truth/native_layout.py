@@ -1,0 +1,99 @@
+"""The native callback's registry, declared once: the slots of a registered simulation's row, by name.
+
+:mod:`harness.truth.native` writes a row per registered ``mjData``; the compiled callback
+(:mod:`harness.truth.native_kernel`) reads it. Both take the slot numbers from the enumerations here, whose values
+follow from the order of declaration (0, 1, 2, ...): no slot is numbered by hand, and a slot added anywhere
+renumbers the rest consistently for both sides.
+
+numba freezes these values into the code it caches, and invalidates its cache only when the kernel's own file
+changes. :data:`LAYOUT_ID` is a fingerprint of the whole declaration; the kernel returns it as compiled
+(``native_kernel.compiled_layout``), and :mod:`harness.truth.native` refuses a cache compiled for another layout
+(the numpy path runs, and the next process compiles afresh).
+"""
+
+from __future__ import annotations
+
+import zlib
+from enum import IntEnum, auto
+
+from harness.truth.hydrodynamics import CONTACT_CAPACITY
+
+MAX_SIMS = 256  # rows: simulations registered at once in a process
+
+
+class _InOrder(IntEnum):
+    @staticmethod
+    def _generate_next_value_(name, start, count, last_values):
+        return count  # 0, 1, 2, ... in the order of declaration
+
+
+class IntSlot(_InOrder):
+    """The int64 slots of a row: addresses (of arrays the row's owner keeps alive), sizes and kinds."""
+
+    D_PTR = auto()  # the address of the mjData (0: a free row)
+    N = auto()  # vessels
+    NQ = auto()  # model.nq
+    NV = auto()  # model.nv
+    NM = auto()  # len(mjData.M), the CSR mass matrix
+    QPOS = auto()  # mjData.qpos
+    QVEL = auto()  # mjData.qvel
+    QFRC = auto()  # mjData.qfrc_passive
+    MBUF = auto()  # mjData.M
+    PSI = auto()  # (N,) the qpos index of each vessel's heading
+    DOF = auto()  # (N, 3) the dof indices of x, y, yaw
+    MPOS = auto()  # (6, N) where each vessel's 3x3 block of R M R^T sits in mjData.M
+    COEF = auto()  # (47,) W (13 x 3), m11, m22, m23, m33 and M_A's a11, a22, a23, a32 (harness.truth.hydrodynamics)
+    TIME_OFF = auto()  # the byte offset of mjData.time (found at run time)
+    TAU = auto()  # (N, 3) the body-frame tau applied in the callback (physics.actuation = "callback"), or 0
+    CLOG = auto()  # (CONTACT_CAPACITY, 4) the contact log: t, geom1, geom2, dist
+    CCOUNT = auto()  # (1,) rows of the contact log in use
+    DKIND = auto()  # the disturbance: 0 none, 1 constant, 2 sinusoidal, 3 gauss_markov (DISTURBANCE_KINDS)
+    DA = auto()  # the disturbance's arrays: constant (N, 3); sinusoidal mean (N, 3); gauss_markov samples (S, N, 3)
+    DB = auto()  # sinusoidal: amplitude (K, N, 3)
+    DC = auto()  # sinusoidal: omega (K,)
+    DD = auto()  # sinusoidal: phase (K, N, 3)
+    DK = auto()  # sinusoidal: K components; gauss_markov: S samples
+    CUR_PTR = auto()  # a Gauss-Markov current's samples and tangents (S, 4), or 0
+    CUR_S = auto()  # its S
+    THR = auto()  # thrusters: the actuator table (nu, 4): vessel, slot (0-4, or -1), activation address, the
+    #                activation of the propeller in front (rudders)
+    ACT = auto()  # thrusters: mjData.act
+    THR_N = auto()  # thrusters: model.nu
+    NACT = auto()  # thrusters: model.na
+    THR_P = auto()  # thrusters: the maps' numbers (harness.truth.thrusters.NUMBERS)
+    WAV_PTR = auto()  # waves: samples (S, N, 2) of [y, w_p z], or 0
+    WAV_S = auto()  # waves: S
+    WAV_P = auto()  # waves: [K_X, K_Y, K_N, beta, drift gain, length, beam, k_p] (harness.truth.waves.Waves)
+
+
+class FloatSlot(_InOrder):
+    """The float64 slots of a row."""
+
+    PERIOD = auto()  # a Gauss-Markov disturbance's sampling period (s)
+    CUR_X = auto()  # a constant current's earth-frame velocity (m/s; 0 in still water)
+    CUR_Y = auto()
+    CUR_PERIOD = auto()  # a Gauss-Markov current's sampling period (s)
+    WAV_PERIOD = auto()  # the waves' sampling period (s)
+
+
+class ContactField(_InOrder):
+    """Where mjData keeps its contacts: byte offsets found at run time (``native._find_contact_layout``)."""
+
+    NCON = auto()  # int32 ncon, in mjData
+    CONTACT = auto()  # the pointer to the mjContact array, in mjData
+    SIZE = auto()  # the size of one mjContact
+    GEOM1 = auto()  # int32 geom1, in an mjContact
+    GEOM2 = auto()  # int32 geom2
+    DIST = auto()  # float64 dist
+
+
+#: The disturbance kinds the callback knows, as ``IntSlot.DKIND`` holds them.
+DISTURBANCE_KINDS = {"NoDisturbance": 0, "ConstantDisturbance": 1, "SinusoidalDisturbance": 2,
+                     "GaussMarkovDisturbance": 3}
+
+NI, NF, NC = len(IntSlot), len(FloatSlot), len(ContactField)  # slots of each kind
+
+#: A fingerprint of the declaration above: every name and value, the sizes and the contact log's capacity.
+LAYOUT_ID = zlib.crc32(repr((MAX_SIMS, CONTACT_CAPACITY, [(e.__name__, [(m.name, int(m)) for m in e])
+                                                          for e in (IntSlot, FloatSlot, ContactField)],
+                             sorted(DISTURBANCE_KINDS.items()))).encode())

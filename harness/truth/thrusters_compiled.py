@@ -1,0 +1,70 @@
+"""CyberShip II's thruster and rudder maps for one vessel at a time, compiled (numba, cached): the twin of the numpy
+maps of :mod:`harness.truth.thrusters` (the reference), read by the native actuator-bias callback
+(:mod:`harness.truth.native_kernel`) and by the allocation (:mod:`harness.truth.allocation`). ``p`` is
+:func:`harness.truth.thrusters.numbers` (the order of :data:`harness.truth.thrusters.NUMBERS`).
+
+The native callback is checked against the numpy one before every run that uses it (to 1e-12 N), and the allocation
+against the numpy maps in the tests, so a change here that a stale numba cache of a caller missed would be caught.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+# indices into p (harness.truth.thrusters.NUMBERS)
+TP_NN, TP_NU, TM_NN, TM_NU, T3_NN, K_U, RHO, DIAMETER, LD_AHEAD, LDD_AHEAD, LD_ASTERN, LDD_ASTERN = range(12)
+N_MAX, N3_MAX, DELTA_MAX = 12, 13, 14
+
+
+@njit(cache=True)
+def propeller(n, u_r, p):
+    """harness.truth.thrusters.propeller_thrust."""
+    if n >= max(0.0, p[TP_NU] * u_r / p[TP_NN]):
+        return p[TP_NN] * abs(n) * n - p[TP_NU] * abs(n) * u_r
+    if n <= min(0.0, p[TM_NU] * u_r / p[TM_NN]):
+        return p[TM_NN] * abs(n) * n - p[TM_NU] * abs(n) * u_r
+    return 0.0
+
+
+@njit(cache=True)
+def inflow(thrust, u_r, p):
+    """harness.truth.thrusters.rudder_inflow."""
+    if u_r < 0.0:
+        return u_r
+    return u_r + p[K_U] * (np.sqrt(max(0.0, 8.0 * thrust / (np.pi * p[RHO] * p[DIAMETER] ** 2) + u_r * u_r)) - u_r)
+
+
+@njit(cache=True)
+def lift_coefficients(u_rud, p):
+    """(L_d, L_dd) of the inflow's sign (harness.truth.thrusters.rudder_lift)."""
+    if u_rud >= 0.0:
+        return p[LD_AHEAD], p[LDD_AHEAD]
+    return p[LD_ASTERN], p[LDD_ASTERN]
+
+
+@njit(cache=True)
+def lift(delta, u_rud, p):
+    """harness.truth.thrusters.rudder_lift."""
+    L_d, L_dd = lift_coefficients(u_rud, p)
+    return (L_d * delta - L_dd * abs(delta) * delta) * abs(u_rud) * u_rud
+
+
+@njit(cache=True)
+def surge_relative(psi, u, vx, vy):
+    """harness.truth.thrusters.relative_surge: u - (R(psi)^T [V_c, 0])_x."""
+    return u - (np.cos(psi) * vx + np.sin(psi) * vy)
+
+
+@njit(cache=True)
+def forces(actual, u_r, p, out):
+    """harness.truth.thrusters.forces, into out (N, 5): f = [T1, T2, T3, L1, L2] of the actual [n1, n2, n3, delta1,
+    delta2] (N, 5) at u_r (N,)."""
+    for i in range(len(u_r)):
+        u = u_r[i]
+        T1, T2 = propeller(actual[i, 0], u, p), propeller(actual[i, 1], u, p)
+        out[i, 0], out[i, 1] = T1, T2
+        out[i, 2] = p[T3_NN] * abs(actual[i, 2]) * actual[i, 2]
+        out[i, 3] = lift(actual[i, 3], inflow(T1, u, p), p)
+        out[i, 4] = lift(actual[i, 4], inflow(T2, u, p), p)
+    return out
