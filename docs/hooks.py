@@ -1,0 +1,101 @@
+"""MkDocs hooks: the tables that come from the code, put into the pages when the site is built.
+
+A page asks for one with an HTML comment on a line of its own; the comment is replaced by what the code gives:
+
+* ``<!-- generated: scenario-fields -->``: every scenario field with its unit, default and meaning, from
+  ``harness.scenarios.fields.fields_markdown()`` (or, in a tree that does not have that module yet,
+  ``harness.scenarios.scenario.fields_markdown()``): what ``cybership-harness fields`` prints;
+* ``<!-- generated: controller-parameters KIND -->``: a bundled controller's parameter table, from
+  ``harness.scenarios.registry.parameters_markdown(KIND)``: what ``cybership-harness controllers --params KIND``
+  prints. Where that function does not exist yet, a note says so (and the build logs it), so the site still builds;
+* ``<!-- generated: include PATH -->``: a file of the repository: a Markdown file (``models/README.md``) with its
+  headings moved one level down, so that it sits under the page's own heading; any other file (the example
+  controller in ``docs/examples/``) as a code block, so that the page shows the file that runs.
+
+A marker the hook does not know fails the build (``mkdocs build --strict`` turns the warning into an error), and so
+does a table the code cannot produce: the pages never show a stale copy.
+"""
+
+from __future__ import annotations
+
+import importlib
+import logging
+import re
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+log = logging.getLogger("mkdocs.hooks.cybership")
+MARKER = re.compile(r"^<!-- generated: (?P<what>[a-z-]+)(?: (?P<arg>\S+))? -->$", re.MULTILINE)
+MERMAID = "javascripts/mermaid.min.js"  # an optional vendored copy: used instead of the CDN when it is there
+
+
+def _import(module: str):
+    if str(ROOT) not in sys.path:
+        sys.path.insert(0, str(ROOT))
+    return importlib.import_module(module)
+
+
+def _escape_cells(table: str) -> str:
+    """Escape a ``|`` inside a cell (``|n3| limit``): the generators separate cells by `` | ``, Markdown by any
+    unescaped ``|``."""
+    rows = []
+    for line in table.splitlines():
+        if line.startswith("| ") and line.endswith(" |"):
+            cells = line[2:-2].split(" | ")
+            line = "| " + " | ".join(re.sub(r"(?<!\\)\|", r"\\|", c) for c in cells) + " |"
+        rows.append(line)
+    return "\n".join(rows)
+
+
+def scenario_fields() -> str:
+    try:
+        module = _import("harness.scenarios.fields")
+    except ModuleNotFoundError as exc:
+        if exc.name != "harness.scenarios.fields":
+            raise
+        module = _import("harness.scenarios.scenario")
+    return _escape_cells(module.fields_markdown())
+
+
+def controller_parameters(kind: str) -> str:
+    registry = _import("harness.scenarios.registry")
+    if not hasattr(registry, "parameters_markdown"):
+        log.info("harness.scenarios.registry.parameters_markdown does not exist yet: %s's table left out", kind)
+        return (f'!!! note "Not generated"\n    This build of the code has no '
+                f"`harness.scenarios.registry.parameters_markdown`; `cybership-harness controllers --params {kind}` "
+                f"prints the table.")
+    return _escape_cells(registry.parameters_markdown(kind))
+
+
+def include(path: str) -> str:
+    """A Markdown file with its headings one level down; any other file as a code block, titled with its path."""
+    text = (ROOT / path).read_text(encoding="utf-8")
+    if path.endswith(".md"):
+        return re.sub(r"^(#+) ", r"#\1 ", text, flags=re.MULTILINE)
+    language = {".py": "python", ".toml": "toml"}.get(Path(path).suffix, "text")
+    return f'```{language} title="{path}"\n{text.rstrip()}\n```'
+
+
+
+def on_page_markdown(markdown: str, page, config, files) -> str:
+    def replace(match: re.Match) -> str:
+        what, arg = match["what"], match["arg"]
+        if what == "scenario-fields" and arg is None:
+            return scenario_fields()
+        if what == "controller-parameters" and arg:
+            return controller_parameters(arg)
+        if what == "include" and arg:
+            return include(arg)
+        log.warning("%s: unknown marker %r", page.file.src_uri, match[0])
+        return match[0]
+
+    return MARKER.sub(replace, markdown)
+
+
+def on_config(config):
+    """Draw Mermaid diagrams from a vendored copy of mermaid.min.js when ``docs/javascripts/`` has one: Material
+    otherwise loads it from a CDN, so offline the diagrams stay as text."""
+    if (Path(config["docs_dir"]) / MERMAID).is_file() and MERMAID not in [str(s) for s in config.extra_javascript]:
+        config.extra_javascript.append(MERMAID)
+    return config
