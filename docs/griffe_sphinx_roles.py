@@ -7,6 +7,8 @@
   only, as in Sphinx. The link is an *optional* autorefs reference, so a name no page documents never fails
   ``mkdocs build --strict``.
 * A literal block introduced by ``::`` becomes a fenced code block (Python, unless it reads like TOML).
+* An attribute documented by Sphinx's ``#:`` comments (the lines just above it, or one after it on its line) gets
+  them as its docstring, so module constants such as ``controllers.base.PARAMETER_TYPES`` have an entry.
 
 Loaded by ``mkdocs.yml`` (``plugins: mkdocstrings: handlers: python: options: extensions``).
 """
@@ -90,6 +92,25 @@ def rewrite(obj: griffe.Object, text: str) -> str:
     return ROLE.sub(lambda m: _role(obj, m), _literal_blocks(text))
 
 
+def _comment_docstring(obj: griffe.Object) -> str | None:
+    """The ``#:`` comment of an attribute: the block of lines just above its first line, or the one on that line."""
+    try:
+        lines = obj.module.lines
+    except (AttributeError, KeyError, ValueError):
+        return None
+    if not lines or not obj.lineno or obj.lineno > len(lines):
+        return None
+    first = lines[obj.lineno - 1]
+    indent = first[: len(first) - len(first.lstrip())]
+    block, i = [], obj.lineno - 2
+    while i >= 0 and lines[i].startswith(indent + "#:"):
+        block.insert(0, lines[i][len(indent) + 2:].strip())
+        i -= 1
+    if not block and "  #: " in first:
+        block = [first.split("  #: ", 1)[1].strip()]
+    return "\n".join(block) or None
+
+
 class SphinxRoles(griffe.Extension):
     """Rewrites every docstring of a package once it is loaded (see the module docstring)."""
 
@@ -100,6 +121,8 @@ class SphinxRoles(griffe.Extension):
         if obj.path in seen:
             return
         seen.add(obj.path)
+        if obj.is_attribute and obj.docstring is None and (text := _comment_docstring(obj)):
+            obj.docstring = griffe.Docstring(text, lineno=obj.lineno, parent=obj)
         if obj.docstring is not None:
             obj.docstring.value = rewrite(obj, obj.docstring.value)
         for member in obj.members.values():
