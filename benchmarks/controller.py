@@ -17,7 +17,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import numpy as np  # noqa: E402
 
-from harness.scenarios.registry import make_controller  # noqa: E402
+from harness.loop.controller import make_controller  # noqa: E402
 from harness.loop.neighbours import InformationStructure  # noqa: E402
 from harness.scenarios.scenario import parse  # noqa: E402
 from harness.scenarios.target import target_of  # noqa: E402

@@ -13,12 +13,24 @@ t = 0 by eq. (5)) and whether it is in H_i(t) (inside the danger radius r), and 
 a perfect link; with a delay, lost messages or noise, ``[links]`` and ``[sensors]`` of the scenario, the values are
 what arrived, as old as ``edge_age`` says). Nothing else is in it.
 :meth:`Observations.vessel` gives vessel i's own observation as a :class:`Observation`.
+
+**A factory owns its parameters.** The scenario's ``[controller.params]`` are validated against what the factory
+declares, before the run: by its signature (the keywords after the context, with their annotations ``float``,
+``int``, ``str`` or ``bool`` and their defaults), or, with units and meanings, by :func:`declare`::
+
+    @declare(Parameter("kp", float, 0.4, unit="1/s^2", doc="position gain", nonnegative=True),
+             needs_target=True)
+    def make(context, *, kp):
+        ...
+
+Either way the factory is called as ``factory(context, **params)``, every declared parameter given (its default when
+the scenario does not set it).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Any, Callable, Protocol
 
 import numpy as np
 
@@ -201,3 +213,63 @@ class ControllerContext:
     communication_radius: float | None  # R, m: G_i holds the vessels within R at t = 0 (eq. (5)); None: no links
     target_radius: float | None  # r0, m, of the target region; None when the scenario has no [target]
     thrust_limits: tuple[float, float, float] | None  # [X_max (N), Y_max (N), N_max (N m)], or None (unlimited)
+
+
+class _Required:
+    def __repr__(self) -> str:
+        return "REQUIRED"
+
+
+#: The default of a parameter that the scenario must set.
+REQUIRED: Any = _Required()
+
+#: The value types a :class:`Parameter` can take, by name. ``float``, ``int``, ``str`` and ``bool`` may be given as
+#: the Python types. ``vec2`` and ``vec3`` are lists of 2 or 3 numbers (given to the factory as tuples of floats);
+#: ``segments`` is open-loop input (``[{ start, tau = [X, Y, N] }, ...]`` or ``command = [n1, n2, n3, delta1,
+#: delta2]``, given as a list of ``(start, values)``); ``table`` is any TOML table; ``any`` is any TOML value, unchecked.
+PARAMETER_TYPES = ("float", "int", "str", "bool", "vec2", "vec3", "segments", "table", "any")
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One keyword of a controller factory, as ``[controller.params]`` sets it: its type, default, unit and meaning.
+
+    ``type`` is one of :data:`PARAMETER_TYPES` (or ``float``, ``int``, ``str``, ``bool``). ``default`` is
+    :data:`REQUIRED` for a parameter the scenario must set, or None for one the factory fills in itself (say so in
+    ``default_doc``). ``choices``, ``positive`` and ``nonnegative`` are checked before the run.
+    """
+
+    name: str
+    type: Any = "float"
+    default: Any = REQUIRED
+    unit: str = ""
+    doc: str = ""
+    choices: tuple = ()
+    positive: bool = False
+    nonnegative: bool = False
+    default_doc: str | None = None  # how the default reads in the docs, when the factory derives it
+
+    @property
+    def type_name(self) -> str:
+        """The type as :data:`PARAMETER_TYPES` names it."""
+        return self.type.__name__ if isinstance(self.type, type) else str(self.type)
+
+
+@dataclass(frozen=True)
+class Declaration:
+    """What a factory declares: its parameters, whether it needs the scenario's ``[target]``, and whether it closes
+    the loop (the paper's conditions on the initial fleet apply only to one that does)."""
+
+    parameters: tuple[Parameter, ...] = ()
+    needs_target: bool = False
+    closes_loop: bool = True
+
+
+def declare(*parameters: Parameter, needs_target: bool = False, closes_loop: bool = True) -> Callable:
+    """Declare a factory's parameters (a decorator): it sets ``factory.declaration``, a :class:`Declaration`."""
+
+    def mark(factory):
+        factory.declaration = Declaration(tuple(parameters), needs_target, closes_loop)
+        return factory
+
+    return mark

@@ -8,7 +8,7 @@ from typing import Sequence
 
 import numpy as np
 
-from controllers.base import Observations
+from controllers.base import Observations, Parameter, declare
 
 
 class OpenLoop:
@@ -45,6 +45,11 @@ class OpenLoop:
         return tau
 
 
+@declare(Parameter("segments", "segments", unit="s; N, N, N m; rev/s, rad",
+                   doc="list of { start, tau = [X, Y, N] }, starts increasing; tau is 0 before the first. With "
+                       "fleet.actuators = \"thrusters\", { start, command = [n1, n2, n3, delta1, delta2] } instead "
+                       "drives the actuators directly (0 before the first)"),
+         closes_loop=False)
 def open_loop(context, *, segments) -> OpenLoop:
     """Factory of kind ``open_loop`` (see :mod:`harness.scenarios.registry`): the same segments for every vessel."""
     return OpenLoop(segments)

@@ -36,8 +36,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controllers.base import ControllerContext, Diagnostics, NominalModel, Observations, to_body, to_earth
+from controllers.base import (ControllerContext, Diagnostics, NominalModel, Observations, Parameter, declare, to_body,
+                              to_earth)
 from controllers.potentials import (
+    VARIANTS,
     PotentialParams,
     collision_potential,
     connectivity_potential,
@@ -253,19 +255,57 @@ def _kernel():
 _KERNEL = None
 
 
-# --- factories (registered as the kinds region_tracking and backstepping, see harness.scenarios.registry) -----------------
+# --- factories (registered as the kinds region_tracking and backstepping, see harness.scenarios.registry) ------
 
 #: Keywords of the factories that shape the potentials (eqs. (8)-(10)); the rest are :class:`Gains`.
 POTENTIAL_KEYWORDS = ("heading_gain", "region_smoothing", "collision_gain", "connectivity_gain")
 #: c_i of P_i0 (eq. (8)) when the scenario gives none, by variant: the paper's quartic needs a much smaller gain.
 DEFAULT_TARGET_GAIN = {"smooth": 1.0, "paper": 0.02}
 
+_G = Gains()
+_P = PotentialParams(r0=1.0, L=1.0, r=2.0, R=3.0)  # only its gains' defaults are read
 
+#: The parameters of both laws: the potentials (eqs. (8)-(10)), the backstepping gains (eqs. (21)-(34)), alpha_dot.
+LAW = (
+    Parameter("potentials", "str", "smooth", "", "smooth (C^2 variant) or paper (eqs. (8)-(10) as printed)",
+              choices=VARIANTS),
+    Parameter("k1", float, _G.k1, "1/s", "Step 1 gain: alpha = R^T (-k1 grad V1 + eta_d_dot)", positive=True),
+    Parameter("k2", float, _G.k2, "1/s", "Step 2 gain on z2 (eq. (34))", positive=True),
+    Parameter("target_gain", float, None, "-", "c_i of P_i0 (eq. (8))", positive=True,
+              default_doc=", ".join(f"{g} ({v})" for v, g in DEFAULT_TARGET_GAIN.items())),
+    Parameter("heading_gain", float, _P.heading_gain, "-", "c_psi of the heading term (smooth only)",
+              nonnegative=True),
+    Parameter("region_smoothing", float, _P.region_smoothing, "m", "delta of the C^2 region ramp (smooth only)",
+              positive=True),
+    Parameter("collision_gain", float, _P.collision_gain, "-", "c_ij of P_ij (eq. (9))", positive=True),
+    Parameter("connectivity_gain", float, _P.connectivity_gain, "-", "c'_ij of Q_ij (eq. (10))", positive=True),
+    Parameter("known_damping", "str", "linear", "", "kappa(nu) the controller knows: linear (-D_L nu) or none",
+              choices=("linear", "none")),
+    Parameter("alpha_dot", "str", _G.alpha_dot, "", "analytic (the paper's) or filter (dynamic surface)",
+              choices=("analytic", "filter")),
+    Parameter("filter_time_constant", float, _G.filter_time_constant, "s", "command filter time constant",
+              positive=True),
+)
+#: The parameters of the adaptive part, the RBF network and the robust term (eqs. (34)-(35)): region_tracking only.
+NETWORK = (
+    Parameter("adaptation_gain", float, _G.adaptation_gain, "-", "Gamma of eq. (35)", positive=True),
+    Parameter("sigma", float, _G.sigma, "-", "sigma-modification of eq. (35)", nonnegative=True),
+    Parameter("robust_bound", "vec3", _G.robust_bound, "N, N, N m", "eps* of the tanh term (eq. (34))"),
+    Parameter("robust_epsilon", float, _G.robust_epsilon, "-", "epsilon of the tanh term", positive=True),
+    Parameter("rbf_per_axis", int, _G.rbf_per_axis, "", "RBF centres per axis of Z (l = n^3)", positive=True),
+    Parameter("rbf_width", float, _G.rbf_width, "-", "RBF width, in units of Z", positive=True),
+    Parameter("velocity_scale", "vec3", _G.velocity_scale, "m/s, m/s, rad/s",
+              "normalisation of the network input Z = nu / velocity_scale"),
+)
+
+
+@declare(*LAW, *NETWORK, needs_target=True)
 def region_tracking(context: ControllerContext, **keywords) -> RegionTracking:
     """Factory of kind ``region_tracking``: the paper's adaptive neural law, eqs. (21)-(35)."""
     return _make(context, network=True, **keywords)
 
 
+@declare(*LAW, needs_target=True)
 def backstepping(context: ControllerContext, **keywords) -> RegionTracking:
     """Factory of kind ``backstepping``: the same law without the network and the robust term (the baseline)."""
     return _make(context, network=False, **keywords)

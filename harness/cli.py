@@ -14,6 +14,7 @@ from pathlib import Path
 
 DEFAULT_SCENARIO = "paper_2014"
 EXIT_OK, EXIT_FAILED, EXIT_INVALID = 0, 1, 2
+DISTRIBUTION = "cybership-harness"  # this project's own distribution (the bundled controllers are in it)
 RESULT_FILES = ("trajectory.npz", "summary.json", "timing.json", "recording.rrd", "scenario.toml")
 
 
@@ -110,8 +111,10 @@ def _parser() -> argparse.ArgumentParser:
     fals.add_argument("--workers", type=int, metavar="N", help="local worker processes (default: one per core)")
     fals.add_argument("--scheduler", metavar="ADDRESS", help="run on an existing Dask cluster (tcp://host:port)")
     sub.add_parser("scenarios", help="list the bundled scenarios")
-    sub.add_parser("controllers", help="list the registered controllers (entry-point group "
-                   "cybership_harness.controllers)")
+    ctrls = sub.add_parser("controllers", help="list the registered controllers (entry-point group "
+                           "cybership_harness.controllers), or one controller's parameters")
+    ctrls.add_argument("--params", metavar="NAME", help="print the parameter table of this registered controller "
+                       "(what its [controller.params] take: type, unit, default, meaning)")
     sub.add_parser("fields", help="print the table of every scenario field (Markdown)")
     models = sub.add_parser("models", help="check or regenerate the generated MJCF files in models/")
     models.add_argument("--write", action="store_true", help="rewrite the files instead of checking them")
@@ -158,7 +161,6 @@ def _output_dir(out: Path | None, name: str, overwrite: bool) -> Path:
 
 def _cmd_run(args) -> int:
     from harness.scenarios import scenario as scenario_mod
-    from harness.scenarios.scenario import BUNDLED_KINDS
 
     if args.check_steps is not None and args.check_steps < 1:
         raise InputError(f"--check-steps: expected an integer >= 1, got {args.check_steps}")
@@ -170,9 +172,10 @@ def _cmd_run(args) -> int:
     if args.seed is not None:
         scenario = scenario.with_seed(args.seed)
 
+    from harness.loop.controller import make_controller
     from harness.scenarios import registry
 
-    made = registry.make_controller(scenario)  # before anything is written: a bad controller is bad input
+    made = make_controller(scenario)  # before anything is written: a bad controller is bad input
     _check_junit(args.junit, args.out)
     out = _output_dir(args.out, scenario.name, args.overwrite)
     for line in scenario.warnings:  # they do not stop the run; summary.json keeps them too
@@ -183,7 +186,7 @@ def _cmd_run(args) -> int:
     from harness.outputs.progress import Progress
     from harness.judge.verdicts import table
 
-    origin = f" ({made.distribution} {made.version})" if made.distribution and made.kind not in BUNDLED_KINDS else ""
+    origin = f" ({made.distribution} {made.version})" if made.distribution not in (None, DISTRIBUTION) else ""
     name = made.kind if made.kind != registry.PYTHON else made.factory
     print(f"scenario {scenario.name}: {scenario.fleet.n} vessels, {scenario.duration:g} s, "
           f"controller {name}{origin}, disturbance {scenario.disturbance.kind}")
@@ -264,7 +267,7 @@ def _scenario_copy(scenario, controller: str | None = None, folder: Path | None 
         else:  # top-level keys go before the first table: the file's first line will do
             text = line + "\n" + text
     if controller is not None:
-        document = with_controller(document, controller)
+        document, _ = with_controller(document, controller, scenario.source)
     if folder is not None:
         document["controller"] = {**document["controller"], "path": [str(folder)]}
     if controller is not None or folder is not None:
@@ -303,8 +306,16 @@ def _replace_table(text: str, name: str, replacement: str) -> str:
 
 
 def _cmd_controllers(args) -> int:
-    from harness.scenarios.registry import PYTHON, registered
+    from harness.scenarios.registry import PYTHON, kinds, parameters_markdown, registered
+    from harness.scenarios.schema import suggest
 
+    if args.params is not None:
+        names = [k for k in kinds() if k != PYTHON]
+        if args.params not in names:
+            raise InputError(f"--params: no controller named {args.params!r} is registered"
+                             f"{suggest(args.params, names)}; registered: {', '.join(names)}")
+        print(parameters_markdown(args.params))
+        return EXIT_OK
     rows = registered()
     width = max([len(r["kind"]) for r in rows] + [len(PYTHON)])
     for r in rows:
@@ -340,7 +351,7 @@ def _cmd_scenarios(args) -> int:
 
 
 def _cmd_fields(args) -> int:
-    from harness.scenarios.scenario import fields_markdown
+    from harness.scenarios.fields import fields_markdown
 
     print(fields_markdown())
     return EXIT_OK
@@ -423,15 +434,15 @@ def _check_controllers(spec, controllers=(None,)) -> None:
     bad input (one line, exit 2), not a campaign of failed runs."""
     import tomllib
 
-    from harness.scenarios import registry
     from harness.campaigns.campaign import make_run, samples
+    from harness.loop.controller import make_controller
     from harness.scenarios.scenario import parse
 
     rows = samples(spec) if spec.runs else [{}]
     for controller in controllers:
         run = make_run(spec, 0, rows[0] if rows else {}, controller)
         if run.refused is None:
-            registry.make_controller(parse(tomllib.loads(run.text), source=str(spec.scenario)))
+            make_controller(parse(tomllib.loads(run.text), source=str(spec.scenario)))
 
 
 def _campaign_args(args) -> None:
@@ -526,7 +537,7 @@ def _cmd_compare(args) -> int:
         raise InputError("--controller: give two or more different controllers to compare")
     spec = campaign_mod.load(args.file)
     for c in controllers:  # a bad name is bad input, before anything runs
-        with_controller(spec.document, c)
+        with_controller(spec.document, c, str(spec.scenario))
     _check_controllers(spec, controllers)
     print(f"compare {', '.join(controllers)} on campaign {spec.name}: {spec.runs} samples of {spec.scenario.name} "
           f"each ({spec.sampler}, seed {spec.seed})", flush=True)

@@ -15,7 +15,7 @@ import pytest  # noqa: E402
 
 from harness.truth import physics  # noqa: E402
 from harness.loop import runner
-from harness.scenarios.registry import make_controller  # noqa: E402
+from harness.loop.controller import make_controller  # noqa: E402
 
 
 @pytest.fixture(autouse=True)

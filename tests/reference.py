@@ -102,7 +102,7 @@ def single_vessel_scenario(eta0, nu0, segments, duration, *, timestep=0.01, inte
         "duration": duration,
         "physics": {"timestep": timestep, "integrator": integrator, "control_period": timestep, "record_period": timestep * 10},
         "fleet": {"initial_eta": [list(eta0)], "initial_nu": [list(nu0)]},
-        "controller": {"kind": "open_loop", "segments": [{"start": s, "tau": list(t)} for s, t in segments]},
+        "controller": {"kind": "open_loop", "params": {"segments": [{"start": s, "tau": list(t)} for s, t in segments]}},
     }
     if disturbance is not None:
         doc["disturbance"] = disturbance
@@ -133,6 +133,7 @@ initial_eta = [[0.0, 0.0, 0.0], [4.0, 0.0, 3.14159]]  # facing each other, 4 m a
 
 [controller]
 kind = "open_loop"
+[controller.params]
 segments = [ {{ start = 0.0, tau = [2.0, 0.0, 0.0] }} ]  # full ahead, both
 """
 

@@ -95,7 +95,7 @@ def test_a_run_writes_all_its_files_and_exits_by_its_verdicts(tmp_path):
     head_on = tmp_path / "head_on.toml"
     head_on.write_text(
         'duration = 12.0\n[fleet]\ninitial_eta = [[0.0, 0.0, 0.0], [6.0, 0.0, 3.14159]]\n'
-        '[controller]\nkind = "open_loop"\nsegments = [{ start = 0.0, tau = [2.0, 0.0, 0.0] }]\n'
+        '[controller]\nkind = "open_loop"\n[controller.params]\nsegments = [{ start = 0.0, tau = [2.0, 0.0, 0.0] }]\n'
     )
     failed = _cli("run", str(head_on), "--out", str(tmp_path / "h"), "--no-recording")
     assert failed.returncode == 1 and "FAIL" in failed.stdout
@@ -131,7 +131,7 @@ def test_a_seed_override_is_written_into_the_run_folders_scenario(tmp_path):
 
     path = tmp_path / "noseed.toml"
     path.write_text('duration = 0.1\n[fleet]\ninitial_eta = [[0.0, 0.0, 0.0]]\n'
-                    '[controller]\nkind = "open_loop"\nsegments = [{ start = 0.0, tau = [1.0, 0.0, 0.0] }]\n')
+                    '[controller]\nkind = "open_loop"\n[controller.params]\nsegments = [{ start = 0.0, tau = [1.0, 0.0, 0.0] }]\n')
     result = _cli("run", str(path), "--seed", "4", "--out", str(tmp_path / "r"), "--no-recording")
     assert result.returncode == 0, result.stderr
     copy = tomllib.loads((tmp_path / "r" / "scenario.toml").read_text())

@@ -15,7 +15,7 @@ import pytest
 
 from harness.loop import runner
 from harness.loop.conformance import DEFAULT_STEPS, InformationStructureCheck
-from harness.scenarios.registry import make_controller
+from harness.loop.controller import make_controller
 from harness.resources import bundled_scenarios
 from harness.scenarios.scenario import load, parse
 

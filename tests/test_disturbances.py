@@ -73,7 +73,7 @@ def _gm_run(seed):
         "duration": 5.0, "seed": seed,
         "physics": {"timestep": 0.01, "record_period": 0.5},
         "fleet": {"initial_eta": [[0, 0, 0], [3, 0, 0]]},
-        "controller": {"kind": "open_loop", "segments": [{"start": 0.0, "tau": [1.0, 0.0, 0.0]}]},
+        "controller": {"kind": "open_loop", "params": {"segments": [{"start": 0.0, "tau": [1.0, 0.0, 0.0]}]}},
         "disturbance": {"kind": "gauss_markov", "sigma": [1.0, 1.0, 0.1], "time_constant": 2.0, "period": 0.1},
     }
     traj, _ = runner.run(parse(doc))

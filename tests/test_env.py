@@ -18,7 +18,7 @@ import pytest
 from controllers.base import Observations
 from harness.loop.dm_env_adapter import TARGET_FIELDS, DmEnv, observations_from
 from harness.loop.env import FleetEnv
-from harness.scenarios.registry import make_controller
+from harness.loop.controller import make_controller
 from harness.resources import bundled_scenarios
 from harness.scenarios.scenario import load, parse
 
@@ -163,7 +163,7 @@ def _gauss_markov():
         "duration": 1.0, "seed": 1,
         "physics": {"timestep": 0.01},
         "fleet": {"initial_eta": [[0.0, 0.0, 0.0], [3.0, 0.0, 0.0]]},
-        "controller": {"kind": "open_loop", "segments": [{"start": 0.0, "tau": [1.0, 0.0, 0.0]}]},
+        "controller": {"kind": "open_loop", "params": {"segments": [{"start": 0.0, "tau": [1.0, 0.0, 0.0]}]}},
         "disturbance": {"kind": "gauss_markov", "sigma": [2.0, 2.0, 0.2], "time_constant": 1.0},
     }
     return parse(doc)
@@ -258,7 +258,7 @@ def test_the_dm_env_verdicts_and_reward_are_the_runs():
 def test_the_dm_env_reward_is_none_while_no_verdict_applies():
     document = {"duration": 0.5, "physics": {"timestep": 0.01},
                 "fleet": {"initial_eta": [[0.0, 0.0, 0.0]]},
-                "controller": {"kind": "open_loop", "segments": [{"start": 0.0, "tau": [1.0, 0.0, 0.0]}]}}
+                "controller": {"kind": "open_loop", "params": {"segments": [{"start": 0.0, "tau": [1.0, 0.0, 0.0]}]}}}
     env = DmEnv(parse(document))  # one vessel, no target, 0.5 s of a 30 s settle time: nothing to judge yet
     env.reset()
     assert env.step(np.array([[1.0, 0.0, 0.0]])).reward is None

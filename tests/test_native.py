@@ -99,7 +99,7 @@ def test_both_paths_log_the_same_contacts_at_every_stage():
 
     doc = {"name": "bump", "duration": 10.0, "physics": {"timestep": 0.01},
            "fleet": {"initial_eta": [[0.0, 0.0, 0.0], [5.0, 0.0, math.pi]]},
-           "controller": {"kind": "open_loop", "segments": [{"start": 0.0, "tau": [2.0, 0.0, 0.0]}]}}
+           "controller": {"kind": "open_loop", "params": {"segments": [{"start": 0.0, "tau": [2.0, 0.0, 0.0]}]}}}
     logs = {}
     for backend in ("native", "numpy"):
         sim = physics.Simulation(_with_backend(parse(doc), backend))

@@ -182,7 +182,7 @@ def test_a_mismatched_truth_model_is_the_independent_integration_of_its_scaled_c
     """[truth] factors scale the truth model: MuJoCo agrees with eqs. (1)-(2) integrated with the scaled table (to
     1e-5 m over 30 s), and not with the unscaled one; the controller's nominal model stays the table's."""
     from harness.truth.params import CYBERSHIP2
-    from harness.scenarios.registry import context_for
+    from harness.loop.controller import context_for
 
     case = CASES["moving_start_rotated"]
     force = case["force"]

@@ -161,7 +161,7 @@ def test_contacts_are_recorded_in_a_collision(tmp_path):
         "duration": 10.0,
         "physics": {"timestep": 0.01},
         "fleet": {"initial_eta": [[0.0, 0.0, 0.0], [5.0, 0.0, 3.14159]]},
-        "controller": {"kind": "open_loop", "segments": [{"start": 0.0, "tau": [2.0, 0.0, 0.0]}]},
+        "controller": {"kind": "open_loop", "params": {"segments": [{"start": 0.0, "tau": [2.0, 0.0, 0.0]}]}},
     }
     path = tmp_path / "r.rrd"
     result = runner.execute(parse(doc), recorder=Recorder(path))
@@ -187,7 +187,7 @@ def test_a_run_stopped_by_a_fault_ends_every_margin_series_at_summarys(tmp_path)
 
     doc = {"duration": 4.0, "physics": {"timestep": 0.01, "record_period": 0.1},
            "fleet": {"initial_eta": [[0.0, 0.0, 0.0], [3.0, 0.0, 0.0]]},
-           "controller": {"kind": "open_loop", "segments": [{"start": 0.0, "tau": [0.0, 0.0, 0.0]}]},
+           "controller": {"kind": "open_loop", "params": {"segments": [{"start": 0.0, "tau": [0.0, 0.0, 0.0]}]}},
            "verdicts": {"settle_time": 0.0, "growth_window": 0.0}}
     path = tmp_path / "r.rrd"
     result = runner.execute(parse(doc), NanLater(), recorder=Recorder(path))

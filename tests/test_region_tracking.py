@@ -13,7 +13,7 @@ from controllers.rbf import RBFNetwork, adapt
 from harness.loop import runner
 from harness.loop.neighbours import InformationStructure
 from harness.truth.params import CYBERSHIP2
-from harness.scenarios.registry import make_controller
+from harness.loop.controller import make_controller
 from harness.resources import bundled_scenarios
 from harness.scenarios.scenario import load
 from harness.scenarios.target import target_of
@@ -230,7 +230,7 @@ def _coarse(kind=None, **controller):
     doc["physics"]["timestep"] = 0.01
     if kind:
         doc["controller"]["kind"] = kind
-    doc["controller"].update(controller)
+    doc["controller"].setdefault("params", {}).update(controller)
     traj, _ = runner.run(parse(doc))
     to_centre = np.linalg.norm(traj.eta[:, :, :2] - traj.q0[:, None, :], axis=2)
     d = _distances(traj) + np.eye(traj.eta.shape[1]) * 1e9

@@ -1,6 +1,7 @@
-"""Controllers come from one registry: entry points (the bundled ones too) or a module:callable, with their keywords.
+"""Controllers come from one registry: entry points (the bundled ones too) or a module:callable, with the parameters
+they declare.
 
-Bad input about the controller is one line naming ``controller.kind``, ``controller.factory`` or the keyword, before
+Bad input about the controller is one line naming ``controller.kind``, ``controller.factory`` or the parameter, before
 anything runs.
 """
 
@@ -17,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from harness.loop.controller import make_controller
 from harness.scenarios import registry
 from harness.resources import bundled_scenarios
 from harness.scenarios.scenario import ScenarioError, load, parse
@@ -74,9 +76,10 @@ def module(tmp_path, monkeypatch):
     sys.modules.pop(name, None)
 
 
-def _problem(scenario) -> str:
+def _problem(doc) -> str:
+    """The one problem of a scenario document whose controller cannot be made: when it is read, or made."""
     with pytest.raises(ScenarioError) as info:
-        registry.make_controller(scenario)
+        make_controller(parse(doc))
     assert len(info.value.problems) == 1 and "\n" not in info.value.problems[0]
     return info.value.problems[0]
 
@@ -87,7 +90,7 @@ def test_the_bundled_controllers_are_registered_as_entry_points_like_any_plugin(
     assert eps["region_tracking"] == "controllers.region_tracking:region_tracking"
     assert eps["backstepping"] == "controllers.region_tracking:backstepping"
     assert set(registry.kinds()) >= {"open_loop", "region_tracking", "backstepping", "python"}
-    made = registry.make_controller(load(bundled_scenarios()["paper_2014"]))
+    made = make_controller(load(bundled_scenarios()["paper_2014"]))
     assert made.factory == eps["region_tracking"] and made.distribution == "cybership-harness"
     assert type(made.controller).__name__ == "RegionTracking" and made.controller.gains.network
     assert made.params["k1"] == 0.5 and made.params["robust_bound"] == (2.0, 2.0, 0.5)
@@ -96,7 +99,7 @@ def test_the_bundled_controllers_are_registered_as_entry_points_like_any_plugin(
 def test_the_context_tells_the_factory_the_scenario(module):
     doc = _doc({"kind": "python", "factory": f"{module}:make", "params": {"gain": 2.0}},
                fleet={**CLOSED["fleet"], "thrust_limits": [2.0, 1.5, 1.5], "danger_radius": 1.9})
-    made = registry.make_controller(parse(doc))
+    made = make_controller(parse(doc))
     ctx = sys.modules[module].make.seen
     assert (ctx.n_vessels, ctx.control_period) == (2, 0.01)
     assert (ctx.collision_distance, ctx.danger_radius, ctx.communication_radius, ctx.target_radius) == (1.255, 1.9, 3.0, 3.0)
@@ -107,7 +110,7 @@ def test_the_context_tells_the_factory_the_scenario(module):
     with pytest.raises(Exception):
         ctx.n_vessels = 3  # frozen
     no_target = {k: v for k, v in doc.items() if k != "target"}
-    registry.make_controller(parse(no_target))
+    make_controller(parse(no_target))
     assert sys.modules[module].make.seen.target_radius is None
 
 
@@ -117,7 +120,7 @@ def test_a_python_factory_drives_the_run_with_its_keywords(module):
     for gain in (1.0, 3.0):
         result = runner.execute(parse(_doc({"kind": "python", "factory": f"{module}:make", "params": {"gain": gain}})))
         np.testing.assert_allclose(result.trajectory.tau[0, :, 0], [0.0, -2.5 * gain])  # gain (q0 - q_i)
-        assert result.summary()["controller"]["params"] == {"gain": gain}
+        assert result.summary()["controller"]["params"] == {"gain": gain, "label": "x"}  # the defaults too
         assert set(result.verdicts) == {"no_collision", "connectivity"}  # judged like any: 0.5 s is before settling
         assert set(result.not_judged) == {"region_tracking", "bounded"}
 
@@ -133,12 +136,14 @@ def test_a_python_factory_drives_the_run_with_its_keywords(module):
         ({"kind": "python", "factory": "{m}:not_a_controller"},
          r"^controller\.factory: factory '{m}:not_a_controller' returned 'int', which has no reset\(\) and no act\(\) method"),
         ({"kind": "python", "factory": "{m}:make", "params": {"gian": 2.0}},
-         r"^controller\.params\.gian: not a keyword of factory '{m}:make' \(did you mean 'gain'\?\) \(it takes: gain, label\)$"),
+         r"^controller\.params\.gian: not a parameter of factory '{m}:make' \(did you mean 'gain'\?\) \(it takes: gain, label\)$"),
+        ({"kind": "python", "factory": "{m}:make", "params": {"gain": "high"}},
+         r"^controller\.params\.gain: expected a finite number, got 'high'$"),
     ],
 )
 def test_a_factory_that_cannot_be_made_is_one_line_naming_the_key(module, controller, expected):
     controller = {k: v.format(m=module) if isinstance(v, str) else v for k, v in controller.items()}
-    assert re.search(expected.replace("{m}", module), _problem(parse(_doc(controller))))
+    assert re.search(expected.replace("{m}", module), _problem(_doc(controller)))
 
 
 def test_the_schema_refuses_what_no_factory_could_take():
@@ -155,11 +160,18 @@ def test_the_schema_refuses_what_no_factory_could_take():
         "imported from the installed packages, else the scenario file's folder, else the current folder"]
     assert problems(_doc({"kind": "python", "factory": "m:f", "params": {"not-an-identifier": 1}})) == [
         "controller.params.not-an-identifier: not usable as a keyword argument (a Python identifier is needed)"]
-    bundled = problems(_doc({"kind": "region_tracking", "params": {"k1": 1.0}}))
-    assert bundled[0].startswith("controller.params: not used with kind = 'region_tracking' (only with kinds other than")
+    assert problems(_doc({"kind": "region_tracking", "params": {"k1": -1.0, "rbf_per_axis": 2.5}})) == [
+        "controller.params.k1: must be > 0 (1/s), got -1.0", "controller.params.rbf_per_axis: expected an integer, got 2.5"]
+    assert problems(_doc({"kind": "backstepping", "params": {"adaptation_gain": 1.0}})) == [
+        "controller.params.adaptation_gain: not a parameter of kind 'backstepping' (controllers.region_tracking:"
+        "backstepping) (did you mean 'heading_gain'?) (it takes: potentials, k1, k2, target_gain, heading_gain, region_smoothing, collision_gain, "
+        "connectivity_gain, known_damping, alpha_dot, filter_time_constant)"]
+    assert problems(_doc({"kind": "region_tracking", "k1": 1.0})) == [  # the old place of a bundled law's gains
+        "controller.k1: moved: a controller's parameters are in [controller.params] now; write controller.params.k1 "
+        "(see: cybership-harness controllers --params region_tracking)"]
     plugin = problems(_doc({"kind": "python", "factory": "m:f", "k1": 1.0, "gain": 2.0}))
-    assert any(p.startswith("controller.gain: unknown key") and p.endswith("a plugin's keywords go in [controller.params]")
-               for p in plugin), plugin
+    assert any(p.startswith("controller.gain: unknown key") and p.endswith("a controller's parameters go in "
+                                                                          "[controller.params]") for p in plugin), plugin
 
 
 def test_the_papers_conditions_apply_to_every_closed_loop_controller(module):
@@ -185,7 +197,7 @@ def test_a_python_factory_is_found_beside_the_scenario_file(tmp_path):
     assert run.returncode == 0, run.stderr
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert summary["controller"]["factory"] == "beside_the_scenario:make"
-    assert summary["controller"]["params"] == {"gain": 2.0}
+    assert summary["controller"]["params"] == {"gain": 2.0, "label": "x"}
 
 
 def test_a_bad_controller_exits_2_with_one_line_and_writes_nothing(tmp_path):
@@ -205,14 +217,17 @@ def test_a_bad_controller_exits_2_with_one_line_and_writes_nothing(tmp_path):
     assert not (tmp_path / "out").exists()
 
 
-def test_controller_override_by_a_bundled_name_keeps_the_gains_that_kind_takes():
-    from harness.scenarios.scenario import BUNDLED_KINDS
-
-    scenario = load(bundled_scenarios()["paper_2014"], controller="backstepping")
+def test_controller_override_keeps_the_parameters_the_new_controller_declares(tmp_path):
+    text = bundled_scenarios()["paper_2014"].read_text().replace(
+        'kind = "region_tracking"', 'kind = "region_tracking"\n[controller.params]\nk1 = 0.4\nadaptation_gain = 10.0', 1)
+    (tmp_path / "s.toml").write_text(text)
+    scenario = load(tmp_path / "s.toml", controller="backstepping")
     assert scenario.controller.kind == "backstepping" and scenario.controller.origin == "--controller"
-    assert scenario.controller.params["k1"] == 0.5 and "adaptation_gain" not in scenario.controller.params
-    made = registry.make_controller(scenario)
-    assert not made.controller.gains.network and "backstepping" in BUNDLED_KINDS
+    assert scenario.controller.params["k1"] == 0.4 and "adaptation_gain" not in scenario.controller.params
+    assert scenario.warnings[-1] == ("--controller: controller.params.adaptation_gain of the file is not a parameter "
+                                     "of backstepping: left out")
+    made = make_controller(scenario)
+    assert not made.controller.gains.network and made.controller.gains.k1 == 0.4
 
 
 def test_a_factory_found_beside_the_scenario_is_written_into_the_run_folders_copy(tmp_path):
@@ -295,7 +310,8 @@ def test_an_installed_plugin_runs_by_its_entry_point_name_and_by_module_callable
     assert "controller pd_formation (cybership-pd-formation 0.1.0)" in by_name.stdout
     summary = json.loads((tmp_path / "name" / "summary.json").read_text())
     assert summary["controller"] == {"kind": "pd_formation", "factory": "pd_formation:make",
-                                     "params": {"kp": 0.4, "kd": 1.3, "repulsion": 1.0},
+                                     "params": {"kp": 0.4, "kd": 1.3, "heading_kp": 1.0, "heading_kd": 2.0,
+                                                "repulsion": 1.0, "cohesion": 1.0},  # the signature's defaults too
                                      "distribution": "cybership-pd-formation", "version": "0.1.0"}
     assert set(summary["verdicts"]) == {"no_collision", "connectivity"}  # and, after 5 s of 60, not yet the others
     assert set(summary["not_judged"]) == {"region_tracking", "bounded"}

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import re
 from pathlib import Path
 
@@ -9,14 +10,15 @@ import numpy as np
 import pytest
 
 from harness.resources import bundled_scenarios
-from harness.scenarios.scenario import FIELDS, ScenarioError, fields_markdown, load, parse
+from harness.scenarios.fields import FIELDS, fields_markdown
+from harness.scenarios.scenario import ScenarioError, load, parse
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 
 MINIMAL = {
     "duration": 1.0,
     "fleet": {"initial_eta": [[0.0, 0.0, 0.0]]},
-    "controller": {"kind": "open_loop", "segments": [{"start": 0.0, "tau": [1.0, 0.0, 0.0]}]},
+    "controller": {"kind": "open_loop", "params": {"segments": [{"start": 0.0, "tau": [1.0, 0.0, 0.0]}]}},
 }
 
 
@@ -27,7 +29,7 @@ def _problems(doc) -> list[str]:
 
 
 def _with(path: str, value, doc=None):
-    doc = {k: (dict(v) if isinstance(v, dict) else v) for k, v in (doc or MINIMAL).items()}
+    doc = copy.deepcopy(doc or MINIMAL)
     *sections, key = path.split(".")
     table = doc
     for s in sections:
@@ -57,6 +59,7 @@ initial_eta = [[0.0, 0.0, 0.0], [5.0, 0.0, 1.57]]   # a row per vessel: x, y (m)
 initial_nu = [[0.0, 0.0, 0.0], [0.2, 0.0, 0.0]]     # optional, default zeros: u, v (m/s), r (rad/s)
 [controller]
 kind = "open_loop"
+[controller.params]
 segments = [ { start = 0.0, tau = [2.0, 0.0, 0.0] }, { start = 10.0, tau = [2.0, 0.5, 0.3] } ]  # X, Y (N), N (N m)
 [disturbance]
 kind = "constant"               # none | constant | sinusoidal | gauss_markov
@@ -115,11 +118,11 @@ def test_defaults_fill_what_a_file_leaves_out():
         (_with("fleet.initial_eta", [[0, 0, float("inf")]]), r"^fleet\.initial_eta\[0\]: expected finite numbers"),
         (_with("disturbance.period", 0.015, _with("disturbance.kind", "gauss_markov", _with("disturbance.sigma", [1, 1, 1], _with("disturbance.time_constant", 1.0)))),
          r"^disturbance\.period: must be a positive multiple of physics\.timestep"),
-        (_with("controller.segments", [{"start": 2.0, "tau": [0, 0, 0]}, {"start": 1.0, "tau": [0, 0, 0]}]),
-         r"^controller\.segments\[1\]\.start: segments must be in increasing order"),
-        (_with("controller.segments", [{"start": [1.0], "tau": [0, 0, 0]}]),  # found by the fuzz test
-         r"^controller\.segments\[0\]\.start: expected a time >= 0 \(s\), got \[1\.0\]$"),
-        (_with("controller.segments", [{"start": 0.0, "tua": [0, 0, 0]}]), r"^controller\.segments\[0\]\.tua: unknown key \(did you mean 'tau'\?\)$"),
+        (_with("controller.params.segments", [{"start": 2.0, "tau": [0, 0, 0]}, {"start": 1.0, "tau": [0, 0, 0]}]),
+         r"^controller\.params\.segments\[1\]\.start: segments must be in increasing order"),
+        (_with("controller.params.segments", [{"start": [1.0], "tau": [0, 0, 0]}]),  # found by the fuzz test
+         r"^controller\.params\.segments\[0\]\.start: expected a time >= 0 \(s\), got \[1\.0\]$"),
+        (_with("controller.params.segments", [{"start": 0.0, "tua": [0, 0, 0]}]), r"^controller\.params\.segments\[0\]\.tua: unknown key \(did you mean 'tau'\?\)$"),
         (_with("disturbance.force", [1, 2, 3]), r"^disturbance\.force: not used with kind = 'none'"),
         (_with("disturbance.kind", "constant"), r"^disturbance\.force: missing"),
         (_with("fleet.initial_nu", [[0, 0, 0], [0, 0, 0]]), r"^fleet\.initial_nu: expected 1 rows"),
@@ -133,9 +136,15 @@ def test_defaults_fill_what_a_file_leaves_out():
         (_with("target.path", "circle", _with("target.radius", 5.0)), r"^target\.path_radius: missing"),
         (_with("fleet.danger_radius", 1.0), r"^fleet\.danger_radius: must exceed the collision distance L = 1\.255"),
         (_with("fleet.communication_radius", 1.5), r"^fleet\.communication_radius: must exceed the danger radius r = 2\.0"),
-        (_with("controller.k1", 1.0), r"^controller\.k1: not used with kind = 'open_loop'"),
-        (_with("controller.sigma", 0.1, _with("controller.kind", "backstepping", _with("target.path", "stationary", _with("target.radius", 5.0)))),
-         r"^controller\.sigma: not used with kind = 'backstepping' \(only with 'region_tracking'\)$"),
+        (_with("controller.params.k1", 1.0), r"^controller\.params\.k1: not a parameter of kind 'open_loop' \(controllers"
+         r"\.open_loop:open_loop\) \(it takes: segments\)$"),
+        (_with("controller.params.sigma", 0.1, _with("controller.kind", "backstepping", _with("controller.params", {}, _with("target.path", "stationary", _with("target.radius", 5.0))))),
+         r"^controller\.params\.sigma: not a parameter of kind 'backstepping' .* \(did you mean 'k1'\?\)|^controller\.params\.sigma: not a parameter of kind 'backstepping'"),
+        (_with("controller.k2", 5.0, _with("controller.kind", "region_tracking", _with("controller.params", {}, _with("target.path", "stationary", _with("target.radius", 5.0))))),
+         r"^controller\.k2: moved: a controller's parameters are in \[controller\.params\] now; write controller\.params\.k2 "
+         r"\(see: cybership-harness controllers --params region_tracking\)$"),
+        (_with("controller.params.k2", -1.0, _with("controller.kind", "region_tracking", _with("controller.params", {}, _with("target.path", "stationary", _with("target.radius", 5.0))))),
+         r"^controller\.params\.k2: must be > 0 \(1/s\), got -1\.0$"),
     ],
 )
 def test_bad_input_gets_one_line_naming_the_key(doc, expected):
@@ -285,11 +294,11 @@ def test_nothing_in_a_scenario_is_evaluated(tmp_path, monkeypatch):
     payload = "__import__('pathlib').Path('SENTINEL').touch() or 1.0"
     path = tmp_path / "expr.toml"
     path.write_text(f'duration = "{payload}"\n[physics]\ntimestep = "1e-3"\n[fleet]\ninitial_eta = [[0, 0, "2*3"]]\n'
-                    '[controller]\nkind = "open_loop"\nsegments = [{ start = 0.0, tau = ["1+1", 0, 0] }]\n')
+                    '[controller]\nkind = "open_loop"\n[controller.params]\nsegments = [{ start = 0.0, tau = ["1+1", 0, 0] }]\n')
     with pytest.raises(ScenarioError) as info:
         load(path)
     keys = sorted(p.split(":")[0] for p in info.value.problems)
-    assert keys == ["controller.segments[0].tau", "duration", "fleet.initial_eta[0]", "physics.timestep"], keys
+    assert keys == ["controller.params.segments[0].tau", "duration", "fleet.initial_eta[0]", "physics.timestep"], keys
     assert not (tmp_path / "SENTINEL").exists()
 
 

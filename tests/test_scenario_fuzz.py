@@ -14,7 +14,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from harness.resources import bundled_scenarios
-from harness.scenarios.scenario import FIELDS, SECTIONS, Scenario, ScenarioError, load, parse
+from harness.scenarios.fields import FIELDS, SECTIONS
+from harness.scenarios.scenario import Scenario, ScenarioError, load, parse
 
 BASES = {name: tomllib.loads(path.read_text()) for name, path in sorted(bundled_scenarios().items())}
 KEYS = sorted({f.name for f in FIELDS} | set(SECTIONS) | {"start", "tau", "count", "spacing", "amplitude", "phase"})

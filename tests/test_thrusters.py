@@ -82,7 +82,7 @@ def thruster_scenario(segments=MANOEUVRE, duration=30.0, *, hydrodynamics="nativ
                     "hydrodynamics": hydrodynamics},
         "fleet": {"initial_eta": [[0.0, 0.0, 0.2]], "initial_nu": [[0.3, 0.0, 0.0]], "actuators": "thrusters", **fleet},
         "current": dict(CURRENT),
-        "controller": {"kind": "open_loop", "segments": [{"start": s, "command": c} for s, c in segments]},
+        "controller": {"kind": "open_loop", "params": {"segments": [{"start": s, "command": c} for s, c in segments]}},
     })
 
 
@@ -138,24 +138,26 @@ def test_commands_are_clamped_to_the_limits_and_lagged_from_rest():
 # --- scenarios, the registry's flag, the closed loop ------------------------------------------------------------------
 
 @pytest.mark.parametrize("change, message", [
-    ({"fleet": {"actuators": "tau"}}, 'controller.segments[0].command: commands drive thrusters; set fleet.actuators = '
+    ({"fleet": {"actuators": "tau"}}, 'controller.params.segments[0].command: commands drive thrusters; set fleet.actuators = '
                                       '"thrusters"'),
     ({"physics": {"actuation": "callback"}}, 'physics.actuation: "callback" applies an ideal tau; thrusters are MuJoCo '
                                              'actuators'),
     ({"fleet": {"allocation": "qp"}}, "fleet.allocation"),
     ({"fleet": {"propeller_time_constant": 0.0}}, "fleet.propeller_time_constant"),
-    ({"controller": {"segments": [{"start": 0.0, "command": [1.0, 2.0, 3.0]}]}}, "controller.segments[0].command: "
+    ({"controller": {"kind": "open_loop", "params": {"segments": [{"start": 0.0, "command": [1.0, 2.0, 3.0]}]}}}, "controller.params.segments[0].command: "
                                                                                   "expected 5 finite numbers"),
-    ({"controller": {"segments": [{"start": 0.0, "command": [1.0] * 5}, {"start": 1.0, "tau": [1.0, 0.0, 0.0]}]}},
+    ({"controller": {"kind": "open_loop", "params": {"segments": [{"start": 0.0, "command": [1.0] * 5},
+                                                                {"start": 1.0, "tau": [1.0, 0.0, 0.0]}]}}},
      "not a mix"),
-    ({"controller": {"segments": [{"start": 0.0, "command": [1.0] * 5, "tau": [1.0, 0.0, 0.0]}]}}, "not both"),
+    ({"controller": {"kind": "open_loop", "params": {"segments": [{"start": 0.0, "command": [1.0] * 5,
+                                                                 "tau": [1.0, 0.0, 0.0]}]}}}, "not both"),
 ])
 def test_thruster_input_mistakes_name_their_key(change, message):
     from harness.scenarios.scenario import parse
     from harness.scenarios.schema import ScenarioError
 
     doc = {"duration": 1.0, "fleet": {"initial_eta": [[0.0, 0.0, 0.0]], "actuators": "thrusters"},
-           "physics": {}, "controller": {"kind": "open_loop", "segments": [{"start": 0.0, "command": [1.0] * 5}]}}
+           "physics": {}, "controller": {"kind": "open_loop", "params": {"segments": [{"start": 0.0, "command": [1.0] * 5}]}}}
     for section, values in change.items():
         doc[section] = {**doc[section], **values}
     with pytest.raises(ScenarioError) as info:
@@ -169,7 +171,7 @@ def test_thruster_fields_are_refused_without_thrusters():
 
     with pytest.raises(ScenarioError, match="fleet.allocation"):
         parse({"duration": 1.0, "fleet": {"initial_eta": [[0.0, 0.0, 0.0]], "allocation": "wls"},
-               "controller": {"kind": "open_loop", "segments": [{"start": 0.0, "tau": [1.0, 0.0, 0.0]}]}})
+               "controller": {"kind": "open_loop", "params": {"segments": [{"start": 0.0, "tau": [1.0, 0.0, 0.0]}]}}})
 
 
 def test_the_cli_refuses_commands_for_a_fleet_on_ideal_motors_in_one_line(tmp_path):
@@ -178,12 +180,12 @@ def test_the_cli_refuses_commands_for_a_fleet_on_ideal_motors_in_one_line(tmp_pa
 
     bad = tmp_path / "bad.toml"
     bad.write_text('duration = 1.0\n[fleet]\ninitial_eta = [[0.0, 0.0, 0.0]]\n[controller]\nkind = "open_loop"\n'
-                   'segments = [{ start = 0.0, command = [10.0, 10.0, 0.0, 0.0, 0.0] }]\n')
+                   '[controller.params]\nsegments = [{ start = 0.0, command = [10.0, 10.0, 0.0, 0.0, 0.0] }]\n')
     result = subprocess.run([sys.executable, "-m", "harness.cli", "run", str(bad), "--out", str(tmp_path / "r")],
                             capture_output=True, text=True, timeout=120)
     assert result.returncode == 2
     assert result.stderr.strip().splitlines() == [
-        f'error: {bad}: controller.segments[0].command: commands drive thrusters; set fleet.actuators = "thrusters" '
+        f'error: {bad}: controller.params.segments[0].command: commands drive thrusters; set fleet.actuators = "thrusters" '
         "(or give tau)"]
     assert not (tmp_path / "r").exists()
 
@@ -205,7 +207,7 @@ def direct_controller(context):
 def test_the_registry_checks_a_controllers_declared_commands():
     """A controller that declares commands = "actuators" runs on thrusters (its commands bypass the allocation) and is
     refused, by key, on the ideal motors."""
-    from harness.scenarios.registry import make_controller
+    from harness.loop.controller import make_controller
     from harness.loop.runner import execute
     from harness.scenarios.scenario import parse
     from harness.scenarios.schema import ScenarioError

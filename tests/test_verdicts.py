@@ -18,7 +18,7 @@ def _open_loop(eta, tau, duration, **extra):
         "duration": duration,
         "physics": {"timestep": 0.01, "control_period": 0.01, "record_period": 0.01},  # record every control step
         "fleet": {"initial_eta": eta, **extra.pop("fleet", {})},
-        "controller": {"kind": "open_loop", "segments": [{"start": 0.0, "tau": tau}]},
+        "controller": {"kind": "open_loop", "params": {"segments": [{"start": 0.0, "tau": tau}]}},
         **extra,
     }
     return runner.execute(parse(doc))
@@ -100,7 +100,7 @@ def _single(duration=60.0, **verdicts):
         "name": "growth", "duration": duration,
         "physics": {"timestep": 0.01, "control_period": 0.01, "record_period": 0.01},  # every control step recorded
         "fleet": {"initial_eta": [[0.0, 0.0, 0.0]]},
-        "controller": {"kind": "open_loop", "segments": [{"start": 0.0, "tau": [0.0, 0.0, 0.0]}]},
+        "controller": {"kind": "open_loop", "params": {"segments": [{"start": 0.0, "tau": [0.0, 0.0, 0.0]}]}},
         "verdicts": {"settle_time": 30.0, **verdicts},
     })
 
@@ -197,7 +197,7 @@ def test_a_graze_shorter_than_a_control_period_fails_no_collision():
            "fleet": {"initial_eta": [[0.0, 0.0, 0.0], [0.6275 + 0.145 - 0.002, -0.8225, math.pi / 2]],
                      "initial_nu": [[0.0, 0.0, 0.0], [3.0, 0.0, 0.0]],
                      "collision_distance": 0.5, "danger_radius": 1.0},  # the centres are no test here: contact is
-           "controller": {"kind": "open_loop", "segments": [{"start": 0.0, "tau": [0.0, 0.0, 0.0]}]}}
+           "controller": {"kind": "open_loop", "params": {"segments": [{"start": 0.0, "tau": [0.0, 0.0, 0.0]}]}}}
     scenario = parse(doc)
     result = runner.execute(scenario)
     v = result.verdicts["no_collision"]
@@ -223,7 +223,7 @@ def test_hulls_touching_corner_to_corner_with_centres_beyond_L_fail_no_collision
     doc = {"name": "corners", "duration": 0.5, "physics": {"timestep": 0.01, "control_period": 0.01},
            "fleet": {"initial_eta": [[0.0, 0.0, -a], [2 * half + 0.004, 0.0, -a]],
                      "initial_nu": [[0.0, 0.0, 0.0], [-0.02 * math.cos(a), -0.02 * math.sin(a), 0.0]]},  # closing
-           "controller": {"kind": "open_loop", "segments": [{"start": 0.0, "tau": [0.0, 0.0, 0.0]}]}}
+           "controller": {"kind": "open_loop", "params": {"segments": [{"start": 0.0, "tau": [0.0, 0.0, 0.0]}]}}}
     result = runner.execute(parse(doc))
     v = result.verdicts["no_collision"]
     d = _pair_distance(result.trajectory)

@@ -102,7 +102,7 @@ def _scenario(hydrodynamics="native", duration=10.0, seed=0):
                   "fleet": {"initial_eta": [[0.0, 0.0, 0.4]], "initial_nu": [[0.2, 0.0, 0.0]]},
                   "waves": {"kind": "jonswap", "significant_height": 2.0, "peak_period": 8.0, "direction": 1.2,
                             "gain": [300.0, 500.0, 40.0]},
-                  "controller": {"kind": "open_loop", "segments": [{"start": 0.0, "tau": [0.5, 0.0, 0.0]}]}})
+                  "controller": {"kind": "open_loop", "params": {"segments": [{"start": 0.0, "tau": [0.5, 0.0, 0.0]}]}}})
 
 
 def test_a_free_vessel_in_waves_agrees_with_an_independent_integration():
@@ -156,7 +156,7 @@ def test_bad_waves_name_their_key():
     from harness.scenarios.schema import ScenarioError
 
     base = {"duration": 1.0, "fleet": {"initial_eta": [[0.0, 0.0, 0.0]]},
-            "controller": {"kind": "open_loop", "segments": [{"start": 0.0, "tau": [0.0, 0.0, 0.0]}]}}
+            "controller": {"kind": "open_loop", "params": {"segments": [{"start": 0.0, "tau": [0.0, 0.0, 0.0]}]}}}
     for waves_table, key in [({"kind": "jonswap", "peak_period": 8.0}, "waves.significant_height: missing"),
                              ({"kind": "jonswap", "significant_height": 2.0, "peak_period": 8.0,
                                "peak_enhancement": 9.0}, "waves.peak_enhancement"),

@@ -158,8 +158,9 @@ def load(path, search: bool = False) -> Campaign:
     if not isinstance(vary, list) or not all(isinstance(v, dict) for v in vary):
         problems.append("vary: expected [[vary]] tables")
         vary = []
+    numeric, defaults = _numeric_keys(base, None if scenario_path is None else str(scenario_path))
     for i, table in enumerate(vary):
-        axis = _axis(table, f"vary[{i}]", base, problems)
+        axis = _axis(table, f"vary[{i}]", base, problems, numeric, defaults)
         if axis is not None:
             axes.append(axis)
     keys = [a.key for a in axes]
@@ -184,9 +185,35 @@ def load(path, search: bool = False) -> Campaign:
                     base)
 
 
-def _axis(table: dict, where: str, base: dict | None, problems: list[str]) -> Axis | None:
-    from harness.scenarios.scenario import FIELDS
+NUMERIC = ("float", "int", "vec3", "vec3_or_rows3", "rows3")
 
+
+def _numeric_keys(base: dict | None, source: str | None) -> tuple[dict[str, str], dict[str, object]]:
+    """The key paths a ``[[vary]]`` can name, with their types: every numeric scenario field, and the numeric
+    parameters the scenario's controller declares (``controller.params.k2``), with their defaults (an offset
+    needs a value to offset when the file leaves a parameter at its default)."""
+    from harness.scenarios import registry
+    from harness.scenarios.fields import FIELDS
+
+    numeric = {f.key: f.type for f in FIELDS if f.type in NUMERIC}
+    defaults: dict[str, object] = {}
+    table = base.get("controller") if isinstance(base, dict) else None
+    if isinstance(table, dict):
+        try:
+            found = registry.find(table.get("kind"), table.get("factory"), tuple(table.get("path") or ()), source)
+        except Exception:  # noqa: BLE001 - the scenario's own problem, reported when it is read
+            return numeric, defaults
+        for p in registry.declared(found.factory).parameters:
+            if p.type_name in ("float", "int", "vec3"):
+                key = f"{registry.PARAMS}.{p.name}"
+                numeric[key] = p.type_name
+                if p.default is not None and p.default is not registry.PARAMETER_REQUIRED:
+                    defaults[key] = list(p.default) if isinstance(p.default, tuple) else p.default
+    return numeric, defaults
+
+
+def _axis(table: dict, where: str, base: dict | None, problems: list[str], numeric: dict[str, str],
+          defaults: dict[str, object]) -> Axis | None:
     for key in table:
         if key not in AXIS_KEYS:
             problems.append(f"{where}.{key}: unknown key ([[vary]] keys: {', '.join(AXIS_KEYS)})")
@@ -194,9 +221,9 @@ def _axis(table: dict, where: str, base: dict | None, problems: list[str]) -> Ax
     if not isinstance(key, str):
         problems.append(f"{where}.key: required, the key path of a numeric scenario field (or seed)")
         return None
-    numeric = {f.key: f.type for f in FIELDS if f.type in ("float", "int", "vec3", "vec3_or_rows3", "rows3")}
     if key != "seed" and key not in numeric:
-        problems.append(f"{where}.key: {key} is not a numeric scenario field")
+        problems.append(f"{where}.key: {key} is not a numeric scenario field or parameter of the scenario's "
+                        f"controller")
         return None
     given = [k for k in ("offset", "low", "values") if k in table]
     if len(given) != 1 or ("high" in table) != ("low" in table):
@@ -228,6 +255,8 @@ def _axis(table: dict, where: str, base: dict | None, problems: list[str]) -> Ax
         problems.append(f"{where}: {key} is an integer field: give values = [...] (a range would give fractions)")
         return None
     current = _get(base, key) if base is not None else None
+    if current is None:
+        current = defaults.get(key)  # a controller's parameter left at its default
     if "offset" in table:
         offset = _numbers(table["offset"], f"{where}.offset", problems)
         if offset is None:
@@ -357,7 +386,7 @@ def run_document(campaign: Campaign, row: dict, controller: str | None = None) -
 
     document = copy.deepcopy(campaign.document)
     if controller is not None:
-        document = with_controller(document, controller)
+        document, _ = with_controller(document, controller, str(campaign.scenario))
     table = document.get("controller")
     if isinstance(table, dict) and isinstance(table.get("path"), list):
         table["path"] = [str((Path(campaign.scenario).parent / p).resolve()) for p in table["path"]]
@@ -375,7 +404,7 @@ def run_document(campaign: Campaign, row: dict, controller: str | None = None) -
 def _select_kind(document: dict, key: str) -> None:
     """A varied field of a section that has no kind (or ``none``) selects one: the one kind that takes the field
     (``disturbance.force``: ``constant``), or ``constant`` when it is among several (``current.speed``)."""
-    from harness.scenarios.scenario import FIELDS
+    from harness.scenarios.fields import FIELDS
 
     for f in FIELDS:
         if f.key == key and f.when is not None:

@@ -1,7 +1,7 @@
 """The closed loop: a controller under test driving :class:`harness.loop.env.FleetEnv`, with the judge and the recorder
 watching each step.
 
-:func:`execute` makes the controller (:mod:`harness.scenarios.registry`), resets the environment and the controller, and
+:func:`execute` makes the controller (:mod:`harness.loop.controller`), resets the environment and the controller, and
 then, every control period, hands the controller its observations and the environment its tau, until the episode
 ends. What the run is judged and recorded by are observers of the environment: the verdict monitor
 (:class:`harness.judge.verdicts.Monitor`), the recorder (:mod:`harness.outputs.recording`) and the progress display
@@ -24,7 +24,7 @@ import numpy as np
 from harness.loop.diagnostics import diagnostics_of
 from harness.loop.env import Fault, FleetEnv, Trajectory
 from harness.truth.params import VesselParameters
-from harness.scenarios.registry import Made, make_controller, output_width
+from harness.loop.controller import Made, make_controller, output_width
 from harness.scenarios.scenario import Scenario
 from harness.judge.verdicts import Monitor
 
@@ -124,7 +124,7 @@ def execute(scenario: Scenario, controller=None, *, params: VesselParameters | N
             on_start=None, progress=None, check_information_structure: int | None = None) -> RunResult:
     """Run a scenario to its end, judging the verdicts on every control step.
 
-    ``controller`` is a :class:`harness.scenarios.registry.Made`, any object with ``reset`` and ``act``, or None for the
+    ``controller`` is a :class:`harness.loop.controller.Made`, any object with ``reset`` and ``act``, or None for the
     scenario's own (made by the registry). ``params`` overrides the truth model's vessel table (and so the nominal
     model the controller is told). ``recorder`` gets the samples (:class:`harness.outputs.recording.Recorder`);
     ``progress`` is one more observer (:class:`harness.outputs.progress.Progress`). ``check_information_structure = K``

@@ -37,8 +37,11 @@ def _load(run_dir: Path):
             raise PlotError(f"{run_dir}: no {f.name}; is this the folder of a run?")
     try:
         scenario = load(toml)
-    except ScenarioError as exc:
-        raise PlotError(str(exc).splitlines()[0]) from None
+    except ScenarioError:
+        try:  # the controller's code is not here (a run made elsewhere): the figures need only the data
+            scenario = load(toml, resolve=False)
+        except ScenarioError as exc:
+            raise PlotError(str(exc).splitlines()[0]) from None
     with np.load(npz) as data:
         arrays = {k: data[k] for k in data.files}
     return scenario, arrays
@@ -47,11 +50,11 @@ def _load(run_dir: Path):
 def potentials_over_time(scenario, arrays):
     """P_i0 (T, N), P_ij (T, pairs), Q_ij (T, K), V1 (T,) of the paper's potentials (eqs. (8)-(10)) recomputed from
     the trajectory, and the pairs: a figure of the controller's design, not a verdict. The bundled region-tracking
-    kinds' own potentials, else the scenario's geometry with the default gains. None without a target."""
+    laws' own potentials, else the scenario's geometry with the default gains. None without a target."""
     from controllers.potentials import PotentialParams, fleet_potentials
     from harness.loop.neighbours import InformationStructure
-    from harness.scenarios.registry import make_controller
-    from harness.scenarios.scenario import NEEDS_TARGET, ScenarioError
+    from harness.loop.controller import make_controller
+    from harness.scenarios.scenario import ScenarioError
     from harness.scenarios.target import target_of
 
     if scenario.target is None:
@@ -59,11 +62,12 @@ def potentials_over_time(scenario, arrays):
     f = scenario.fleet
     p = PotentialParams(r0=scenario.target.params["radius"], L=f.collision_distance, r=f.danger_radius,
                         R=f.communication_radius)
-    if scenario.controller.kind in NEEDS_TARGET:
+    if scenario.controller.needs_target:  # a region-tracking law: its own potentials, when it has them
         try:
-            p = make_controller(scenario).controller.p
+            own = getattr(make_controller(scenario).controller, "p", None)
         except ScenarioError as exc:
             raise PlotError(str(exc).splitlines()[0]) from None
+        p = own if isinstance(own, PotentialParams) else p
     target = target_of(scenario)
     g = InformationStructure(scenario.fleet.initial_eta[:, :2], scenario.fleet.communication_radius,
                              scenario.fleet.danger_radius).g_edges

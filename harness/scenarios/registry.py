@@ -1,8 +1,7 @@
-"""The controller registry: every controller under test, bundled or not, comes from here.
+"""The controller registry: what a scenario's ``[controller]`` can name, and the parameters each one declares.
 
-A controller is made by a factory, ``factory(context, **params) -> Controller`` (:mod:`controllers.base`), where
-``context`` is a :class:`controllers.base.ControllerContext` and ``params`` are the scenario's keywords for it.
-Factories are found in one of two ways:
+A controller is made by a factory, ``factory(context, **params) -> Controller`` (:mod:`controllers.base`). Factories
+are found in one of two ways:
 
 * **by name**: installed distributions register factories under the entry-point group
   ``cybership_harness.controllers`` (:data:`GROUP`), and a scenario names one with ``[controller] kind = "<name>"``.
@@ -12,9 +11,17 @@ Factories are found in one of two ways:
   module is imported from the installed packages, else the folders of ``controller.path``, else the scenario file's
   folder, else the current folder (:func:`search_folders`).
 
-Everything that can go wrong before the run starts (an unknown kind, a factory that cannot be imported, keywords it
-does not take, a factory that raises or returns no controller) is a :class:`harness.scenarios.schema.ScenarioError` of one line
-naming ``controller.kind`` or ``controller.factory`` (or the keyword), so the CLI exits 2 and writes nothing.
+**Controllers own their parameters.** A factory declares them (:func:`declared`): explicitly, with
+:func:`controllers.base.declare` (types, units, defaults, meanings), or by its signature (the keywords after the
+context, their annotations and defaults). The scenario's ``[controller.params]`` are validated against that
+declaration when the scenario is read (:func:`validate`), with the schema's one-line, key-path errors, and every
+declared parameter is filled in with its default. Nothing here imports the code under test's modules: a factory is
+loaded by its entry point or its import path when a scenario names it.
+
+Everything that can go wrong (an unknown kind, a factory that cannot be imported, a parameter it does not declare)
+is a :class:`harness.scenarios.schema.ScenarioError` of one line naming ``controller.kind``, ``controller.factory``,
+``controller.params.<name>`` or ``--controller``, so the CLI exits 2 and writes nothing. Making the controller for
+a run is :mod:`harness.loop.controller`'s.
 """
 
 from __future__ import annotations
@@ -24,17 +31,18 @@ import importlib
 import importlib.metadata
 import inspect
 import sys
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from controllers.base import ControllerContext, NominalModel
-from harness.truth.params import MODELS, VesselParameters
-from harness.scenarios.schema import ScenarioError, suggest
+from controllers.base import REQUIRED as PARAMETER_REQUIRED
+from controllers.base import Declaration, Parameter
+from harness.scenarios.schema import REQUIRED, Field, ScenarioError, convert, default_text, suggest
 
 GROUP = "cybership_harness.controllers"
 PYTHON = "python"  # the kind that names its factory by import path instead of by a registered name
+PARAMS = "controller.params"  # where a scenario gives a controller's parameters
 
 
 @functools.cache
@@ -63,153 +71,66 @@ def registered() -> list[dict]:
     return out
 
 
-def nominal_model(params: VesselParameters) -> NominalModel:
-    """What a controller is told of the vessel: M and C of eq. (2), and kappa(nu) = -D_L nu (eq. (4)).
-
-    D_L holds the linear damping coefficients only; the nonlinear ones and the disturbance stay unknown.
-    """
-    p = params
-    D_L = -np.array([[p.X_u, 0.0, 0.0], [0.0, p.Y_v, p.Y_r], [0.0, p.N_v, p.N_r]])
-    return NominalModel(p.mass_matrix.copy(), D_L)
-
-
-def context_for(scenario, params: VesselParameters | None = None) -> ControllerContext:
-    """The :class:`ControllerContext` of a scenario. ``params`` overrides the vessel table the nominal model is
-    taken from (by default the scenario's ``fleet.model``)."""
-    fleet = scenario.fleet
-    limits = fleet.thrust_limits
-    return ControllerContext(
-        n_vessels=fleet.n,
-        control_period=scenario.physics.control_period,
-        nominal=nominal_model(params if params is not None else MODELS[fleet.model]),
-        collision_distance=fleet.collision_distance,
-        danger_radius=fleet.danger_radius,
-        communication_radius=fleet.communication_radius,
-        target_radius=None if scenario.target is None else float(scenario.target.params["radius"]),
-        thrust_limits=None if limits is None else tuple(float(x) for x in limits),
-    )
-
-
 @dataclass(frozen=True)
-class Made:
-    """A controller and where it came from (``summary.json``'s ``controller``)."""
+class Found:
+    """A factory and where it came from."""
 
-    controller: object
+    factory: object
     kind: str
-    factory: str  # "package.module:callable"
-    params: dict = field(default_factory=dict)
-    distribution: str | None = None  # the installed distribution that provides the factory, when known
+    path: str  # "package.module:callable"
+    distribution: str | None = None  # the installed distribution that provides it, when known
     version: str | None = None
     folder: Path | None = None  # where a python factory's module was found, when not among the installed packages
 
-    def describe(self) -> dict:
-        """As JSON data: tuples and arrays as lists, TOML dates and times as ISO 8601 text."""
-        return {"kind": self.kind, "factory": self.factory, "params": _as_json(self.params),
-                "distribution": self.distribution, "version": self.version}
+    @property
+    def name(self) -> str:
+        """How messages name it: ``kind 'region_tracking' (controllers.region_tracking:region_tracking)`` or
+        ``factory 'my.module:make'``."""
+        return f"factory {self.path!r}" if self.kind == PYTHON else f"kind {self.kind!r} ({self.path})"
 
 
-def _as_json(value):
-    if isinstance(value, dict):
-        return {str(k): _as_json(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_as_json(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _as_json(value.tolist())
-    if isinstance(value, np.generic):
-        return value.item()
-    if hasattr(value, "isoformat"):  # datetime, date, time: what TOML can hold besides JSON's types
-        return value.isoformat()
-    return value
-
-
-def make_controller(scenario, params: VesselParameters | None = None) -> Made:
-    """Make the controller of a scenario's ``[controller]`` section (see the module docstring). Raises
-    :class:`ScenarioError` with one line naming the key (or ``--controller``, for the override) when it cannot."""
-    spec = scenario.controller
-    source = None if spec.origin else scenario.source  # an option's problem is not the file's
-    folder = None
-    if spec.kind == PYTHON:
-        key, path = spec.origin or "controller.factory", spec.factory
-        factory, folder = _import(path, scenario, key, source)
-        dist = _distribution_of(path.partition(":")[0]) if folder is None else (None, None)
-        name = f"factory {path!r}"
-    else:
-        key = spec.origin or "controller.kind"
-        ep = _entry_points().get(spec.kind)
-        if ep is None:
-            raise ScenarioError([f"{key}: no controller named {spec.kind!r} is registered"
-                                 f"{suggest(spec.kind, list(kinds()))}; registered: {', '.join(kinds())}"], source)
-        path = ep.value
-        name = f"kind {spec.kind!r} ({path})"
-        try:
-            factory = ep.load()
-        except BaseException as exc:  # noqa: BLE001 - the plugin's import failed (SystemExit too): one line
-            if isinstance(exc, KeyboardInterrupt):
-                raise
-            raise ScenarioError([f"{key}: cannot load {name}: {_one_line(exc)}"], source) from None
-        dist = (ep.dist.name, ep.dist.version) if ep.dist else (None, None)
-    prefix = "controller" if spec.factory is None and _takes_keys_directly(spec.kind) else "controller.params"
-    _check_keywords(factory, spec.params, name, prefix, source)
-    context = context_for(scenario, params)
+def find(kind: str, factory: str | None = None, path: tuple[str, ...] = (), source: str | None = None,
+         origin: str | None = None) -> Found:
+    """The factory a ``[controller]`` section names: ``kind``, and for ``python`` its ``factory`` and ``path``
+    (folders relative to the scenario file ``source``). Raises :class:`ScenarioError` with one line naming the key,
+    or ``origin`` (``--controller``) when the command line chose the controller."""
+    where = None if origin else source  # an option's problem is not the file's
+    if kind == PYTHON:
+        key = origin or "controller.factory"
+        obj, folder = _import(factory, search_folders(source, path), key, where)
+        dist = _distribution_of(factory.partition(":")[0]) if folder is None else (None, None)
+        return Found(obj, kind, factory, *dist, folder=folder)
+    key = origin or "controller.kind"
+    ep = _entry_points().get(kind)
+    if ep is None:
+        raise ScenarioError([f"{key}: no controller named {kind!r} is registered"
+                             f"{suggest(kind, list(kinds()))}; registered: {', '.join(kinds())}"], where)
     try:
-        controller = factory(context, **spec.params)
-    except BaseException as exc:  # noqa: BLE001 - a factory that raises is bad input, not a crash
+        obj = ep.load()
+    except BaseException as exc:  # noqa: BLE001 - the plugin's import failed (SystemExit too): one line
         if isinstance(exc, KeyboardInterrupt):
             raise
-        raise ScenarioError([f"{key}: {name} raised {_one_line(exc)}"], source) from None
-    missing = [m for m in ("reset", "act") if not callable(getattr(controller, m, None))]
-    if missing:
-        raise ScenarioError([f"{key}: {name} returned {type(controller).__name__!r}, which has no "
-                             f"{' and no '.join(m + '()' for m in missing)} method (see controllers.base.Controller)"],
-                            source)
-    commands = commands_of(controller)
-    if commands not in COMMANDS:
-        raise ScenarioError([f"{key}: {name} declares commands = {commands!r}; expected one of "
-                             f"{', '.join(map(repr, COMMANDS))}"], source)
-    if commands == "actuators" and getattr(scenario.fleet, "actuators", "tau") != "thrusters":
-        raise ScenarioError([f"{key}: {name} commands the actuators directly (commands = 'actuators'), which needs "
-                             'fleet.actuators = "thrusters"'], source)
-    return Made(controller, spec.kind, path, dict(spec.params), *dist, folder=folder)
+        raise ScenarioError([f"{key}: cannot load kind {kind!r} ({ep.value}): {one_line(exc)}"], where) from None
+    return Found(obj, kind, ep.value, *((ep.dist.name, ep.dist.version) if ep.dist else (None, None)))
 
 
-#: What a controller's ``act`` returns, as it declares with its attribute ``commands``: body-frame tau (N, 3), the
-#: default, or thruster commands (N, 5) [n1, n2, n3, delta1, delta2] (``fleet.actuators = "thrusters"`` only).
-COMMANDS = ("tau", "actuators")
-
-
-def commands_of(controller) -> str:
-    """What ``controller.act`` returns (:data:`COMMANDS`): its declared ``commands``, else ``"tau"``."""
-    return getattr(controller, "commands", "tau")
-
-
-def output_width(controller) -> int:
-    """The columns of ``controller.act``'s (N, columns) output: 5 for thruster commands, else 3."""
-    return 5 if commands_of(controller) == "actuators" else 3
-
-
-def _takes_keys_directly(kind: str) -> bool:
-    from harness.scenarios.scenario import BUNDLED_KINDS
-
-    return kind in BUNDLED_KINDS
-
-
-def _one_line(exc: BaseException) -> str:
+def one_line(exc: BaseException) -> str:
+    """An exception as one line: its type and the first line of its message."""
     text = str(exc).strip().splitlines()
     return f"{type(exc).__name__}: {text[0]}" if text else type(exc).__name__
 
 
-def search_folders(scenario) -> list[Path]:
+def search_folders(source: str | None, path: tuple[str, ...] = ()) -> list[Path]:
     """Where a ``python`` factory's module is looked for after the installed packages: the folders of
-    ``controller.path`` (relative to the scenario file), the scenario file's folder, the current folder."""
-    base = Path(scenario.source).resolve().parent if scenario.source else Path.cwd()
-    return [(base / p).resolve() for p in scenario.controller.path] + [base, Path.cwd().resolve()]
+    ``controller.path`` (relative to the scenario file ``source``), the scenario file's folder, the current folder."""
+    base = Path(source).resolve().parent if source else Path.cwd()
+    return [(base / p).resolve() for p in path] + [base, Path.cwd().resolve()]
 
 
-def _import(path: str, scenario, key: str, source):
-    """The object at ``package.module:callable``, and the folder of :func:`search_folders` its module came from
-    (None when it came from the installed packages). The folders are appended to ``sys.path``."""
+def _import(path: str, folders: list[Path], key: str, source):
+    """The object at ``package.module:callable``, and the folder of ``folders`` its module came from (None when it
+    came from the installed packages). The folders are appended to ``sys.path``."""
     module_name, _, attribute = path.partition(":")
-    folders = search_folders(scenario)
     for folder in folders:
         if str(folder) not in sys.path:
             sys.path.append(str(folder))
@@ -218,7 +139,7 @@ def _import(path: str, scenario, key: str, source):
     except BaseException as exc:  # noqa: BLE001 - including SystemExit from the module's top level
         if isinstance(exc, KeyboardInterrupt):
             raise
-        raise ScenarioError([f"{key}: cannot import {path!r}: {_one_line(exc)}"], source) from None
+        raise ScenarioError([f"{key}: cannot import {path!r}: {one_line(exc)}"], source) from None
     for part in attribute.split("."):
         if not hasattr(obj, part):
             raise ScenarioError([f"{key}: cannot import {path!r}: module {module_name!r} has no attribute "
@@ -248,25 +169,127 @@ def _distribution_of(module_name: str) -> tuple[str | None, str | None]:
         return names[0], None
 
 
-def _check_keywords(factory, params: dict, name: str, prefix: str, source) -> None:
-    """The scenario's keywords must fit the factory's signature: named keywords it does not take, and keywords it
-    needs but is not given, are reported by key before the factory is called."""
+# --- declared parameters ------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Declared:
+    """A factory's :class:`controllers.base.Declaration`, and whether it also takes keywords it does not declare (an
+    undeclared factory with ``**params``)."""
+
+    declaration: Declaration
+    open: bool = False
+
+    @property
+    def parameters(self) -> tuple[Parameter, ...]:
+        return self.declaration.parameters
+
+    def names(self) -> list[str]:
+        return [p.name for p in self.parameters]
+
+
+_ANNOTATIONS = {"float": "float", "int": "int", "str": "str", "bool": "bool", float: "float", int: "int", str: "str",
+                bool: "bool"}
+
+
+def declared(factory) -> Declared:
+    """What ``factory`` declares: its ``declaration`` (:func:`controllers.base.declare`), else what its signature
+    says: every keyword after the context, typed by its annotation (``float``, ``int``, ``str``, ``bool``; anything
+    else is taken as it is) or, unannotated, by a default of type float, str or bool, and required unless it has a
+    default. A signature that cannot be read declares nothing and
+    takes anything."""
+    declaration = getattr(factory, "declaration", None)
+    if isinstance(declaration, Declaration):
+        return Declared(declaration)
     try:
         signature = inspect.signature(factory)
     except (TypeError, ValueError):  # a builtin or C callable: let the call itself decide
-        return
+        return Declared(Declaration(), open=True)
     parameters = list(signature.parameters.values())[1:]  # the first is the context
-    accepts_any = any(p.kind is inspect.Parameter.VAR_KEYWORD for p in parameters)
-    named = {p.name: p for p in parameters if p.kind in (inspect.Parameter.KEYWORD_ONLY,
-                                                         inspect.Parameter.POSITIONAL_OR_KEYWORD)}
-    problems = []
-    if not accepts_any:
-        for key in params:
-            if key not in named:
-                takes = ", ".join(named) or "no keywords"
-                problems.append(f"{prefix}.{key}: not a keyword of {name}{suggest(key, list(named))} (it takes: {takes})")
-    for p in named.values():
-        if p.default is inspect.Parameter.empty and p.name not in params:
-            problems.append(f"{prefix}.{p.name}: missing: a keyword that {name} needs")
+    out = []
+    for p in parameters:
+        if p.kind not in (inspect.Parameter.KEYWORD_ONLY, inspect.Parameter.POSITIONAL_OR_KEYWORD):
+            continue
+        default = PARAMETER_REQUIRED if p.default is inspect.Parameter.empty else p.default
+        kind = _ANNOTATIONS.get(p.annotation, "any")
+        if p.annotation is inspect.Parameter.empty and type(default) in (float, str, bool):
+            kind = _ANNOTATIONS[type(default)]  # unannotated: a default of 1.0 says a number
+        out.append(Parameter(p.name, kind, default))
+    takes_any = any(p.kind is inspect.Parameter.VAR_KEYWORD for p in parameters)
+    return Declared(Declaration(tuple(out)), open=takes_any)
+
+
+def field_of(p: Parameter) -> Field:
+    """A declared parameter as a schema field ``controller.params.<name>`` (for validation and the docs)."""
+    default = REQUIRED if p.default is PARAMETER_REQUIRED else p.default
+    if p.type_name == "any" and default is REQUIRED:
+        default_doc = "required"
+    elif p.type_name == "any":
+        default_doc = repr(default) if p.default_doc is None else p.default_doc
+    else:
+        default_doc = p.default_doc
+    return Field(f"{PARAMS}.{p.name}", p.type_name, default, p.unit, p.doc, choices=tuple(p.choices),
+                 positive=p.positive, nonnegative=p.nonnegative, default_doc=default_doc)
+
+
+def validate(declared_: Declared, table: dict | None, name: str, source: str | None = None) -> dict:
+    """``[controller.params]`` checked against the declaration: every declared parameter, converted (vectors as
+    tuples of floats), with the default where the table has none; keywords the factory does not declare are
+    refused by key, unless it takes any (then they pass as written). Raises :class:`ScenarioError` with every
+    problem, one line each (``controller.params.k2: must be > 0 (1/s), got -1.0``). ``name`` names the factory in
+    the messages."""
+    table = dict(table or {})
+    problems: list[str] = []
+    out: dict = {}
+    names = declared_.names()
+    for p in declared_.parameters:
+        f = field_of(p)
+        if p.name in table:
+            value = table.pop(p.name)
+            out[p.name] = value if p.type_name == "any" else convert(f, value, f.key, problems)
+        elif f.default is REQUIRED:
+            problems.append(f"{f.key}: missing{f' ({f.unit})' if f.unit else ''}: a parameter that {name} needs"
+                            + (f": {p.doc}" if p.doc else ""))
+        else:
+            out[p.name] = f.default
+    for key, value in table.items():  # not declared
+        if declared_.open:
+            out[key] = value
+        else:
+            takes = ", ".join(names) or "no parameters"
+            problems.append(f"{PARAMS}.{key}: not a parameter of {name}{suggest(key, names)} (it takes: {takes})")
     if problems:
         raise ScenarioError(problems, source)
+    return {k: _plain(v) for k, v in out.items()}
+
+
+def _plain(value):
+    """A validated value as a factory takes it: 1-D arrays and vectors as tuples of floats, the rest as it is."""
+    if isinstance(value, np.ndarray) and value.ndim == 1:
+        return tuple(float(x) for x in value)
+    if isinstance(value, tuple) and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in value):
+        return tuple(float(x) for x in value)
+    return value
+
+
+def parameters_markdown(kind: str) -> str:
+    """The parameter table of a registered controller (name, type, unit, default, meaning), in Markdown: for
+    ``cybership-harness controllers --params NAME`` and the docs."""
+    found = find(kind)
+    d = declared(found.factory)
+    lines = [f"Parameters of `{kind}` ({found.path}), in `[controller.params]`"
+             + ("; it also takes keywords it does not declare." if d.open else "."), "",
+             "| parameter | type | unit | default | meaning |", "|---|---|---|---|---|"]
+    for p in d.parameters:
+        f = field_of(p)
+        lines.append(f"| `{p.name}` | {p.type_name} | {p.unit or '-'} | {default_text(f)} | {p.doc or '-'} |")
+    if not d.parameters:
+        lines.append("| (none) | | | | |")
+    needs = [w for w, on in (("a [target]", d.declaration.needs_target),) if on]
+    if needs or not d.declaration.closes_loop:
+        lines.append("")
+        lines.append(("It needs " + ", ".join(needs) + ". " if needs else "")
+                     + ("It does not close the loop: the paper's conditions on the initial fleet do not apply."
+                        if not d.declaration.closes_loop else ""))
+    return "\n".join(lines).rstrip()
+

@@ -1,10 +1,10 @@
-"""Scenario files: the table of every field, the typed :class:`Scenario` a run is made from, and how a file becomes one.
+"""Scenario files: the typed :class:`Scenario` a run is made from, and how a file becomes one.
 
-Every field is declared once, in :data:`FIELDS`, with its type, unit, default and meaning. Validation, the error
-messages and the README's field table (``cybership-harness fields``) are all derived from that one list, by the
-schema engine (:mod:`harness.scenarios.schema`). After the single fields, :func:`parse` checks what they must satisfy
-together: multiples of the timestep, the geometry of Definition 2, and the paper's conditions
-(:mod:`harness.scenarios.conditions`) for every controller that closes the loop.
+Every field is declared once, in :data:`harness.scenarios.fields.FIELDS`, with its type, unit, default and meaning,
+and read by the schema engine (:mod:`harness.scenarios.schema`). The controller's ``[controller.params]`` are
+checked against what its factory declares (:mod:`harness.scenarios.registry`). After the single fields,
+:func:`parse` checks what they must satisfy together: multiples of the timestep, the geometry of Definition 2, and
+the paper's conditions (:mod:`harness.scenarios.conditions`) for every controller that closes the loop.
 
 Errors name the TOML key path (``fleet.initial_eta[3]``), one line per problem, and are raised together as a
 :class:`ScenarioError`. Nothing in a file is evaluated as an expression: values are TOML data, read with the
@@ -21,248 +21,12 @@ from pathlib import Path
 
 import numpy as np
 
-from controllers.potentials import VARIANTS, PotentialParams
-from controllers.region_tracking import DEFAULT_TARGET_GAIN, Gains
-from harness.scenarios import conditions
+from harness.scenarios import conditions, registry
+from harness.scenarios.fields import FIELDS, REQUIRED_SECTIONS, SECTIONS
+from harness.scenarios.schema import FACTORY, ScenarioError, check_multiple, read, suggest
 from harness.truth.params import MODELS
-from harness.scenarios.schema import REQUIRED, AnyKindBut, Field, ScenarioError, check_multiple, read, suggest
-from harness.scenarios.schema import fields_markdown as _markdown
-from harness.scenarios.target import PATHS
 
-__all__ = ["FIELDS", "SECTIONS", "Scenario", "ScenarioError", "ControllerSpec", "parse", "load", "fields_markdown"]
-
-
-def _registered_kinds() -> tuple[str, ...]:
-    from harness.scenarios.registry import kinds
-
-    return kinds()
-
-
-INTEGRATORS = ("Euler", "RK4", "implicit", "implicitfast")  # as MJCF <option integrator=...> spells them
-#: The bundled controllers, whose keys this table declares directly under [controller]. They are registered as
-#: entry points like any plugin (see harness.scenarios.registry); other kinds take their keywords from [controller.params].
-BUNDLED_KINDS = ("open_loop", "region_tracking", "backstepping")
-OPEN_LOOP = "open_loop"  # the one bundled kind that does not close the loop: the paper's conditions do not apply
-NEEDS_TARGET = ("region_tracking", "backstepping")  # bundled kinds whose factories need target_radius
-DISTURBANCE_KINDS = ("none", "constant", "sinusoidal", "gauss_markov")
-SECTIONS = ("physics", "fleet", "truth", "target", "controller", "disturbance", "current", "waves", "sensors", "links",
-            "verdicts")
-REQUIRED_SECTIONS = ("fleet", "controller")
-
-_OL = ("controller.kind", ("open_loop",))
-_CONST = ("disturbance.kind", ("constant",))
-_SIN = ("disturbance.kind", ("sinusoidal",))
-_GM = ("disturbance.kind", ("gauss_markov",))
-_CUR = ("current.kind", ("constant", "gauss_markov"))
-_THR = ("fleet.actuators", ("thrusters",))
-_WAV = ("waves.kind", ("jonswap",))
-_CUR_GM = ("current.kind", ("gauss_markov",))
-_CL = ("controller.kind", NEEDS_TARGET)
-_PLUGIN = ("controller.kind", AnyKindBut(BUNDLED_KINDS))
-_NN = ("controller.kind", ("region_tracking",))
-_G = Gains()
-_P = PotentialParams(r0=1.0, L=1.0, r=2.0, R=3.0)  # only its gain defaults are read
-
-FIELDS: tuple[Field, ...] = (
-    Field("name", "str", None, "", "scenario name, used in output", default_doc="the file name without .toml"),
-    Field("description", "str", "", "", "free text shown in summaries"),
-    Field("duration", "float", REQUIRED, "s", "simulated time; a multiple of physics.control_period", positive=True),
-    Field("seed", "int", 0, "", "seed of every random process (the Gauss-Markov disturbance)", nonnegative=True),
-    Field("physics.timestep", "float", 0.01, "s", "MuJoCo physics timestep", positive=True),
-    Field("physics.integrator", "str", "RK4", "", "MuJoCo integrator: Euler, RK4, implicit, implicitfast",
-          choices=INTEGRATORS),
-    Field("physics.control_period", "float", None, "s", "controller period; a multiple of physics.timestep",
-          positive=True, default_doc="physics.timestep"),
-    Field("physics.record_period", "float", 0.1, "s",
-          "sampling period of trajectory.npz; a multiple of physics.control_period", positive=True),
-    Field("physics.contacts", "bool", True, "", "vessel-vessel hull contact in MuJoCo"),
-    Field("physics.actuation", "str", "actuators", "",
-          "actuators (the MJCF motors, site transmission) or callback (the same R(psi) tau applied in the "
-          "hydrodynamics callback: O(N) instead of O(N^2) per step, for large fleets)", choices=("actuators", "callback")),
-    Field("physics.hydrodynamics", "str", "native", "",
-          "native (compiled callback, checked against numpy at start; falls back to numpy) or numpy (the reference)",
-          choices=("native", "numpy")),
-    Field("fleet.model", "str", "cybership2", "", "vessel model (parameter table)", choices=tuple(MODELS)),
-    Field("fleet.initial_eta", "rows3", None, "m, m, rad", "a row per vessel: x, y (earth frame), heading psi",
-          default_doc="required, unless fleet.lattice"),
-    Field("fleet.lattice", "lattice", None, "-, m",
-          "{ count, spacing = 2.0 }: count vessels on a square lattice around the origin, heading 0 (instead of "
-          "initial_eta; --vessels N sets count)", default_doc="none"),
-    Field("fleet.initial_nu", "rows3", None, "m/s, m/s, rad/s", "a row per vessel: surge u, sway v, yaw rate r",
-          default_doc="zeros"),
-    Field("fleet.collision_distance", "float", None, "m", "L: pairs closer than this have collided (eq. (9))",
-          positive=True, default_doc="the hull length, 1.255"),
-    Field("fleet.danger_radius", "float", 2.0, "m", "r: H_i(t) holds the vessels within r of vessel i (Definition 2)",
-          positive=True),
-    Field("fleet.communication_radius", "float", None, "m",
-          "R: G_i holds the vessels within R of vessel i at t = 0 (eq. (5)); none means no links", positive=True,
-          default_doc="none"),
-    Field("fleet.thrust_limits", "vec3", None, "N, N, N m",
-          "[X_max, Y_max, N_max]: tau is saturated element-wise to these before it is applied", default_doc="none"),
-    Field("fleet.actuators", "str", "tau", "",
-          "tau (three ideal motors apply the controller's body-frame tau) or thrusters (CyberShip II's two propellers "
-          "with rudders and its bow thruster, as MuJoCo actuators with lags; tau is allocated to them)",
-          choices=("tau", "thrusters")),
-    Field("fleet.allocation", "str", "wls", "",
-          "thrusters: how tau becomes thrusts and lifts: wls (box-constrained weighted least squares) or "
-          "pseudo_inverse (B^+ tau, then clipped: the baseline)", choices=("wls", "pseudo_inverse"), when=_THR),
-    Field("fleet.propeller_time_constant", "float", 0.25, "s",
-          "thrusters: first-order lag of the propeller speeds n (assumed: none is published)", positive=True,
-          when=_THR),
-    Field("fleet.rudder_time_constant", "float", 0.25, "s",
-          "thrusters: first-order lag of the rudder angles delta (assumed)", positive=True, when=_THR),
-    Field("fleet.bow_thruster_limit", "float", 100.0, "rev/s",
-          "thrusters: |n3| limit of the bow thruster (assumed: 1.57 N at the limit)", positive=True, when=_THR),
-    Field("target.radius", "radius", REQUIRED, "m",
-          "r0, radius of the target region; \"auto\" (with fleet.lattice) = max(spacing, r) sqrt(count / pi) + R: an "
-          "area max(spacing, r)^2 per vessel, so that all fit outside each other's danger radius, plus the communication "
-          "range (Assumption 5)"),
-    Field("target.path", "str", REQUIRED, "", "sinusoid, line, circle or stationary (see 'The target')", choices=PATHS),
-    Field("target.start", "vec2", (0.0, 0.0), "m", "q0 at t = 0 (sinusoid, line, stationary)",
-          when=("target.path", ("sinusoid", "line", "stationary"))),
-    Field("target.speed", "float", 1.0, "m/s", "sinusoid: x speed (not 0); line: speed along heading (>= 0)",
-          when=("target.path", ("sinusoid", "line"))),
-    Field("target.amplitude", "float", 20.0, "m", "sinusoid: y amplitude", when=("target.path", ("sinusoid",))),
-    Field("target.omega", "float", 0.1, "rad/s", "sinusoid: y frequency; circle: angular rate (not 0)",
-          when=("target.path", ("sinusoid", "circle"))),
-    Field("target.heading", "float", 0.0, "rad", "line: direction of travel; stationary: desired heading psi_d",
-          when=("target.path", ("line", "stationary"))),
-    Field("target.center", "vec2", (0.0, 0.0), "m", "circle: centre", when=("target.path", ("circle",))),
-    Field("target.path_radius", "float", REQUIRED, "m", "circle: radius of the centre's path", positive=True,
-          when=("target.path", ("circle",))),
-    Field("controller.kind", "str", REQUIRED, "",
-          "the controller under test, by its registered name: open_loop, region_tracking (the paper's adaptive neural "
-          "law), backstepping (the same without the network), an installed plugin ('cybership-harness controllers' "
-          "lists them), or python (with controller.factory)", choices=_registered_kinds),
-    Field("controller.factory", "factory", REQUIRED, "",
-          "package.module:callable, called as factory(context, **params) -> controller; imported from the installed "
-          "packages, else the scenario file's folder, else the current folder", when=("controller.kind", ("python",))),
-    Field("controller.path", "paths", None, "",
-          "folders to import the factory's module from (after the installed packages, before the scenario file's "
-          "folder and the current folder), relative to the scenario file", when=("controller.kind", ("python",)),
-          default_doc="none"),
-    Field("controller.params", "table", None, "",
-          "keyword arguments of the factory (any TOML values; the bundled kinds take theirs directly under "
-          "[controller])", when=_PLUGIN, default_doc="{}"),
-    Field("controller.segments", "segments", REQUIRED, "s; N, N, N m; rev/s, rad",
-          "list of { start, tau = [X, Y, N] }, starts increasing; tau is 0 before the first. With fleet.actuators = "
-          "\"thrusters\", { start, command = [n1, n2, n3, delta1, delta2] } instead drives the actuators directly "
-          "(0 before the first)", when=_OL),
-    Field("controller.potentials", "str", "smooth", "", "smooth (C^2 variant) or paper (eqs. (8)-(10) as printed)",
-          choices=VARIANTS, when=_CL),
-    Field("controller.k1", "float", _G.k1, "1/s", "Step 1 gain: alpha = R^T (-k1 grad V1 + eta_d_dot)", positive=True, when=_CL),
-    Field("controller.k2", "float", _G.k2, "1/s", "Step 2 gain on z2 (eq. (34))", positive=True, when=_CL),
-    Field("controller.target_gain", "float", None, "-", "c_i of P_i0 (eq. (8))", positive=True, when=_CL,
-          default_doc=", ".join(f"{g} ({v})" for v, g in DEFAULT_TARGET_GAIN.items())),
-    Field("controller.heading_gain", "float", _P.heading_gain, "-", "c_psi of the heading term (smooth only)",
-          nonnegative=True, when=_CL),
-    Field("controller.region_smoothing", "float", _P.region_smoothing, "m", "delta of the C^2 region ramp (smooth only)",
-          positive=True, when=_CL),
-    Field("controller.collision_gain", "float", _P.collision_gain, "-", "c_ij of P_ij (eq. (9))", positive=True, when=_CL),
-    Field("controller.connectivity_gain", "float", _P.connectivity_gain, "-", "c'_ij of Q_ij (eq. (10))", positive=True,
-          when=_CL),
-    Field("controller.known_damping", "str", "linear", "", "kappa(nu) the controller knows: linear (-D_L nu) or none",
-          choices=("linear", "none"), when=_CL),
-    Field("controller.alpha_dot", "str", _G.alpha_dot, "", "analytic (the paper's) or filter (dynamic surface)",
-          choices=("analytic", "filter"), when=_CL),
-    Field("controller.filter_time_constant", "float", _G.filter_time_constant, "s", "command filter time constant",
-          positive=True, when=_CL),
-    Field("controller.adaptation_gain", "float", _G.adaptation_gain, "-", "Gamma of eq. (35)", positive=True, when=_NN),
-    Field("controller.sigma", "float", _G.sigma, "-", "sigma-modification of eq. (35)", nonnegative=True, when=_NN),
-    Field("controller.robust_bound", "vec3", _G.robust_bound, "N, N, N m", "eps* of the tanh term (eq. (34))", when=_NN),
-    Field("controller.robust_epsilon", "float", _G.robust_epsilon, "-", "epsilon of the tanh term", positive=True, when=_NN),
-    Field("controller.rbf_per_axis", "int", _G.rbf_per_axis, "", "RBF centres per axis of Z (l = n^3)", positive=True,
-          when=_NN),
-    Field("controller.rbf_width", "float", _G.rbf_width, "-", "RBF width, in units of Z", positive=True, when=_NN),
-    Field("controller.velocity_scale", "vec3", _G.velocity_scale, "m/s, m/s, rad/s",
-          "normalisation of the network input Z = nu / velocity_scale", when=_NN),
-    Field("truth.mass", "float", 1.0, "-", "factor on m and I_z of the truth model's rigid body (the controller's "
-          "nominal model stays the parameter table's)", positive=True),
-    Field("truth.added_mass", "float", 1.0, "-", "factor on every added-mass coefficient of the truth model (M_A)",
-          nonnegative=True),
-    Field("truth.linear_damping", "float", 1.0, "-", "factor on the truth model's X_u, Y_v, Y_r, N_v, N_r",
-          nonnegative=True),
-    Field("truth.nonlinear_damping", "float", 1.0, "-", "factor on every other damping coefficient of the truth model",
-          nonnegative=True),
-    Field("verdicts.settle_time", "float", 30.0, "s",
-          "region_tracking and bounded are judged from this time on; a run that ends before it leaves region_tracking "
-          "out", nonnegative=True),
-    Field("verdicts.region_tolerance", "float", 0.1, "m", "region_tracking passes within r0 + this", nonnegative=True),
-    Field("verdicts.growth_factor", "float", 2.0, "-",
-          "bounded: over the second half of [settle_time, duration], the envelope of each component of nu and tau may "
-          "be at most this times that over the first half", positive=True),
-    Field("verdicts.growth_window", "float", 30.0, "s",
-          "bounded: growth is judged only over a settled window [settle_time, duration] at least this long",
-          nonnegative=True),
-    Field("verdicts.bound", "float", 1e9, "-", "bounded: states and tau must stay below this in magnitude",
-          positive=True),
-    Field("disturbance.kind", "str", "none", "", "none, constant, sinusoidal, gauss_markov (earth frame)",
-          choices=DISTURBANCE_KINDS),
-    Field("disturbance.force", "vec3_or_rows3", REQUIRED, "N, N, N m",
-          "[Fx, Fy, Mz] for every vessel, or a row per vessel", when=_CONST),
-    Field("disturbance.mean", "vec3_or_rows3", (0.0, 0.0, 0.0), "N, N, N m",
-          "mean force [Fx, Fy, Mz], or a row per vessel", when=("disturbance.kind", ("sinusoidal", "gauss_markov"))),
-    Field("disturbance.components", "components", REQUIRED, "N, rad/s, rad",
-          "list of { amplitude = [Fx, Fy, Mz], omega, phase = [..] (default 0) }; adds sum of "
-          "amplitude * sin(omega t + phase)", when=_SIN),
-    Field("disturbance.sigma", "vec3_or_rows3", REQUIRED, "N, N, N m",
-          "stationary standard deviation per axis", when=_GM),
-    Field("disturbance.time_constant", "float", REQUIRED, "s", "correlation time T", positive=True,
-          when=_GM),
-    Field("disturbance.period", "float", 0.1, "s",
-          "sampling period (linear between samples); a multiple of physics.timestep", positive=True,
-          when=_GM),
-    Field("current.kind", "str", "none", "", "none, constant or gauss_markov: an earth-fixed, irrotational ocean "
-          "current of the truth model (damping and added-mass Coriolis act on the velocity relative to the water; "
-          "the controller is not told)", choices=("none", "constant", "gauss_markov")),
-    Field("current.speed", "float", REQUIRED, "m/s", "V_c, the current's speed (gauss_markov: its mean)",
-          nonnegative=True, when=_CUR),
-    Field("current.direction", "float", 0.0, "rad", "beta_c, the direction the current flows toward (earth frame, "
-          "from the x axis; gauss_markov: its mean)", when=_CUR),
-    Field("current.speed_sigma", "float", REQUIRED, "m/s", "stationary standard deviation of the speed",
-          nonnegative=True, when=_CUR_GM),
-    Field("current.direction_sigma", "float", REQUIRED, "rad", "stationary standard deviation of the direction",
-          nonnegative=True, when=_CUR_GM),
-    Field("current.time_constant", "float", REQUIRED, "s", "correlation time T of speed and direction",
-          positive=True, when=_CUR_GM),
-    Field("current.period", "float", 1.0, "s", "sampling period (a cubic spline between samples); a multiple of "
-          "physics.timestep", positive=True, when=_CUR_GM),
-    Field("waves.kind", "str", "none", "", "none or jonswap: a seeded sea state of the truth model, given at full "
-          "scale and Froude-scaled to the model (first-order wave loads and a slowly varying drift; see 'Waves')",
-          choices=("none", "jonswap")),
-    Field("waves.significant_height", "float", REQUIRED, "m", "Hs of the sea state, full scale", positive=True,
-          when=_WAV),
-    Field("waves.peak_period", "float", REQUIRED, "s", "Tp of the sea state, full scale", positive=True, when=_WAV),
-    Field("waves.scale", "float", 70.0, "-", "the model's Froude scale 1:scale (CyberShip II: 1:70 of a supply "
-          "vessel): Hs / scale and Tp / sqrt(scale) at model scale", positive=True, when=_WAV),
-    Field("waves.direction", "float", 0.0, "rad", "beta, the direction the waves travel toward (earth frame, from "
-          "the x axis)", when=_WAV),
-    Field("waves.peak_enhancement", "float", 3.3, "-", "gamma of the JONSWAP spectrum, 1 to 7", positive=True,
-          when=_WAV),
-    Field("waves.gain", "vec3", None, "N/m, N/m, N m/m", "[K_X, K_Y, K_N]: the first-order loads per metre of "
-          "wave elevation (surge at cos chi, sway at sin chi, yaw at sin 2 chi; chi = beta - psi)", when=_WAV,
-          default_doc="[m w_p^2, m w_p^2, 0] (Froude-Krylov of a long wave)"),
-    Field("waves.drift_coefficient", "float", 1.0, "-", "C of the mean drift 1/2 rho g C L_p A^2 (the reflection "
-          "coefficient squared: 1, a wall, is the upper bound)", nonnegative=True, when=_WAV),
-    Field("waves.period", "float", 0.01, "s", "sampling period of the wave elevation (linear between samples, the "
-          "same sea at every physics timestep); a multiple of physics.timestep, at most a twentieth of the "
-          "model-scale peak period", positive=True, when=_WAV),
-    Field("sensors.eta_sigma", "vec3", (0.0, 0.0, 0.0), "m, m, rad",
-          "standard deviation of the noise on each vessel's measurement of its own eta (every control step)"),
-    Field("sensors.nu_sigma", "vec3", (0.0, 0.0, 0.0), "m/s, m/s, rad/s",
-          "standard deviation of the noise on each vessel's measurement of its own nu"),
-    Field("links.delay", "float", 0.0, "s", "how late a neighbour's state arrives; a multiple of "
-          "physics.control_period", nonnegative=True),
-    Field("links.drop_probability", "float", 0.0, "-", "the share of messages lost, per ordered pair and control "
-          "step (a lost message leaves the last one in place)", nonnegative=True),
-    Field("links.drop_burst", "float", None, "steps", "mean length of a burst of losses, >= 1 (a two-state "
-          "Gilbert-Elliott chain per link)", positive=True, default_doc="1 / (1 - drop_probability): independent "
-          "losses"),
-    Field("links.eta_sigma", "vec3", (0.0, 0.0, 0.0), "m, m, rad",
-          "standard deviation of the noise on the eta each message carries"),
-    Field("links.nu_sigma", "vec3", (0.0, 0.0, 0.0), "m/s, m/s, rad/s",
-          "standard deviation of the noise on the nu each message carries"),
-)
+__all__ = ["Scenario", "ScenarioError", "ControllerSpec", "parse", "load", "with_controller", "with_vessels"]
 
 
 @dataclass(frozen=True)
@@ -303,10 +67,10 @@ class Section:
 
 @dataclass(frozen=True)
 class ControllerSpec:
-    """The ``[controller]`` section: which registered kind (or, for ``python``, which factory) and its keywords.
+    """The ``[controller]`` section: which registered kind (or, for ``python``, which factory) and its parameters.
 
-    For the bundled kinds ``params`` holds their validated keys (defaults filled in); for any other kind it is the
-    ``[controller.params]`` table as written.
+    ``params`` are ``[controller.params]`` validated against the factory's declaration, every declared parameter
+    filled in with its default (as written when the scenario was read with ``resolve=False``).
     """
 
     kind: str
@@ -314,11 +78,8 @@ class ControllerSpec:
     factory: str | None = None  # "package.module:callable", for kind = "python"
     path: tuple[str, ...] = ()  # folders to import the factory's module from, for kind = "python"
     origin: str | None = None  # "--controller" when the command line chose it (problems are reported under it)
-
-    @property
-    def closed_loop(self) -> bool:
-        """Whether it closes the loop (every kind but open_loop), so that the paper's conditions apply."""
-        return self.kind != OPEN_LOOP
+    closed_loop: bool = True  # whether it closes the loop, as its factory declares: the paper's conditions apply
+    needs_target: bool = False  # whether its factory declares that it needs the scenario's [target]
 
 
 @dataclass(frozen=True)
@@ -382,27 +143,66 @@ class Scenario:
         return dataclasses.replace(self, seed=seed)
 
 
-def parse(document: dict, *, source: str | None = None, default_name: str = "scenario") -> Scenario:
-    """Validate a TOML document (already parsed into dicts) and return the :class:`Scenario`."""
+def parse(document: dict, *, source: str | None = None, default_name: str = "scenario", origin: str | None = None,
+          resolve: bool = True) -> Scenario:
+    """Validate a TOML document (already parsed into dicts) and return the :class:`Scenario`.
+
+    With ``resolve`` (the default) the controller's factory is found and ``[controller.params]`` is checked against
+    its declaration; ``origin`` (``--controller``) names who chose the controller in its problems. ``resolve=False``
+    reads the scenario as data, without loading the code under test (a run folder's copy, read back for a figure):
+    the parameters stay as written and the paper's conditions, checked when it ran, are not checked again."""
     try:
         values = read(document, FIELDS, SECTIONS, REQUIRED_SECTIONS, source)
     except ScenarioError as exc:
-        raise ScenarioError(_hint_plugin_keys(document, exc.problems), source) from None
-    return _assemble(values, [], source, default_name)
+        problems = _moved_keys(document, exc.problems)
+        if resolve and not any(p.startswith("controller") for p in problems):
+            problems += _params_problems(document, source, origin)  # every problem at once, the parameters' too
+        raise ScenarioError(problems, source) from None
+    return _assemble(values, [], source, default_name, origin, resolve)
 
 
-def _hint_plugin_keys(document, problems: list[str]) -> list[str]:
-    """Keys written directly under [controller] for a plugin kind: say where a plugin's keywords go."""
+def _params_problems(document: dict, source, origin) -> list[str]:
+    """The problems of ``[controller.params]`` against the declaration, when the rest of [controller] is right."""
+    table = document.get("controller")
+    try:
+        found = registry.find(table["kind"], table.get("factory"), tuple(table.get("path") or ()), source, origin)
+        registry.validate(registry.declared(found.factory), table.get("params"), found.name, source)
+    except ScenarioError as exc:
+        return exc.problems
+    return []
+
+
+#: The keys of [controller] itself; anything else under it is a parameter written in the wrong place.
+CONTROLLER_KEYS = ("kind", "factory", "path", "params")
+
+
+def _moved_keys(document, problems: list[str]) -> list[str]:
+    """Keys written directly under [controller] (the old place of the bundled controllers' parameters): say where
+    they go now, and for a parameter the controller declares, that it moved."""
     table = document.get("controller") if isinstance(document, dict) else None
-    kind = table.get("kind") if isinstance(table, dict) else None
-    if not isinstance(kind, str) or kind in BUNDLED_KINDS:
+    if not isinstance(table, dict):
         return problems
-    hint = "; a plugin's keywords go in [controller.params]"
-    return [p + hint if p.startswith("controller.") and ("unknown key" in p or "not used with kind" in p) else p
-            for p in problems]
+    takes: list[str] = []
+    try:
+        kind = table.get("kind")
+        found = registry.find(kind, table.get("factory"), tuple(table.get("path") or ()))
+        takes = registry.declared(found.factory).names()
+    except Exception:  # noqa: BLE001 - the kind or factory is itself wrong, and reported
+        kind = None
+    out = []
+    for p in problems:
+        key = p.partition(":")[0].removeprefix("controller.")
+        if p.startswith("controller.") and "unknown key" in p and "." not in key and key not in CONTROLLER_KEYS:
+            if key in takes:
+                p = (f"controller.{key}: moved: a controller's parameters are in [controller.params] now; write "
+                     f"controller.params.{key} (see: cybership-harness controllers --params {kind})")
+            else:
+                p += "; a controller's parameters go in [controller.params]"
+        out.append(p)
+    return out
 
 
-def _assemble(values: dict, problems: list[str], source, default_name) -> Scenario:
+def _assemble(values: dict, problems: list[str], source, default_name, origin=None, resolve=True) -> Scenario:
     v = values
     timestep = v["physics.timestep"]
     control_period = v["physics.control_period"] if v["physics.control_period"] is not None else timestep
@@ -466,22 +266,28 @@ def _assemble(values: dict, problems: list[str], source, default_name) -> Scenar
     limits = v["fleet.thrust_limits"]
     if limits is not None and np.any(np.asarray(limits) <= 0):
         problems.append(f"fleet.thrust_limits: every limit must be > 0 (N, N, N m), got {list(limits)}")
-    kind = v["controller.kind"]
     thrusters = v["fleet.actuators"] == "thrusters"
-    segments = v.get("controller.segments") or []
-    if segments and len(segments[0][1]) == 5 and not thrusters:
-        problems.append('controller.segments[0].command: commands drive thrusters; set fleet.actuators = "thrusters" '
-                        "(or give tau)")
+    try:
+        controller = _controller(v, source, origin, resolve)
+    except ScenarioError as exc:
+        if origin is not None and exc.source is None:
+            raise  # the option's problem (--controller), not the file's
+        problems += exc.problems
+        controller = ControllerSpec(v["controller.kind"], {}, v.get("controller.factory"), (), origin)
+    segments = controller.params.get("segments") if resolve else None
+    if isinstance(segments, list) and segments and len(segments[0][1]) == 5 and not thrusters:
+        problems.append('controller.params.segments[0].command: commands drive thrusters; set fleet.actuators = '
+                        '"thrusters" (or give tau)')
     gamma = v.get("waves.peak_enhancement")
     if gamma is not None and not 1.0 <= gamma <= 7.0:
         problems.append(f"waves.peak_enhancement: JONSWAP's gamma is between 1 and 7, got {gamma!r}")
     if thrusters and v["physics.actuation"] == "callback":
         problems.append('physics.actuation: "callback" applies an ideal tau; thrusters are MuJoCo actuators (use '
                         '"actuators")')
-    closed_loop = kind != OPEN_LOOP
+    closed_loop = controller.closed_loop
     has_target = "target.path" in v
-    if kind in NEEDS_TARGET and not has_target:
-        problems.append(f"target: missing section [target], which controller.kind = {kind!r} needs")
+    if controller.needs_target and not has_target:
+        problems.append(f"target: missing section [target], which controller.kind = {controller.kind!r} needs")
     if has_target and v["target.radius"] == "auto":
         if lattice is None:
             problems.append('target.radius: "auto" needs fleet.lattice (give a number for fleet.initial_eta)')
@@ -489,7 +295,7 @@ def _assemble(values: dict, problems: list[str], source, default_name) -> Scenar
             cell = max(lattice["spacing"], r)  # the lattice cell, and at least the danger radius (Assumption 5)
             v["target.radius"] = cell * math.sqrt(n / math.pi) + (R if R is not None else r)
     warnings: list[str] = []
-    if not problems:  # the cross-field conditions need the single fields to be right
+    if not problems and resolve:  # the cross-field conditions need the single fields to be right
         problems += conditions.initial_spacing(eta, L, lattice)
         if closed_loop and R is not None:
             problems += conditions.initial_graph(eta, R, lattice)
@@ -524,7 +330,7 @@ def _assemble(values: dict, problems: list[str], source, default_name) -> Scenar
                     {k: v[f"fleet.{k}"] for k in ("allocation", "propeller_time_constant", "rudder_time_constant",
                                                   "bow_thruster_limit")} if thrusters else {}),
         target=section("target", "path") if has_target else None,
-        controller=_controller(v),
+        controller=controller,
         disturbance=section("disturbance"),
         current=section("current"),
         waves=section("waves"),
@@ -540,18 +346,17 @@ def _assemble(values: dict, problems: list[str], source, default_name) -> Scenar
     )
 
 
-def _controller(v: dict) -> ControllerSpec:
-    kind = v["controller.kind"]
-    if kind in BUNDLED_KINDS:
-        keys = [f for f in FIELDS if f.section == "controller" and f.name != "kind" and f.key in v]
-        return ControllerSpec(kind, {f.name: _plain(v[f.key]) for f in keys})
-    return ControllerSpec(kind, dict(v.get("controller.params") or {}), v.get("controller.factory"),
-                          tuple(v.get("controller.path") or ()))
-
-
-def _plain(value):
-    """A validated value as a factory takes it: 3-vectors as tuples of floats, the rest as it is."""
-    return tuple(float(x) for x in value) if isinstance(value, np.ndarray) and value.ndim == 1 else value
+def _controller(v: dict, source, origin, resolve) -> ControllerSpec:
+    """The [controller] section: its factory found and its parameters validated against the declaration."""
+    kind, factory, path = v["controller.kind"], v.get("controller.factory"), tuple(v.get("controller.path") or ())
+    params = dict(v.get("controller.params") or {})
+    if not resolve:
+        return ControllerSpec(kind, params, factory, path, origin)
+    found = registry.find(kind, factory, path, source, origin)
+    declared = registry.declared(found.factory)
+    params = registry.validate(declared, params, found.name, source)
+    d = declared.declaration
+    return ControllerSpec(kind, params, factory, path, origin, d.closes_loop, d.needs_target)
 
 
 def lattice_poses(count: int, spacing: float) -> np.ndarray:
@@ -571,31 +376,30 @@ def with_vessels(document: dict, count: int, source: str | None = None) -> dict:
     return document
 
 
-def with_controller(document: dict, controller: str) -> dict:
+def with_controller(document: dict, controller: str, source: str | None = None) -> tuple[dict, list[str]]:
     """The document with its controller replaced (``--controller``): ``package.module:callable`` (kind python) or a
-    registered name. The file's ``[controller.params]`` go to a plugin; a bundled kind keeps those of the file's
-    bundled keys that it takes too (``region_tracking`` to ``backstepping`` keeps the gains of the law)."""
-    from harness.scenarios.schema import FACTORY
-
+    registered name, and the keys of the file's ``[controller.params]`` that the new controller does not take: it
+    keeps those it declares (all of them, for a factory that takes any keywords). ``source`` is the scenario file
+    (a python factory is looked for beside it)."""
     table = document.get("controller") if isinstance(document.get("controller"), dict) else {}
-    old_bundled = table.get("kind") in BUNDLED_KINDS
     if FACTORY.fullmatch(controller):
-        new = {"kind": "python", "factory": controller}
-    elif controller in _registered_kinds() and controller != "python":
+        new = {"kind": registry.PYTHON, "factory": controller}
+    elif controller in registry.kinds() and controller != registry.PYTHON:
         new = {"kind": controller}
     else:
-        plugins = [k for k in _registered_kinds() if k not in BUNDLED_KINDS + ("python",)]
+        names = [k for k in registry.kinds() if k != registry.PYTHON]
         raise ScenarioError([f"--controller: expected 'package.module:callable' or a registered name "
-                             f"({', '.join(k for k in _registered_kinds() if k != 'python')}), got {controller!r}"
-                             + (suggest(controller, plugins + list(BUNDLED_KINDS)))])
-    if new["kind"] in BUNDLED_KINDS:
-        if old_bundled:
-            takes = {f.name for f in FIELDS if f.section == "controller" and f.name != "kind"
-                     and (f.when is None or new["kind"] in f.when[1])}
-            new.update({k: v for k, v in table.items() if k in takes})
-    elif not old_bundled and "params" in table:
-        new["params"] = table["params"]
-    return {**document, "controller": new}
+                             f"({', '.join(names)}), got {controller!r}{suggest(controller, names)}"])
+    params = table.get("params")
+    dropped: list[str] = []
+    found = registry.find(new["kind"], new.get("factory"), (), source, origin="--controller")  # or one line, now
+    if isinstance(params, dict) and params:
+        declared = registry.declared(found.factory)
+        kept = params if declared.open else {k: x for k, x in params.items() if k in declared.names()}
+        dropped = [k for k in params if k not in kept]
+        if kept:
+            new["params"] = dict(kept)
+    return {**document, "controller": new}, dropped
 
 
 def read_document(path) -> tuple[dict, str]:
@@ -617,18 +421,22 @@ def read_document(path) -> tuple[dict, str]:
         raise ScenarioError([f"not valid TOML: {exc}"], source) from None
 
 
-def load(path, *, vessels: int | None = None, controller: str | None = None) -> Scenario:
+def load(path, *, vessels: int | None = None, controller: str | None = None, resolve: bool = True) -> Scenario:
     """Read and validate a scenario file, with the ``--vessels`` and ``--controller`` overrides applied to the
-    document. Raises :class:`ScenarioError` (never another exception) on bad input."""
+    document (a parameter of the file's that the new controller does not take is left out, with a warning).
+    ``resolve=False`` reads it as data (see :func:`parse`). Raises :class:`ScenarioError` (never another exception)
+    on bad input."""
     document, source = read_document(path)
     if vessels is not None:
         document = with_vessels(document, vessels, source)
     if controller is None:
-        return parse(document, source=source, default_name=Path(path).stem)
-    scenario = parse(with_controller(document, controller), source=source, default_name=Path(path).stem)
-    return dataclasses.replace(scenario, controller=dataclasses.replace(scenario.controller, origin="--controller"))
-
-
-def fields_markdown() -> str:
-    """The table of every scenario field (key, meaning, unit, default), as it stands in the README."""
-    return _markdown(FIELDS)
+        return parse(document, source=source, default_name=Path(path).stem, resolve=resolve)
+    problems = _moved_keys(document, [f"controller.{k}: unknown key" for k in (document.get("controller") or {})
+                                      if isinstance(document.get("controller"), dict) and k not in CONTROLLER_KEYS])
+    if problems:  # an old-style file is refused with or without --controller
+        raise ScenarioError(problems, source)
+    document, dropped = with_controller(document, controller, source)
+    scenario = parse(document, source=source, default_name=Path(path).stem, origin="--controller", resolve=resolve)
+    notes = tuple(f"--controller: controller.params.{k} of the file is not a parameter of {controller}: left out"
+                  for k in dropped)
+    return dataclasses.replace(scenario, warnings=scenario.warnings + notes)

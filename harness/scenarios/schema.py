@@ -1,11 +1,11 @@
 """The scenario schema engine: typed fields, their conversion, and the walk over a TOML document.
 
-It knows nothing of ships. A table of :class:`Field` (``harness.scenarios.scenario.FIELDS``) declares every key with its type,
+It knows nothing of ships. A table of :class:`Field` (:data:`harness.scenarios.fields.FIELDS`) declares every key with its type,
 unit, default and meaning; :func:`read` walks a parsed TOML document against such a table and returns the converted
 values, or raises a :class:`ScenarioError` holding one line per problem, each starting with its TOML key path
 (``fleet.initial_eta[3]: ...``). Unknown keys get the nearest valid key as a suggestion, keys of another kind are
 named as unused, and nothing is evaluated: values are TOML data. :func:`fields_markdown` renders the same table
-for the README.
+for the docs.
 """
 
 from __future__ import annotations
@@ -53,7 +53,7 @@ class Field:
 
     key: str
     type: str  # float | int | str | bool | vec2 | vec3 | rows3 | vec3_or_rows3 | segments | components | lattice
-    #            | radius | table | factory | paths
+    #            | radius | table | factory | paths | any
     default: Any = REQUIRED
     unit: str = ""
     doc: str = ""
@@ -106,8 +106,16 @@ def _show(value) -> str:
     return text if len(text) <= 60 else text[:57] + "..."
 
 
+def convert(f: Field, value, path: str, problems: list[str]):
+    """``value`` converted as field ``f`` takes it, or None with its problem appended (one line, starting with
+    ``path``)."""
+    return _convert(f, value, path, problems)
+
+
 def _convert(f: Field, value, path: str, problems: list[str]):
     t = f.type
+    if t == "any":
+        return value
     if t == "float":
         if not _is_number(value) or not math.isfinite(value):
             problems.append(f"{path}: expected a finite number{_unit(f)}, got {_show(value)}")
@@ -403,21 +411,26 @@ def fields_markdown(fields: tuple[Field, ...]) -> str:
     """A table of fields (key, meaning, unit, default), as it stands in the README."""
     lines = ["| key | meaning | unit | default |", "|---|---|---|---|"]
     for f in fields:
-        if f.default_doc is not None:
-            default = f.default_doc
-        elif f.default is REQUIRED:
-            default = "required"
-        elif isinstance(f.default, str):
-            default = f'"{f.default}"' if f.default else '""'
-        elif isinstance(f.default, bool):
-            default = str(f.default).lower()
-        elif isinstance(f.default, tuple):
-            default = "[" + ", ".join(repr(x) for x in f.default) + "]"
-        else:
-            default = repr(f.default)
         key = f"`{f.key}`"
         if f.when:
             kinds = f.when[1]
             key += f" (kind {'other than ' if isinstance(kinds, AnyKindBut) else ''}{', '.join(tuple.__iter__(kinds))})"
-        lines.append(f"| {key} | {f.doc} | {f.unit or '-'} | {default} |")
+        lines.append(f"| {key} | {f.doc} | {f.unit or '-'} | {default_text(f)} |")
     return "\n".join(lines)
+
+
+def default_text(f: Field) -> str:
+    """A field's default as the docs write it."""
+    if f.default_doc is not None:
+        return f.default_doc
+    if f.default is REQUIRED:
+        return "required"
+    if f.default is None:
+        return "none"
+    if isinstance(f.default, str):
+        return f'"{f.default}"' if f.default else '""'
+    if isinstance(f.default, bool):
+        return str(f.default).lower()
+    if isinstance(f.default, tuple):
+        return "[" + ", ".join(repr(x) for x in f.default) + "]"
+    return repr(f.default)

@@ -24,7 +24,7 @@ from harness.truth.params import CYBERSHIP2_THRUSTERS, MODELS, ThrusterParameter
 def truth_parameters(scenario, params: VesselParameters | None = None) -> VesselParameters:
     """The truth model's vessel table: ``params`` (an override) or the scenario's ``fleet.model`` table, with the
     scenario's ``[truth]`` factors applied (:func:`harness.truth.params.mismatched`). The controller's nominal model is
-    the table without them (:func:`harness.scenarios.registry.context_for`)."""
+    the table without them (:func:`harness.loop.controller.context_for`)."""
     base = params if params is not None else MODELS[scenario.fleet.model]
     return mismatched(base, getattr(scenario, "truth", {}))
 
