@@ -9,7 +9,7 @@ A page asks for one with an HTML comment on a line of its own; the comment is re
   ``harness.scenarios.registry.parameters_markdown(KIND)``: what ``cybership-harness controllers --params KIND``
   prints. Where that function does not exist yet, a note says so (and the build logs it), so the site still builds;
 * ``<!-- generated: include PATH -->``: a file of the repository: a Markdown file (``models/README.md``) with its
-  headings moved one level down, so that it sits under the page's own heading; any other file (the example
+  headings moved two levels down, so that it sits under a section (``##``) of the page; any other file (the example
   controller in ``docs/examples/``) as a code block, so that the page shows the file that runs.
 
 A marker the hook does not know fails the build (``mkdocs build --strict`` turns the warning into an error), and so
@@ -69,10 +69,11 @@ def controller_parameters(kind: str) -> str:
 
 
 def include(path: str) -> str:
-    """A Markdown file with its headings one level down; any other file as a code block, titled with its path."""
+    """A Markdown file with its headings two levels down (its title under the page's section heading); any other
+    file as a code block, titled with its path."""
     text = (ROOT / path).read_text(encoding="utf-8")
     if path.endswith(".md"):
-        return re.sub(r"^(#+) ", r"#\1 ", text, flags=re.MULTILINE)
+        return re.sub(r"^(#+) ", r"##\1 ", text, flags=re.MULTILINE)
     language = {".py": "python", ".toml": "toml"}.get(Path(path).suffix, "text")
     return f'```{language} title="{path}"\n{text.rstrip()}\n```'
 
