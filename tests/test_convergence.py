@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import math
 
+import pytest
+
 from harness.campaigns import convergence
 from harness.cli import main
 from harness.resources import bundled_scenarios
 from harness.scenarios.scenario import load
 
 
+@pytest.mark.slow  # the full 120 s paper scenario, twice
 def test_the_paper_scenario_at_its_timestep_stays_within_1e_4_m_of_half_of_it():
     """The whole 120 s, every recorded sample: positions within 1e-4 m, the same verdicts, margins within 1e-4."""
     scenario = load(bundled_scenarios()["paper_2014"])

@@ -15,6 +15,8 @@ from scipy.stats import binomtest
 from harness.campaigns import campaign, engine
 from harness.cli import main
 
+pytestmark = pytest.mark.slow  # Dask clusters
+
 SMALL = """name = "small"
 scenario = "turning"
 sampler = "monte_carlo"

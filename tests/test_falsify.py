@@ -89,6 +89,7 @@ def found(tmp_path_factory):
     return folder, out, code
 
 
+@pytest.mark.slow  # falsify on a local Dask cluster
 def test_a_counterexample_is_written_replayed_and_reported(found, tmp_path):
     folder, out, code = found
     assert code == 1
@@ -118,6 +119,7 @@ def test_a_counterexample_is_written_replayed_and_reported(found, tmp_path):
     assert gap < 4.0 and rows[0]["parameters"].startswith("[")  # started closer than 4 m: they meet within 6 s
 
 
+@pytest.mark.slow  # falsify on a local Dask cluster
 def test_the_same_file_and_seed_give_the_same_evaluations(found):
     folder, out, _ = found
     again = folder / "again"
@@ -128,6 +130,7 @@ def test_the_same_file_and_seed_give_the_same_evaluations(found):
         pq.read_table(out / "evaluations.parquet").to_pylist())
 
 
+@pytest.mark.slow  # falsify on a local Dask cluster
 def test_bad_input_is_one_line_with_exit_2(found, tmp_path, capsys):
     folder, out, _ = found
     problem = folder / "problem.toml"
@@ -147,6 +150,7 @@ def test_bad_input_is_one_line_with_exit_2(found, tmp_path, capsys):
     assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
 
 
+@pytest.mark.slow  # falsify on a local Dask cluster
 def test_a_search_where_nothing_was_judged_is_not_a_pass(found, tmp_path, capsys):
     folder, _, _ = found
     problem = tmp_path / "p.toml"

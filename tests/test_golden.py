@@ -13,6 +13,8 @@ import pytest
 
 from tests.regenerate_golden import GOLDEN, golden_view
 
+pytestmark = pytest.mark.slow  # the full 120 s paper scenario
+
 # Tolerances: the run is deterministic on one machine; these absorb floating-point differences between machines
 # and library builds, and are far below what a regression of the controller or the physics moves.
 MARGIN_TOLERANCE = {"no_collision": 0.01, "connectivity": 0.01, "region_tracking": 0.02, "bounded": 0.02}  # m, m, m, x

@@ -115,6 +115,7 @@ print(json.dumps({"backend": result.metrics["hydrodynamics_backend"],
 """
 
 
+@pytest.mark.slow  # two fresh processes, each loading every kernel
 def test_a_second_process_loads_every_kernel_from_numbas_disk_cache(tmp_path):
     """The first process with an empty cache compiles (misses); the second loads everything (hits, no misses). The
     callbacks' cached objects hold their bodies (``apply``, ``thrust`` and the maps they call), so the callbacks' own

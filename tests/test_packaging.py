@@ -1,4 +1,7 @@
-"""A non-editable install works: models and bundled scenarios travel inside the wheel as package data."""
+"""A non-editable install works: models and bundled scenarios travel inside the wheel as package data.
+
+The wheel is built without build isolation and without an index (hatchling comes with the test extra): no network.
+"""
 
 from __future__ import annotations
 
@@ -9,13 +12,15 @@ import zipfile
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.slow  # a wheel build
 
 
 def test_the_wheel_carries_models_and_scenarios_and_runs_outside_the_checkout(tmp_path):
     build = subprocess.run(
-        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--quiet", "-w", str(tmp_path / "dist"), str(ROOT)],
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "--no-index", "--quiet", "-w", str(tmp_path / "dist"), str(ROOT)],
         capture_output=True, text=True, timeout=600,
     )
     assert build.returncode == 0, build.stderr
@@ -27,7 +32,7 @@ def test_the_wheel_carries_models_and_scenarios_and_runs_outside_the_checkout(tm
 
     site = tmp_path / "site"
     install = subprocess.run(
-        [sys.executable, "-m", "pip", "install", "--no-deps", "--quiet", "--target", str(site), str(wheel)],
+        [sys.executable, "-m", "pip", "install", "--no-deps", "--no-index", "--quiet", "--target", str(site), str(wheel)],
         capture_output=True, text=True, timeout=600,
     )
     assert install.returncode == 0, install.stderr

@@ -192,6 +192,7 @@ def _distances(traj):
     return np.sqrt(((q[:, :, None] - q[:, None]) ** 2).sum(-1))
 
 
+@pytest.mark.slow  # the full 120 s paper scenario
 def test_the_paper_scenario_tracks_the_region_without_collisions_and_keeps_its_links(paper_run):
     """Figs. 4-5 of the paper, on the full physics: all vessels in the region at the end, no pair closer than L at any
     sample, every initial edge shorter than R at every sample."""
@@ -210,6 +211,7 @@ def test_the_paper_scenario_tracks_the_region_without_collisions_and_keeps_its_l
     assert np.all(traj.eta[-1, :, 0] > 110)
 
 
+@pytest.mark.slow  # the full 120 s paper scenario
 def test_w_hat_stays_bounded(paper_run):
     """With sigma-modification W_hat stays bounded: finite, and settled (no growth over the last minute)."""
     _, norms = paper_run

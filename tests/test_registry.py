@@ -300,6 +300,7 @@ def _toml(doc) -> str:
     return tomli_w.dumps(doc)
 
 
+@pytest.mark.slow  # builds and installs the example plugin
 def test_an_installed_plugin_runs_by_its_entry_point_name_and_by_module_callable(plugin_path, tmp_path):
     listed = _cli("controllers", pythonpath=plugin_path)
     assert re.search(r"(?m)^pd_formation +pd_formation:make  \[cybership-pd-formation 0\.1\.0\]$", listed.stdout), listed.stdout

@@ -1,0 +1,6 @@
+"""Campaigns: many runs of a scenario across its uncertainty, on Dask, and the searches built on them.
+
+Campaign files and their samples (:mod:`~harness.campaigns.campaign`), the engine that runs them on a Dask cluster
+and keeps the books (:mod:`~harness.campaigns.engine`), falsification (:mod:`~harness.campaigns.falsify`) and the
+timestep convergence study (:mod:`~harness.campaigns.convergence`).
+"""

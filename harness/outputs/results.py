@@ -1,0 +1,192 @@
+"""Results read back: a run folder or a campaign folder, as Python objects.
+
+::
+
+    from harness import load_run, load_campaign
+
+    run = load_run("runs/paper_2014-20261218-101500")
+    run.passed, run.verdicts["region_tracking"]["margin"]   # summary.json
+    run.trajectory.eta                                       # trajectory.npz: (T, N, 3)
+    run.scenario["target"]["radius"]                         # scenario.toml, as it ran
+    run.diagnostics()["potentials/V1"].values                # the controller's own, from recording.rrd
+
+    campaign = load_campaign("runs/paper_monte_carlo")
+    campaign.results                                         # results.parquet, a pandas DataFrame
+    campaign.run(campaign.results.run_id[0])                 # runs/<id>/, a Run
+
+Nothing here runs anything or imports the code under test: a reviewer can open a run made with a controller they do
+not have. A folder that is not a run (or not a campaign) is refused with one line, a :class:`ResultsError`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+
+from harness.loop.env import Trajectory
+
+__all__ = ["load_run", "load_campaign", "Run", "Campaign", "Series", "ResultsError"]
+
+#: What makes a folder a run, and a campaign (``cybership-harness run`` and ``campaign`` / ``compare`` write them).
+RUN_FILES = ("summary.json", "trajectory.npz", "scenario.toml")
+CAMPAIGN_FILES = ("results.parquet", "campaign.json")
+
+
+class ResultsError(Exception):
+    """A folder that is not a run or a campaign, or whose files cannot be read: one line."""
+
+
+class Series(NamedTuple):
+    """One recorded series: sample times t (s) and the values at them."""
+
+    t: np.ndarray
+    values: np.ndarray
+
+
+@dataclass(frozen=True)
+class Run:
+    """A run folder: what ``cybership-harness run`` writes, and what a campaign keeps in ``runs/<id>/``."""
+
+    folder: Path
+    scenario: dict  # scenario.toml, as it ran (the TOML document: overrides written in)
+    summary: dict  # summary.json: the verdicts, what was not judged, the controller, the metrics
+    trajectory: Trajectory  # trajectory.npz, as arrays
+    timing: dict | None = None  # timing.json (wall time, not repeatable); a campaign's runs have none
+    recording: Path | None = None  # recording.rrd, when one was written
+    _cache: dict = field(default_factory=dict, repr=False, compare=False)
+
+    @property
+    def verdicts(self) -> dict[str, dict]:
+        """Each judged claim: ``passed``, ``margin`` (a float: infinite margins are read back as floats), ``unit``,
+        ``scale``, ``detail`` and where it was decided."""
+        return {name: {k: _number(v) if k in ("margin", "scale") else v for k, v in verdict.items()}
+                for name, verdict in self.summary["verdicts"].items()}
+
+    @property
+    def not_judged(self) -> dict[str, str]:
+        """The claims left out of this run, and why (a claim not judged is never passed)."""
+        return dict(self.summary.get("not_judged", {}))
+
+    @property
+    def passed(self) -> bool:
+        return bool(self.summary["passed"])
+
+    def diagnostics(self) -> dict[str, Series] | None:
+        """The controller's own diagnostics as the recording holds them (``controller/...`` entities, judged by
+        nothing), by entity path below ``controller/``: ``potentials/V1``, ``potentials/P_i0/3``, ``W_norm/3``,
+        ``alpha/3/u``... None when the run has no recording; empty when the controller offered none."""
+        if self.recording is None:
+            return None
+        if "diagnostics" not in self._cache:
+            self._cache["diagnostics"] = _controller_series(self.recording)
+        return self._cache["diagnostics"]
+
+
+@dataclass(frozen=True)
+class Campaign:
+    """A campaign folder: what ``cybership-harness campaign`` and ``compare`` write."""
+
+    folder: Path
+    results: pandas.DataFrame  # results.parquet: a row per run
+    campaign: dict  # campaign.json: the statistics, the campaign's hash
+
+    @property
+    def run_ids(self) -> list[str]:
+        """The runs that have a folder in ``runs/``."""
+        runs = self.folder / "runs"
+        return sorted(p.name for p in runs.iterdir() if p.is_dir()) if runs.is_dir() else []
+
+    def run(self, run_id: str) -> Run:
+        """The run ``runs/<run_id>/``."""
+        return load_run(self.folder / "runs" / str(run_id))
+
+
+def load_run(folder) -> Run:
+    """Read a run folder back. Raises :class:`ResultsError` (one line) when it is not one."""
+    folder = Path(folder)
+    _is_folder(folder, "run")
+    missing = [name for name in RUN_FILES if not (folder / name).is_file()]
+    if missing:
+        raise ResultsError(f"{folder}: not a run folder (no {', '.join(missing)})")
+    try:
+        summary = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
+        scenario = tomllib.loads((folder / "scenario.toml").read_text(encoding="utf-8"))
+        with np.load(folder / "trajectory.npz") as npz:
+            arrays = {k: npz[k] for k in npz.files}
+        timing_file = folder / "timing.json"
+        timing = json.loads(timing_file.read_text(encoding="utf-8")) if timing_file.is_file() else None
+    except (OSError, ValueError, tomllib.TOMLDecodeError) as exc:  # json's and numpy's errors are ValueErrors
+        raise ResultsError(f"{folder}: cannot read the run: {type(exc).__name__}: {exc}") from None
+    if not isinstance(summary, dict) or "verdicts" not in summary:
+        raise ResultsError(f"{folder}: summary.json is not a run's summary (no verdicts)")
+    known = {"t", "eta", "nu", "tau", *Trajectory._OPTIONAL}
+    unknown = sorted(set(arrays) - known)
+    if unknown or not {"t", "eta", "nu", "tau"} <= set(arrays):
+        raise ResultsError(f"{folder}: trajectory.npz is not a run's trajectory (it holds {', '.join(sorted(arrays))})")
+    recording = folder / "recording.rrd"
+    return Run(folder, scenario, summary, Trajectory(**arrays), timing, recording if recording.is_file() else None)
+
+
+def load_campaign(folder) -> Campaign:
+    """Read a campaign folder back (``results.parquet`` as a pandas DataFrame, ``campaign.json``). Raises
+    :class:`ResultsError` (one line) when it is not one."""
+    folder = Path(folder)
+    _is_folder(folder, "campaign")
+    missing = [name for name in CAMPAIGN_FILES if not (folder / name).is_file()]
+    if missing:
+        hint = "; it is a run folder: load_run" if all((folder / n).is_file() for n in RUN_FILES) else ""
+        raise ResultsError(f"{folder}: not a campaign folder (no {', '.join(missing)}){hint}")
+    import pandas as pd
+
+    try:
+        results = pd.read_parquet(folder / "results.parquet")
+        campaign = json.loads((folder / "campaign.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise ResultsError(f"{folder}: cannot read the campaign: {type(exc).__name__}: {exc}") from None
+    return Campaign(folder, results, campaign)
+
+
+def _is_folder(folder: Path, what: str) -> None:
+    if not folder.exists():
+        raise ResultsError(f"{folder}: no such folder")
+    if not folder.is_dir():
+        raise ResultsError(f"{folder}: not a {what} folder (a file)")
+
+
+def _number(value):
+    """summary.json writes infinite margins as the strings "inf" and "-inf" (JSON has no infinity)."""
+    if isinstance(value, str) and value in ("inf", "-inf", "nan"):
+        return float(value)
+    return value
+
+
+def _controller_series(path: Path) -> dict[str, Series]:
+    """Every temporal scalar series under ``/controller/`` of a recording, by its path below it."""
+    from rerun.chunk import RrdReader
+
+    times: dict[str, list] = {}
+    values: dict[str, list] = {}
+    for chunk in RrdReader(str(path)).stream().to_chunks():
+        entity = chunk.entity_path
+        if not entity.startswith("/controller/") or chunk.is_static:
+            continue
+        batch = chunk.to_record_batch()
+        data = [n for n in batch.schema.names if batch.schema.field(n).metadata.get(b"rerun:kind") == b"data"]
+        if "sim_time" not in batch.schema.names or not data:
+            continue
+        name = entity.removeprefix("/controller/")
+        times.setdefault(name, []).append(batch.column("sim_time").cast("int64").to_numpy() / 1e9)
+        values.setdefault(name, []).append(np.array([math.nan if v is None else float(np.ravel(v)[0])
+                                                     for v in batch.column(data[0]).to_pylist()]))
+    out = {}
+    for name in sorted(times):
+        t, v = np.concatenate(times[name]), np.concatenate(values[name])
+        order = np.argsort(t, kind="stable")
+        out[name] = Series(t[order], v[order])
+    return out
