@@ -10,10 +10,12 @@ import numpy as np
 import pytest
 
 from harness.resources import bundled_scenarios
-from harness.scenarios.fields import FIELDS, fields_markdown
+from harness.scenarios.fields import FIELDS
+from harness.scenarios.registry import parameters_markdown
+from harness.scenarios.schema import default_text
 from harness.scenarios.scenario import ScenarioError, load, parse
 
-README = Path(__file__).resolve().parents[1] / "README.md"
+ROOT = Path(__file__).resolve().parents[1]
 
 MINIMAL = {
     "duration": 1.0,
@@ -162,11 +164,44 @@ def test_a_file_that_is_not_toml_or_does_not_exist_gets_the_same_treatment(tmp_p
         load(tmp_path / "missing.toml")
 
 
-def test_readme_documents_every_field_with_unit_and_default():
-    text = README.read_text()
-    assert fields_markdown() in text, "README's field table is stale: paste the output of 'cybership-harness fields'"
+def _docs_hooks():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("docs_hooks", ROOT / "docs" / "hooks.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_docs_field_table_is_generated_from_the_field_table():
+    """docs/scenarios.md holds a marker, not a copy: the site's hook puts fields_markdown() there when it builds,
+    so the page cannot drift from the schema. Every field is on the page, with its unit and default."""
+    class Page:
+        class file:
+            src_uri = "scenarios.md"
+
+    source = (ROOT / "docs" / "scenarios.md").read_text()
+    assert "<!-- generated: scenario-fields -->" in source and "| `fleet.initial_eta`" not in source
+    built = _docs_hooks().on_page_markdown(source, Page, None, None)
+    assert "<!-- generated:" not in built
     for f in FIELDS:
-        assert f"`{f.key}`" in text
+        rows = [line for line in built.splitlines() if line.startswith(f"| `{f.key}`")]
+        assert len(rows) == 1, f.key
+        cells = [c.replace("\\|", "|") for c in rows[0][2:-2].split(" | ")]
+        assert cells[2] == (f.unit or "-") and cells[3] == default_text(f), (f.key, cells)
+
+
+def test_the_docs_parameter_tables_are_generated_from_the_declarations():
+    class Page:
+        class file:
+            src_uri = "controllers.md"
+
+    source = (ROOT / "docs" / "controllers.md").read_text()
+    built = _docs_hooks().on_page_markdown(source, Page, None, None)
+    for kind in ("open_loop", "region_tracking", "backstepping"):
+        assert f"<!-- generated: controller-parameters {kind} -->" in source
+        assert parameters_markdown(kind).splitlines()[2] in built  # the table's header row, as the code writes it
+    assert "| `adaptation_gain` | float | - | 5000.0 | Gamma of eq. (35) |" in built
 
 
 def test_the_lattice_family_is_sized_on_the_command_line_and_its_region_scales():
