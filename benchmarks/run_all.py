@@ -1,4 +1,4 @@
-"""Every performance figure of the README in one run: ``python benchmarks/run_all.py``.
+"""Every performance figure of docs/performance.md in one run: ``python benchmarks/run_all.py``.
 
 1. the paper scenario end to end with its recording: ms per simulated second from the slope of two durations (30 s
    and 120 s, so start-up cancels), the real-time factor (goal >= 100x) and the breakdown;

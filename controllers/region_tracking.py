@@ -51,7 +51,8 @@ from controllers.rbf import RBFNetwork, adapt
 
 @dataclass(frozen=True)
 class Gains:
-    """Design constants of eqs. (33)-(35). Defaults are documented in the README's scenario table."""
+    """Design constants of eqs. (33)-(35); their defaults are the factories' (``cybership-harness controllers --params
+    region_tracking``)."""
 
     k1: float = 0.5  # 1/s: Step 1
     k2: float = 5.0  # 1/s: Step 2

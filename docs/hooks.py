@@ -3,11 +3,10 @@
 A page asks for one with an HTML comment on a line of its own; the comment is replaced by what the code gives:
 
 * ``<!-- generated: scenario-fields -->``: every scenario field with its unit, default and meaning, from
-  ``harness.scenarios.fields.fields_markdown()`` (or, in a tree that does not have that module yet,
-  ``harness.scenarios.scenario.fields_markdown()``): what ``cybership-harness fields`` prints;
-* ``<!-- generated: controller-parameters KIND -->``: a bundled controller's parameter table, from
+  ``harness.scenarios.fields.fields_markdown()``: what ``cybership-harness fields`` prints;
+* ``<!-- generated: controller-parameters KIND -->``: a registered controller's parameter table, from
   ``harness.scenarios.registry.parameters_markdown(KIND)``: what ``cybership-harness controllers --params KIND``
-  prints. Where that function does not exist yet, a note says so (and the build logs it), so the site still builds;
+  prints;
 * ``<!-- generated: include PATH -->``: a file of the repository: a Markdown file (``models/README.md``) with its
   headings moved two levels down, so that it sits under a section (``##``) of the page; any other file (the example
   controller in ``docs/examples/``) as a code block, so that the page shows the file that runs.
@@ -36,36 +35,14 @@ def _import(module: str):
     return importlib.import_module(module)
 
 
-def _escape_cells(table: str) -> str:
-    """Escape a ``|`` inside a cell (``|n3| limit``): the generators separate cells by `` | ``, Markdown by any
-    unescaped ``|``."""
-    rows = []
-    for line in table.splitlines():
-        if line.startswith("| ") and line.endswith(" |"):
-            cells = line[2:-2].split(" | ")
-            line = "| " + " | ".join(re.sub(r"(?<!\\)\|", r"\\|", c) for c in cells) + " |"
-        rows.append(line)
-    return "\n".join(rows)
-
-
 def scenario_fields() -> str:
-    try:
-        module = _import("harness.scenarios.fields")
-    except ModuleNotFoundError as exc:
-        if exc.name != "harness.scenarios.fields":
-            raise
-        module = _import("harness.scenarios.scenario")
-    return _escape_cells(module.fields_markdown())
+    """What ``cybership-harness fields`` prints."""
+    return _import("harness.scenarios.fields").fields_markdown()
 
 
 def controller_parameters(kind: str) -> str:
-    registry = _import("harness.scenarios.registry")
-    if not hasattr(registry, "parameters_markdown"):
-        log.info("harness.scenarios.registry.parameters_markdown does not exist yet: %s's table left out", kind)
-        return (f'!!! note "Not generated"\n    This build of the code has no '
-                f"`harness.scenarios.registry.parameters_markdown`; `cybership-harness controllers --params {kind}` "
-                f"prints the table.")
-    return _escape_cells(registry.parameters_markdown(kind))
+    """What ``cybership-harness controllers --params KIND`` prints."""
+    return _import("harness.scenarios.registry").parameters_markdown(kind)
 
 
 def include(path: str) -> str:

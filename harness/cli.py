@@ -71,7 +71,7 @@ def _parser() -> argparse.ArgumentParser:
     conv.add_argument("--duration", type=float, metavar="S", help="override the scenario's duration (s)")
     conv.add_argument("--vessels", type=int, metavar="N", help="fleet size, for scenarios with a fleet.lattice")
     camp = sub.add_parser("campaign", help="run a campaign file's runs on Dask and write their table and statistics")
-    camp.add_argument("file", type=Path, help="a campaign file (see the README's Campaigns)")
+    camp.add_argument("file", type=Path, help="a campaign file (see docs/campaigns.md)")
     camp.add_argument("--out", type=Path, required=True, help="output folder")
     camp.add_argument("--workers", type=int, metavar="N", help="local worker processes (default: one per core)")
     camp.add_argument("--scheduler", metavar="ADDRESS", help="run on an existing Dask cluster (tcp://host:port)")
@@ -83,7 +83,7 @@ def _parser() -> argparse.ArgumentParser:
                       "per run and verdict)")
     comp = sub.add_parser("compare", help="run a campaign file's samples once per controller, paired, and compare "
                           "their pass rates")
-    comp.add_argument("file", type=Path, help="a campaign file (see the README's Campaigns)")
+    comp.add_argument("file", type=Path, help="a campaign file (see docs/campaigns.md)")
     comp.add_argument("--controller", action="append", required=True, metavar="NAME",
                       help="a registered controller's name or 'package.module:callable'; give it twice or more")
     comp.add_argument("--out", type=Path, required=True, help="output folder")

@@ -259,6 +259,11 @@ high = 2.0
         assert result["statistics"][c]["overall"]["ci95"] == pytest.approx([ci.low, ci.high], abs=1e-12)
     assert code == (0 if all(pa + pb) else 1)
     assert len(ET.parse(tmp_path / "j.xml").getroot().findall(".//testcase[@name='no_collision']")) == 6
+    from harness import load_campaign  # the comparison read back: its table and comparison.json
+
+    back = load_campaign(out)
+    assert back.comparison == result and back.campaign is None
+    assert back.results.to_dict("records") == pq.read_table(out / "results.parquet").to_pandas().to_dict("records")
 
 
 def tomllib_load(path):

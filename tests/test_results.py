@@ -78,7 +78,7 @@ def test_load_campaign_gives_back_the_table_and_the_statistics(tmp_path):
     assert main(["campaign", str(ROOT / "campaigns" / "ci_small.toml"), "--out", str(out), "--workers", "2"]) == 0
     campaign = load_campaign(out)
     pd.testing.assert_frame_equal(campaign.results, pd.read_parquet(out / "results.parquet"))
-    assert campaign.campaign == json.loads((out / "campaign.json").read_text())
+    assert campaign.campaign == json.loads((out / "campaign.json").read_text()) and campaign.comparison is None
     assert len(campaign.results) == campaign.campaign["runs"] == 4
     assert campaign.run_ids == sorted(campaign.results.run_id)
     first = campaign.run(campaign.results.run_id[0])
@@ -91,8 +91,8 @@ def test_a_folder_that_is_not_a_run_or_a_campaign_is_refused_in_one_line(tmp_pat
     cases = [
         (lambda: load_run(tmp_path / "nowhere"), f"{tmp_path / 'nowhere'}: no such folder"),
         (lambda: load_run(tmp_path), f"{tmp_path}: not a run folder (no summary.json, trajectory.npz, scenario.toml)"),
-        (lambda: load_campaign(paper_run), f"{paper_run}: not a campaign folder (no results.parquet, campaign.json); "
-                                           "it is a run folder: load_run"),
+        (lambda: load_campaign(paper_run), f"{paper_run}: not a campaign folder (no results.parquet, campaign.json or "
+                                           "comparison.json); it is a run folder: load_run"),
         (lambda: load_run(paper_run / "summary.json"), f"{paper_run / 'summary.json'}: not a run folder (a file)"),
     ]
     for call, message in cases:

@@ -242,7 +242,7 @@ def test_a_closed_loop_on_thrusters_reports_its_allocation():
     m = result.metrics["thrusters"]
     assert m["allocation"] == "wls" and m["allocated"] == 8 * 1001 and m["unconverged"] == 0
     err = m["allocation_error"]
-    # this tau is within the ship's reach (README: median 2.9e-9, max 2.6e-7 over 60 s): met to the regularisation
+    # this tau is within the ship's reach (docs: median 2.9e-9, max 2.6e-7 over 60 s): met to the regularisation
     assert err["median"] < 1e-7 and err["max"] < 1e-5 and m["saturated_fraction"] < 0.05
     tr = result.trajectory
     assert tr.command.shape == tr.actuator.shape == tr.thrust.shape == (101, 8, 5)

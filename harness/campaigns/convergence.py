@@ -95,7 +95,7 @@ def format_row(row: Row, tolerance: float) -> str:
 
 
 def table(rows, tolerance: float) -> str:
-    """The study as a Markdown table (for the README)."""
+    """The study as a Markdown table (for the docs)."""
     out = ["| timestep, ms | max position difference, m | max heading difference, rad | max margin difference | "
            "verdicts | wall, s | converged |", "|---|---|---|---|---|---|---|"]
     for r in rows:

@@ -192,7 +192,7 @@ def objective_of(row: dict, objective: str) -> tuple[float | None, bool]:
 def execute(campaign, out, *, budget: int = DEFAULT_BUDGET, optimizer: str = "cmaes", objective: str = "any",
             seed: int = 0, minimise: bool = False, workers: int | None = None, scheduler: str | None = None,
             progress=print, interrupted=lambda: False, replay: bool = True, client=None) -> dict:
-    """Search ``campaign``'s box on the Dask engine and write ``out`` (see the README's Falsification):
+    """Search ``campaign``'s box on the Dask engine and write ``out`` (see docs/falsification.md):
     ``evaluations.parquet`` (after every generation), ``falsification.json``, ``arch.csv``, and when a run
     falsified, ``counterexample.toml`` and its run folder ``counterexample/``, replayed in a fresh process and
     checked to give the evaluation's margins bit for bit (unless not ``replay``). ``client``: a Dask client to use

@@ -12,6 +12,7 @@
 
     campaign = load_campaign("runs/paper_monte_carlo")
     campaign.results                                         # results.parquet, a pandas DataFrame
+    campaign.campaign["overall"]                             # campaign.json (comparison.json: .comparison)
     campaign.run(campaign.results.run_id[0])                 # runs/<id>/, a Run
 
 Nothing here runs anything or imports the code under test: a reviewer can open a run made with a controller they do
@@ -33,9 +34,11 @@ from harness.loop.env import Trajectory
 
 __all__ = ["load_run", "load_campaign", "Run", "Campaign", "Series", "ResultsError"]
 
-#: What makes a folder a run, and a campaign (``cybership-harness run`` and ``campaign`` / ``compare`` write them).
+#: What makes a folder a run (``cybership-harness run`` writes them, and a campaign in ``runs/<id>/``).
 RUN_FILES = ("summary.json", "trajectory.npz", "scenario.toml")
-CAMPAIGN_FILES = ("results.parquet", "campaign.json")
+#: A campaign folder holds its table and its statistics: ``campaign.json`` (``campaign``) or ``comparison.json``
+#: (``compare``).
+TABLE, STATISTICS = "results.parquet", ("campaign.json", "comparison.json")
 
 
 class ResultsError(Exception):
@@ -93,8 +96,9 @@ class Campaign:
     """A campaign folder: what ``cybership-harness campaign`` and ``compare`` write."""
 
     folder: Path
-    results: pandas.DataFrame  # results.parquet: a row per run
-    campaign: dict  # campaign.json: the statistics, the campaign's hash
+    results: pandas.DataFrame  # results.parquet: a row per run (with a controller column, from compare)
+    campaign: dict | None  # campaign.json (campaign): the statistics of every verdict and overall, the campaign's hash
+    comparison: dict | None = None  # comparison.json (compare): each controller's statistics and the paired counts
 
     @property
     def run_ids(self) -> list[str]:
@@ -134,22 +138,23 @@ def load_run(folder) -> Run:
 
 
 def load_campaign(folder) -> Campaign:
-    """Read a campaign folder back (``results.parquet`` as a pandas DataFrame, ``campaign.json``). Raises
-    :class:`ResultsError` (one line) when it is not one."""
+    """Read a campaign folder back (``results.parquet`` as a pandas DataFrame; ``campaign.json``, or a comparison's
+    ``comparison.json``). Raises :class:`ResultsError` (one line) when it is not one."""
     folder = Path(folder)
     _is_folder(folder, "campaign")
-    missing = [name for name in CAMPAIGN_FILES if not (folder / name).is_file()]
-    if missing:
+    have = [name for name in STATISTICS if (folder / name).is_file()]
+    if not (folder / TABLE).is_file() or not have:
+        missing = ([] if (folder / TABLE).is_file() else [TABLE]) + ([] if have else [" or ".join(STATISTICS)])
         hint = "; it is a run folder: load_run" if all((folder / n).is_file() for n in RUN_FILES) else ""
         raise ResultsError(f"{folder}: not a campaign folder (no {', '.join(missing)}){hint}")
     import pandas as pd
 
     try:
-        results = pd.read_parquet(folder / "results.parquet")
-        campaign = json.loads((folder / "campaign.json").read_text(encoding="utf-8"))
+        results = pd.read_parquet(folder / TABLE)
+        statistics = {name: json.loads((folder / name).read_text(encoding="utf-8")) for name in have}
     except (OSError, ValueError) as exc:
         raise ResultsError(f"{folder}: cannot read the campaign: {type(exc).__name__}: {exc}") from None
-    return Campaign(folder, results, campaign)
+    return Campaign(folder, results, statistics.get("campaign.json"), statistics.get("comparison.json"))
 
 
 def _is_folder(folder: Path, what: str) -> None:

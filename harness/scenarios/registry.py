@@ -38,7 +38,7 @@ import numpy as np
 
 from controllers.base import REQUIRED as PARAMETER_REQUIRED
 from controllers.base import Declaration, Parameter
-from harness.scenarios.schema import REQUIRED, Field, ScenarioError, convert, default_text, suggest
+from harness.scenarios.schema import REQUIRED, Field, ScenarioError, cell, convert, default_text, suggest
 
 GROUP = "cybership_harness.controllers"
 PYTHON = "python"  # the kind that names its factory by import path instead of by a registered name
@@ -282,7 +282,8 @@ def parameters_markdown(kind: str) -> str:
              "| parameter | type | unit | default | meaning |", "|---|---|---|---|---|"]
     for p in d.parameters:
         f = field_of(p)
-        lines.append(f"| `{p.name}` | {p.type_name} | {p.unit or '-'} | {default_text(f)} | {p.doc or '-'} |")
+        lines.append(f"| `{p.name}` | {p.type_name} | {cell(p.unit or '-')} | {cell(default_text(f))} | "
+                     f"{cell(p.doc or '-')} |")
     if not d.parameters:
         lines.append("| (none) | | | | |")
     needs = [w for w, on in (("a [target]", d.declaration.needs_target),) if on]

@@ -408,15 +408,20 @@ def read(document, fields: tuple[Field, ...], sections: tuple[str, ...], require
 
 
 def fields_markdown(fields: tuple[Field, ...]) -> str:
-    """A table of fields (key, meaning, unit, default), as it stands in the README."""
+    """A table of fields (key, meaning, unit, default), in Markdown, as the docs show it."""
     lines = ["| key | meaning | unit | default |", "|---|---|---|---|"]
     for f in fields:
         key = f"`{f.key}`"
         if f.when:
             kinds = f.when[1]
             key += f" (kind {'other than ' if isinstance(kinds, AnyKindBut) else ''}{', '.join(tuple.__iter__(kinds))})"
-        lines.append(f"| {key} | {f.doc} | {f.unit or '-'} | {default_text(f)} |")
+        lines.append(f"| {key} | {cell(f.doc)} | {cell(f.unit or '-')} | {cell(default_text(f))} |")
     return "\n".join(lines)
+
+
+def cell(text: str) -> str:
+    """Text as a Markdown table cell: a ``|`` inside it (``|n3| limit``) escaped."""
+    return str(text).replace("|", "\\|")
 
 
 def default_text(f: Field) -> str:

@@ -1,4 +1,4 @@
-"""Thrust allocation (issue 15, part 2): the controller's body-frame tau to CyberShip II's five actuators, as the
+"""Thrust allocation: the controller's body-frame tau to CyberShip II's five actuators, as the
 ship's own control system does it, once per control period.
 
 For each vessel, from the actual propeller speeds n and the relative surge speed u_r at the start of the period:

@@ -16,7 +16,7 @@ Model layout of one vessel (all names prefixed ``vessel_<i>/`` in a fleet):
 * site ``co`` at the body origin CO, and motors ``tau_X``, ``tau_Y``, ``tau_N`` with a site transmission, so that
   ``ctrl`` is the body-frame ``tau = [X, Y, N]`` of eq. (2) (N, N, N m).
 
-With ``[fleet] actuators = "thrusters"`` (issue 15) the motors give way to CyberShip II's five actuators
+With ``[fleet] actuators = "thrusters"`` the motors give way to CyberShip II's five actuators
 (:data:`THRUSTERS`, :func:`add_thrusters`): a site on the hull for each, at its place in body axes from CO, and a
 MuJoCo actuator there acting along its direction (surge for the propellers, sway for the bow thruster and the rudders'
 lift). ``ctrl`` is the command [n1, n2, n3 (rev/s), delta1, delta2 (rad)], clamped to its range; the activation
@@ -210,7 +210,7 @@ def fleet_spec(
 
 
 def add_thrusters(spec, prefix: str, p) -> None:
-    """CyberShip II's five actuators on the hull body ``<prefix>hull`` (issue 15, part 1): for each name of
+    """CyberShip II's five actuators on the hull body ``<prefix>hull``: for each name of
     :data:`THRUSTERS`, a site at its place (:attr:`harness.truth.params.ThrusterParameters.sites`, body axes from CO) and a
     ``general`` actuator with a site transmission along its direction, so that its force F enters as the body-frame
     wrench [F d_x, F d_y, x F d_y - y F d_x] (the columns of B, :func:`harness.truth.thrusters.allocation_matrix`):

@@ -155,8 +155,8 @@ def mismatched(params: VesselParameters, factors: dict) -> VesselParameters:
 
 @dataclass(frozen=True)
 class ThrusterParameters:
-    """CyberShip II's actuators (issue 15, part 1): two main propellers with rudders behind them and a bow tunnel
-    thruster, as identified by Skjetne, Smogeli & Fossen (MIC 25(1), 2004), with the numbers issue 15 quotes from
+    """CyberShip II's actuators: two main propellers with rudders behind them and a bow tunnel
+    thruster, as identified by Skjetne, Smogeli & Fossen (MIC 25(1), 2004), with the numbers quoted from
     it. Sites are in body axes from the origin CO. The values marked *assumed* are not published: they are choices,
     documented in models/README.md. The maps are :mod:`harness.truth.thrusters`."""
 
@@ -229,8 +229,8 @@ def parameter_markdown(params: VesselParameters = CYBERSHIP2) -> str:
     ]
     lines += ["", "| derived (eq. (2)) | value | unit |", "|---|---|---|"]
     lines += [f"| {name} | {value:.10g} | {unit} |" for name, value, unit in derived]
-    lines += ["", "Thrusters and rudders (`ThrusterParameters`; Skjetne, Smogeli & Fossen 2004, as issue 15 quotes "
-              "them; *assumed* marks a choice):", "", "| symbol | value | unit | meaning |", "|---|---|---|---|"]
+    lines += ["", "Thrusters and rudders (`ThrusterParameters`; Skjetne, Smogeli & Fossen 2004, as three independent "
+              "public copies give them; *assumed* marks a choice):", "", "| symbol | value | unit | meaning |", "|---|---|---|---|"]
     for name, value, unit, meaning in ThrusterParameters.table():
         lines.append(f"| `{name}` | {value!r} | {unit} | {meaning.replace('|', chr(92) + '|')} |")
     return "\n".join(lines)

@@ -1,4 +1,4 @@
-"""CyberShip II's thrusters and rudders: the force maps (issue 15, part 1; Skjetne, Smogeli & Fossen, MIC 25(1),
+"""CyberShip II's thrusters and rudders: the force maps (Skjetne, Smogeli & Fossen, MIC 25(1),
 2004), vectorised over vessels. The numbers are :class:`harness.truth.params.ThrusterParameters`.
 
 With ``[fleet] actuators = "thrusters"`` they are the forces of the fleet's MuJoCo actuators (:func:`harness.truth.fleet.

@@ -1,4 +1,4 @@
-"""Waves at model scale (issue 15, part 4): a seeded sea state of the truth model, given at full scale.
+"""Waves at model scale: a seeded sea state of the truth model, given at full scale.
 
 **The sea state.** ``[waves] significant_height`` Hs and ``peak_period`` Tp are full-scale values; the model sees
 them Froude-scaled by ``scale`` (CyberShip II is a 1:70 model of a supply vessel): Hs_m = Hs / scale,
