@@ -7,7 +7,6 @@ option or output folder). Bad input is reported as one line per problem, never a
 from __future__ import annotations
 
 import argparse
-import re
 import sys
 import time
 from pathlib import Path
@@ -15,7 +14,6 @@ from pathlib import Path
 DEFAULT_SCENARIO = "paper_2014"
 EXIT_OK, EXIT_FAILED, EXIT_INVALID = 0, 1, 2
 DISTRIBUTION = "cybership-harness"  # this project's own distribution (the bundled controllers are in it)
-RESULT_FILES = ("trajectory.npz", "summary.json", "timing.json", "recording.rrd", "scenario.toml")
 
 
 class InputError(Exception):
@@ -149,7 +147,9 @@ def _output_dir(out: Path | None, name: str, overwrite: bool) -> Path:
         out = Path("runs") / f"{name}-{time.strftime('%Y%m%d-%H%M%S')}"
     if out.exists() and not out.is_dir():
         raise InputError(f"--out {out}: exists and is not a folder")
-    earlier = [f for f in RESULT_FILES if (out / f).exists()]
+    from harness.outputs.run_folder import FILES
+
+    earlier = [f for f in FILES if (out / f).exists()]
     if earlier and not overwrite:
         raise InputError(f"--out {out}: holds an earlier run ({', '.join(earlier)}); pass --overwrite to replace it")
     try:
@@ -182,8 +182,8 @@ def _cmd_run(args) -> int:
         print(f"warning: {scenario.source}: {line}", file=sys.stderr)
 
     from harness.loop import runner
-    from harness.files import atomic_path, write_json_atomic
     from harness.outputs.progress import Progress
+    from harness.outputs.run_folder import scenario_copy, write_run
     from harness.judge.verdicts import table
 
     origin = f" ({made.distribution} {made.version})" if made.distribution not in (None, DISTRIBUTION) else ""
@@ -201,11 +201,8 @@ def _cmd_run(args) -> int:
     result = runner.execute(scenario, made, recorder=recorder, progress=Progress(scenario.duration),
                             check_information_structure=steps,
                             on_start=lambda: print("running (Ctrl-C stops the run and keeps its results)", flush=True))
-    with atomic_path(out / "scenario.toml") as tmp:  # the run folder describes itself (and `plot` reads it)
-        tmp.write_text(_scenario_copy(scenario, args.controller, made.folder))
-    result.trajectory.save(out / "trajectory.npz")
-    write_json_atomic(out / "summary.json", result.summary())
-    write_json_atomic(out / "timing.json", result.timing)
+    write_run(out, scenario_copy(scenario, args.controller, made.folder), result.summary(), result.trajectory,
+              result.timing)
     m = result.metrics
     simulated = result.fault.time if result.fault is not None else scenario.duration
     wall = result.timing["wall_time_s"]
@@ -234,75 +231,6 @@ def _cmd_run(args) -> int:
     if not args.no_recording:
         print(f"view the recording with: rerun {out}/recording.rrd")
     return EXIT_OK if result.passed else EXIT_FAILED
-
-
-def _scenario_copy(scenario, controller: str | None = None, folder: Path | None = None) -> str:
-    """The scenario file as run: the --vessels, --duration and --seed overrides replace their lines (or add one), and
-    --controller replaces the [controller] section. A python factory's module found beside the scenario file or in
-    the current folder gets that folder, absolute, in ``controller.path``, so that the copy runs from anywhere. The
-    text is checked by reading it back: when it does not give the document that ran (an unusual layout), the whole
-    document is written out instead, without the comments."""
-    import re
-    import tomllib
-
-    import tomli_w
-
-    from harness.scenarios.scenario import with_controller, with_vessels
-
-    text = Path(scenario.source).read_text(encoding="utf-8")
-    document = tomllib.loads(text)
-    lattice = document.get("fleet", {}).get("lattice")
-    if isinstance(lattice, dict) and lattice.get("count") != scenario.fleet.n:
-        document = with_vessels(document, scenario.fleet.n)
-        text = re.sub(r"(?m)^(\s*lattice\s*=.*count\s*=\s*)\d+", rf"\g<1>{scenario.fleet.n}", text, count=1)
-    if document.get("duration") != scenario.duration:
-        document["duration"] = scenario.duration
-        line = f"duration = {scenario.duration!r}  # set by cybership-harness run --duration"
-        text = re.sub(r"(?m)^duration\s*=.*$", line, text, count=1)
-    if document.get("seed", 0) != scenario.seed:
-        document["seed"] = scenario.seed
-        line = f"seed = {scenario.seed}  # set by cybership-harness run --seed"
-        if re.search(r"(?m)^seed\s*=", text):
-            text = re.sub(r"(?m)^seed\s*=.*$", line, text, count=1)
-        else:  # top-level keys go before the first table: the file's first line will do
-            text = line + "\n" + text
-    if controller is not None:
-        document, _ = with_controller(document, controller, scenario.source)
-    if folder is not None:
-        document["controller"] = {**document["controller"], "path": [str(folder)]}
-    if controller is not None or folder is not None:
-        why = "--controller" if controller is not None else "run (controller.path: where the factory was found)"
-        text = _replace_table(text, "controller", f"# set by cybership-harness {why}\n"
-                              + tomli_w.dumps({"controller": document["controller"]}))
-    try:
-        if tomllib.loads(text) == document:
-            return text
-    except tomllib.TOMLDecodeError:
-        pass
-    return f"# {scenario.source} as run by cybership-harness (overrides written in)\n" + tomli_w.dumps(document)
-
-
-_HEADER = re.compile(r'^\s*\[\[?\s*([A-Za-z0-9_."\- ]+?)\s*\]\]?\s*(#.*)?$')
-
-
-def _replace_table(text: str, name: str, replacement: str) -> str:
-    """``text`` with the table ``[name]`` and its subtables ``[name.*]`` replaced by ``replacement`` (appended when
-    there is none). Only as good as the layout is plain; the caller reads the result back to check it."""
-    lines = text.splitlines(keepends=True)
-    kept, inside, placed = [], False, False
-    for line in lines:
-        header = _HEADER.match(line)
-        if header:
-            table = header.group(1).replace(" ", "")
-            inside = table == name or table.startswith(name + ".")
-            if inside and not placed:
-                kept.append(replacement if replacement.endswith("\n") else replacement + "\n")
-                placed = True
-        if not inside:
-            kept.append(line)
-    if not placed:
-        kept.append("\n" + replacement)
-    return "".join(kept)
 
 
 def _cmd_controllers(args) -> int:

@@ -15,7 +15,6 @@ from scipy.spatial import cKDTree
 from scipy.spatial.distance import pdist, squareform
 
 from harness.judge.measures import measure_step
-from harness.loop.observe import observe_edges
 from harness.truth.state import all_finite, any_nonzero, fleet_state
 from harness.loop.neighbours import InformationStructure
 

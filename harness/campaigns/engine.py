@@ -224,15 +224,11 @@ def _write(out: Path, rows: list[dict], campaign_hash: str, total: int, controll
 
 def _save_run(out: Path, run, outcome: dict) -> None:
     from harness.loop.env import Trajectory
-    from harness.files import atomic_path, write_json_atomic
+    from harness.outputs.run_folder import write_run
 
     folder = out / "runs" / run.id
     folder.mkdir(parents=True, exist_ok=True)
-    with atomic_path(folder / "scenario.toml") as tmp:
-        tmp.write_text(run.text)
-    write_json_atomic(folder / "summary.json", outcome["summary"])
-    a = outcome["trajectory"]
-    Trajectory(**a).save(folder / "trajectory.npz")
+    write_run(folder, run.text, outcome["summary"], Trajectory(**outcome["trajectory"]))
     if "recording" in outcome:
         _save_recording(folder, outcome["recording"])
 

@@ -26,15 +26,18 @@ import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
 from harness.loop.env import Trajectory
 
+if TYPE_CHECKING:  # pandas is imported when a campaign is loaded
+    import pandas
+
 __all__ = ["load_run", "load_campaign", "Run", "Campaign", "Series", "ResultsError"]
 
-#: What makes a folder a run (``cybership-harness run`` writes them, and a campaign in ``runs/<id>/``).
+#: What makes a folder a run (:mod:`harness.outputs.run_folder` writes them, and more).
 RUN_FILES = ("summary.json", "trajectory.npz", "scenario.toml")
 #: A campaign folder holds its table and its statistics: ``campaign.json`` (``campaign``) or ``comparison.json``
 #: (``compare``).
