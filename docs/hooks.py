@@ -11,7 +11,8 @@ A page asks for one with an HTML comment on a line of its own; the comment is re
   headings moved two levels down, so that it sits under a section (``##``) of the page; any other file (the example
   controller in ``docs/examples/``) as a code block, so that the page shows the file that runs.
 
-A marker the hook does not know fails the build (``mkdocs build --strict`` turns the warning into an error), and so
+A marker may be followed, after a blank line, by a note for whoever reads the page as a plain file (on GitHub),
+``*(Read as a plain file: ...)*``; the build drops it with the marker. A marker the hook does not know fails the build (``mkdocs build --strict`` turns the warning into an error), and so
 does a table the code cannot produce: the pages never show a stale copy.
 """
 
@@ -25,7 +26,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 log = logging.getLogger("mkdocs.hooks.cybership")
-MARKER = re.compile(r"^<!-- generated: (?P<what>[a-z-]+)(?: (?P<arg>\S+))? -->$", re.MULTILINE)
+#: A marker, and the note for readers of the plain file that may follow it (the build drops the note).
+MARKER = re.compile(r"^<!-- generated: (?P<what>[a-z-]+)(?: (?P<arg>\S+))? -->$"
+                    r"(?:\n\n\*\(Read as a plain file: [^\n]*(?:\n[^\n]+)*?\)\*$)?", re.MULTILINE)
 MERMAID = "javascripts/mermaid.min.js"  # an optional vendored copy: used instead of the CDN when it is there
 
 

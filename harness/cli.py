@@ -111,8 +111,9 @@ def _parser() -> argparse.ArgumentParser:
     sub.add_parser("scenarios", help="list the bundled scenarios")
     ctrls = sub.add_parser("controllers", help="list the registered controllers (entry-point group "
                            "cybership_harness.controllers), or one controller's parameters")
-    ctrls.add_argument("--params", metavar="NAME", help="print the parameter table of this registered controller "
-                       "(what its [controller.params] take: type, unit, default, meaning)")
+    ctrls.add_argument("--params", metavar="NAME", help="print the parameter table of a registered controller, or "
+                       "of a factory 'package.module:callable' (what its [controller.params] take: type, unit, "
+                       "default, meaning)")
     sub.add_parser("fields", help="print the table of every scenario field (Markdown)")
     models = sub.add_parser("models", help="check or regenerate the generated MJCF files in models/")
     models.add_argument("--write", action="store_true", help="rewrite the files instead of checking them")
@@ -198,11 +199,11 @@ def _cmd_run(args) -> int:
     steps = None
     if args.check_information_structure:
         steps = args.check_steps if args.check_steps is not None else _check_steps()
+    copy = scenario_copy(scenario, args.controller, made.folder)  # the file as it is now, not after the run
     result = runner.execute(scenario, made, recorder=recorder, progress=Progress(scenario.duration),
                             check_information_structure=steps,
                             on_start=lambda: print("running (Ctrl-C stops the run and keeps its results)", flush=True))
-    write_run(out, scenario_copy(scenario, args.controller, made.folder), result.summary(), result.trajectory,
-              result.timing)
+    written = [str(p) for p in write_run(out, copy, result.summary(), result.trajectory, result.timing)]
     m = result.metrics
     simulated = result.fault.time if result.fault is not None else scenario.duration
     wall = result.timing["wall_time_s"]
@@ -219,8 +220,7 @@ def _cmd_run(args) -> int:
     for name, why in result.not_judged.items():
         print(f"{name}: not judged: {why}")
     print()
-    written = [f"{out}/{w}" for w in ["trajectory.npz", "summary.json", "timing.json"]
-               + ([] if args.no_recording else ["recording.rrd"])]
+    written += [] if args.no_recording else [str(out / "recording.rrd")]
     if args.junit is not None:
         from harness.outputs import junit
 
@@ -234,14 +234,9 @@ def _cmd_run(args) -> int:
 
 
 def _cmd_controllers(args) -> int:
-    from harness.scenarios.registry import PYTHON, kinds, parameters_markdown, registered
-    from harness.scenarios.schema import suggest
+    from harness.scenarios.registry import PYTHON, parameters_markdown, registered
 
-    if args.params is not None:
-        names = [k for k in kinds() if k != PYTHON]
-        if args.params not in names:
-            raise InputError(f"--params: no controller named {args.params!r} is registered"
-                             f"{suggest(args.params, names)}; registered: {', '.join(names)}")
+    if args.params is not None:  # a registered name, or a factory package.module:callable
         print(parameters_markdown(args.params))
         return EXIT_OK
     rows = registered()
@@ -269,12 +264,14 @@ def _cmd_scenarios(args) -> int:
     from harness.resources import bundled_scenarios
     from harness.scenarios.scenario import ScenarioError, load
 
-    for name, path in bundled_scenarios().items():
+    scenarios = bundled_scenarios()
+    width = max(map(len, scenarios), default=0)
+    for name, path in scenarios.items():
         try:
             s = load(path)
-            print(f"{name:24s} {s.fleet.n:4d} vessels  {s.duration:7g} s  {s.description}")
+            print(f"{name:{width}s}  {s.fleet.n:4d} vessels  {s.duration:7g} s  {s.description}")
         except ScenarioError as exc:  # a bundled file that does not validate is a bug; show it, keep listing
-            print(f"{name:24s} INVALID: {exc.problems[0]}")
+            print(f"{name:{width}s}  INVALID: {exc.problems[0]}")
     return EXIT_OK
 
 
@@ -424,16 +421,19 @@ def _campaign_junit(path: Path | None, out: Path, suite: str) -> None:
     """The JUnit XML of a campaign's table (every run's verdicts from its runs/<id>/summary.json)."""
     if path is None:
         return
-    import json
-
     import pyarrow.parquet as pq
 
     from harness.outputs import junit
+    from harness.outputs.results import ResultsError, load_run
 
     cases = []
     for row in pq.read_table(out / "results.parquet").to_pylist():
-        summary_file = out / "runs" / row["run_id"] / "summary.json"
-        summary = json.loads(summary_file.read_text()) if row["status"] == "done" and summary_file.exists() else None
+        summary = None
+        if row["status"] == "done":
+            try:
+                summary = load_run(out / "runs" / row["run_id"]).summary
+            except ResultsError:  # a run whose folder is gone: its row says what it can
+                pass
         who = f"{row['controller']}." if row.get("controller") else ""
         cases += junit.row_cases(f"{suite}.{who}run-{row['index']}-{row['run_id']}", row, summary)
     junit.write(path, suite, cases)
@@ -577,6 +577,11 @@ def _dispatch(args) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # `cybership-harness fields | head`: the reader has what it wanted
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no second error when Python flushes stdout
+        return EXIT_OK
 
 
 if __name__ == "__main__":

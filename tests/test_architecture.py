@@ -76,7 +76,8 @@ def _harness_modules() -> dict[str, Path]:
 
 
 def upward_imports(modules: dict[str, Path]) -> list[str]:
-    """Each import of a higher layer by a lower one, as ``module:line imports target (layer a -> layer b)``."""
+    """Each import of a higher layer by a lower one, as ``module:line imports target (layer a -> layer b)``. What
+    the package root itself offers (``from harness import load_run``) is above every layer."""
     found = []
     for name, path in modules.items():
         own = _layer(name)
@@ -84,7 +85,9 @@ def upward_imports(modules: dict[str, Path]) -> list[str]:
             continue  # harness/__init__.py: the package's map, above every layer
         for line, target in _imports(path):
             theirs = _layer(target)
-            if theirs is not None and theirs > own:
+            if theirs is None and target.startswith("harness.") and target.count(".") == 1:
+                found.append(f"{name}:{line} imports {target} (the package root's, above every layer)")
+            elif theirs is not None and theirs > own:
                 found.append(f"{name}:{line} imports {target} ({LAYERS[own][0]} is below {LAYERS[theirs][0]})")
     return found
 
@@ -112,6 +115,13 @@ def test_the_layer_check_fails_on_an_upward_import(tmp_path):
         ROOT = saved
     assert found == ["harness.judge.cheat:5 imports harness.loop.runner (harness.judge is below harness.loop)",
                      "harness.judge.cheat:5 imports harness.loop.runner.execute (harness.judge is below harness.loop)"]
+    fake.write_text("from harness import load_run\n")  # through the package root's lazy attribute
+    saved, ROOT = ROOT, tmp_path
+    try:
+        found = upward_imports({"harness.judge.cheat": fake})
+    finally:
+        ROOT = saved
+    assert found == ["harness.judge.cheat:1 imports harness.load_run (the package root's, above every layer)"]
 
 
 def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:

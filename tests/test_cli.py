@@ -112,7 +112,8 @@ def test_plot_writes_the_figures_of_a_run(tmp_path):
         data = (out / name).read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000
     missing = _cli("plot", str(tmp_path))
-    assert missing.returncode == 2 and "no trajectory.npz" in missing.stderr and "Traceback" not in missing.stderr
+    assert missing.returncode == 2 and "not a run folder (no summary.json, trajectory.npz, scenario.toml)" in missing.stderr
+    assert "Traceback" not in missing.stderr
 
 
 def test_vessels_sizes_a_lattice_and_is_refused_elsewhere(tmp_path):

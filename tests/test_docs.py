@@ -7,8 +7,6 @@ import json
 import re
 from pathlib import Path
 
-import pytest
-
 from harness.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -37,7 +35,6 @@ def test_every_page_in_the_sites_nav_exists_and_every_page_is_in_the_nav():
     assert listed == pages, (sorted(listed - pages), sorted(pages - listed))
 
 
-@pytest.mark.slow
 def test_the_docs_example_controller_runs_and_passes_as_the_page_says(tmp_path, capsys):
     """docs/your-controller.md shows docs/examples/seek_region.py and the scenario beside it: the file that runs."""
     code = main(["run", str(ROOT / "docs" / "examples" / "seek_region.toml"), "--out", str(tmp_path / "r"),

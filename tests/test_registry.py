@@ -174,6 +174,104 @@ def test_the_schema_refuses_what_no_factory_could_take():
                                                                           "[controller.params]") for p in plugin), plugin
 
 
+DECLARED_MODULE = """
+from controllers.base import Parameter, declare
+
+class Keep:
+    def __init__(self, **seen):
+        self.seen = seen
+    def reset(self, n_vessels, control_period):
+        pass
+    def act(self, obs):
+        import numpy as np
+        return np.zeros((obs.n, 3))
+
+@declare(Parameter("gains", "vec3", (1.0, 2.0, 3.0), unit="1/s"), Parameter("offset", "vec2", (0, 1), unit="m"),
+         Parameter("mode", "str", "a", choices=("a", "b")))
+def vectors(context, **params):
+    return Keep(**params)
+
+def by_signature(context, *, steps=3, gain=0.5):
+    return Keep(steps=steps, gain=gain)
+
+@declare(Parameter("kp", "flaot", 0.5))
+def misspelt(context, **params):
+    return Keep(**params)
+
+@declare(Parameter("kp", float, -1.0, positive=True), Parameter("mode", "str", "c", choices=("a", "b")),
+         Parameter("kp", float, 1.0))
+def inconsistent(context, **params):
+    return Keep(**params)
+"""
+
+
+@pytest.fixture()
+def declared_module(tmp_path, monkeypatch):
+    name = f"declared_{tmp_path.name.replace('-', '_')}"
+    (tmp_path / f"{name}.py").write_text(DECLARED_MODULE)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    yield name
+    sys.modules.pop(name, None)
+
+
+def test_declared_vectors_reach_the_factory_as_tuples_of_floats_and_defaults_too(declared_module):
+    made = make_controller(parse(_doc({"kind": "python", "factory": f"{declared_module}:vectors",
+                                       "params": {"offset": [2, 3]}})))
+    assert made.controller.seen == {"gains": (1.0, 2.0, 3.0), "offset": (2.0, 3.0), "mode": "a"}
+    assert all(type(x) is float for x in made.controller.seen["offset"] + made.controller.seen["gains"])
+    with pytest.raises(ScenarioError) as info:
+        parse(_doc({"kind": "python", "factory": f"{declared_module}:vectors",
+                    "params": {"gains": [1.0, 2.0], "mode": "c"}}))
+    assert info.value.problems == ["controller.params.gains: expected 3 numbers, got [1.0, 2.0]",
+                                   "controller.params.mode: must be one of 'a', 'b', got 'c'"]
+
+
+def test_an_unannotated_keyword_is_typed_by_its_default(declared_module):
+    made = make_controller(parse(_doc({"kind": "python", "factory": f"{declared_module}:by_signature",
+                                       "params": {"gain": 2}})))
+    assert made.controller.seen == {"steps": 3, "gain": 2.0} and type(made.controller.seen["gain"]) is float
+    with pytest.raises(ScenarioError) as info:
+        parse(_doc({"kind": "python", "factory": f"{declared_module}:by_signature",
+                    "params": {"steps": 2.5, "gain": "high"}}))
+    assert info.value.problems == ["controller.params.steps: expected an integer, got 2.5",
+                                   "controller.params.gain: expected a finite number, got 'high'"]
+
+
+def test_a_declaration_that_is_itself_wrong_is_one_line_per_problem_naming_the_factory(declared_module, tmp_path):
+    m = declared_module
+    with pytest.raises(ScenarioError) as info:
+        parse(_doc({"kind": "python", "factory": f"{m}:misspelt"}))
+    assert info.value.problems == [
+        f"controller.factory: factory '{m}:misspelt' declares the parameter 'kp' of type 'flaot'; the types are "
+        "float, int, str, bool, vec2, vec3, segments, table, any"]
+    with pytest.raises(ScenarioError) as info:
+        parse(_doc({"kind": "python", "factory": f"{m}:inconsistent"}))
+    assert info.value.problems == [
+        f"controller.factory: factory '{m}:inconsistent' declares the parameter 'kp' with the default -1.0, which its "
+        "own rules refuse: must be > 0, got -1.0",
+        f"controller.factory: factory '{m}:inconsistent' declares the parameter 'mode' with the default 'c', which its "
+        "own rules refuse: must be one of 'a', 'b', got 'c'",
+        f"controller.factory: factory '{m}:inconsistent' declares the parameter 'kp' twice"]
+    (tmp_path / "s.toml").write_text(_toml(_doc({"kind": "python", "factory": f"{m}:misspelt"})))
+    run = _cli("run", str(tmp_path / "s.toml"), "--out", str(tmp_path / "out"), cwd=tmp_path)
+    assert run.returncode == 2 and "Traceback" not in run.stderr and len(run.stderr.strip().splitlines()) == 1
+    listed = _cli("controllers", "--params", f"{m}:vectors", cwd=tmp_path)
+    assert listed.returncode == 0, listed.stderr
+    assert "| `gains` | vec3 | 1/s | [1.0, 2.0, 3.0] | - |" in listed.stdout
+    bad = _cli("controllers", "--params", f"{m}:misspelt", cwd=tmp_path)
+    assert bad.returncode == 2 and bad.stderr.startswith("error: --params: factory ") and "Traceback" not in bad.stderr
+
+
+def test_controller_override_still_refuses_a_typo_in_the_files_parameters(tmp_path):
+    text = bundled_scenarios()["paper_2014"].read_text().replace(
+        'kind = "region_tracking"', 'kind = "region_tracking"\n[controller.params]\nkk1 = 0.4', 1)
+    (tmp_path / "s.toml").write_text(text)
+    with pytest.raises(ScenarioError) as info:
+        load(tmp_path / "s.toml", controller="backstepping")
+    assert info.value.problems[0].startswith("controller.params.kk1: not a parameter of kind 'region_tracking' "
+                                             "(controllers.region_tracking:region_tracking) (did you mean 'k1'?)")
+
+
 def test_the_papers_conditions_apply_to_every_closed_loop_controller(module):
     apart = _doc({"kind": "python", "factory": f"{module}:make"},
                  fleet={"initial_eta": [[0.0, 0.0, 0.0], [3.5, 0.0, 0.0]], "communication_radius": 3.0})

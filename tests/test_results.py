@@ -85,6 +85,9 @@ def test_load_campaign_gives_back_the_table_and_the_statistics(tmp_path):
     assert first.summary == json.loads((out / "runs" / campaign.results.run_id[0] / "summary.json").read_text())
     assert first.timing is None  # a campaign's runs keep no wall times
     assert bool(campaign.results.passed[0]) == first.passed
+    with pytest.raises(ResultsError, match=r"not a run folder \(no summary.json, trajectory.npz, scenario.toml\); it "
+                                           r"is a campaign folder: load_campaign$"):
+        load_run(out)
 
 
 def test_a_folder_that_is_not_a_run_or_a_campaign_is_refused_in_one_line(tmp_path, paper_run):
@@ -99,9 +102,22 @@ def test_a_folder_that_is_not_a_run_or_a_campaign_is_refused_in_one_line(tmp_pat
         with pytest.raises(ResultsError) as info:
             call()
         assert str(info.value) == message and "\n" not in str(info.value)
-    broken = tmp_path / "broken"
-    broken.mkdir()
-    for name in ("summary.json", "trajectory.npz", "scenario.toml"):
-        (broken / name).write_text("{")
-    with pytest.raises(ResultsError, match=r"broken: cannot read the run: "):
-        load_run(broken)
+    import shutil
+
+    for name, broken_text, message in [("summary.json", "{", "cannot read the run: JSONDecodeError"),
+                                       ("trajectory.npz", None, "cannot read the run: BadZipFile"),
+                                       ("scenario.toml", "[", "cannot read the run: TOMLDecodeError"),
+                                       ("summary.json", '{"verdicts": {}}', "summary.json is not a run's summary "
+                                                                           "(no passed)")]:
+        broken = tmp_path / f"broken_{name}"
+        shutil.copytree(paper_run, broken, dirs_exist_ok=True)
+        file = broken / name
+        if broken_text is None:
+            file.write_bytes(file.read_bytes()[:200])  # a truncated zip, as a crash would leave it
+        else:
+            file.write_text(broken_text)
+        with pytest.raises(ResultsError) as info:
+            load_run(broken)
+        assert str(info.value).startswith(f"{broken}: {message}") and "\n" not in str(info.value), info.value
+    assert repr(load_run(paper_run)) == (f"Run({str(paper_run)!r}, passed=True, verdicts: no_collision PASS, "
+                                         "connectivity PASS)")

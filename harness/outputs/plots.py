@@ -29,22 +29,24 @@ class PlotError(Exception):
 
 
 def _load(run_dir: Path):
-    from harness.scenarios.scenario import ScenarioError, load
+    """The run folder read back (:func:`harness.outputs.results.load_run`), its scenario parsed: with its controller
+    when its code is here, else as data (the figures need only the data)."""
+    from harness.outputs.results import ResultsError, load_run
+    from harness.scenarios.scenario import ScenarioError, parse
 
-    npz, toml = run_dir / "trajectory.npz", run_dir / "scenario.toml"
-    for f in (npz, toml):
-        if not f.exists():
-            raise PlotError(f"{run_dir}: no {f.name}; is this the folder of a run?")
     try:
-        scenario = load(toml)
+        run = load_run(run_dir)
+    except ResultsError as exc:
+        raise PlotError(str(exc)) from None
+    source = str(run.folder / "scenario.toml")
+    try:
+        scenario = parse(run.scenario, source=source)
     except ScenarioError:
-        try:  # the controller's code is not here (a run made elsewhere): the figures need only the data
-            scenario = load(toml, resolve=False)
+        try:  # the controller's code is not here (a run made elsewhere)
+            scenario = parse(run.scenario, source=source, resolve=False)
         except ScenarioError as exc:
             raise PlotError(str(exc).splitlines()[0]) from None
-    with np.load(npz) as data:
-        arrays = {k: data[k] for k in data.files}
-    return scenario, arrays
+    return scenario, run.trajectory.arrays()
 
 
 def potentials_over_time(scenario, arrays):

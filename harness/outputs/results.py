@@ -24,6 +24,7 @@ from __future__ import annotations
 import json
 import math
 import tomllib
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, NamedTuple
@@ -60,12 +61,16 @@ class Run:
     """A run folder: what ``cybership-harness run`` writes, and what a campaign keeps in ``runs/<id>/``."""
 
     folder: Path
-    scenario: dict  # scenario.toml, as it ran (the TOML document: overrides written in)
-    summary: dict  # summary.json: the verdicts, what was not judged, the controller, the metrics
-    trajectory: Trajectory  # trajectory.npz, as arrays
-    timing: dict | None = None  # timing.json (wall time, not repeatable); a campaign's runs have none
+    scenario: dict = field(repr=False)  # scenario.toml, as it ran (the TOML document: overrides written in)
+    summary: dict = field(repr=False)  # summary.json: the verdicts, what was not judged, the controller, the metrics
+    trajectory: Trajectory = field(repr=False)  # trajectory.npz, as arrays
+    timing: dict | None = field(default=None, repr=False)  # timing.json (wall time); a campaign's runs have none
     recording: Path | None = None  # recording.rrd, when one was written
     _cache: dict = field(default_factory=dict, repr=False, compare=False)
+
+    def __repr__(self) -> str:
+        verdicts = ", ".join(f"{k} {'PASS' if v['passed'] else 'FAIL'}" for k, v in self.summary["verdicts"].items())
+        return f"Run({str(self.folder)!r}, passed={self.passed}, verdicts: {verdicts or 'none'})"
 
     @property
     def verdicts(self) -> dict[str, dict]:
@@ -99,7 +104,7 @@ class Campaign:
     """A campaign folder: what ``cybership-harness campaign`` and ``compare`` write."""
 
     folder: Path
-    results: pandas.DataFrame  # results.parquet: a row per run (with a controller column, from compare)
+    results: pandas.DataFrame = field(repr=False)  # results.parquet: a row per run (a controller column from compare)
     campaign: dict | None  # campaign.json (campaign): the statistics of every verdict and overall, the campaign's hash
     comparison: dict | None = None  # comparison.json (compare): each controller's statistics and the paired counts
 
@@ -120,7 +125,8 @@ def load_run(folder) -> Run:
     _is_folder(folder, "run")
     missing = [name for name in RUN_FILES if not (folder / name).is_file()]
     if missing:
-        raise ResultsError(f"{folder}: not a run folder (no {', '.join(missing)})")
+        hint = "; it is a campaign folder: load_campaign" if (folder / TABLE).is_file() else ""
+        raise ResultsError(f"{folder}: not a run folder (no {', '.join(missing)}){hint}")
     try:
         summary = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
         scenario = tomllib.loads((folder / "scenario.toml").read_text(encoding="utf-8"))
@@ -128,10 +134,11 @@ def load_run(folder) -> Run:
             arrays = {k: npz[k] for k in npz.files}
         timing_file = folder / "timing.json"
         timing = json.loads(timing_file.read_text(encoding="utf-8")) if timing_file.is_file() else None
-    except (OSError, ValueError, tomllib.TOMLDecodeError) as exc:  # json's and numpy's errors are ValueErrors
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, tomllib.TOMLDecodeError) as exc:  # a truncated file
         raise ResultsError(f"{folder}: cannot read the run: {type(exc).__name__}: {exc}") from None
-    if not isinstance(summary, dict) or "verdicts" not in summary:
-        raise ResultsError(f"{folder}: summary.json is not a run's summary (no verdicts)")
+    lacking = [k for k in ("verdicts", "passed") if not isinstance(summary, dict) or k not in summary]
+    if lacking:
+        raise ResultsError(f"{folder}: summary.json is not a run's summary (no {', '.join(lacking)})")
     known = {"t", "eta", "nu", "tau", *Trajectory._OPTIONAL}
     unknown = sorted(set(arrays) - known)
     if unknown or not {"t", "eta", "nu", "tau"} <= set(arrays):

@@ -34,10 +34,9 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 
 from controllers.base import REQUIRED as PARAMETER_REQUIRED
-from controllers.base import Declaration, Parameter
+from controllers.base import PARAMETER_TYPES, Declaration, Parameter
 from harness.scenarios.schema import REQUIRED, Field, ScenarioError, cell, convert, default_text, suggest
 
 GROUP = "cybership_harness.controllers"
@@ -189,15 +188,14 @@ class Declared:
 
 
 _ANNOTATIONS = {"float": "float", "int": "int", "str": "str", "bool": "bool", float: "float", int: "int", str: "str",
-                bool: "bool"}
+                bool: "bool"}  # an annotation (a string under `from __future__ import annotations`), or a default's type
 
 
 def declared(factory) -> Declared:
     """What ``factory`` declares: its ``declaration`` (:func:`controllers.base.declare`), else what its signature
     says: every keyword after the context, typed by its annotation (``float``, ``int``, ``str``, ``bool``; anything
-    else is taken as it is) or, unannotated, by a default of type float, str or bool, and required unless it has a
-    default. A signature that cannot be read declares nothing and
-    takes anything."""
+    else is taken as it is) or, unannotated, by the type of its default (a float, int, str or bool), and required
+    unless it has a default. A signature that cannot be read declares nothing and takes anything."""
     declaration = getattr(factory, "declaration", None)
     if isinstance(declaration, Declaration):
         return Declared(declaration)
@@ -212,7 +210,7 @@ def declared(factory) -> Declared:
             continue
         default = PARAMETER_REQUIRED if p.default is inspect.Parameter.empty else p.default
         kind = _ANNOTATIONS.get(p.annotation, "any")
-        if p.annotation is inspect.Parameter.empty and type(default) in (float, str, bool):
+        if p.annotation is inspect.Parameter.empty and type(default) in _ANNOTATIONS:
             kind = _ANNOTATIONS[type(default)]  # unannotated: a default of 1.0 says a number
         out.append(Parameter(p.name, kind, default))
     takes_any = any(p.kind is inspect.Parameter.VAR_KEYWORD for p in parameters)
@@ -232,12 +230,54 @@ def field_of(p: Parameter) -> Field:
                  positive=p.positive, nonnegative=p.nonnegative, default_doc=default_doc)
 
 
-def validate(declared_: Declared, table: dict | None, name: str, source: str | None = None) -> dict:
+def _converted(p: Parameter, value, path: str, problems: list[str]):
+    """``value`` as parameter ``p`` takes it: checked by its rules, vectors as tuples of floats."""
+    if p.type_name == "any":
+        return value
+    if p.type_name in ("vec2", "vec3") and isinstance(value, tuple):
+        value = list(value)  # a declared default, written as a tuple
+    out = convert(field_of(p), value, path, problems)
+    if p.type_name in ("vec2", "vec3") and out is not None:
+        out = tuple(float(x) for x in out)
+    return out
+
+
+def check_declaration(declared_: Declared, name: str) -> list[str]:
+    """What is wrong with a declaration itself, one line each: a type that is not one of
+    :data:`controllers.base.PARAMETER_TYPES`, a name that is not a keyword or is declared twice, a default that its
+    own rules refuse."""
+    problems = []
+    seen: set[str] = set()
+    for p in declared_.parameters:
+        what = f"{name} declares the parameter {p.name!r}"
+        if not (isinstance(p.name, str) and p.name.isidentifier()):
+            problems.append(f"{name} declares a parameter named {p.name!r}, which is not a Python identifier")
+            continue
+        if p.name in seen:
+            problems.append(f"{what} twice")
+        seen.add(p.name)
+        if p.type_name not in PARAMETER_TYPES:
+            problems.append(f"{what} of type {p.type_name!r}; the types are {', '.join(PARAMETER_TYPES)}")
+            continue
+        if p.default is not PARAMETER_REQUIRED and p.default is not None:
+            found: list[str] = []
+            _converted(p, p.default, "", found)
+            if found:
+                problems.append(f"{what} with the default {p.default!r}, which its own rules refuse: "
+                                f"{found[0].partition(': ')[2]}")
+    return problems
+
+
+def validate(declared_: Declared, table: dict | None, name: str, source: str | None = None,
+             key: str = "controller.kind") -> dict:
     """``[controller.params]`` checked against the declaration: every declared parameter, converted (vectors as
     tuples of floats), with the default where the table has none; keywords the factory does not declare are
     refused by key, unless it takes any (then they pass as written). Raises :class:`ScenarioError` with every
-    problem, one line each (``controller.params.k2: must be > 0 (1/s), got -1.0``). ``name`` names the factory in
-    the messages."""
+    problem, one line each (``controller.params.k2: must be > 0 (1/s), got -1.0``); a declaration that is itself
+    wrong is reported under ``key``. ``name`` names the factory in the messages."""
+    wrong = check_declaration(declared_, name)
+    if wrong:
+        raise ScenarioError([f"{key}: {w}" for w in wrong], source)
     table = dict(table or {})
     problems: list[str] = []
     out: dict = {}
@@ -245,39 +285,34 @@ def validate(declared_: Declared, table: dict | None, name: str, source: str | N
     for p in declared_.parameters:
         f = field_of(p)
         if p.name in table:
-            value = table.pop(p.name)
-            out[p.name] = value if p.type_name == "any" else convert(f, value, f.key, problems)
-        elif f.default is REQUIRED:
+            out[p.name] = _converted(p, table.pop(p.name), f.key, problems)
+        elif p.default is PARAMETER_REQUIRED:
             problems.append(f"{f.key}: missing{f' ({f.unit})' if f.unit else ''}: a parameter that {name} needs"
                             + (f": {p.doc}" if p.doc else ""))
         else:
-            out[p.name] = f.default
-    for key, value in table.items():  # not declared
+            out[p.name] = None if p.default is None else _converted(p, p.default, f.key, problems)
+    for extra, value in table.items():  # not declared
         if declared_.open:
-            out[key] = value
+            out[extra] = value
         else:
             takes = ", ".join(names) or "no parameters"
-            problems.append(f"{PARAMS}.{key}: not a parameter of {name}{suggest(key, names)} (it takes: {takes})")
+            problems.append(f"{PARAMS}.{extra}: not a parameter of {name}{suggest(extra, names)} (it takes: {takes})")
     if problems:
         raise ScenarioError(problems, source)
-    return {k: _plain(v) for k, v in out.items()}
-
-
-def _plain(value):
-    """A validated value as a factory takes it: 1-D arrays and vectors as tuples of floats, the rest as it is."""
-    if isinstance(value, np.ndarray) and value.ndim == 1:
-        return tuple(float(x) for x in value)
-    if isinstance(value, tuple) and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in value):
-        return tuple(float(x) for x in value)
-    return value
+    return out
 
 
 def parameters_markdown(kind: str) -> str:
-    """The parameter table of a registered controller (name, type, unit, default, meaning), in Markdown: for
-    ``cybership-harness controllers --params NAME`` and the docs."""
-    found = find(kind)
+    """The parameter table of a controller (name, type, unit, default, meaning), in Markdown: a registered name, or
+    a factory ``package.module:callable`` (imported as ``kind = "python"`` would import it from here), for
+    ``cybership-harness controllers --params NAME`` and the docs. Raises :class:`ScenarioError` (one line, under
+    ``--params``) when it cannot be found or its declaration is wrong."""
+    found = find(PYTHON, kind, (), None, origin="--params") if ":" in kind else find(kind, origin="--params")
     d = declared(found.factory)
-    lines = [f"Parameters of `{kind}` ({found.path}), in `[controller.params]`"
+    wrong = check_declaration(d, found.name)
+    if wrong:
+        raise ScenarioError([f"--params: {w}" for w in wrong])
+    lines = [f"Parameters of {found.name}, in `[controller.params]`"
              + ("; it also takes keywords it does not declare." if d.open else "."), "",
              "| parameter | type | unit | default | meaning |", "|---|---|---|---|---|"]
     for p in d.parameters:

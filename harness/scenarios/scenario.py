@@ -154,7 +154,7 @@ def parse(document: dict, *, source: str | None = None, default_name: str = "sce
     try:
         values = read(document, FIELDS, SECTIONS, REQUIRED_SECTIONS, source)
     except ScenarioError as exc:
-        problems = _moved_keys(document, exc.problems)
+        problems = _moved_keys(document, exc.problems, source)
         if resolve and not any(p.startswith("controller") for p in problems):
             problems += _params_problems(document, source, origin)  # every problem at once, the parameters' too
         raise ScenarioError(problems, source) from None
@@ -166,7 +166,8 @@ def _params_problems(document: dict, source, origin) -> list[str]:
     table = document.get("controller")
     try:
         found = registry.find(table["kind"], table.get("factory"), tuple(table.get("path") or ()), source, origin)
-        registry.validate(registry.declared(found.factory), table.get("params"), found.name, source)
+        registry.validate(registry.declared(found.factory), table.get("params"), found.name, source,
+                          _key(table["kind"], origin))
     except ScenarioError as exc:
         return exc.problems
     return []
@@ -176,7 +177,7 @@ def _params_problems(document: dict, source, origin) -> list[str]:
 CONTROLLER_KEYS = ("kind", "factory", "path", "params")
 
 
-def _moved_keys(document, problems: list[str]) -> list[str]:
+def _moved_keys(document, problems: list[str], source: str | None = None) -> list[str]:
     """Keys written directly under [controller] (the old place of the bundled controllers' parameters): say where
     they go now, and for a parameter the controller declares, that it moved."""
     table = document.get("controller") if isinstance(document, dict) else None
@@ -185,8 +186,9 @@ def _moved_keys(document, problems: list[str]) -> list[str]:
     takes: list[str] = []
     try:
         kind = table.get("kind")
-        found = registry.find(kind, table.get("factory"), tuple(table.get("path") or ()))
+        found = registry.find(kind, table.get("factory"), tuple(table.get("path") or ()), source)
         takes = registry.declared(found.factory).names()
+        kind = found.path if kind == registry.PYTHON else kind  # `controllers --params` takes a factory's path too
     except Exception:  # noqa: BLE001 - the kind or factory is itself wrong, and reported
         kind = None
     out = []
@@ -287,7 +289,9 @@ def _assemble(values: dict, problems: list[str], source, default_name, origin=No
     closed_loop = controller.closed_loop
     has_target = "target.path" in v
     if controller.needs_target and not has_target:
-        problems.append(f"target: missing section [target], which controller.kind = {controller.kind!r} needs")
+        who = (f"--controller {controller.factory or controller.kind}" if origin else
+               f"controller.kind = {controller.kind!r}" + (f" ({controller.factory})" if controller.factory else ""))
+        problems.append(f"target: missing section [target], which {who} needs")
     if has_target and v["target.radius"] == "auto":
         if lattice is None:
             problems.append('target.radius: "auto" needs fleet.lattice (give a number for fleet.initial_eta)')
@@ -346,6 +350,11 @@ def _assemble(values: dict, problems: list[str], source, default_name, origin=No
     )
 
 
+def _key(kind: str, origin: str | None) -> str:
+    """The key a problem with the controller itself is reported under."""
+    return origin or ("controller.factory" if kind == registry.PYTHON else "controller.kind")
+
+
 def _controller(v: dict, source, origin, resolve) -> ControllerSpec:
     """The [controller] section: its factory found and its parameters validated against the declaration."""
     kind, factory, path = v["controller.kind"], v.get("controller.factory"), tuple(v.get("controller.path") or ())
@@ -354,7 +363,7 @@ def _controller(v: dict, source, origin, resolve) -> ControllerSpec:
         return ControllerSpec(kind, params, factory, path, origin)
     found = registry.find(kind, factory, path, source, origin)
     declared = registry.declared(found.factory)
-    params = registry.validate(declared, params, found.name, source)
+    params = registry.validate(declared, params, found.name, None if origin else source, _key(kind, origin))
     d = declared.declaration
     return ControllerSpec(kind, params, factory, path, origin, d.closes_loop, d.needs_target)
 
@@ -394,12 +403,24 @@ def with_controller(document: dict, controller: str, source: str | None = None) 
     dropped: list[str] = []
     found = registry.find(new["kind"], new.get("factory"), (), source, origin="--controller")  # or one line, now
     if isinstance(params, dict) and params:
+        _check_own_params(table, source)  # a typo in the file is the file's problem, whatever runs instead
         declared = registry.declared(found.factory)
         kept = params if declared.open else {k: x for k, x in params.items() if k in declared.names()}
         dropped = [k for k in params if k not in kept]
         if kept:
             new["params"] = dict(kept)
     return {**document, "controller": new}, dropped
+
+
+def _check_own_params(table: dict, source: str | None) -> None:
+    """The file's [controller.params] against the file's own controller, when it can be found (the reason for
+    ``--controller`` may be that it cannot): raises :class:`ScenarioError` with the file's problems."""
+    try:
+        found = registry.find(table.get("kind"), table.get("factory"), tuple(table.get("path") or ()), source)
+    except ScenarioError:
+        return
+    registry.validate(registry.declared(found.factory), table.get("params"), found.name, source,
+                      _key(table.get("kind"), None))
 
 
 def read_document(path) -> tuple[dict, str]:
@@ -432,7 +453,8 @@ def load(path, *, vessels: int | None = None, controller: str | None = None, res
     if controller is None:
         return parse(document, source=source, default_name=Path(path).stem, resolve=resolve)
     problems = _moved_keys(document, [f"controller.{k}: unknown key" for k in (document.get("controller") or {})
-                                      if isinstance(document.get("controller"), dict) and k not in CONTROLLER_KEYS])
+                                      if isinstance(document.get("controller"), dict) and k not in CONTROLLER_KEYS],
+                           source)
     if problems:  # an old-style file is refused with or without --controller
         raise ScenarioError(problems, source)
     document, dropped = with_controller(document, controller, source)

@@ -29,8 +29,8 @@ import weakref
 
 import numpy as np
 
-from harness.truth.native_layout import (DISTURBANCE_KINDS, LAYOUT_ID, MAX_SIMS, NC, NF, NI, ContactField,
-                                         FloatSlot, IntSlot)
+from harness.truth.native_layout import (DISTURBANCE_KINDS, LAYOUT_ID, MAX_SIMS, NC, NF, NI, ContactField, Disturbance,
+                                         FloatSlot, IntSlot, coefficients, wave_numbers)
 
 _IREG = np.zeros((MAX_SIMS, NI), dtype=np.int64)  # a row per registered simulation: harness.truth.native_layout
 _FREG = np.zeros((MAX_SIMS, NF), dtype=np.float64)
@@ -181,7 +181,7 @@ def native_handler(model, data, hydro) -> object | None:
         return None
     dist = hydro.disturbance
     kind_name = type(dist).__name__
-    kind = DISTURBANCE_KINDS.get(kind_name, 0 if dist is None else -1)
+    kind = DISTURBANCE_KINDS.get(kind_name, Disturbance.NONE if dist is None else -1)
     if kind < 0:
         return None
     _forget(data._address)  # a row left by an MjData that was dropped unclosed at this address: stale
@@ -194,8 +194,7 @@ def native_handler(model, data, hydro) -> object | None:
         np.ascontiguousarray(hydro._psi, dtype=np.int64),
         np.ascontiguousarray(hydro._dof, dtype=np.int64),
         np.ascontiguousarray(hydro._mpos, dtype=np.int64),
-        np.concatenate([hydro._W.ravel(), [hydro._m11, hydro._m22, hydro._m23, hydro._m33],
-                        [hydro._ma[0, 0], hydro._ma[1, 1], hydro._ma[1, 2], hydro._ma[2, 1]]]).astype(np.float64),
+        coefficients(hydro._W, hydro._m11, hydro._m22, hydro._m23, hydro._m33, hydro._ma),
         hydro,  # its tau and contact log are written through their addresses
     ]
     row = np.zeros(NI, dtype=np.int64)
@@ -209,15 +208,15 @@ def native_handler(model, data, hydro) -> object | None:
     row[IntSlot.NQ], row[IntSlot.NV], row[IntSlot.NM] = model.nq, model.nv, len(data.M)
     if hydro.apply_tau:
         row[IntSlot.TAU] = hydro.tau.ctypes.data  # updated in place by Simulation.apply
-    if kind == 1:
+    if kind == Disturbance.CONSTANT:
         keep.append(np.ascontiguousarray(dist.value, dtype=np.float64))
         row[IntSlot.DA] = keep[-1].ctypes.data
-    elif kind == 2:
+    elif kind == Disturbance.SINUSOIDAL:
         arrays = [np.ascontiguousarray(a, dtype=np.float64) for a in (dist.mean, dist.amplitude, dist.omega, dist.phase)]
         keep += arrays
         row[IntSlot.DA], row[IntSlot.DB], row[IntSlot.DC], row[IntSlot.DD] = (a.ctypes.data for a in arrays)
         row[IntSlot.DK] = len(dist.omega)
-    elif kind == 3:
+    elif kind == Disturbance.GAUSS_MARKOV:
         keep.append(np.ascontiguousarray(dist.samples, dtype=np.float64))
         row[IntSlot.DA] = keep[-1].ctypes.data
         row[IntSlot.DK] = len(dist.samples)
@@ -237,8 +236,7 @@ def native_handler(model, data, hydro) -> object | None:
     _FREG[e, FloatSlot.WAV_PERIOD] = 0.0
     if waves is not None:
         samples = np.ascontiguousarray(waves.samples, dtype=np.float64)
-        numbers = np.array([*waves.gain, waves.direction, waves.drift_gain, waves.length, waves.beam,
-                            waves.wavenumber], dtype=np.float64)
+        numbers = wave_numbers(waves)
         keep += [samples, numbers]
         row[IntSlot.WAV_PTR], row[IntSlot.WAV_S] = samples.ctypes.data, len(samples)
         row[IntSlot.WAV_P] = numbers.ctypes.data

@@ -20,7 +20,8 @@ from numba.core import cgutils
 from numba.extending import intrinsic
 
 from harness.truth.hydrodynamics import CONTACT_CAPACITY
-from harness.truth.native_layout import LAYOUT_ID, MAX_SIMS, NC, NF, NI, ContactField, FloatSlot, IntSlot
+from harness.truth.native_layout import (LAYOUT_ID, MAX_SIMS, NC, NCOEF, NF, NI, NW, TERMS, Coefficient, ContactField,
+                                         Disturbance, FloatSlot, IntSlot, WaveNumber)
 from harness.truth.thrusters_compiled import T3_NN, inflow, lift, propeller, surge_relative
 
 
@@ -141,14 +142,15 @@ def apply(m, d):
     psi_idx = carray(as_pointer(ireg[e, IntSlot.PSI]), (n,), np.int64)
     dof = carray(as_pointer(ireg[e, IntSlot.DOF]), (n, 3), np.int64)
     mpos = carray(as_pointer(ireg[e, IntSlot.MPOS]), (6, n), np.int64)
-    coef = carray(as_pointer(ireg[e, IntSlot.COEF]), (47,), np.float64)  # W (13 x 3), m11, m22, m23, m33, and M_A's
-    #                                                                a11, a22, a23, a32
+    coef = carray(as_pointer(ireg[e, IntSlot.COEF]), (NCOEF,), np.float64)  # W (TERMS x 3), then Coefficient
     t = carray(as_pointer(d + ireg[e, IntSlot.TIME_OFF]), (1,), np.float64)[0]
     kind = ireg[e, IntSlot.DKIND]
-    m11, m22, m23, m33 = coef[39], coef[40], coef[41], coef[42]
+    m11, m22 = coef[Coefficient.M11], coef[Coefficient.M22]
+    m23, m33 = coef[Coefficient.M23], coef[Coefficient.M33]
     vcx, vcy, acx, acy = _current(ireg, freg, e, t)  # the ocean current, earth frame (see harness.truth.hydrodynamics)
-    a11, a22, a32 = coef[43], coef[44], coef[46]  # (a23 multiplies the yaw part of [V_c_dot, 0]: zero)
-    phi = np.empty(13)
+    a11, a22, a32 = coef[Coefficient.A11], coef[Coefficient.A22], coef[Coefficient.A32]  # (a23 multiplies the yaw
+    #                                                 part of [V_c_dot, 0]: zero)
+    phi = np.empty(TERMS)
     for i in range(n):
         psi = qpos[psi_idx[i]]
         c, s = np.cos(psi), np.sin(psi)
@@ -177,7 +179,7 @@ def apply(m, d):
             f0 = tau[i, 0]
             f1 = tau[i, 1]
             f2 = tau[i, 2]
-        for k in range(13):
+        for k in range(TERMS):
             f0 += phi[k] * coef[3 * k]
             f1 += phi[k] * coef[3 * k + 1]
             f2 += phi[k] * coef[3 * k + 2]
@@ -190,12 +192,12 @@ def apply(m, d):
         g0 = c * f0 - s * f1
         g1 = s * f0 + c * f1
         g2 = f2
-        if kind == 1:
+        if kind == Disturbance.CONSTANT:
             dist = carray(as_pointer(ireg[e, IntSlot.DA]), (n, 3), np.float64)
             g0 += dist[i, 0]
             g1 += dist[i, 1]
             g2 += dist[i, 2]
-        elif kind == 2:
+        elif kind == Disturbance.SINUSOIDAL:
             K = ireg[e, IntSlot.DK]
             mean = carray(as_pointer(ireg[e, IntSlot.DA]), (n, 3), np.float64)
             amp = carray(as_pointer(ireg[e, IntSlot.DB]), (K, n, 3), np.float64)
@@ -209,7 +211,7 @@ def apply(m, d):
             g0 += d0
             g1 += d1
             g2 += d2
-        elif kind == 3:
+        elif kind == Disturbance.GAUSS_MARKOV:
             S = ireg[e, IntSlot.DK]
             samples = carray(as_pointer(ireg[e, IntSlot.DA]), (S, n, 3), np.float64)
             x = t / freg[e, FloatSlot.PERIOD]
@@ -225,7 +227,7 @@ def apply(m, d):
         if ireg[e, IntSlot.WAV_PTR] != 0:  # harness.truth.waves.Waves.loads
             S = ireg[e, IntSlot.WAV_S]
             ws = carray(as_pointer(ireg[e, IntSlot.WAV_PTR]), (S, n, 2), np.float64)
-            wp = carray(as_pointer(ireg[e, IntSlot.WAV_P]), (8,), np.float64)
+            wp = carray(as_pointer(ireg[e, IntSlot.WAV_P]), (NW,), np.float64)
             x = min(max(t / freg[e, FloatSlot.WAV_PERIOD], 0.0), S - 1.0)
             k = int(np.floor(x))
             if k > S - 2:
@@ -233,16 +235,17 @@ def apply(m, d):
             q = x - k
             y = ws[k, i, 0] + q * (ws[k + 1, i, 0] - ws[k, i, 0])
             yq = ws[k, i, 1] + q * (ws[k + 1, i, 1] - ws[k, i, 1])
-            chi = wp[3] - psi
-            a = 0.5 * wp[7] * wp[5] * np.cos(chi)
-            b = 0.5 * wp[7] * wp[6] * np.sin(chi)
+            beta, length, beam = wp[WaveNumber.DIRECTION], wp[WaveNumber.LENGTH], wp[WaveNumber.BEAM]
+            chi = beta - psi
+            a = 0.5 * wp[WaveNumber.WAVENUMBER] * length * np.cos(chi)
+            b = 0.5 * wp[WaveNumber.WAVENUMBER] * beam * np.sin(chi)
             gl = (np.sin(a) / a if a != 0.0 else 1.0) * (np.sin(b) / b if b != 0.0 else 1.0)
-            X = wp[0] * gl * np.cos(chi) * y
-            Y = wp[1] * gl * np.sin(chi) * y
-            drift = wp[4] * (wp[5] * abs(np.sin(chi)) + wp[6] * abs(np.cos(chi))) * (y * y + yq * yq)
-            g0 += c * X - s * Y + drift * np.cos(wp[3])
-            g1 += s * X + c * Y + drift * np.sin(wp[3])
-            g2 += wp[2] * np.sin(2.0 * chi) * y
+            X = wp[WaveNumber.K_X] * gl * np.cos(chi) * y
+            Y = wp[WaveNumber.K_Y] * gl * np.sin(chi) * y
+            drift = wp[WaveNumber.DRIFT_GAIN] * (length * abs(np.sin(chi)) + beam * abs(np.cos(chi))) * (y * y + yq * yq)
+            g0 += c * X - s * Y + drift * np.cos(beta)
+            g1 += s * X + c * Y + drift * np.sin(beta)
+            g2 += wp[WaveNumber.K_N] * np.sin(2.0 * chi) * y
         qfrc[dof[i, 0]] += g0
         qfrc[dof[i, 1]] += g1
         qfrc[dof[i, 2]] += g2
