@@ -16,7 +16,7 @@ what arrived, as old as ``edge_age`` says). Nothing else is in it.
 
 **A factory owns its parameters.** The scenario's ``[controller.params]`` are validated against what the factory
 declares, before the run: by its signature (the keywords after the context, typed by their annotations ``float``,
-``int``, ``str`` or ``bool``, or unannotated by a float, str or bool default), or, with units and meanings, by
+``int``, ``str`` or ``bool``, or unannotated by a float, int, str or bool default), or, with units and meanings, by
 :func:`declare`::
 
     @declare(Parameter("kp", float, 0.4, unit="1/s^2", doc="position gain", nonnegative=True),
