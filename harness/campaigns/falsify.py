@@ -302,7 +302,6 @@ def _write_table(out, done: list[Evaluation]) -> None:
 def _counterexample(out, best: Evaluation, objective: str) -> dict:
     """Write counterexample.toml, replay it with ``cybership-harness run`` in a fresh process into
     counterexample/, and compare every verdict's margin and the pass/fail with the evaluation's, exactly."""
-    import json
     import os
     import subprocess
     import sys
@@ -321,10 +320,12 @@ def _counterexample(out, best: Evaluation, objective: str) -> dict:
                                "--overwrite"], capture_output=True, text=True, env=dict(os.environ), timeout=3600)
     except subprocess.TimeoutExpired:
         return {"equal": False, "exit_code": None, "why": ["the replay did not finish within an hour"]}
-    summary_file = folder / "summary.json"
-    if not summary_file.exists():
+    from harness.outputs.results import ResultsError, load_run
+
+    try:
+        summary = load_run(folder).summary
+    except ResultsError:  # the replay wrote no run: its own last line says why
         return {"equal": False, "exit_code": proc.returncode, "why": proc.stderr.strip().splitlines()[-1:]}
-    summary = json.loads(summary_file.read_text())
     differences = []
     for name, verdict in summary["verdicts"].items():
         margin = float(verdict["margin"])
