@@ -66,14 +66,19 @@ def _doc(controller, **extra):
     return doc
 
 
-@pytest.fixture()
-def module(tmp_path, monkeypatch):
-    """A module ``my_factories`` on the path, as a researcher would write one."""
-    name = f"my_factories_{tmp_path.name.replace('-', '_')}"
-    (tmp_path / f"{name}.py").write_text(FACTORY_MODULE)
+def _on_path(tmp_path, monkeypatch, prefix: str, text: str):
+    """A module of this text on the path, named after the test (a fresh import each time); yields its name."""
+    name = f"{prefix}_{tmp_path.name.replace('-', '_')}"
+    (tmp_path / f"{name}.py").write_text(text)
     monkeypatch.syspath_prepend(str(tmp_path))
     yield name
     sys.modules.pop(name, None)
+
+
+@pytest.fixture()
+def module(tmp_path, monkeypatch):
+    """A module ``my_factories`` on the path, as a researcher would write one."""
+    yield from _on_path(tmp_path, monkeypatch, "my_factories", FACTORY_MODULE)
 
 
 def _problem(doc) -> str:
@@ -207,11 +212,8 @@ def inconsistent(context, **params):
 
 @pytest.fixture()
 def declared_module(tmp_path, monkeypatch):
-    name = f"declared_{tmp_path.name.replace('-', '_')}"
-    (tmp_path / f"{name}.py").write_text(DECLARED_MODULE)
-    monkeypatch.syspath_prepend(str(tmp_path))
-    yield name
-    sys.modules.pop(name, None)
+    """Factories that declare their parameters, rightly and wrongly."""
+    yield from _on_path(tmp_path, monkeypatch, "declared", DECLARED_MODULE)
 
 
 def test_declared_vectors_reach_the_factory_as_tuples_of_floats_and_defaults_too(declared_module):

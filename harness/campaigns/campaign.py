@@ -200,7 +200,7 @@ def _numeric_keys(base: dict | None, source: str | None) -> tuple[dict[str, str]
     table = base.get("controller") if isinstance(base, dict) else None
     if isinstance(table, dict):
         try:
-            found = registry.find(table.get("kind"), table.get("factory"), tuple(table.get("path") or ()), source)
+            found = registry.find_in(table, source)
         except Exception:  # noqa: BLE001 - the scenario's own problem, reported when it is read
             return numeric, defaults
         for p in registry.declared(found.factory).parameters:

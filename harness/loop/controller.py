@@ -88,7 +88,7 @@ def make_controller(scenario, params: VesselParameters | None = None) -> Made:
     naming the key (or ``--controller``, for the override) when it cannot."""
     spec = scenario.controller
     source = None if spec.origin else scenario.source  # an option's problem is not the file's
-    key = spec.origin or ("controller.factory" if spec.kind == registry.PYTHON else "controller.kind")
+    key = registry.key_of(spec.kind, spec.origin)
     found = registry.find(spec.kind, spec.factory, spec.path, scenario.source, spec.origin)
     context = context_for(scenario, params)
     try:

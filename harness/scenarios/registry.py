@@ -113,6 +113,17 @@ def find(kind: str, factory: str | None = None, path: tuple[str, ...] = (), sour
     return Found(obj, kind, ep.value, *((ep.dist.name, ep.dist.version) if ep.dist else (None, None)))
 
 
+def find_in(table: dict, source: str | None = None, origin: str | None = None) -> Found:
+    """:func:`find` for a ``[controller]`` table as written (its ``kind``, ``factory`` and ``path``)."""
+    return find(table.get("kind"), table.get("factory"), tuple(table.get("path") or ()), source, origin)
+
+
+def key_of(kind: str, origin: str | None = None) -> str:
+    """The key a problem with the controller itself is reported under: ``origin`` (``--controller``), else
+    ``controller.factory`` for a python factory, else ``controller.kind``."""
+    return origin or ("controller.factory" if kind == PYTHON else "controller.kind")
+
+
 def one_line(exc: BaseException) -> str:
     """An exception as one line: its type and the first line of its message."""
     text = str(exc).strip().splitlines()

@@ -165,9 +165,9 @@ def _params_problems(document: dict, source, origin) -> list[str]:
     """The problems of ``[controller.params]`` against the declaration, when the rest of [controller] is right."""
     table = document.get("controller")
     try:
-        found = registry.find(table["kind"], table.get("factory"), tuple(table.get("path") or ()), source, origin)
+        found = registry.find_in(table, source, origin)
         registry.validate(registry.declared(found.factory), table.get("params"), found.name, source,
-                          _key(table["kind"], origin))
+                          registry.key_of(table["kind"], origin))
     except ScenarioError as exc:
         return exc.problems
     return []
@@ -186,7 +186,7 @@ def _moved_keys(document, problems: list[str], source: str | None = None) -> lis
     takes: list[str] = []
     try:
         kind = table.get("kind")
-        found = registry.find(kind, table.get("factory"), tuple(table.get("path") or ()), source)
+        found = registry.find_in(table, source)
         takes = registry.declared(found.factory).names()
         kind = found.path if kind == registry.PYTHON else kind  # `controllers --params` takes a factory's path too
     except Exception:  # noqa: BLE001 - the kind or factory is itself wrong, and reported
@@ -350,11 +350,6 @@ def _assemble(values: dict, problems: list[str], source, default_name, origin=No
     )
 
 
-def _key(kind: str, origin: str | None) -> str:
-    """The key a problem with the controller itself is reported under."""
-    return origin or ("controller.factory" if kind == registry.PYTHON else "controller.kind")
-
-
 def _controller(v: dict, source, origin, resolve) -> ControllerSpec:
     """The [controller] section: its factory found and its parameters validated against the declaration."""
     kind, factory, path = v["controller.kind"], v.get("controller.factory"), tuple(v.get("controller.path") or ())
@@ -363,7 +358,7 @@ def _controller(v: dict, source, origin, resolve) -> ControllerSpec:
         return ControllerSpec(kind, params, factory, path, origin)
     found = registry.find(kind, factory, path, source, origin)
     declared = registry.declared(found.factory)
-    params = registry.validate(declared, params, found.name, None if origin else source, _key(kind, origin))
+    params = registry.validate(declared, params, found.name, None if origin else source, registry.key_of(kind, origin))
     d = declared.declaration
     return ControllerSpec(kind, params, factory, path, origin, d.closes_loop, d.needs_target)
 
@@ -416,11 +411,11 @@ def _check_own_params(table: dict, source: str | None) -> None:
     """The file's [controller.params] against the file's own controller, when it can be found (the reason for
     ``--controller`` may be that it cannot): raises :class:`ScenarioError` with the file's problems."""
     try:
-        found = registry.find(table.get("kind"), table.get("factory"), tuple(table.get("path") or ()), source)
+        found = registry.find_in(table, source)
     except ScenarioError:
         return
     registry.validate(registry.declared(found.factory), table.get("params"), found.name, source,
-                      _key(table.get("kind"), None))
+                      registry.key_of(table.get("kind")))
 
 
 def read_document(path) -> tuple[dict, str]:
@@ -442,23 +437,22 @@ def read_document(path) -> tuple[dict, str]:
         raise ScenarioError([f"not valid TOML: {exc}"], source) from None
 
 
-def load(path, *, vessels: int | None = None, controller: str | None = None, resolve: bool = True) -> Scenario:
+def load(path, *, vessels: int | None = None, controller: str | None = None) -> Scenario:
     """Read and validate a scenario file, with the ``--vessels`` and ``--controller`` overrides applied to the
-    document (a parameter of the file's that the new controller does not take is left out, with a warning).
-    ``resolve=False`` reads it as data (see :func:`parse`). Raises :class:`ScenarioError` (never another exception)
-    on bad input."""
+    document (a parameter of the file's that the new controller does not take is left out, with a warning). Raises
+    :class:`ScenarioError` (never another exception) on bad input."""
     document, source = read_document(path)
     if vessels is not None:
         document = with_vessels(document, vessels, source)
     if controller is None:
-        return parse(document, source=source, default_name=Path(path).stem, resolve=resolve)
+        return parse(document, source=source, default_name=Path(path).stem)
     problems = _moved_keys(document, [f"controller.{k}: unknown key" for k in (document.get("controller") or {})
                                       if isinstance(document.get("controller"), dict) and k not in CONTROLLER_KEYS],
                            source)
     if problems:  # an old-style file is refused with or without --controller
         raise ScenarioError(problems, source)
     document, dropped = with_controller(document, controller, source)
-    scenario = parse(document, source=source, default_name=Path(path).stem, origin="--controller", resolve=resolve)
+    scenario = parse(document, source=source, default_name=Path(path).stem, origin="--controller")
     notes = tuple(f"--controller: controller.params.{k} of the file is not a parameter of {controller}: left out"
                   for k in dropped)
     return dataclasses.replace(scenario, warnings=scenario.warnings + notes)
