@@ -12,15 +12,18 @@ from numba import njit
 
 @njit(cache=True)
 def measure_step(eta, nu, tau, q0, has_q0, g_edges, direct, r0, settled, half, first_entry, t, max_dist_settled,
-                 envelopes):
+                 envelopes, worst_time, envelope_time):
     """What the judge takes from one control step (:meth:`harness.judge.verdicts.Monitor.update`).
 
     Returns (finite, dmin, i, j, link, k, largest): whether eta, nu and tau are all finite; with ``direct``, the
     closest pair's distance and pair (i < j; else dmin = inf, for the caller's KD-tree); the longest initial link's
     length and index in ``g_edges`` (-inf, -1 without links); the largest magnitude of the positions, nu and tau.
     With a target (``has_q0``): the first time each vessel is within r0 of q0 goes into ``first_entry`` (NaN until
-    then) and, when ``settled``, the largest distance into ``max_dist_settled``. When finite and ``settled``, the
-    envelopes of |nu| and |tau| of half ``half`` (0 or 1) of the settled window are raised: ``envelopes`` (2, N, 6).
+    then) and, when ``settled``, the largest distance into ``max_dist_settled``, and the time t of the step where it
+    rose into ``worst_time`` (N,). When finite and ``settled``, the envelopes of |nu| and |tau| of half ``half`` (0 or
+    1) of the settled window are raised: ``envelopes`` (2, N, 6), and the time of the step where each rose (the
+    first step of the half included) goes into ``envelope_time`` (2, N, 6; NaN until then). A maximum reached again
+    later keeps its first time, as a NaN distance keeps its first (it sticks, as np.maximum has it).
     """
     n = eta.shape[0]
     finite = True
@@ -52,8 +55,9 @@ def measure_step(eta, nu, tau, q0, has_q0, g_edges, direct, r0, settled, half, f
             d = math.sqrt(dx * dx + dy * dy)
             if d <= r0 and math.isnan(first_entry[i]):
                 first_entry[i] = t
-            if settled and (d > max_dist_settled[i] or math.isnan(d)):  # NaN sticks, as np.maximum has it
-                max_dist_settled[i] = d
+            if settled and not math.isnan(max_dist_settled[i]) and (d > max_dist_settled[i] or math.isnan(d)):
+                max_dist_settled[i] = d  # a NaN sticks, as np.maximum has it, with its first time
+                worst_time[i] = t
     if finite:
         for i in range(n):
             largest = max(largest, abs(eta[i, 0]), abs(eta[i, 1]))
@@ -62,6 +66,12 @@ def measure_step(eta, nu, tau, q0, has_q0, g_edges, direct, r0, settled, half, f
         if settled:
             for i in range(n):
                 for c in range(3):
-                    envelopes[half, i, c] = max(envelopes[half, i, c], abs(nu[i, c]))
-                    envelopes[half, i, 3 + c] = max(envelopes[half, i, 3 + c], abs(tau[i, c]))
+                    x = abs(nu[i, c])
+                    if x > envelopes[half, i, c] or math.isnan(envelope_time[half, i, c]):
+                        envelopes[half, i, c] = max(envelopes[half, i, c], x)
+                        envelope_time[half, i, c] = t
+                    x = abs(tau[i, c])
+                    if x > envelopes[half, i, 3 + c] or math.isnan(envelope_time[half, i, 3 + c]):
+                        envelopes[half, i, 3 + c] = max(envelopes[half, i, 3 + c], x)
+                        envelope_time[half, i, 3 + c] = t
     return finite, dmin, bi, bj, link, bk, largest

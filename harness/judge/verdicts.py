@@ -31,6 +31,12 @@ controller's potentials cannot bias its own verdict.
   shorter than ``growth_window`` (30 s): over a short window the task's own manoeuvres move the envelopes (the
   paper's target turns, and over [30, 40] s the yaw moment of one vessel grows 14-fold with nothing diverging; from
   a 30 s window on, the paper's growth stays below 1.42).
+
+Every verdict has a scale, its threshold in its unit, and so a relative margin, margin / scale
+(:func:`relative_margin`), and a worst point (:attr:`Verdict.worst`): the control step's time and the vessel or pair
+where its margin was set (for ``bounded``, the vessel and signal of the largest growth, at the step of that
+signal's largest magnitude in the second half of the window). The run's *closest call* (:func:`closest_call`, the
+last line of :func:`table`) is the verdict of the smallest relative margin.
 """
 
 from __future__ import annotations
@@ -65,10 +71,24 @@ class Verdict:
     detail: dict = field(default_factory=dict)
     summary: str = ""
     scale: float = 1.0  # the verdict's own threshold, in its unit: margin / scale compares across verdicts
+    #: where the margin was set: {"time": s or None, "vessels": [i] or [i, j] (numbered from 1) or None, ...}
+    worst: dict = field(default_factory=lambda: {"time": None, "vessels": None})
+
+    @property
+    def relative_margin(self) -> float:
+        """margin / scale (:func:`relative_margin`)."""
+        return relative_margin(self.margin, self.scale)
 
     def as_dict(self) -> dict:
         return {"passed": self.passed, "margin": _json_number(self.margin), "unit": self.unit, "scale": self.scale,
+                "relative_margin": _json_number(self.relative_margin), "worst": _worst(self.worst),
                 "summary": self.summary, "detail": self.detail}
+
+
+def _worst(worst: dict | None) -> dict:
+    """A verdict's worst point with its time and vessels always there (None when it has none)."""
+    worst = dict(worst or {})
+    return {"time": worst.pop("time", None), "vessels": worst.pop("vessels", None), **worst}
 
 
 def relative_margin(margin: float, scale: float) -> float:
@@ -125,12 +145,16 @@ class Monitor:
         self._touching: dict[tuple[int, int], float] = {}  # pair -> the last time it was seen in contact
         self.first_entry = np.full(n, np.nan)  # s: when each vessel first came within r0 of q0 (NaN: not yet)
         self.max_dist_settled = np.full(n, -math.inf)
+        self.worst_time = np.full(n, np.nan)  # s: the control step of each vessel's largest settled distance
         self.last_t = None
         self.settled_steps = 0
         self.largest = 0.0
         self.finite = True
         self.first_nonfinite = None
         self.envelopes = np.zeros((2, n, 6))  # the largest |nu|, |tau| of each vessel in each half of the window
+        self.envelope_time = np.full((2, n, 6), np.nan)  # s: the control step of each of those largest magnitudes
+        self.largest_time = None  # s: the control step of the largest magnitude (of the finite steps)
+        self.stopped_at = None  # s: when a fault (or Ctrl-C) stopped the run, as the fault has it
         self.half_steps = [0, 0]
         self.steps = 0
         self.fault_detail = None
@@ -179,7 +203,7 @@ class Monitor:
         finite, dmin, i, j, link, k, largest = measure_step(
             _floats(eta), _floats(nu), _floats(tau), q0 if has_q0 else _NO_Q0, has_q0, self._g, direct,
             -1.0 if self.r0 is None else float(self.r0), settled, half, self.first_entry, float(t),
-            self.max_dist_settled, self.envelopes)
+            self.max_dist_settled, self.envelopes, self.worst_time, self.envelope_time)
         if self.n > 1 and finite:
             if not direct:  # a KD-tree, its search pruned just beyond the last step's closest distance
                 last = self._last_gap
@@ -201,12 +225,15 @@ class Monitor:
                 self.finite = False
                 self.first_nonfinite = t
             return
-        self.largest = max(self.largest, largest)
+        if largest > self.largest:
+            self.largest, self.largest_time = largest, t
         if settled:
             self.half_steps[half] += 1
 
     def fault(self, fault) -> None:
-        """A run stopped by a fault: divergence (non-finite state or tau, a MuJoCo warning or error) fails ``bounded``."""
+        """A run stopped by a fault: divergence (non-finite state or tau, a MuJoCo warning or error) fails ``bounded``;
+        every fault (a controller's too, and Ctrl-C) ends the run early, which :meth:`not_judged` says."""
+        self.stopped_at = float(fault.time)
         if fault.kind in DIVERGENCE and self.finite:
             self.finite = False
             self.first_nonfinite = fault.time
@@ -242,25 +269,32 @@ class Monitor:
         return out
 
     def not_judged(self) -> dict[str, str]:
-        """Why a verdict that could apply to this scenario was left out of this run."""
+        """Why a verdict that could apply to this scenario was left out of this run. A run stopped early (a fault,
+        Ctrl-C) says when it stopped (the fault's time, as ``STOPPED at`` and ``metrics.stopped_at_s`` have it; the
+        last step judged is the control step before); otherwise the planned end is named."""
         out = {}
         ended = self.last_t if self.last_t is not None else 0.0
+        early = self.stopped_at is not None and self.stopped_at < self.duration - 1e-9
+        stopped = (f"the run stopped at t = {self.stopped_at:g} s (it was to end at {self.duration:g} s)" if early
+                   else "")
         if self.r0 is not None and not self.settled_steps:
-            out["region_tracking"] = (f"the run ended at t = {ended:g} s, before settle_time = {self.settle_time:g} s: "
-                                      "convergence cannot be judged on the transient")
+            out["region_tracking"] = (f"{stopped if early else f'the run ended at t = {ended:g} s'}, before "
+                                      f"settle_time = {self.settle_time:g} s: convergence cannot be judged on the "
+                                      "transient")
         if self._diverged():
             pass
         elif self.duration <= self.settle_time + 1e-9:
-            out["bounded"] = (f"the run ends at t = {self.duration:g} s, before settle_time = {self.settle_time:g} s: "
-                              "there is no settled window to judge growth on; nothing diverged")
+            out["bounded"] = (f"{stopped if early else f'the run ends at t = {self.duration:g} s'}, before settle_time "
+                              f"= {self.settle_time:g} s: there is no settled window to judge growth on; nothing "
+                              "diverged")
         elif not self._window_ok:
             out["bounded"] = (f"the settled window [{self.settle_time:g}, {self.duration:g}] s is shorter than "
                               f"growth_window = {self.growth_window:g} s: over so short a window the task's own "
-                              "manoeuvres move the envelopes; nothing diverged")
+                              "manoeuvres move the envelopes; nothing diverged" + (f"; {stopped}" if early else ""))
         elif not (self.half_steps[0] and self.half_steps[1]):
-            out["bounded"] = (f"the run ended at t = {ended:g} s, before the second half of the settled window "
-                              f"[{self.settle_time:g}, {self.duration:g}] s (from {self.split:g} s): growth cannot be "
-                              "judged; nothing diverged")
+            out["bounded"] = (f"{stopped if early else f'the run ended at t = {ended:g} s'}, before the second half "
+                              f"of the settled window [{self.settle_time:g}, {self.duration:g}] s (from "
+                              f"{self.split:g} s): growth cannot be judged; nothing diverged")
         return out
 
     def verdicts(self) -> dict[str, Verdict]:
@@ -276,6 +310,9 @@ class Monitor:
                        f"{self.contact_events} contact event{'s' if self.contact_events > 1 else ''}, the first at "
                        f"t = {first[0]:.3f} s (vessels {first[1][0]}-{first[1][1]}), deepest penetration "
                        f"{1000 * self.deepest[0]:.1f} mm")
+            at = (t, list(pair))  # the closest approach, unless a contact set the margin: the deepest (or the first)
+            if self.contact_events and -self.deepest[0] < dmin - self.L:
+                at = (self.deepest[2], self.deepest[1]) if self.deepest[1] is not None else first
             out["no_collision"] = Verdict(
                 "no_collision", passed, margin, "m",
                 {"min_distance": dmin, "pair": list(pair), "time": t, "L": self.L,
@@ -286,6 +323,7 @@ class Monitor:
                  "first_violation": None if self.first_collision is None else
                  {"time": self.first_collision[0], "pair": self.first_collision[1]}},
                 f"closest vessels {pair[0]}-{pair[1]}: {dmin:.3f} m at t = {t:.2f} s; {contact}", self.L,
+                {"time": float(at[0]), "vessels": [int(v) for v in at[1]]},
             )
         if "connectivity" in margins:
             dmax, pair, t = self.max_link
@@ -295,19 +333,22 @@ class Monitor:
                  "first_violation": None if self.first_break is None else
                  {"time": self.first_break[0], "link": self.first_break[1]}},
                 f"longest link {pair[0]}-{pair[1]}: {dmax:.3f} m at t = {t:.2f} s (R = {self.R:g} m, "
-                f"{len(self.g_edges)} links)", self.R,
+                f"{len(self.g_edges)} link{'s' if len(self.g_edges) != 1 else ''})", self.R,
+                {"time": float(t), "vessels": list(pair)},
             )
         if "region_tracking" in margins:
             worst = self.max_dist_settled
             k = int(np.argmax(worst))
             margin = margins["region_tracking"]
             entry = [None if math.isnan(e) else float(e) for e in self.first_entry]
+            when = float(self.worst_time[k])
             out["region_tracking"] = Verdict(
                 "region_tracking", margin > 0, margin, "m",
-                {"max_distance": float(worst[k]), "vessel": k + 1, "judged_from": self.settle_time, "r0": self.r0,
-                 "region_tolerance": self.region_tolerance, "first_entry_time": entry},
+                {"max_distance": float(worst[k]), "vessel": k + 1, "time": when, "judged_from": self.settle_time,
+                 "r0": self.r0, "region_tolerance": self.region_tolerance, "first_entry_time": entry},
                 f"farthest from q0 after {self.settle_time:g} s: vessel {k + 1} at {worst[k]:.3f} m "
                 f"(r0 = {self.r0:g} m + {self.region_tolerance:g} m)", self.r0 + self.region_tolerance,
+                {"time": when, "vessels": [k + 1]},
             )
         if "bounded" in margins:
             out["bounded"] = self._bounded(margins["bounded"])
@@ -320,26 +361,103 @@ class Monitor:
         if not self.finite:
             summary = f"diverged at t = {self.first_nonfinite:.3f} s" + (
                 f": {self.fault_detail['message']}" if self.fault_detail else "")
-            return Verdict("bounded", False, margin, "x", detail, summary, self.growth_factor)
+            vessels = self.fault_detail["vessels"] if self.fault_detail and self.fault_detail.get("vessels") else None
+            return Verdict("bounded", False, margin, "x", detail, summary, self.growth_factor,
+                           {"time": self.first_nonfinite, "vessels": vessels})
         if self.largest > self.bound:
             return Verdict("bounded", False, margin, "x", detail,
-                           f"a magnitude reached {self.largest:.4g}, beyond bound = {self.bound:g}", self.growth_factor)
+                           f"a magnitude reached {self.largest:.4g}, beyond bound = {self.bound:g}", self.growth_factor,
+                           {"time": self.largest_time, "vessels": None})
         g, i, c = self._growth()
         e1, e2 = float(self.envelopes[0, i, c]), float(self.envelopes[1, i, c])
+        when = float(self.envelope_time[1, i, c])  # the largest |signal| of the second half: where the envelope is
         detail["growth"] = {"ratio": g, "vessel": i + 1, "signal": SIGNALS[c], "unit": SIGNAL_UNITS[c],
-                            "first_half_envelope": e1, "second_half_envelope": e2, "floor": float(FLOORS[c])}
+                            "first_half_envelope": e1, "second_half_envelope": e2, "floor": float(FLOORS[c]),
+                            "first_half_time": float(self.envelope_time[0, i, c]), "second_half_time": when}
         summary = (f"envelope growth {g:.3f}x (allowed {self.growth_factor:g}x): vessel {i + 1} {SIGNALS[c]} "
                    f"{e1:.3g} -> {e2:.3g} {SIGNAL_UNITS[c]} from [{self.settle_time:g}, {self.split:g}) to "
                    f"[{self.split:g}, {self.duration:g}] s")
-        return Verdict("bounded", margin > 0, margin, "x", detail, summary, self.growth_factor)
+        return Verdict("bounded", margin > 0, margin, "x", detail, summary, self.growth_factor,
+                       {"time": when, "vessels": [i + 1], "signal": SIGNALS[c]})
+
+
+#: How the closest-call line names each verdict's threshold (its scale).
+_THRESHOLDS = {"no_collision": ("L", "m"), "connectivity": ("R", "m"), "region_tracking": ("r0 + tolerance", "m"),
+               "bounded": ("growth_factor", "x")}
+
+
+def closest(verdicts: dict[str, Verdict]) -> Verdict | None:
+    """The verdict with the smallest relative margin (margin / scale), failed or not: the first of equals, in the
+    judge's order, a NaN last (as a campaign ranks its runs); None without verdicts."""
+    if not verdicts:
+        return None
+    ranked = {k: (r if r == r else math.inf) for k, r in ((k, v.relative_margin) for k, v in verdicts.items())}
+    return verdicts[min(ranked, key=ranked.get)]
+
+
+def closest_call(verdicts: dict[str, Verdict]) -> dict | None:
+    """``summary.json``'s ``closest_call``: {verdict, relative_margin, time, vessels} of :func:`closest`, or None."""
+    v = closest(verdicts)
+    if v is None:
+        return None
+    worst = _worst(v.worst)
+    return {"verdict": v.name, "relative_margin": _json_number(v.relative_margin), "time": worst["time"],
+            "vessels": worst["vessels"]}
+
+
+def _percent(fraction: float) -> str:
+    """A relative margin in %, signed: one decimal, or two significant digits below 0.1 % (never a +0.0 that hides
+    a margin of 0.04 %)."""
+    p = 100.0 * fraction
+    if not math.isfinite(p):
+        return f"{p} %"
+    return f"{p:+.1f} %" if p == 0 or abs(p) >= 0.1 else f"{p:+.2g} %"
+
+
+def _where(worst: dict | None) -> str:
+    """A worst point in words: ``vessels 1-2 at t = 0.56 s``, ``vessel 6 N at t = 98.10 s``, ``t = 0.51 s``, or
+    ``-`` without one."""
+    worst = _worst(worst)
+    t, vessels = worst["time"], worst["vessels"]
+    who = ("" if not vessels else f"vessel {vessels[0]}" if len(vessels) == 1 else
+           f"vessels {'-'.join(map(str, vessels))}" if len(vessels) == 2 else f"vessels {', '.join(map(str, vessels))}")
+    if worst.get("signal"):
+        who = f"{who} {worst['signal']}".strip()
+    when = "" if t is None or not math.isfinite(t) else f"t = {t:.2f} s"
+    return " at ".join(p for p in (who, when) if p) or "-"
+
+
+def _threshold(v: Verdict) -> str:
+    label, unit = _THRESHOLDS.get(v.name, (None, v.unit))
+    if v.unit == "checks":
+        return f"{v.scale:g} checks"
+    value = f"{v.scale:g}x" if unit == "x" else f"{v.scale:g} {unit}"
+    return f"{label} = {value}" if label else value
+
+
+def closest_call_line(verdicts: dict[str, Verdict]) -> str | None:
+    """The table's last line: ``closest call: region_tracking, +2.4 % of its threshold (r0 + tolerance = 5.1 m),
+    vessel 8 at t = 65.00 s``; None without verdicts."""
+    v = closest(verdicts)
+    if v is None:
+        return None
+    where = _where(v.worst)
+    return (f"closest call: {v.name}, {_percent(v.relative_margin)} of its threshold ({_threshold(v)})"
+            + ("" if where == "-" else f", {where}"))
 
 
 def table(verdicts: dict[str, Verdict]) -> str:
-    """The verdicts as a text table, for the terminal."""
-    rows = [("verdict", "result", "margin", "detail")]
+    """The verdicts as a text table, for the terminal: each verdict's result, margin, relative margin (margin /
+    scale, in %), worst point and detail, one line per verdict (a log stays greppable; a narrow terminal wraps it),
+    then a line naming the closest call (:func:`closest_call_line`; none without verdicts)."""
+    rows = [("verdict", "result", "margin", "relative", "worst point", "detail")]
     for v in verdicts.values():
         digits = 0 if v.unit == "checks" else 3  # a count
         m = f"{v.margin:+.{digits}f} {v.unit}" if math.isfinite(v.margin) else f"{v.margin} {v.unit}"
-        rows.append((v.name, "PASS" if v.passed else "FAIL", m, v.summary))
-    widths = [max(len(r[k]) for r in rows) for k in range(3)]
-    return "\n".join(f"{r[0]:<{widths[0]}}  {r[1]:<{widths[1]}}  {r[2]:>{widths[2]}}  {r[3]}" for r in rows)
+        rows.append((v.name, "PASS" if v.passed else "FAIL", m, _percent(v.relative_margin), _where(v.worst),
+                     v.summary))
+    widths = [max(len(r[k]) for r in rows) for k in range(5)]
+    lines = [(f"{r[0]:<{widths[0]}}  {r[1]:<{widths[1]}}  {r[2]:>{widths[2]}}  {r[3]:>{widths[3]}}  "
+              f"{r[4]:<{widths[4]}}  {r[5]}").rstrip() for r in rows]
+    last = closest_call_line(verdicts)
+    return "\n".join(lines + ([] if last is None else [last]))

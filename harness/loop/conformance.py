@@ -200,7 +200,8 @@ class InformationStructureCheck:
                    f"the own rows of neighbours {', '.join(map(str, v['non_neighbours']))} together")
         return Verdict("information_structure", False, -float(self.violations), "checks", detail,
                        f"vessel {v['vessel']} at t = {v['time']:.2f} s: tau_{v['vessel']} changed when {who} changed; "
-                       f"{self.violations} of {self.checks} checks failed", float(self.checks))
+                       f"{self.violations} of {self.checks} checks failed", float(self.checks),
+                       {"time": v["time"], "vessels": [v["vessel"]], "non_neighbours": v["non_neighbours"]})
 
 
 def _global_random_state():

@@ -104,6 +104,44 @@ def _display_range(margins: np.ndarray) -> tuple[float, float]:
     return max(float(margins.min()), q05 - pad), min(float(margins.max()), q95 + pad)
 
 
+#: At most this many rows of fig_margins.png plot a margin against a varied value (a campaign that varies the 8
+#: vessels' initial poses varies 24 values: 25 rows would make a figure 4860 px high).
+MAX_VARIED_ROWS = 8
+
+
+def influence(rows: list[dict], varied: list[str], names: list[str]) -> dict[str, float]:
+    """Each varied column's influence on the margins: the largest, over the verdicts, of the absolute Spearman rank
+    correlation between the column and the verdict's finite margins over ``rows`` (0 with fewer than 3 such runs,
+    or when either side is constant)."""
+    from scipy.stats import spearmanr
+
+    out = {}
+    for column in varied:
+        x = np.array([r.get(column, np.nan) for r in rows], float)
+        best = 0.0
+        for name in names:
+            m = np.array([r.get(f"{name}.margin", np.nan) for r in rows], float)
+            keep = np.isfinite(x) & np.isfinite(m)
+            if keep.sum() < 3 or np.ptp(x[keep]) == 0 or np.ptp(m[keep]) == 0:
+                continue
+            rho = float(spearmanr(x[keep], m[keep]).statistic)
+            best = max(best, abs(rho)) if rho == rho else best
+        out[column] = best
+    return out
+
+
+def shown_columns(rows: list[dict], varied: list[str], names: list[str],
+                  limit: int = MAX_VARIED_ROWS) -> tuple[list[str], dict[str, float]]:
+    """The varied columns fig_margins.png draws, and every column's :func:`influence` when some are left out: all
+    of them, in table order, up to ``limit``; beyond it the ``limit`` most influential, strongest first (ties in
+    table order)."""
+    if len(varied) <= limit:
+        return list(varied), {}
+    rho = influence(rows, varied, names)
+    order = sorted(range(len(varied)), key=lambda k: (-rho[varied[k]], k))
+    return [varied[k] for k in order[:limit]], rho
+
+
 def plot_margins(rows: list[dict], varied: list[str], path) -> Path:
     """``fig_margins.png`` of a campaign's table rows (``harness.campaigns.engine``): the first row of panels holds each
     verdict's margin histogram, then a row per varied column with each verdict's margin against it. Margins of
@@ -112,7 +150,9 @@ def plot_margins(rows: list[dict], varied: list[str], path) -> Path:
     counted in the figure's title, unless every run diverged; finite margins beyond the
     display range (:func:`_display_range`) are drawn on its edge as triangles and counted in the title. The zero
     line (the claim failed below it) is drawn where it does not squash the spread. With a ``controller`` column,
-    one colour per controller."""
+    one colour per controller. Beyond :data:`MAX_VARIED_ROWS` varied values, only that many rows are drawn, of the
+    values most influential on a margin (:func:`shown_columns`: the strongest absolute Spearman rank correlation,
+    given in each panel's label); the title says how many were left out."""
     from harness.judge.verdicts import DIVERGENCE
 
     plt = _pyplot()
@@ -126,6 +166,8 @@ def plot_margins(rows: list[dict], varied: list[str], path) -> Path:
     if not names:
         raise PlotError("no verdict was judged")
     varied = [c for c in varied if len({r.get(c) for r in done}) > 1]  # a box of zero width varies nothing
+    every_varied = len(varied)
+    varied, rho = shown_columns(done, varied, names)
     groups = list(dict.fromkeys(r.get("controller") for r in done))
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     fig, axes = plt.subplots(1 + len(varied), len(names), figsize=(3.4 * len(names), 2.5 * (1 + len(varied))),
@@ -168,13 +210,20 @@ def plot_margins(rows: list[dict], varied: list[str], path) -> Path:
             ax = axes[1 + i, j]
             if near:
                 ax.axhline(0.0, color="k", ls="--", lw=0.8)
-            ax.set_xlabel(column, fontsize=8)
+            ax.set_xlabel(column + (f" (|rho| = {rho[column]:.2f})" if rho else ""), fontsize=8)
             ax.set_ylabel(f"{name} margin", fontsize=8)
         for ax in axes[:, j]:
             ax.tick_params(labelsize=7)
     left_out = (f"; {diverged} runs that diverged are left out (their margins were measured on a blown-up state; "
                 "campaign.json counts them)" if diverged else "")
-    fig.suptitle(f"margins of {len(done)} runs (the claim failed below 0, dashed){left_out}", fontsize=10)
+    title = [f"margins of {len(done)} runs (the claim failed below 0, dashed){left_out}"]
+    if rho:
+        title.append(f"{every_varied - len(varied)} of the {every_varied} varied values are not drawn: the "
+                     f"{len(varied)} drawn have the strongest rank correlation |rho| (Spearman) with a margin")
+    import textwrap
+
+    chars = max(40, int(3.4 * len(names) * 72 / 6))  # about 6 px a character at 10 pt and 72 dpi
+    fig.suptitle("\n".join(textwrap.fill(line, chars) for line in title), fontsize=10)
     from harness.files import atomic_path
 
     path = Path(path)
