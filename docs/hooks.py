@@ -7,6 +7,11 @@ A page asks for one with an HTML comment on a line of its own; the comment is re
 * ``<!-- generated: controller-parameters KIND -->``: a registered controller's parameter table, from
   ``harness.scenarios.registry.parameters_markdown(KIND)``: what ``cybership-harness controllers --params KIND``
   prints;
+* ``<!-- generated: interface-fields CLASS -->``: the table of what a controller is given in a class of the plugin
+  API (``Observations``, ``TargetState``, ``ControllerContext``, ...), field by field with its shape, unit and
+  meaning, from ``controllers.base.INTERFACE_FIELDS``, declared beside the classes;
+* ``<!-- generated: exit-codes -->``: the table of every exit code, from ``harness.cli.EXIT_CODES``: what every
+  command's ``--help`` ends with;
 * ``<!-- generated: include PATH -->``: a file of the repository: a Markdown file (``models/README.md``) with its
   headings moved two levels down, so that it sits under a section (``##``) of the page; any other file (the example
   controller in ``docs/examples/``) as a code block, so that the page shows the file that runs.
@@ -48,6 +53,21 @@ def controller_parameters(kind: str) -> str:
     return _import("harness.scenarios.registry").parameters_markdown(kind)
 
 
+def interface_fields(name: str) -> str:
+    """The table of ``controllers.base.INTERFACE_FIELDS[name]``: a row per field, headed by how a controller reaches
+    them (``obs.``, ``context.``, ...)."""
+    access, rows = _import("controllers.base").INTERFACE_FIELDS[name]
+    lines = [f"| `{access}` | shape | unit | meaning |", "|---|---|---|---|"]
+    lines += [f"| `{field}` | {shape} | {unit} | {meaning} |" for field, shape, unit, meaning in rows]
+    return "\n".join(lines)
+
+
+def exit_codes() -> str:
+    """The exit codes of every command, as ``--help`` prints them."""
+    codes = _import("harness.cli").EXIT_CODES
+    return "\n".join(["| code | meaning |", "|---|---|"] + [f"| {code} | {meaning} |" for code, meaning in codes.items()])
+
+
 def include(path: str) -> str:
     """A Markdown file with its headings two levels down (its title under the page's section heading); any other
     file as a code block, titled with its path."""
@@ -66,6 +86,10 @@ def on_page_markdown(markdown: str, page, config, files) -> str:
             return scenario_fields()
         if what == "controller-parameters" and arg:
             return controller_parameters(arg)
+        if what == "interface-fields" and arg:
+            return interface_fields(arg)
+        if what == "exit-codes" and arg is None:
+            return exit_codes()
         if what == "include" and arg:
             return include(arg)
         log.warning("%s: unknown marker %r", page.file.src_uri, match[0])

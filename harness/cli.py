@@ -1,7 +1,10 @@
 """The ``cybership-harness`` command.
 
-Exit codes: 0 success, 1 a run whose claims failed (verdicts, once they exist), 2 invalid input (a bad scenario,
-option or output folder). Bad input is reported as one line per problem, never a traceback.
+Exit codes (:data:`EXIT_CODES`): 0 every claim judged held, 1 a claim failed (or a campaign run failed, or a
+falsifier found a counterexample), 2 invalid input (a bad scenario, campaign, option or output folder), 130
+interrupted. Bad input is reported as one line per problem, never the harness's traceback; when the user's own
+code raised (a factory, a plugin's import, the controller during a run), its traceback follows, with the harness's
+frames collapsed (``--debug`` shows them all).
 """
 
 from __future__ import annotations
@@ -14,6 +17,18 @@ from pathlib import Path
 DEFAULT_SCENARIO = "paper_2014"
 EXIT_OK, EXIT_FAILED, EXIT_INVALID = 0, 1, 2
 DISTRIBUTION = "cybership-harness"  # this project's own distribution (the bundled controllers are in it)
+#: Every exit code of every command, and what it means (``--help`` shows them; the docs have the table).
+EXIT_CODES = {
+    0: "success: every claim that was judged held (those not judged are named; a campaign: every run; falsify: no "
+       "counterexample in the budget)",
+    1: "a claim failed, a run stopped on a fault or Ctrl-C (its files are written), a campaign run failed or was "
+       "interrupted, or falsify found a counterexample",
+    2: "invalid input: the scenario, campaign, an option, the output folder, or a controller that cannot be made "
+       "(one line each, nothing run)",
+    130: "interrupted by Ctrl-C outside a run (nothing was being written)",
+}
+_EPILOG = "exit codes:\n" + "\n".join(f"  {code:<4d}{meaning}" for code, meaning in EXIT_CODES.items())
+_STATE = {"debug": False}  # --debug: every traceback frame, the harness's too
 
 
 class InputError(Exception):
@@ -24,12 +39,29 @@ def _parser() -> argparse.ArgumentParser:
     from harness.campaigns.engine import RECORD_MODES
     from harness.campaigns.falsify import OPTIMIZERS
 
+    formatter = argparse.RawDescriptionHelpFormatter
     parser = argparse.ArgumentParser(
         prog="cybership-harness",
         description="MuJoCo physics-backed validation harness for multi-vessel CyberShip II controllers.",
+        epilog=_EPILOG + "\n\ndocs: docs/index.md (mkdocs serve), or 'cybership-harness COMMAND --help'",
+        formatter_class=formatter,
     )
-    sub = parser.add_subparsers(dest="command", required=True)
-    run = sub.add_parser("run", help="run a scenario and write its results")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
+    parser.add_argument("--debug", action="store_true",
+                        help="show every frame of a traceback from the code under test, the harness's too")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    def command(name: str, help: str, description: str):
+        p = sub.add_parser(name, help=help, description=description, epilog=_EPILOG, formatter_class=formatter)
+        p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                       help="show every frame of a traceback from the code under test, the harness's too")
+        return p
+
+    run = command("run", "run a scenario and write its results",
+                  "Run one scenario: the controller drives the fleet on the MuJoCo truth model, every claim is "
+                  "judged on every control step with a signed margin, and the run folder gets scenario.toml (as "
+                  "run, complete), summary.json, trajectory.npz, timing.json and recording.rrd (and error.txt when "
+                  "the controller raised).")
     run.add_argument(
         "scenario",
         nargs="?",
@@ -41,13 +73,15 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--duration", type=float, metavar="S", help="override the scenario's duration (s)")
     run.add_argument("--vessels", type=int, metavar="N", help="fleet size, for scenarios with a fleet.lattice")
     run.add_argument("--seed", type=int, metavar="K",
-                     help="override the scenario's seed (the Gauss-Markov disturbance), for campaigns over seeds")
+                     help="override the scenario's seed, which drives every random process: the disturbance, the "
+                     "current, the waves' phases, the sensors' noise and the links' noise and losses")
     run.add_argument("--overwrite", action="store_true", help="allow --out to name a folder with an earlier run")
     run.add_argument("--no-recording", action="store_true", help="do not write recording.rrd")
     run.add_argument("--spawn", action="store_true", help="also stream the recording to a live rerun viewer")
     run.add_argument("--controller", metavar="MODULE:CALLABLE",
                      help="run this controller instead of the scenario's: a factory 'package.module:callable' "
                      "(kind python), or an installed plugin's name; the scenario's [controller.params] go to it")
+    _param_option(run)
     run.add_argument("--check-information-structure", action="store_true",
                      help="add the verdict information_structure: at --check-steps control steps, tau_i must not "
                      "change when any vessel outside G_i and H_i(t) changes state")
@@ -55,10 +89,13 @@ def _parser() -> argparse.ArgumentParser:
                      help=f"control steps the information-structure check samples (default {_check_steps()})")
     run.add_argument("--junit", type=Path, metavar="FILE", help="also write the verdicts as JUnit XML (a test case "
                      "per verdict) for CI systems")
-    plot = sub.add_parser("plot", help="write PNG figures of a run, like Figs. 4-6 of the paper (needs matplotlib)")
+    plot = command("plot", "write PNG figures of a run, like Figs. 4-6 of the paper (needs matplotlib)",
+                   "Write PNG figures of a run folder: the trajectories with the region, the distances and the "
+                   "margins, like Figs. 4-6 of the paper.")
     plot.add_argument("run_dir", type=Path, help="the folder of a run (holds trajectory.npz and scenario.toml)")
-    conv = sub.add_parser("convergence", help="the timestep convergence study: a scenario at coarser timesteps "
-                          "against a fine reference, positions and margins compared at every recorded sample")
+    conv = command("convergence", "the timestep convergence study",
+                   "The timestep convergence study: a scenario at coarser timesteps against a fine reference, "
+                   "positions and margins compared at every recorded sample.")
     conv.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO, help="a scenario file, or a bundled name")
     conv.add_argument("--reference", type=float, default=None, metavar="S",
                       help="the reference timestep (s; default 0.0005)")
@@ -68,19 +105,25 @@ def _parser() -> argparse.ArgumentParser:
                       help="largest position difference (m) and margin difference allowed (default 1e-4)")
     conv.add_argument("--duration", type=float, metavar="S", help="override the scenario's duration (s)")
     conv.add_argument("--vessels", type=int, metavar="N", help="fleet size, for scenarios with a fleet.lattice")
-    camp = sub.add_parser("campaign", help="run a campaign file's runs on Dask and write their table and statistics")
+    camp = command("campaign", "run a campaign file's runs on Dask and write their table and statistics",
+                   "Run a campaign file's sampled runs on Dask (local worker processes, or --scheduler's cluster) and "
+                   "write results.parquet (a row per run), campaign.json (each claim's pass rate with its 95 % "
+                   "Clopper-Pearson interval) and runs/<id>/ for every run. Interrupted work is kept: --resume "
+                   "finishes it.")
     camp.add_argument("file", type=Path, help="a campaign file (see docs/campaigns.md)")
     camp.add_argument("--out", type=Path, required=True, help="output folder")
     camp.add_argument("--workers", type=int, metavar="N", help="local worker processes (default: one per core)")
     camp.add_argument("--scheduler", metavar="ADDRESS", help="run on an existing Dask cluster (tcp://host:port)")
     camp.add_argument("--resume", action="store_true", help="finish a campaign that was interrupted in --out")
+    _param_option(camp)
     camp.add_argument("--record", choices=RECORD_MODES, default="worst",
                       help="which runs get a recording.rrd in runs/<id>/ (default: worst, the 3 of smallest relative "
                       "margin)")
     camp.add_argument("--junit", type=Path, metavar="FILE", help="also write the verdicts as JUnit XML (a test case "
                       "per run and verdict)")
-    comp = sub.add_parser("compare", help="run a campaign file's samples once per controller, paired, and compare "
-                          "their pass rates")
+    comp = command("compare", "run a campaign's samples once per controller, paired, and compare their pass rates",
+                   "Run a campaign file's samples once per controller (the same samples for each: paired) and write "
+                   "each controller's statistics and the paired counts to comparison.json.")
     comp.add_argument("file", type=Path, help="a campaign file (see docs/campaigns.md)")
     comp.add_argument("--controller", action="append", required=True, metavar="NAME",
                       help="a registered controller's name or 'package.module:callable'; give it twice or more")
@@ -88,11 +131,14 @@ def _parser() -> argparse.ArgumentParser:
     comp.add_argument("--workers", type=int, metavar="N", help="local worker processes (default: one per core)")
     comp.add_argument("--scheduler", metavar="ADDRESS", help="run on an existing Dask cluster (tcp://host:port)")
     comp.add_argument("--resume", action="store_true", help="finish a comparison that was interrupted in --out")
+    _param_option(comp, " (every controller compared gets them)")
     comp.add_argument("--record", choices=RECORD_MODES, default="worst",
                       help="which runs get a recording.rrd (default: worst, the 3 worst of each controller)")
     comp.add_argument("--junit", type=Path, metavar="FILE", help="also write the verdicts as JUnit XML")
-    fals = sub.add_parser("falsify", help="search a campaign file's box for a run that breaks the claims (CMA-ES or "
-                          "random), and write it as a scenario that replays")
+    fals = command("falsify", "search a campaign's box for a run that breaks the claims",
+                   "Search a campaign file's [[vary]] box for a run that breaks the claims (CMA-ES or uniform random), "
+                   "and write the counterexample as a scenario that replays, checked by replaying it in a fresh "
+                   "process.")
     fals.add_argument("file", type=Path, help="a campaign file: its [[vary]] ranges are the search box")
     fals.add_argument("--out", type=Path, required=True, help="output folder")
     fals.add_argument("--budget", type=int, default=None, metavar="K",
@@ -108,16 +154,45 @@ def _parser() -> argparse.ArgumentParser:
                       "generation)")
     fals.add_argument("--workers", type=int, metavar="N", help="local worker processes (default: one per core)")
     fals.add_argument("--scheduler", metavar="ADDRESS", help="run on an existing Dask cluster (tcp://host:port)")
-    sub.add_parser("scenarios", help="list the bundled scenarios")
-    ctrls = sub.add_parser("controllers", help="list the registered controllers (entry-point group "
-                           "cybership_harness.controllers), or one controller's parameters")
+    _param_option(fals)
+    command("scenarios", "list the bundled scenarios", "List the bundled scenarios: name, fleet size, duration, "
+            "description, and the file (a scenario of your own can extend one: extends = \"NAME\").")
+    ctrls = command("controllers", "list the registered controllers, or one controller's parameters",
+                    "List the registered controllers (the entry-point group cybership_harness.controllers), or with "
+                    "--params one controller's parameter table.")
     ctrls.add_argument("--params", metavar="NAME", help="print the parameter table of a registered controller, or "
                        "of a factory 'package.module:callable' (what its [controller.params] take: type, unit, "
                        "default, meaning)")
-    sub.add_parser("fields", help="print the table of every scenario field (Markdown)")
-    models = sub.add_parser("models", help="check or regenerate the generated MJCF files in models/")
+    command("fields", "print the table of every scenario field (Markdown)",
+            "Print the table of every scenario field, with its type, unit, default and meaning (Markdown).")
+    models = command("models", "check or regenerate the generated MJCF files in models/",
+                     "Check that the generated MJCF files in models/ are current (exit 1 if not), or rewrite them "
+                     "with --write.")
     models.add_argument("--write", action="store_true", help="rewrite the files instead of checking them")
     return parser
+
+
+def _param_option(parser, note: str = "") -> None:
+    parser.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
+                        help="set a controller parameter, validated against the controller's declaration "
+                        "(see 'cybership-harness controllers --params NAME'); VALUE is a TOML value (2, 0.5, "
+                        f"[2.0, 2.0, 0.5], true) or text; repeat for more{note}")
+
+
+def _params(args) -> dict:
+    """The --param options as a dict (the last of a key wins), each KEY=VALUE read as TOML."""
+    from harness.scenarios.scenario import param_option
+
+    return dict(param_option(text) for text in getattr(args, "param", None) or [])
+
+
+def _version() -> str:
+    import importlib.metadata
+
+    try:
+        return importlib.metadata.version(DISTRIBUTION)
+    except importlib.metadata.PackageNotFoundError:
+        return "(not installed)"
 
 
 def _check_steps() -> int:
@@ -167,7 +242,8 @@ def _cmd_run(args) -> int:
         raise InputError(f"--check-steps: expected an integer >= 1, got {args.check_steps}")
     if args.check_steps is not None and not args.check_information_structure:
         raise InputError("--check-steps: only with --check-information-structure")
-    scenario = scenario_mod.load(resolve_scenario(args.scenario), vessels=args.vessels, controller=args.controller)
+    scenario = scenario_mod.load(resolve_scenario(args.scenario), vessels=args.vessels, controller=args.controller,
+                                 params=_params(args))
     if args.duration is not None:
         scenario = scenario.with_duration(args.duration)
     if args.seed is not None:
@@ -203,7 +279,8 @@ def _cmd_run(args) -> int:
     result = runner.execute(scenario, made, recorder=recorder, progress=Progress(scenario.duration),
                             check_information_structure=steps,
                             on_start=lambda: print("running (Ctrl-C stops the run and keeps its results)", flush=True))
-    written = [str(p) for p in write_run(out, copy, result.summary(), result.trajectory, result.timing)]
+    written = [str(p) for p in write_run(out, copy, result.summary(), result.trajectory, result.timing,
+                                         None if result.error is None else result.error["traceback"])]
     m = result.metrics
     simulated = result.fault.time if result.fault is not None else scenario.duration
     wall = result.timing["wall_time_s"]
@@ -215,6 +292,9 @@ def _cmd_run(args) -> int:
         f = result.fault
         where = f" (vessels {', '.join(map(str, f.vessels))})" if f.vessels else ""
         print(f"STOPPED at t = {f.time:.3f} s{where}: {f.message}; the files hold the run up to there")
+        if result.error is not None:
+            _show_traceback(result.error["traceback" if _STATE["debug"] else "user_traceback"],
+                            f"the controller's traceback (all of it: {out}/error.txt)")
     print()
     print(table(result.verdicts))
     for name, why in result.not_judged.items():
@@ -272,6 +352,8 @@ def _cmd_scenarios(args) -> int:
             print(f"{name:{width}s}  {s.fleet.n:4d} vessels  {s.duration:7g} s  {s.description}")
         except ScenarioError as exc:  # a bundled file that does not validate is a bug; show it, keep listing
             print(f"{name:{width}s}  INVALID: {exc.problems[0]}")
+        print(f"{'':{width}s}  {path}")
+    print("\nrun one with 'cybership-harness run NAME'; extend one in a file of your own with extends = \"NAME\"")
     return EXIT_OK
 
 
@@ -370,6 +452,16 @@ def _check_controllers(spec, controllers=(None,)) -> None:
             make_controller(parse(tomllib.loads(run.text), source=str(spec.scenario)))
 
 
+def _check_params(spec, controllers=(None,)) -> None:
+    """--param against each controller's declaration (the campaign scenario's own for None), before anything runs."""
+    from harness.scenarios.scenario import check_params, with_controller
+
+    for controller in controllers:
+        document = spec.document if controller is None else with_controller(spec.document, controller,
+                                                                            str(spec.scenario))[0]
+        check_params(document, spec.params, str(spec.scenario))
+
+
 def _campaign_args(args) -> None:
     _cluster_args(args)
     _check_junit(args.junit, args.out)
@@ -396,14 +488,20 @@ def _run_campaign(args, spec, controllers=None) -> dict:
 def _print_statistics(stats: dict, indent: str = "") -> None:
     print(f"{indent}{stats['done']} done, {stats['refused']} refused, {stats['failed']} failed")
     for name, v in stats["verdicts"].items():
+        unit = v.get("unit") or _UNITS.get(name, "")
         print(f"{indent}{name}: {v['passed']}/{v['of']} passed ({100 * v['rate']:.1f} %, 95 % CI "
-              f"{100 * v['ci95'][0]:.1f}-{100 * v['ci95'][1]:.1f} %); margin min {v['margin']['min']:+.3f}, "
-              f"median {v['margin']['median']:+.3f}")
+              f"{100 * v['ci95'][0]:.1f}-{100 * v['ci95'][1]:.1f} %); margin min {v['margin']['min']:+.3f} {unit}, "
+              f"median {v['margin']['median']:+.3f} {unit}")
     overall = stats.get("overall")
     if overall:
         print(f"{indent}every claim held in {overall['passed']}/{overall['of']} runs ({100 * overall['rate']:.1f} %, "
               f"95 % CI {100 * overall['ci95'][0]:.1f}-{100 * overall['ci95'][1]:.1f} %); worst runs: "
               f"{', '.join(overall['worst_runs']) or '-'}")
+
+
+#: The unit of each verdict's margin, for a campaign's statistics that do not carry it.
+_UNITS = {"no_collision": "m", "connectivity": "m", "region_tracking": "m", "bounded": "x",
+          "information_structure": "checks"}
 
 
 def _all_passed(stats: dict) -> bool:
@@ -444,7 +542,8 @@ def _cmd_campaign(args) -> int:
     from harness.campaigns import campaign as campaign_mod
 
     _campaign_args(args)
-    spec = campaign_mod.load(args.file)
+    spec = campaign_mod.load(args.file, params=_params(args))
+    _check_params(spec)
     _check_controllers(spec)
     print(f"campaign {spec.name}: {spec.runs} runs of {spec.scenario.name} ({spec.sampler}, seed {spec.seed})",
           flush=True)
@@ -463,9 +562,10 @@ def _cmd_compare(args) -> int:
     controllers = list(dict.fromkeys(args.controller))
     if len(controllers) < 2:
         raise InputError("--controller: give two or more different controllers to compare")
-    spec = campaign_mod.load(args.file)
+    spec = campaign_mod.load(args.file, params=_params(args))
     for c in controllers:  # a bad name is bad input, before anything runs
         with_controller(spec.document, c, str(spec.scenario))
+    _check_params(spec, controllers)
     _check_controllers(spec, controllers)
     print(f"compare {', '.join(controllers)} on campaign {spec.name}: {spec.runs} samples of {spec.scenario.name} "
           f"each ({spec.sampler}, seed {spec.seed})", flush=True)
@@ -499,8 +599,9 @@ def _cmd_falsify(args) -> int:
     earlier = [f for f in ("falsification.json", "evaluations.parquet", "counterexample.toml") if (out / f).exists()]
     if earlier:
         raise InputError(f"--out {out}: holds an earlier falsification ({', '.join(earlier)}); choose another folder")
-    spec = campaign_mod.load(args.file, search=True)
+    spec = campaign_mod.load(args.file, search=True, params=_params(args))
     falsify.check(spec)
+    _check_params(spec)
     _check_controllers(spec)
     _make_out(out)
     from harness.campaigns.campaign import dimensions
@@ -547,8 +648,17 @@ def _cmd_falsify(args) -> int:
     return EXIT_FAILED
 
 
+def _show_traceback(text: str | None, title: str) -> None:
+    """The user's traceback on stderr, under a title line."""
+    if text:
+        sys.stdout.flush()  # after what the command printed so far
+        print(f"{title}:", file=sys.stderr)
+        print(text.rstrip("\n"), file=sys.stderr)
+
+
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
+    _STATE["debug"] = bool(args.debug)
     if args.command == "run":
         from harness.loop.runner import sigint_flag
 
@@ -570,6 +680,10 @@ def _dispatch(args) -> int:
     except ScenarioError as exc:
         for line in str(exc).splitlines():
             print(f"error: {line}", file=sys.stderr)
+        if exc.user_traceback is not None:  # the user's own code raised: where, in their files
+            _show_traceback(exc.full_traceback if _STATE["debug"] else exc.user_traceback,
+                            "the traceback of your code" + ("" if _STATE["debug"] else
+                                                            " (--debug shows the harness's frames too)"))
         return EXIT_INVALID
     except InputError as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -21,7 +21,7 @@ FORBIDDEN = ("mujoco", "dm_control", "harness")
 
 #: The harness's packages, lowest first. Each may import those before it.
 LAYERS = (
-    ("harness.resources", "harness.files"),  # where the package's data is; writing files atomically
+    ("harness.resources", "harness.files", "harness.tracebacks"),  # the package's data; atomic files; user tracebacks
     ("harness.truth",),  # the truth model: parameters, MJCF, hydrodynamics, thrusters, water, the Simulation
     ("harness.judge",),  # verdicts on what the harness measured
     ("harness.scenarios",),  # scenario files: the schema, the fields, the controller registry, the target

@@ -165,7 +165,7 @@ def test_keyframe_initial_holds_the_papers_section_iv_poses(fleet_model):
     np.testing.assert_array_equal(fleet_model.key_qpos[key][index.qpos], np.array(PAPER_INITIAL_ETA))
 
 
-@given(psi=st.floats(-10, 10), tau=st.lists(st.floats(-5, 5), min_size=3, max_size=3))
+@given(psi=st.floats(-6.28, 6.28), tau=st.lists(st.floats(-5, 5), min_size=3, max_size=3))
 @settings(max_examples=30, deadline=None)
 def test_actuators_apply_body_frame_tau(psi, tau):
     """ctrl = [X, Y, N] in the body frame becomes the generalised force R(psi) tau on (x, y, yaw), eq. (1)-(2)."""
@@ -176,7 +176,7 @@ def test_actuators_apply_body_frame_tau(psi, tau):
     sim.close()
 
 
-state = st.tuples(st.floats(-3, 3), st.floats(-1.5, 1.5), st.floats(-1.5, 1.5), st.floats(-1, 1), st.floats(-10, 10))
+state = st.tuples(st.floats(-3, 3), st.floats(-1.5, 1.5), st.floats(-1.5, 1.5), st.floats(-1, 1), st.floats(-6.28, 6.28))  # |psi| <= 2 pi: beyond is refused
 
 
 @given(state=state, tau=st.lists(st.floats(-5, 5), min_size=3, max_size=3), d=st.lists(st.floats(-2, 2), min_size=3, max_size=3))

@@ -49,7 +49,7 @@ from pathlib import Path
 
 import numpy as np
 
-from harness.scenarios.schema import ScenarioError
+from harness.scenarios.schema import ScenarioError, suggest
 
 SAMPLERS = ("monte_carlo", "sobol", "grid")
 TOP_KEYS = ("name", "description", "scenario", "sampler", "runs", "seed", "duration", "vary")
@@ -91,6 +91,7 @@ class Campaign:
     axes: tuple[Axis, ...]
     source: str
     document: dict = field(repr=False, default_factory=dict)  # the scenario file's document
+    params: dict = field(default_factory=dict)  # --param: [controller.params] keys set for every run
 
 
 @dataclass(frozen=True)
@@ -106,9 +107,11 @@ class Run:
     seed: int = 0  # the seed of the run's random processes
 
 
-def load(path, search: bool = False) -> Campaign:
+def load(path, search: bool = False, params: dict | None = None) -> Campaign:
     """Read and validate a campaign file (every problem one line with its key path; raises ScenarioError). With
-    ``search`` (``falsify``: the axes are a box to search), ``sampler`` and ``runs`` may be left out."""
+    ``search`` (``falsify``: the axes are a box to search), ``sampler`` and ``runs`` may be left out. ``params``
+    (``--param``) are set in every run's ``[controller.params]``; they are checked by
+    :func:`harness.scenarios.scenario.check_params` when the controllers are known."""
     from harness.resources import bundled_scenarios
     from harness.scenarios.scenario import read_document
 
@@ -125,7 +128,7 @@ def load(path, search: bool = False) -> Campaign:
     problems: list[str] = []
     for key in document:
         if key not in TOP_KEYS:
-            problems.append(f"{key}: unknown key (campaign keys: {', '.join(TOP_KEYS)})")
+            problems.append(f"{key}: unknown key{suggest(key, list(TOP_KEYS))} (campaign keys: {', '.join(TOP_KEYS)})")
     scenario_spec = document.get("scenario")
     scenario_path = None
     if not isinstance(scenario_spec, str):
@@ -182,7 +185,7 @@ def load(path, search: bool = False) -> Campaign:
         raise ScenarioError(problems, source)
     return Campaign(str(document.get("name", path.stem)), str(document.get("description", "")), scenario_path,
                     sampler, int(runs), int(seed), None if duration is None else float(duration), tuple(axes), source,
-                    base)
+                    base, dict(params or {}))
 
 
 NUMERIC = ("float", "int", "vec3", "vec3_or_rows3", "rows3")
@@ -216,14 +219,15 @@ def _axis(table: dict, where: str, base: dict | None, problems: list[str], numer
           defaults: dict[str, object]) -> Axis | None:
     for key in table:
         if key not in AXIS_KEYS:
-            problems.append(f"{where}.{key}: unknown key ([[vary]] keys: {', '.join(AXIS_KEYS)})")
+            problems.append(f"{where}.{key}: unknown key{suggest(key, list(AXIS_KEYS))} ([[vary]] keys: "
+                            f"{', '.join(AXIS_KEYS)})")
     key = table.get("key")
     if not isinstance(key, str):
         problems.append(f"{where}.key: required, the key path of a numeric scenario field (or seed)")
         return None
     if key != "seed" and key not in numeric:
         problems.append(f"{where}.key: {key} is not a numeric scenario field or parameter of the scenario's "
-                        f"controller")
+                        f"controller{suggest(key, list(numeric) + ['seed'])}")
         return None
     given = [k for k in ("offset", "low", "values") if k in table]
     if len(given) != 1 or ("high" in table) != ("low" in table):
@@ -382,11 +386,12 @@ def run_document(campaign: Campaign, row: dict, controller: str | None = None) -
     ``cybership-harness run`` would look."""
     import copy
 
-    from harness.scenarios.scenario import with_controller
+    from harness.scenarios.scenario import with_controller, with_params
 
     document = copy.deepcopy(campaign.document)
     if controller is not None:
         document, _ = with_controller(document, controller, str(campaign.scenario))
+    document = with_params(document, campaign.params)
     table = document.get("controller")
     if isinstance(table, dict) and isinstance(table.get("path"), list):
         table["path"] = [str((Path(campaign.scenario).parent / p).resolve()) for p in table["path"]]
@@ -437,16 +442,22 @@ def make_run(campaign: Campaign, index: int, row: dict, controller: str | None =
 
     from harness.scenarios.scenario import parse
 
+    from harness.scenarios.scenario import params_as_toml
+
     document = run_document(campaign, row, controller)
+    refused = None
+    try:
+        scenario = parse(document, source=f"{campaign.name} run {index}")
+    except ScenarioError as exc:
+        refused = "; ".join(exc.problems)
+    else:  # the run's scenario.toml records the effective parameters, every default filled in
+        params, _ = params_as_toml(scenario.controller)
+        document["controller"] = {**{k: v for k, v in document["controller"].items() if k != "params"},
+                                  **({"params": params} if params else {})}
     body = tomli_w.dumps({key: value for key, value in document.items() if key != "name"})
     run_id = hashlib.sha256(body.encode()).hexdigest()[:12]
     document["name"] = document["name"].format(id=run_id)
     text = tomli_w.dumps(document)
-    refused = None
-    try:
-        parse(document, source=f"{campaign.name} run {index}")
-    except ScenarioError as exc:
-        refused = "; ".join(exc.problems)
     return Run(index, run_id, columns(row), text, refused, int(document.get("seed", 0)))
 
 

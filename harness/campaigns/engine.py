@@ -33,6 +33,7 @@ not run again), and refuses a folder made from a different campaign.
 from __future__ import annotations
 
 import hashlib
+import json
 import math
 import os
 import time
@@ -69,37 +70,48 @@ def run_text(text: str, record: bool = False) -> dict:
     if not record:
         result = runner.execute(scenario)
         return {"summary": result.summary(), "wall_s": time.perf_counter() - start,
-                "trajectory": result.trajectory.arrays()}
+                "trajectory": result.trajectory.arrays(), "error": _traceback_of(result)}
     from harness.outputs.recording import Recorder
 
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "recording.rrd"
         result = runner.execute(scenario, recorder=Recorder(path))
         return {"summary": result.summary(), "wall_s": time.perf_counter() - start,
-                "trajectory": result.trajectory.arrays(), "recording": path.read_bytes()}
+                "trajectory": result.trajectory.arrays(), "recording": path.read_bytes(),
+                "error": _traceback_of(result)}
+
+
+def _traceback_of(result) -> str | None:
+    """The full traceback of the controller's exception that stopped a run (its ``error.txt``), or None."""
+    return None if result.error is None else result.error["traceback"]
 
 
 def _ignore(message) -> None:
     pass
 
 
-def row_of(run, outcome: dict | None, fault: str | None = None, controller: str | None = None) -> dict:
+def row_of(run, outcome: dict | None, fault: str | None = None, controller: str | None = None,
+           error: str | None = None) -> dict:
+    """A run's row of the table. ``error`` is the column of the same name: the exception that stopped the run, in
+    one line with where the user's code raised (its full traceback is the run folder's ``error.txt``)."""
     from harness.judge.verdicts import relative_margin
 
     row = {"run_id": run.id, "index": run.index, **({} if controller is None else {"controller": controller}),
            **run.values, "seed": run.seed}
     if run.refused is not None:
-        row.update(status="refused", passed=None, fault=None, wall_s=None, refused=run.refused, relative_margin=None,
-                   worst_verdict=None)
+        row.update(status="refused", passed=None, fault=None, error=None, wall_s=None, refused=run.refused,
+                   relative_margin=None, worst_verdict=None)
         return row
     if outcome is None:
-        row.update(status="failed", passed=False, fault=fault, wall_s=None, refused=None, relative_margin=None,
-                   worst_verdict=None)
+        row.update(status="failed", passed=False, fault=fault, error=error, wall_s=None, refused=None,
+                   relative_margin=None, worst_verdict=None)
         return row
     summary = outcome["summary"]
+    raised = summary.get("error")
     row.update(status="done", passed=bool(summary["passed"]),
-               fault=None if summary["fault"] is None else summary["fault"]["kind"], wall_s=outcome["wall_s"],
-               refused=None)
+               fault=None if summary["fault"] is None else summary["fault"]["kind"],
+               error=None if raised is None else f"{raised['type']}: {raised['message']}".splitlines()[0]
+               + (f" ({raised['where']})" if raised["where"] else ""), wall_s=outcome["wall_s"], refused=None)
     relative = {}
     for name, verdict in summary["verdicts"].items():
         margin = float(verdict["margin"])  # "inf" and "-inf" (summary.json's) read as floats
@@ -189,7 +201,7 @@ def comparison(rows: list[dict], campaign_hash: str, controllers: list[str], tot
 
 
 #: The columns of a row that are not a varied value (falsify adds its own: evaluation, generation, objective, ...).
-FIXED_COLUMNS = {"run_id", "index", "controller", "seed", "status", "passed", "fault", "wall_s", "refused",
+FIXED_COLUMNS = {"run_id", "index", "controller", "seed", "status", "passed", "fault", "error", "wall_s", "refused",
                  "relative_margin", "worst_verdict", "evaluation", "generation", "objective", "falsified"}
 
 
@@ -228,9 +240,26 @@ def _save_run(out: Path, run, outcome: dict) -> None:
 
     folder = out / "runs" / run.id
     folder.mkdir(parents=True, exist_ok=True)
-    write_run(folder, run.text, outcome["summary"], Trajectory(**outcome["trajectory"]))
+    write_run(folder, run.text, outcome["summary"], Trajectory(**outcome["trajectory"]), error=outcome.get("error"))
     if "recording" in outcome:
         _save_recording(folder, outcome["recording"])
+
+
+def _task_error(out: Path, run, exc: BaseException) -> str:
+    """A run that raised before it could report (a factory that raised for this sample, the harness's own error):
+    its folder keeps ``scenario.toml`` and the full traceback in ``error.txt``. Returns the row's error column."""
+    from harness.files import atomic_path
+    from harness.tracebacks import full_traceback, user_frame
+
+    folder = out / "runs" / run.id
+    folder.mkdir(parents=True, exist_ok=True)
+    with atomic_path(folder / "scenario.toml") as tmp:
+        tmp.write_text(run.text)
+    text = getattr(exc, "full_traceback", None) or full_traceback(exc)  # a factory's: the ScenarioError keeps it
+    with atomic_path(folder / "error.txt") as tmp:
+        tmp.write_text(text)
+    where = user_frame(exc)
+    return f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}" + (f" ({where})" if where else "")
 
 
 def _save_recording(folder: Path, data: bytes) -> None:
@@ -244,10 +273,14 @@ class ResumeMismatch(ValueError):
     """``--resume`` on a folder made from another campaign file (or, for ``compare``, other controllers)."""
 
 
-def campaign_hash(path, controllers: list[str] | None = None) -> str:
+def campaign_hash(path, controllers: list[str] | None = None, params: dict | None = None) -> str:
+    """The hash that ``--resume`` checks: the campaign file's bytes, the controllers compared, and the --param
+    values."""
     digest = hashlib.sha256(Path(path).read_bytes())
     if controllers is not None:
         digest.update(("\0" + "\0".join(controllers)).encode())
+    if params:
+        digest.update(("\0params\0" + json.dumps(params, sort_keys=True, default=str)).encode())
     return digest.hexdigest()[:16]
 
 
@@ -276,7 +309,7 @@ def execute(campaign, out: Path, *, workers: int | None = None, scheduler: str |
 
     if record not in RECORD_MODES:
         raise ValueError(f"record: expected one of {', '.join(RECORD_MODES)}, got {record!r}")
-    chash = campaign_hash(campaign.source, controllers)
+    chash = campaign_hash(campaign.source, controllers, campaign.params)
     labelled = ([(None, r) for r in expand(campaign)] if controllers is None else
                 [(c, r) for c in controllers for r in expand(campaign, controller=c)])
     total = len(labelled) if controllers is None else len(labelled) // len(controllers)
@@ -287,7 +320,7 @@ def execute(campaign, out: Path, *, workers: int | None = None, scheduler: str |
     if resume and (out / "results.parquet").exists():
         stats = json.loads(summary_file.read_text()) if summary_file.exists() else {}
         if stats.get("campaign_hash") != chash:
-            what = "campaign file" if controllers is None else "campaign file or controllers"
+            what = ("campaign file" if controllers is None else "campaign file, controllers") + " or --param values"
             raise ResumeMismatch(f"--resume {out}: made from a different {what}")
         import pyarrow.parquet as pq
 
@@ -359,7 +392,8 @@ def _execute(client, out, todo, rows, by_id, chash, total, record, controllers, 
             except KilledWorker:
                 rows[key] = row_of(run, None, "worker_lost", controller)
             except Exception as exc:  # noqa: BLE001 - a run's failure is a row
-                rows[key] = row_of(run, None, f"task_error: {type(exc).__name__}: {exc}", controller)
+                rows[key] = row_of(run, None, f"task_error: {type(exc).__name__}: {exc}", controller,
+                                   _task_error(out, run, exc))
             else:
                 rows[key] = row_of(run, outcome, controller=controller)
                 _save_run(out, run, outcome)  # an error writing DIR is the campaign's, not the run's

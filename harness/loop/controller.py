@@ -96,7 +96,7 @@ def make_controller(scenario, params: VesselParameters | None = None) -> Made:
     except BaseException as exc:  # noqa: BLE001 - a factory that raises is bad input, not a crash
         if isinstance(exc, KeyboardInterrupt):
             raise
-        raise ScenarioError([f"{key}: {found.name} raised {registry.one_line(exc)}"], source) from None
+        raise ScenarioError([f"{key}: {found.name} raised {registry.one_line(exc)}"], source, error=exc) from None
     missing = [m for m in ("reset", "act") if not callable(getattr(controller, m, None))]
     if missing:
         raise ScenarioError([f"{key}: {found.name} returned {type(controller).__name__!r}, which has no "

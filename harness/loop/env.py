@@ -213,7 +213,7 @@ class FleetEnv:
         from harness.truth.physics import Simulation, compile_model
 
         self.close()
-        self.scenario = self._base if seed is None else self._base.with_seed(seed)
+        self.scenario = self._base if seed is None else self._base.with_seed(seed, key="seed")
         if self._model is None:  # building the fleet is most of the start-up: once per environment
             self._model = compile_model(self.scenario, self.params)
         self._sim = Simulation(self.scenario, self.params, model=self._model)

@@ -26,7 +26,7 @@ from harness.loop.env import Fault, FleetEnv, Trajectory
 from harness.truth.params import VesselParameters
 from harness.loop.controller import Made, make_controller, output_width
 from harness.scenarios.scenario import Scenario
-from harness.judge.verdicts import Monitor
+from harness.judge.verdicts import Monitor, closest_call
 
 __all__ = ["execute", "run", "RunResult", "Fault", "Trajectory", "NullRecorder", "sigint_flag"]
 
@@ -44,6 +44,7 @@ class RunResult:
     timing: dict = field(default_factory=dict)  # wall time and its breakdown (timing.json): not repeatable
     controller: dict = field(default_factory=dict)  # which controller ran (summary.json)
     not_judged: dict = field(default_factory=dict)  # verdict -> why it was left out of this run (summary.json)
+    error: dict | None = None  # the controller's exception: type, message, where, and its tracebacks (error.txt)
 
     @property
     def passed(self) -> bool:
@@ -59,8 +60,11 @@ class RunResult:
             "interrupted": self.fault is not None and self.fault.kind == "interrupted",
             "fault": None if self.fault is None else self.fault.as_dict(),
             "verdicts": {name: v.as_dict() for name, v in self.verdicts.items()},
+            "closest_call": closest_call(self.verdicts),  # the verdict of the smallest margin / scale, and where
             "not_judged": self.not_judged,
             "metrics": self.metrics,
+            "error": None if self.error is None else {
+                "file": "error.txt", **{k: self.error[k] for k in ("type", "message", "where")}},
         }
 
 
@@ -153,12 +157,14 @@ def execute(scenario: Scenario, controller=None, *, params: VesselParameters | N
     width = output_width(ctrl)  # tau (N, 3), or thruster commands (N, 5) from a controller that declares them
     clock = time.perf_counter
     spent_controller = 0.0
+    error = None
     try:
         obs = env.reset()
         recorder.start(scenario, env.links)
         try:
             actor.reset(env.n, env.control_period)
         except (Exception, SystemExit) as exc:  # the controller under test failed: a result, not a crash
+            error = _error(exc)
             env.stop(Fault("controller_exception", 0.0, [], f"the controller's reset raised {type(exc).__name__}: {exc}"))
         loop_start = clock()
         if on_start is not None:
@@ -172,6 +178,7 @@ def execute(scenario: Scenario, controller=None, *, params: VesselParameters | N
                 try:
                     tau = np.asarray(actor.act(obs), dtype=float)
                 except (Exception, SystemExit) as exc:  # the controller under test failed: a result, not a crash
+                    error = _error(exc)
                     env.stop(Fault("controller_exception", env.time, [],
                                    f"the controller raised {type(exc).__name__}: {exc}"))
                     break
@@ -212,9 +219,19 @@ def execute(scenario: Scenario, controller=None, *, params: VesselParameters | N
         if env.fault is not None:
             metrics["stopped_at_s"] = env.fault.time
         timing = {"wall_time_s": round(wall, 3), "time_breakdown_s": {k: round(v, 3) for k, v in spent.items()}}
-        return RunResult(scenario, trajectory, env.simulation, verdicts, metrics, env.fault, timing, described, not_judged)
+        return RunResult(scenario, trajectory, env.simulation, verdicts, metrics, env.fault, timing, described, not_judged,
+                         error)
     finally:
         env.close()
+
+
+def _error(exc: BaseException) -> dict:
+    """What a run keeps of the controller's exception: its type, message, where the user's code raised
+    (:func:`harness.tracebacks.user_frame`), and its tracebacks as text."""
+    from harness.tracebacks import full_traceback, user_frame, user_traceback
+
+    return {"type": type(exc).__name__, "message": str(exc), "where": user_frame(exc),
+            "traceback": full_traceback(exc), "user_traceback": user_traceback(exc)}
 
 
 def run(scenario: Scenario, controller=None, *, params: VesselParameters | None = None) -> tuple[Trajectory, object]:

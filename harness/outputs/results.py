@@ -76,7 +76,7 @@ class Run:
     def verdicts(self) -> dict[str, dict]:
         """Each judged claim: ``passed``, ``margin`` (a float: infinite margins are read back as floats), ``unit``,
         ``scale``, ``detail`` and where it was decided."""
-        return {name: {k: _number(v) if k in ("margin", "scale") else v for k, v in verdict.items()}
+        return {name: {k: _number(v) if k in ("margin", "scale", "relative_margin") else v for k, v in verdict.items()}
                 for name, verdict in self.summary["verdicts"].items()}
 
     @property
@@ -87,6 +87,13 @@ class Run:
     @property
     def passed(self) -> bool:
         return bool(self.summary["passed"])
+
+    @property
+    def error(self) -> str | None:
+        """The full traceback of the controller's exception that stopped the run (``error.txt``), or None.
+        ``summary["error"]`` says where the user's code raised."""
+        path = self.folder / "error.txt"
+        return path.read_text(encoding="utf-8") if path.is_file() else None
 
     def diagnostics(self) -> dict[str, Series] | None:
         """The controller's own diagnostics as the recording holds them (``controller/...`` entities, judged by

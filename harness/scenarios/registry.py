@@ -109,7 +109,8 @@ def find(kind: str, factory: str | None = None, path: tuple[str, ...] = (), sour
     except BaseException as exc:  # noqa: BLE001 - the plugin's import failed (SystemExit too): one line
         if isinstance(exc, KeyboardInterrupt):
             raise
-        raise ScenarioError([f"{key}: cannot load kind {kind!r} ({ep.value}): {one_line(exc)}"], where) from None
+        raise ScenarioError([f"{key}: cannot load kind {kind!r} ({ep.value}): {one_line(exc)}"], where,
+                            error=exc) from None
     return Found(obj, kind, ep.value, *((ep.dist.name, ep.dist.version) if ep.dist else (None, None)))
 
 
@@ -149,7 +150,8 @@ def _import(path: str, folders: list[Path], key: str, source):
     except BaseException as exc:  # noqa: BLE001 - including SystemExit from the module's top level
         if isinstance(exc, KeyboardInterrupt):
             raise
-        raise ScenarioError([f"{key}: cannot import {path!r}: {one_line(exc)}"], source) from None
+        raise ScenarioError([f"{key}: cannot import {path!r}: {one_line(exc)}{_shadowed(module_name, exc)}"], source,
+                            error=None if _not_found(module_name, exc) else exc) from None
     for part in attribute.split("."):
         if not hasattr(obj, part):
             raise ScenarioError([f"{key}: cannot import {path!r}: module {module_name!r} has no attribute "
@@ -165,6 +167,27 @@ def _import(path: str, folders: list[Path], key: str, source):
         where = where.parent if Path(file).name == "__init__.py" else where
         found = next((f for f in folders if f == where), None)
     return obj, found
+
+
+def _not_found(module_name: str, exc: BaseException) -> bool:
+    """Whether the import failed because the named module (or its package) does not exist, rather than because the
+    user's module raised while it was imported (then its traceback is the user's)."""
+    missing = getattr(exc, "name", None) if isinstance(exc, ModuleNotFoundError) else None
+    return bool(missing) and (module_name == missing or module_name.startswith(missing + "."))
+
+
+def _shadowed(module_name: str, exc: BaseException) -> str:
+    """A hint when the user's own package is shadowed by a top-level package of the same name already imported
+    (the harness's ``controllers``, most often): '' otherwise."""
+    top = module_name.split(".")[0]
+    module = sys.modules.get(top)
+    if not isinstance(exc, ModuleNotFoundError) or module is None or module_name == top:
+        return ""
+    where = getattr(module, "__file__", None) or next(iter(getattr(module, "__path__", [])), "?")
+    where = Path(where).parent if Path(str(where)).name == "__init__.py" else where
+    own = " (the harness's own controllers package)" if top == "controllers" else ""
+    return (f"; the name {top!r} is taken by the package already imported from {where}{own}, which shadows "
+            f"yours: rename your package (for example to 'my_{top}')")
 
 
 def _distribution_of(module_name: str) -> tuple[str | None, str | None]:

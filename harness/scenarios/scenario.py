@@ -80,6 +80,7 @@ class ControllerSpec:
     origin: str | None = None  # "--controller" when the command line chose it (problems are reported under it)
     closed_loop: bool = True  # whether it closes the loop, as its factory declares: the paper's conditions apply
     needs_target: bool = False  # whether its factory declares that it needs the scenario's [target]
+    written: dict = field(default_factory=dict)  # [controller.params] as the document wrote them (TOML data)
 
 
 @dataclass(frozen=True)
@@ -108,10 +109,10 @@ class Scenario:
     def with_duration(self, duration: float) -> "Scenario":
         """The same scenario with another duration (``--duration``), validated like the file's."""
         if not (math.isfinite(duration) and duration > 0):
-            problems = [f"duration: must be a positive number of seconds, got {duration!r}"]
+            problems = [f"--duration: must be a positive number of seconds, got {duration!r}"]
         else:
-            problems = check_multiple(duration, self.physics.control_period, "duration", "physics.control_period")
-        if problems:
+            problems = check_multiple(duration, self.physics.control_period, "--duration", "physics.control_period")
+        if problems:  # the option's problem, not the file's
             raise ScenarioError(problems, self.source)
         return dataclasses.replace(self, duration=float(duration))
 
@@ -136,10 +137,10 @@ class Scenario:
             raise ScenarioError(problems, self.source)
         return dataclasses.replace(self, physics=dataclasses.replace(self.physics, timestep=float(timestep)))
 
-    def with_seed(self, seed: int) -> "Scenario":
-        """The same scenario with another seed (``--seed``), validated like the file's."""
+    def with_seed(self, seed: int, key: str = "--seed") -> "Scenario":
+        """The same scenario with another seed (``--seed``, or ``key``), validated like the file's."""
         if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-            raise ScenarioError([f"seed: expected an integer >= 0, got {seed!r}"], self.source)
+            raise ScenarioError([f"{key}: expected an integer >= 0, got {seed!r}"], self.source)
         return dataclasses.replace(self, seed=seed)
 
 
@@ -265,6 +266,7 @@ def _assemble(values: dict, problems: list[str], source, default_name, origin=No
         problems.append(f"fleet.danger_radius: must exceed the collision distance L = {L!r} (Definition 2), got {r!r}")
     if R is not None and not r < R:
         problems.append(f"fleet.communication_radius: must exceed the danger radius r = {r!r} (Definition 2), got {R!r}")
+    problems += _angles(v, eta if lattice is None else None)
     limits = v["fleet.thrust_limits"]
     if limits is not None and np.any(np.asarray(limits) <= 0):
         problems.append(f"fleet.thrust_limits: every limit must be > 0 (N, N, N m), got {list(limits)}")
@@ -360,7 +362,25 @@ def _controller(v: dict, source, origin, resolve) -> ControllerSpec:
     declared = registry.declared(found.factory)
     params = registry.validate(declared, params, found.name, None if origin else source, registry.key_of(kind, origin))
     d = declared.declaration
-    return ControllerSpec(kind, params, factory, path, origin, d.closes_loop, d.needs_target)
+    written = dict(v.get("controller.params") or {})
+    return ControllerSpec(kind, params, factory, path, origin, d.closes_loop, d.needs_target, written)
+
+
+def _angles(v: dict, eta) -> list[str]:
+    """Angles beyond a full turn, refused: every field in rad, and the headings of ``fleet.initial_eta``. A heading
+    of 90 is degrees written where radians are read (90 rad is 14 turns and a bit)."""
+    problems = []
+    turn = 2.0 * math.pi
+    for f in FIELDS:
+        if f.unit == "rad" and f.type == "float" and isinstance(v.get(f.key), float) and abs(v[f.key]) > turn + 1e-12:
+            problems.append(f"{f.key}: {v[f.key]!r} is beyond 2 pi: angles are in radians "
+                            f"({v[f.key]!r} degrees would be {math.radians(v[f.key]):.6g})")
+    if eta is not None:
+        for i, row in enumerate(np.asarray(eta, float)):
+            if abs(row[2]) > turn + 1e-12:
+                problems.append(f"fleet.initial_eta[{i}][2]: psi = {float(row[2])!r} is beyond 2 pi: angles are in radians "
+                                f"({float(row[2])!r} degrees would be {math.radians(row[2]):.6g})")
+    return problems
 
 
 def lattice_poses(count: int, spacing: float) -> np.ndarray:
@@ -418,10 +438,98 @@ def _check_own_params(table: dict, source: str | None) -> None:
                       registry.key_of(table.get("kind")))
 
 
-def read_document(path) -> tuple[dict, str]:
-    """The parsed TOML document of a scenario file, and its source name. Raises :class:`ScenarioError` (never another
-    exception) when the file cannot be read or is not TOML."""
+#: The top-level key by which a scenario file extends another: a bundled scenario's name, or a path relative to the
+#: file. Only the overrides are written (:func:`extended`).
+EXTENDS = "extends"
+#: The key that selects what a table's other keys are, where it is not ``kind``: a table whose selector the file
+#: changes replaces the base's table instead of merging with it.
+SELECTORS = {"target": "path"}
+
+
+def read_document(path, _chain: tuple[Path, ...] = ()) -> tuple[dict, str]:
+    """The parsed TOML document of a scenario file, with what it ``extends`` merged in (:func:`extended`), and its
+    source name. Raises :class:`ScenarioError` (never another exception) when the file, or one it extends, cannot be
+    read, is not TOML, is missing, or makes a cycle."""
     path = Path(path)
+    document, source = _read_toml(path)
+    if EXTENDS not in document:
+        return document, source
+    return extended(document, path, _chain), source
+
+
+def extended(document: dict, path: Path, chain: tuple[Path, ...] = ()) -> dict:
+    """The complete document of a scenario file that ``extends`` another: the base's document (itself extended),
+    with the file's keys merged in. Tables merge key by key; anything else (numbers, strings, arrays, arrays of
+    tables) replaces the base's. A table whose selector changes (``kind``; ``target.path``) replaces the base's
+    table whole: a new kind's keys are not the old one's. ``name`` is not inherited (a run is named after its own
+    file). The base's ``controller.path`` folders are made absolute, and a python factory is also looked for
+    beside the base file. ``chain`` is the files extending this one, to find a cycle."""
+    source = str(path)
+    spec = document[EXTENDS]
+    here = path.resolve()
+    if not isinstance(spec, str) or not spec:
+        raise ScenarioError([f"{EXTENDS}: expected a bundled scenario's name or a path relative to this file, got "
+                             f"{spec!r}"], source)
+    base_path = _base_path(spec, path)
+    if base_path.resolve() in chain + (here,):
+        names = " -> ".join(p.name for p in chain + (here, base_path.resolve()))
+        raise ScenarioError([f"{EXTENDS}: {spec!r} makes a cycle ({names})"], source)
+    try:
+        base, _ = read_document(base_path, chain + (here,))
+    except ScenarioError as exc:
+        raise ScenarioError([f"{EXTENDS}: {spec!r}: {base_path}: {p}" for p in exc.problems], source) from None
+    base.pop("name", None)
+    controller = base.get("controller")
+    if isinstance(controller, dict):
+        folder = base_path.resolve().parent
+        paths = controller.get("path")
+        if isinstance(paths, list):
+            controller["path"] = [str((folder / p).resolve()) if isinstance(p, str) else p for p in paths]
+        if controller.get("kind") == registry.PYTHON and folder != here.parent:
+            controller["path"] = list(controller.get("path") or []) + [str(folder)]
+    over = {k: v for k, v in document.items() if k != EXTENDS}
+    return merge(base, over)
+
+
+def merge(base: dict, over: dict, table: str = "") -> dict:
+    """``over`` merged into ``base`` (a new dict; neither is changed): tables key by key, other values replaced; a
+    table of ``over`` whose selector (:data:`SELECTORS`, else ``kind``) differs from the base's replaces it."""
+    import copy
+
+    out = copy.deepcopy(base)
+    for key, value in over.items():
+        path = f"{table}.{key}" if table else key
+        old = out.get(key)
+        if isinstance(value, dict) and isinstance(old, dict):
+            selector = SELECTORS.get(path, "kind")
+            if selector in value and value[selector] != old.get(selector):
+                out[key] = copy.deepcopy(value)
+            else:
+                out[key] = merge(old, value, path)
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+def _base_path(spec: str, path: Path) -> Path:
+    """The file ``extends = spec`` names: a file beside ``path`` (or a relative path from its folder), else a bundled
+    scenario's name. Raises :class:`ScenarioError` naming ``extends`` when it is neither."""
+    from harness.resources import bundled_scenarios
+
+    candidate = path.parent / spec
+    if candidate.is_file():
+        return candidate
+    bundled = bundled_scenarios()
+    if spec in bundled:
+        return bundled[spec]
+    if not candidate.suffix and candidate.with_suffix(".toml").is_file():
+        return candidate.with_suffix(".toml")
+    raise ScenarioError([f"{EXTENDS}: {spec!r} is neither a file beside this one ({candidate}) nor a bundled "
+                         f"scenario{suggest(spec, list(bundled))}; bundled: {', '.join(bundled)}"], str(path))
+
+
+def _read_toml(path: Path) -> tuple[dict, str]:
+    """The TOML document of a file as written (nothing merged), and its source name."""
     source = str(path)
     try:
         text = path.read_text(encoding="utf-8")
@@ -437,22 +545,102 @@ def read_document(path) -> tuple[dict, str]:
         raise ScenarioError([f"not valid TOML: {exc}"], source) from None
 
 
-def load(path, *, vessels: int | None = None, controller: str | None = None) -> Scenario:
-    """Read and validate a scenario file, with the ``--vessels`` and ``--controller`` overrides applied to the
-    document (a parameter of the file's that the new controller does not take is left out, with a warning). Raises
-    :class:`ScenarioError` (never another exception) on bad input."""
+def param_option(text: str) -> tuple[str, object]:
+    """``--param KEY=VALUE``: the parameter's name and its value, read as a TOML value (``2``, ``0.5``,
+    ``[2.0, 2.0, 0.5]``, ``true``, ``"smooth"``), or as text when it is not one (``smooth``). Raises
+    :class:`ScenarioError` (one line under ``--param``) when it is not KEY=VALUE."""
+    import re
+
+    key, eq, value = text.partition("=")
+    key = key.strip()
+    if not eq or not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", key):
+        raise ScenarioError([f"--param {text}: expected KEY=VALUE, a parameter's name and its value (k1=2)"])
+    try:
+        return key, tomllib.loads(f"value = {value.strip()}")["value"]
+    except tomllib.TOMLDecodeError:
+        return key, value.strip()
+
+
+def params_as_toml(spec: ControllerSpec) -> tuple[dict, list[str]]:
+    """A controller's effective parameters as a ``[controller.params]`` table that reads back to them: those the
+    document gave as it wrote them (a table stays a table), every other one at its default (tuples as lists); and
+    the names of those whose value is None ("not set": TOML has no None, and leaving them out gives None again)."""
+    params = spec.params
+    def plain(value):
+        if isinstance(value, dict):
+            return {str(k): plain(v) for k, v in value.items()}
+        if isinstance(value, (list, tuple)):
+            return [plain(v) for v in value]
+        return value.tolist() if hasattr(value, "tolist") else value
+
+    table = {k: spec.written[k] if k in spec.written else plain(v) for k, v in params.items() if v is not None}
+    return table, sorted(k for k, v in params.items() if v is None)
+
+
+def with_params(document: dict, params: dict) -> dict:
+    """The document with ``[controller.params]`` keys set (``--param``)."""
+    if not params:
+        return document
+    table = document.get("controller") if isinstance(document.get("controller"), dict) else {}
+    old = table.get("params") if isinstance(table.get("params"), dict) else {}
+    return {**document, "controller": {**table, "params": {**old, **params}}}
+
+
+def _as_options(exc: ScenarioError, params: dict) -> ScenarioError:
+    """The problems of the parameters given by ``--param``, said under ``--param KEY`` (the option's, not the
+    file's)."""
+    if not params:
+        return exc
+    out = []
+    for p in exc.problems:
+        key = p.partition(":")[0]
+        name = key.removeprefix(f"{registry.PARAMS}.").partition("[")[0]
+        if key.startswith(f"{registry.PARAMS}.") and name in params:
+            p = f"--param {name}{key.removeprefix(f'{registry.PARAMS}.{name}')}:{p.partition(':')[2]}"
+        out.append(p)
+    said = ScenarioError(out, exc.source)
+    said.user_traceback, said.full_traceback = exc.user_traceback, exc.full_traceback
+    return said
+
+
+def check_params(document: dict, params: dict, source: str | None = None) -> None:
+    """``--param`` values checked against the declaration of the document's controller, before any run (a
+    campaign's runs would otherwise each be refused): raises :class:`ScenarioError`, the problems under
+    ``--param KEY``."""
+    if not params:
+        return
+    table = with_params(document, params)["controller"]
+    try:
+        found = registry.find_in(table, source)
+        registry.validate(registry.declared(found.factory), table.get("params"), found.name, source,
+                          registry.key_of(table.get("kind")))
+    except ScenarioError as exc:
+        raise _as_options(exc, params) from None
+
+
+def load(path, *, vessels: int | None = None, controller: str | None = None, params: dict | None = None) -> Scenario:
+    """Read and validate a scenario file, with the ``--vessels``, ``--controller`` and ``--param`` overrides applied
+    to the document (a parameter of the file's that the new controller does not take is left out, with a warning).
+    Raises :class:`ScenarioError` (never another exception) on bad input."""
+    try:
+        return _load(path, vessels, controller, params or {})
+    except ScenarioError as exc:
+        raise _as_options(exc, params or {}) from None
+
+
+def _load(path, vessels, controller, params) -> Scenario:
     document, source = read_document(path)
     if vessels is not None:
         document = with_vessels(document, vessels, source)
     if controller is None:
-        return parse(document, source=source, default_name=Path(path).stem)
+        return parse(with_params(document, params), source=source, default_name=Path(path).stem)
     problems = _moved_keys(document, [f"controller.{k}: unknown key" for k in (document.get("controller") or {})
                                       if isinstance(document.get("controller"), dict) and k not in CONTROLLER_KEYS],
                            source)
     if problems:  # an old-style file is refused with or without --controller
         raise ScenarioError(problems, source)
     document, dropped = with_controller(document, controller, source)
-    scenario = parse(document, source=source, default_name=Path(path).stem, origin="--controller")
+    scenario = parse(with_params(document, params), source=source, default_name=Path(path).stem, origin="--controller")
     notes = tuple(f"--controller: controller.params.{k} of the file is not a parameter of {controller}: left out"
                   for k in dropped)
     return dataclasses.replace(scenario, warnings=scenario.warnings + notes)

@@ -24,13 +24,23 @@ INVALID = object()  # a value that failed validation (its problem is already rep
 
 
 class ScenarioError(Exception):
-    """One or more problems with a scenario, each a line ``key.path: message``."""
+    """One or more problems with a scenario, each a line ``key.path: message``.
 
-    def __init__(self, problems: list[str], source: str | None = None):
+    ``error`` is the exception the user's code raised, when the problem is that (a factory or a plugin's import): its
+    tracebacks are kept as text (:mod:`harness.tracebacks`), the user's frames in ``user_traceback`` and every frame
+    in ``full_traceback``, for the command to show below the line."""
+
+    def __init__(self, problems: list[str], source: str | None = None, error: BaseException | None = None):
         self.problems = list(problems)
         self.source = source
+        self.user_traceback = self.full_traceback = None
+        if error is not None:
+            from harness.tracebacks import full_traceback, user_traceback
+
+            self.user_traceback, self.full_traceback = user_traceback(error), full_traceback(error)
         prefix = f"{source}: " if source else ""
-        super().__init__("\n".join(prefix + p for p in self.problems))
+        # a problem with a command-line option (--duration, --param k1) is the option's, never the file's
+        super().__init__("\n".join(("" if p.startswith("--") else prefix) + p for p in self.problems))
 
 
 class AnyKindBut(tuple):
