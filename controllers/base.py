@@ -216,6 +216,82 @@ class ControllerContext:
     thrust_limits: tuple[float, float, float] | None  # [X_max (N), Y_max (N), N_max (N m)], or None (unlimited)
 
 
+#: Every field a controller is given, with its shape, unit and meaning, declared next to the classes that hold them:
+#: ``{class name: (how a controller reaches it, ((name, shape, unit, meaning), ...))}``, a row for every field,
+#: property and public method. The documentation's tables are made from it (``docs/hooks.py``), and a test checks that
+#: each class's rows name exactly its fields, properties and methods. Shapes: N vessels, E directed edges, "-" a
+#: scalar; a unit per component where they differ.
+INTERFACE_FIELDS: dict[str, tuple[str, tuple[tuple[str, str, str, str], ...]]] = {
+    "Observations": ("obs.", (
+        ("t", "-", "s", "the time of this control step"),
+        ("eta", "(N, 3)", "m, m, rad", "row i: vessel i's own [x, y, psi] as it measures it, earth frame"),
+        ("nu", "(N, 3)", "m/s, m/s, rad/s", "row i: vessel i's own [u, v, r] as it measures it, body frame"),
+        ("target", "TargetState or None", "-", "the target region, as every vessel is told it (`obs.target.`, "
+                                               "below); None when the scenario has no `[target]`"),
+        ("edge_i", "(E,) int", "-", "edge row e is something vessel `edge_i[e]` knows (0-based) ..."),
+        ("edge_j", "(E,) int", "-", "... about its neighbour, vessel `edge_j[e]` (0-based)"),
+        ("edge_eta", "(E, 3)", "m, m, rad", "the neighbour's eta, as vessel `edge_i` received it"),
+        ("edge_nu", "(E, 3)", "m/s, m/s, rad/s", "the neighbour's nu, as vessel `edge_i` received it"),
+        ("edge_in_g", "(E,) bool", "-", "j is in G_i: linked since t = 0 (within R then, eq. (5))"),
+        ("edge_in_h", "(E,) bool", "-", "j is in H_i(t): within the danger radius r now (Definition 2)"),
+        ("edge_age", "(E,) or None", "s", "how old each edge row is, over the imperfect links of `[links]`; None "
+                                          "over perfect ones (age 0)"),
+        ("n", "int", "-", "N, the number of vessels (a property)"),
+        ("vessel(i)", "Observation", "-", "vessel i's own view, unpacked (`obs.vessel(i).`, below)"),
+    )),
+    "TargetState": ("obs.target.", (
+        ("t", "-", "s", "the time the target is given for"),
+        ("q0", "(2,)", "m", "the region's centre, earth frame"),
+        ("dq0", "(2,)", "m/s", "its velocity"),
+        ("ddq0", "(2,)", "m/s^2", "its acceleration"),
+        ("dddq0", "(2,)", "m/s^3", "its third derivative"),
+        ("psi_d", "-", "rad", "the desired heading: atan2(dq0[1], dq0[0]) continued in time, or the path's fixed "
+                              "heading when the target does not move"),
+        ("dpsi_d", "-", "rad/s", "its first derivative"),
+        ("ddpsi_d", "-", "rad/s^2", "its second derivative"),
+        ("radius", "-", "m", "r0, the region's radius"),
+        ("eta_d", "(3,)", "m, m, rad", "[q0x, q0y, psi_d], eta_{i,d} after eq. (7) (a property)"),
+        ("deta_d", "(3,)", "m/s, m/s, rad/s", "[dq0x, dq0y, dpsi_d] (a property)"),
+        ("ddeta_d", "(3,)", "m/s^2, m/s^2, rad/s^2", "[ddq0x, ddq0y, ddpsi_d] (a property)"),
+    )),
+    "Observation": ("obs.vessel(i).", (
+        ("vessel", "int", "-", "i (0-based)"),
+        ("t", "-", "s", "the time of this control step"),
+        ("eta", "(3,)", "m, m, rad", "its own [x, y, psi], earth frame"),
+        ("nu", "(3,)", "m/s, m/s, rad/s", "its own [u, v, r], body frame"),
+        ("target", "TargetState or None", "-", "as `obs.target`"),
+        ("neighbours", "tuple of Neighbour", "-", "one per edge row with `edge_i == i` "
+                                                  "(`obs.vessel(i).neighbours[k].`, below)"),
+    )),
+    "Neighbour": ("obs.vessel(i).neighbours[k].", (
+        ("vessel", "int", "-", "j, the neighbour (0-based)"),
+        ("eta", "(3,)", "m, m, rad", "its eta, as vessel i received it"),
+        ("nu", "(3,)", "m/s, m/s, rad/s", "its nu, as vessel i received it"),
+        ("in_g", "bool", "-", "j is in G_i (eq. (5))"),
+        ("in_h", "bool", "-", "j is in H_i(t) (Definition 2)"),
+        ("age", "-", "s", "how old eta and nu are (0 over a perfect link)"),
+    )),
+    "ControllerContext": ("context.", (
+        ("n_vessels", "int", "-", "N, the number of vessels"),
+        ("control_period", "-", "s", "how long each tau is held (zero-order hold)"),
+        ("nominal", "NominalModel", "-", "what the controller may know of each vessel (`context.nominal.`, below); "
+                                         "never the nonlinear damping or the disturbance"),
+        ("collision_distance", "-", "m", "L: pairs closer than this have collided (eq. (9))"),
+        ("danger_radius", "-", "m", "r: H_i(t) holds the vessels within r of vessel i (Definition 2)"),
+        ("communication_radius", "- or None", "m", "R: G_i holds the vessels within R at t = 0 (eq. (5)); None "
+                                                   "without links"),
+        ("target_radius", "- or None", "m", "r0 of the target region; None when the scenario has no `[target]`"),
+        ("thrust_limits", "(3,) or None", "N, N, N m", "[X_max, Y_max, N_max]; None when tau is unlimited"),
+    )),
+    "NominalModel": ("context.nominal.", (
+        ("mass_matrix", "(3, 3)", "kg, kg m, kg m^2", "M of eq. (2), rigid body and added mass"),
+        ("linear_damping", "(3, 3)", "kg/s, kg m/s, kg m^2/s", "D_L, the linear damping: kappa(nu) = -D_L nu"),
+        ("coriolis_times_nu(nu)", "(N, 3) -> (N, 3)", "N, N, N m", "C(nu) nu of eq. (2)"),
+        ("kappa(nu)", "(N, 3) -> (N, 3)", "N, N, N m", "-D_L nu: the known part of -D(nu) nu (eq. (4))"),
+    )),
+}
+
+
 class _Required:
     def __repr__(self) -> str:
         return "REQUIRED"
