@@ -419,3 +419,33 @@ def test_a_campaign_run_whose_controller_raises_keeps_its_traceback(tmp_path):
     run = load_run(tmp_path / "o" / "runs" / row["run_id"])
     assert "ArithmeticError: late" in run.error and 'late_boom.py", line 8, in act' in run.error
     assert run.summary["error"]["where"] == f"{tmp_path / 'late_boom.py'}:8 in act"
+
+
+def test_a_campaign_sample_whose_factory_raises_keeps_its_traceback_in_its_folder(tmp_path):
+    """The factory raises for one sample only (a real Dask worker): the row is a task_error naming the exception
+    and the factory's line, runs/<id>/ keeps scenario.toml and error.txt, and load_run says so in one line."""
+    from harness.outputs.results import ResultsError, load_campaign
+
+    (tmp_path / "picky.py").write_text(
+        "import numpy as np\n\nclass Still:\n    def reset(self, n, dt):\n        self.n = n\n"
+        "    def act(self, obs):\n        return np.zeros((self.n, 3))\n\n"
+        "def make(context, *, gain: float = 1.0):\n    if gain > 1.5:\n"
+        "        raise ValueError(f'gain {gain} is too large')\n    return Still()\n")
+    (tmp_path / "s.toml").write_text('extends = "paper_2014"\n[controller]\nkind = "python"\n'
+                                     'factory = "picky:make"\n')
+    path = tmp_path / "c.toml"
+    path.write_text('scenario = "s.toml"\nsampler = "grid"\nduration = 0.2\n[[vary]]\n'
+                    'key = "controller.params.gain"\nvalues = [1.0, 2.0]\n')
+    assert main(["campaign", str(path), "--out", str(tmp_path / "o"), "--workers", "1", "--record", "none"]) == 1
+    rows = {r["index"]: r for r in load_campaign(tmp_path / "o").results.to_dict("records")}
+    import pandas as pd
+
+    assert rows[0]["status"] == "done" and pd.isna(rows[0]["error"])
+    assert rows[1]["status"] == "failed" and rows[1]["fault"].startswith("task_error: ScenarioError")
+    assert rows[1]["error"].startswith("ScenarioError: ") and "gain 2.0 is too large" in rows[1]["error"]
+    folder = tmp_path / "o" / "runs" / rows[1]["run_id"]
+    text = (folder / "error.txt").read_text()
+    assert 'picky.py", line 11, in make' in text and "ValueError: gain 2.0 is too large" in text
+    assert tomllib.loads((folder / "scenario.toml").read_text())["controller"]["params"]["gain"] == 2.0
+    with pytest.raises(ResultsError, match="the run raised before it could report .*; error.txt holds its traceback"):
+        load_run(folder)

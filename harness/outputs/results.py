@@ -9,6 +9,7 @@
     run.trajectory.eta                                       # trajectory.npz: (T, N, 3)
     run.scenario["target"]["radius"]                         # scenario.toml, as it ran
     run.diagnostics()["potentials/V1"].values                # the controller's own, from recording.rrd
+    run.error                                                # error.txt: the controller's traceback, or None
 
     campaign = load_campaign("runs/paper_monte_carlo")
     campaign.results                                         # results.parquet, a pandas DataFrame
@@ -131,6 +132,10 @@ def load_run(folder) -> Run:
     folder = Path(folder)
     _is_folder(folder, "run")
     missing = [name for name in RUN_FILES if not (folder / name).is_file()]
+    if missing and "summary.json" in missing and (folder / "error.txt").is_file():  # a campaign's task_error
+        last = ((folder / "error.txt").read_text(encoding="utf-8", errors="replace").strip().splitlines() or [""])[-1]
+        raise ResultsError(f"{folder}: the run raised before it could report ({last}); error.txt holds its "
+                           "traceback")
     if missing:
         hint = "; it is a campaign folder: load_campaign" if (folder / TABLE).is_file() else ""
         raise ResultsError(f"{folder}: not a run folder (no {', '.join(missing)}){hint}")
