@@ -80,7 +80,8 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--spawn", action="store_true", help="also stream the recording to a live rerun viewer")
     run.add_argument("--controller", metavar="MODULE:CALLABLE",
                      help="run this controller instead of the scenario's: a factory 'package.module:callable' "
-                     "(kind python), or an installed plugin's name; the scenario's [controller.params] go to it")
+                     "(kind python), or an installed plugin's name; the scenario's [controller.params] that it "
+                     "declares go to it (the others are left out, with a warning)")
     _param_option(run)
     run.add_argument("--check-information-structure", action="store_true",
                      help="add the verdict information_structure: at --check-steps control steps, tau_i must not "
@@ -183,7 +184,11 @@ def _params(args) -> dict:
     """The --param options as a dict (the last of a key wins), each KEY=VALUE read as TOML."""
     from harness.scenarios.scenario import param_option
 
-    return dict(param_option(text) for text in getattr(args, "param", None) or [])
+    given = [param_option(text) for text in getattr(args, "param", None) or []]
+    out = dict(given)
+    for key in sorted({k for k, _ in given if [g[0] for g in given].count(k) > 1}):
+        print(f"warning: --param {key} given more than once: the last, {key}={out[key]!r}, is used", file=sys.stderr)
+    return out
 
 
 def _version() -> str:
@@ -352,7 +357,7 @@ def _cmd_scenarios(args) -> int:
             print(f"{name:{width}s}  {s.fleet.n:4d} vessels  {s.duration:7g} s  {s.description}")
         except ScenarioError as exc:  # a bundled file that does not validate is a bug; show it, keep listing
             print(f"{name:{width}s}  INVALID: {exc.problems[0]}")
-        print(f"{'':{width}s}  {path}")
+        print(f"  {path}")
     print("\nrun one with 'cybership-harness run NAME'; extend one in a file of your own with extends = \"NAME\"")
     return EXIT_OK
 
@@ -445,6 +450,11 @@ def _check_controllers(spec, controllers=(None,)) -> None:
     from harness.loop.controller import make_controller
     from harness.scenarios.scenario import parse
 
+    from harness.scenarios import registry
+
+    table = spec.document.get("controller")
+    if None in controllers and isinstance(table, dict):  # the scenario's own: found (imported) here, or bad input
+        registry.find_in(table, str(spec.scenario))
     rows = samples(spec) if spec.runs else [{}]
     for controller in controllers:
         run = make_run(spec, 0, rows[0] if rows else {}, controller)
@@ -492,6 +502,11 @@ def _print_statistics(stats: dict, indent: str = "") -> None:
         print(f"{indent}{name}: {v['passed']}/{v['of']} passed ({100 * v['rate']:.1f} %, 95 % CI "
               f"{100 * v['ci95'][0]:.1f}-{100 * v['ci95'][1]:.1f} %); margin min {v['margin']['min']:+.3f} {unit}, "
               f"median {v['margin']['median']:+.3f} {unit}")
+    raised = stats.get("raised") or {}
+    if raised.get("runs"):  # the controller's (or its factory's) own exception: the user's bug, not a verdict
+        first = raised["first"][0]
+        print(f"{indent}the controller raised in {raised['runs']} run{'s' if raised['runs'] > 1 else ''}, the first: "
+              f"{first['error']} (its traceback: runs/{first['run_id']}/error.txt)")
     overall = stats.get("overall")
     if overall:
         print(f"{indent}every claim held in {overall['passed']}/{overall['of']} runs ({100 * overall['rate']:.1f} %, "
@@ -635,8 +650,11 @@ def _cmd_falsify(args) -> int:
               f"{', '.join(written)}")
         return EXIT_OK
     replayed = result["replayed"]
-    print(f"FALSIFIED at simulation {result['simulations']} of {budget}: objective {best['objective']!r} "
+    print(f"FALSIFIED at simulation {result['simulations']} of {budget}: objective {best['objective']:+.4g} "
           f"({best['verdict']}), run {best['run_id']}")
+    if best.get("error"):
+        print(f"note: the controller raised in that run: {best['error']}; a bug in the code under test stops the "
+              "run, which counts as failed (its traceback: counterexample/error.txt)")
     if replayed and replayed["equal"]:
         print(f"the counterexample replays bit for bit in a fresh process: {out}/counterexample/ "
               f"(cybership-harness run {out}/counterexample.toml)")

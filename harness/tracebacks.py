@@ -5,9 +5,10 @@ A plain traceback would bury the user's two frames under the harness's twenty; a
 reports) shows neither file nor line. :func:`user_traceback` keeps the user's frames and collapses each run of the
 harness's own frames into one line, and :func:`full_traceback` keeps everything, for ``error.txt`` and ``--debug``.
 
-A frame is the harness's when its file is inside the ``harness`` package (:data:`HARNESS`); everything else (the
-user's modules, the bundled controllers, numpy, the standard library) is shown, since a controller's error is often
-raised inside numpy by the controller's own call.
+A frame is the harness's when its file is inside the ``harness`` package (:data:`HARNESS`); Python's import system
+(``importlib``) between the harness and a module that fails to import is collapsed too. Everything else (the user's
+modules, the bundled controllers, numpy, the rest of the standard library) is shown, since a controller's error is
+often raised inside numpy by the controller's own call.
 """
 
 from __future__ import annotations
@@ -24,6 +25,24 @@ def _is_harness(filename: str) -> bool:
         return HARNESS in Path(filename).resolve().parents
     except (OSError, ValueError):
         return False
+
+
+def _is_import_machinery(filename: str) -> bool:
+    """Python's import system (``importlib``, frozen or not): what stands between the harness's import of the user's
+    module, or of a plugin's entry point, and the user's line that raised."""
+    if filename.startswith("<frozen importlib"):
+        return True
+    import importlib
+
+    try:
+        return Path(importlib.__file__).resolve().parent in Path(filename).resolve().parents
+    except (OSError, ValueError):
+        return False
+
+
+def _hidden(filename: str) -> str | None:
+    """Which kind of frame is collapsed: the harness's, or the import system's; None for a frame that is shown."""
+    return "harness" if _is_harness(filename) else "import" if _is_import_machinery(filename) else None
 
 
 def full_traceback(exc: BaseException) -> str:
@@ -52,14 +71,15 @@ def _format(te: traceback.TracebackException, seen: set) -> list[str]:
     frames = list(te.stack)
     if frames:
         lines.append("Traceback (most recent call last):\n")
-    hidden = 0
+    hidden: list[str] = []
     for frame in frames:
-        if _is_harness(frame.filename):
-            hidden += 1
+        kind = _hidden(frame.filename)
+        if kind is not None:
+            hidden.append(kind)
             continue
         if hidden:
             lines.append(_collapsed(hidden))
-            hidden = 0
+            hidden = []
         lines += traceback.StackSummary.from_list([frame]).format()
     if hidden:
         lines.append(_collapsed(hidden))
@@ -67,8 +87,11 @@ def _format(te: traceback.TracebackException, seen: set) -> list[str]:
     return lines
 
 
-def _collapsed(count: int) -> str:
-    return f"  [{count} frame{'s' if count > 1 else ''} of cybership-harness; --debug shows them]\n"
+def _collapsed(kinds: list[str]) -> str:
+    count = len(kinds)
+    what = " and ".join(name for kind, name in (("harness", "cybership-harness"), ("import", "Python's import system"))
+                        if kind in kinds)
+    return f"  [{count} frame{'s' if count > 1 else ''} of {what}; --debug shows them]\n"
 
 
 def _is_library(filename: str) -> bool:
@@ -92,7 +115,7 @@ def user_frame(exc: BaseException) -> str | None:
     nor the standard library's or numpy's (a controller's error is often raised inside numpy by its own call), or
     None when there is none."""
     frames = [f for f in traceback.extract_tb(exc.__traceback__)
-              if not _is_harness(f.filename) and not _is_library(f.filename)]
+              if _hidden(f.filename) is None and not _is_library(f.filename)]
     if not frames:
         return None
     f = frames[-1]
@@ -100,5 +123,5 @@ def user_frame(exc: BaseException) -> str | None:
 
 
 def user_frames(exc: BaseException) -> int:
-    """How many of ``exc``'s frames are not the harness's."""
-    return sum(not _is_harness(f.filename) for f in traceback.extract_tb(exc.__traceback__))
+    """How many of ``exc``'s frames are shown by :func:`user_traceback`."""
+    return sum(_hidden(f.filename) is None for f in traceback.extract_tb(exc.__traceback__))

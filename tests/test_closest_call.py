@@ -210,7 +210,7 @@ def test_a_run_stopped_early_says_when_it_stopped_in_not_judged():
     # a run that ends as planned names its planned end
     planned = runner.execute(_at_rest([-2.9, 0.0], duration=2.0, settle_time=30.0))
     assert planned.not_judged["bounded"].startswith("the run ends at t = 2 s, before settle_time = 30 s")
-    assert planned.not_judged["region_tracking"].startswith("the run ended at t = 2 s, before settle_time = 30 s")
+    assert planned.not_judged["region_tracking"].startswith("the run ends at t = 2 s, before settle_time = 30 s")
 
 
 class Cheat:

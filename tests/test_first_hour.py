@@ -398,7 +398,7 @@ def test_a_campaign_key_typo_gets_a_did_you_mean(tmp_path, capsys):
     assert "vary[0].kye: unknown key (did you mean 'key'?)" in err
 
 
-def test_a_campaign_run_whose_controller_raises_keeps_its_traceback(tmp_path):
+def test_a_campaign_run_whose_controller_raises_keeps_its_traceback(tmp_path, capsys):
     """A real Dask cluster (one local worker): the row names the exception and where; runs/<id>/error.txt holds the
     full traceback, and load_run reads it."""
     from harness.outputs.results import load_campaign
@@ -413,6 +413,9 @@ def test_a_campaign_run_whose_controller_raises_keeps_its_traceback(tmp_path):
     path.write_text('scenario = "s.toml"\nruns = 1\nduration = 0.5\n[[vary]]\nkey = "seed"\nvalues = "per_run"\n')
     assert main(["campaign", str(path), "--out", str(tmp_path / "o"), "--workers", "1", "--record", "none"]) == 1
     results = load_campaign(tmp_path / "o").results
+    [said] = [line for line in capsys.readouterr().out.splitlines() if "the controller raised" in line]
+    assert said == (f"the controller raised in 1 run, the first: ArithmeticError: late ({tmp_path / 'late_boom.py'}"
+                    f":8 in act) (its traceback: runs/{results.run_id[0]}/error.txt)")
     [row] = results.to_dict("records")
     assert row["fault"] == "controller_exception"
     assert row["error"] == f"ArithmeticError: late ({tmp_path / 'late_boom.py'}:8 in act)"
@@ -443,9 +446,115 @@ def test_a_campaign_sample_whose_factory_raises_keeps_its_traceback_in_its_folde
     assert rows[0]["status"] == "done" and pd.isna(rows[0]["error"])
     assert rows[1]["status"] == "failed" and rows[1]["fault"].startswith("task_error: ScenarioError")
     assert rows[1]["error"].startswith("ScenarioError: ") and "gain 2.0 is too large" in rows[1]["error"]
+    assert rows[1]["error"].endswith(f"({tmp_path / 'picky.py'}:11 in make)")  # where the factory raised
     folder = tmp_path / "o" / "runs" / rows[1]["run_id"]
     text = (folder / "error.txt").read_text()
     assert 'picky.py", line 11, in make' in text and "ValueError: gain 2.0 is too large" in text
     assert tomllib.loads((folder / "scenario.toml").read_text())["controller"]["params"]["gain"] == 2.0
     with pytest.raises(ResultsError, match="the run raised before it could report .*; error.txt holds its traceback"):
         load_run(folder)
+
+
+# --- what a fresh-eyes review found ----------------------------------------------------------------------------------
+
+
+def test_a_module_that_fails_to_import_from_a_scenario_file_shows_its_line(tmp_path, capsys):
+    (tmp_path / "import_err.py").write_text("import numpy\nimport nosuchthing_xyz\n\ndef make(context):\n    pass\n")
+    (tmp_path / "s.toml").write_text('extends = "paper_2014"\n[controller]\nkind = "python"\n'
+                                     'factory = "import_err:make"\n')
+    assert main(["run", str(tmp_path / "s.toml"), "--out", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert err[0] == (f"error: {tmp_path / 's.toml'}: controller.factory: cannot import 'import_err:make': "
+                      "ModuleNotFoundError: No module named 'nosuchthing_xyz'")
+    assert f'  File "{tmp_path / "import_err.py"}", line 2, in <module>' in err
+    assert not any("importlib" in line for line in err)  # the import system's frames collapsed with the harness's
+    assert re.fullmatch(r"  \[\d+ frames of cybership-harness and Python's import system; --debug shows them\]",
+                        err[err.index(f'  File "{tmp_path / "import_err.py"}", line 2, in <module>') - 1])
+    # a campaign on it is bad input too, before anything runs (not a campaign of refused samples)
+    (tmp_path / "c.toml").write_text('scenario = "s.toml"\nruns = 2\nduration = 1.0\n')
+    assert main(["campaign", str(tmp_path / "c.toml"), "--out", str(tmp_path / "o"), "--workers", "1"]) == 2
+    assert capsys.readouterr().err.splitlines()[0].endswith("No module named 'nosuchthing_xyz'")
+    assert not (tmp_path / "o" / "results.parquet").exists()
+    sys.modules.pop("import_err", None)
+
+
+def test_a_factory_that_takes_any_keyword_runs_on_an_open_loop_scenario(tmp_path):
+    (tmp_path / "kw.py").write_text("import numpy as np\n\nclass Z:\n    def reset(self, n, dt):\n        self.n = n\n"
+                                    "    def act(self, obs):\n        return np.zeros((self.n, 3))\n\n"
+                                    "def make(context, **extra):\n    make.extra = extra\n    return Z()\n")
+    sys.path.insert(0, str(tmp_path))
+    try:
+        scenario = load(bundled_scenarios()["turning"], controller="kw:make")
+    finally:
+        sys.path.remove(str(tmp_path))
+        sys.modules.pop("kw", None)
+    assert scenario.controller.params["segments"] == tomllib.loads(
+        bundled_scenarios()["turning"].read_text())["controller"]["params"]["segments"]  # passed as written
+
+
+def test_options_and_the_python_kind_are_said_in_one_line(capsys, tmp_path):
+    assert main(["run", "lattice", "--vessels", "0", "--out", str(tmp_path / "r")]) == 2
+    assert capsys.readouterr().err.strip() == "error: --vessels: expected an integer >= 1, got 0"
+    assert main(["controllers", "--params", "python"]) == 2
+    assert capsys.readouterr().err.strip().startswith("error: --params: python is not a controller")
+    assert main(["convergence", "paper_2014", "--timesteps", "0.003", "--duration", "0.1"]) == 2
+    assert capsys.readouterr().err.strip() == ("error: --timesteps 0.003: physics.control_period: must be a positive "
+                                               "multiple of physics.timestep = 0.003, got 0.01")
+
+
+def test_a_repeated_param_warns_and_the_last_wins(capsys, tmp_path):
+    assert main(["run", "paper_2014", "--param", "k1=3", "--param", "k1=0.7", "--duration", "0.1", "--out",
+                 str(tmp_path / "r"), "--no-recording"]) in (0, 1)
+    assert "warning: --param k1 given more than once: the last, k1=0.7, is used" in capsys.readouterr().err
+    assert json.loads((tmp_path / "r" / "summary.json").read_text())["controller"]["params"]["k1"] == 0.7
+
+
+def test_the_shadowing_hint_only_when_the_user_has_such_a_package(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # no controllers/ here
+    assert main(["run", str(PAPER), "--controller", "controllers.nosuch:make", "--out", str(tmp_path / "r")]) == 2
+    [line] = capsys.readouterr().err.strip().splitlines()
+    assert "ModuleNotFoundError" in line and "shadows" not in line
+
+
+def test_an_extending_files_problems_in_inherited_keys_say_so_and_a_new_kind_keeps_what_it_takes(tmp_path):
+    (tmp_path / "three.toml").write_text('extends = "turning"\n[fleet]\ninitial_eta = [[0,0,0],[5,5,0],[10,0,0]]\n')
+    with pytest.raises(ScenarioError) as caught:
+        load(tmp_path / "three.toml")
+    assert caught.value.problems == ["fleet.initial_nu: expected 3 rows (one per vessel in fleet.initial_eta), got 2 "
+                                     "(inherited: extends = 'turning')"]
+    (tmp_path / "listed.toml").write_text('extends = "lattice"\n[fleet]\ninitial_eta = [[0,0,0],[2.5,0,0]]\n'
+                                          '[target]\nradius = 4.0\n')
+    listed = load(tmp_path / "listed.toml")  # initial_eta over the base's lattice: the lattice is dropped
+    assert listed.fleet.n == 2 and listed.target.params["radius"] == 4.0
+    (tmp_path / "still.toml").write_text('extends = "paper_2014"\n[target]\npath = "stationary"\n')
+    still, paper = load(tmp_path / "still.toml"), load(PAPER)
+    assert still.target.kind == "stationary" and still.target.params["radius"] == paper.target.params["radius"]
+    assert "amplitude" not in still.target.params  # a sinusoid's key, not a stationary target's
+
+
+def test_a_reset_that_raises_leaves_no_claim_silently_out(tmp_path, capsys):
+    (tmp_path / "bad_reset.py").write_text("class R:\n    def reset(self, n, dt):\n        raise OSError('no')\n"
+                                           "    def act(self, obs):\n        pass\n\ndef make(context):\n"
+                                           "    return R()\n")
+    sys.path.insert(0, str(tmp_path))
+    try:
+        assert main(["run", str(PAPER), "--controller", "bad_reset:make", "--out", str(tmp_path / "r"),
+                     "--no-recording"]) == 1
+    finally:
+        sys.path.remove(str(tmp_path))
+        sys.modules.pop("bad_reset", None)
+    summary = json.loads((tmp_path / "r" / "summary.json").read_text())
+    assert summary["verdicts"] == {}
+    assert set(summary["not_judged"]) == {"no_collision", "connectivity", "region_tracking", "bounded"}
+    assert "before its first control step" in summary["not_judged"]["no_collision"]
+    assert "no verdict was judged" in capsys.readouterr().out
+
+
+def test_campaign_values_get_a_did_you_mean_and_a_missing_runs_is_required(tmp_path, capsys):
+    path = tmp_path / "c.toml"
+    path.write_text('scenario = "paper_2041"\nsampler = "monte_carl"\n')
+    assert main(["campaign", str(path), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "is neither a file beside the campaign nor a bundled scenario (did you mean 'paper_2014'?)" in err
+    assert "got 'monte_carl' (did you mean 'monte_carlo'?)" in err
+    assert "runs: required, the number of samples" in err

@@ -364,8 +364,13 @@ def test_a_plugin_that_cannot_be_loaded_is_one_line_naming_the_kind(tmp_path):
     (tmp_path / "s.toml").write_text(_toml(doc))
     run = _cli("run", str(tmp_path / "s.toml"), "--out", str(tmp_path / "out"), pythonpath=site)
     assert run.returncode == 2, run.stdout + run.stderr
-    assert run.stderr.strip().splitlines() == [
-        f"error: {tmp_path / 's.toml'}: controller.kind: cannot load kind 'broken' (broken_plugin:make): SystemExit: bye"]
+    lines = run.stderr.strip().splitlines()
+    assert lines[0] == (f"error: {tmp_path / 's.toml'}: controller.kind: cannot load kind 'broken' "
+                        "(broken_plugin:make): SystemExit: bye")
+    # then the plugin's own traceback: its file and line, the harness's and the import system's frames collapsed
+    assert lines[1] == "the traceback of your code (--debug shows the harness's frames too):"
+    assert f'File "{site / "broken_plugin" / "__init__.py"}", line 2, in <module>' in run.stderr
+    assert "importlib" not in run.stderr and lines[-1] == "SystemExit: bye"
     assert not (tmp_path / "out").exists()
 
 

@@ -173,7 +173,7 @@ def test_a_run_shorter_than_settle_time_leaves_region_tracking_and_bounded_out_a
                         target={"radius": 5.0, "path": "stationary", "start": [2.0, 0.0]})
     assert "region_tracking" not in result.verdicts and "bounded" not in result.verdicts
     why = result.summary()["not_judged"]
-    assert why["region_tracking"].startswith("the run ended at t = 2 s, before settle_time = 30 s")
+    assert why["region_tracking"].startswith("the run ends at t = 2 s, before settle_time = 30 s")
     assert why["bounded"].startswith("the run ends at t = 2 s, before settle_time = 30 s")
     assert result.verdicts["no_collision"].passed
 

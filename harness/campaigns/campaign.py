@@ -138,11 +138,12 @@ def load(path, search: bool = False, params: dict | None = None) -> Campaign:
         bundled = bundled_scenarios()
         scenario_path = candidate if candidate.exists() else bundled.get(scenario_spec)
         if scenario_path is None:
-            problems.append(f"scenario: {scenario_spec!r} is neither a file beside the campaign nor a bundled scenario "
-                            f"({', '.join(bundled)})")
+            problems.append(f"scenario: {scenario_spec!r} is neither a file beside the campaign nor a bundled scenario"
+                            f"{suggest(scenario_spec, list(bundled))} ({', '.join(bundled)})")
     sampler = document.get("sampler", "monte_carlo")
     if sampler not in SAMPLERS and not search:
-        problems.append(f"sampler: expected one of {', '.join(SAMPLERS)}, got {sampler!r}")
+        problems.append(f"sampler: expected one of {', '.join(SAMPLERS)}, got {sampler!r}"
+                        f"{suggest(sampler, list(SAMPLERS)) if isinstance(sampler, str) else ''}")
     seed = document.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         problems.append(f"seed: expected an integer >= 0, got {seed!r}")
@@ -179,6 +180,8 @@ def load(path, search: bool = False, params: dict | None = None) -> Campaign:
             if axis.kind in ("offset", "box"):
                 problems.append(f"vary[{i}]: a grid takes axes of values only (or sampler = monte_carlo or sobol)")
         runs = math.prod(len(a.values) for a in axes if a.kind == "values") if axes else 1
+    elif runs is None:
+        problems.append("runs: required, the number of samples (an integer >= 1)")
     elif isinstance(runs, bool) or not isinstance(runs, int) or runs < 1:
         problems.append(f"runs: expected an integer >= 1, got {runs!r}")
     if problems:

@@ -71,7 +71,7 @@ def study(scenario, timesteps=None, *, reference: float = REFERENCE, tolerance: 
 
     say = progress or (lambda line: None)
     timesteps = candidates(scenario.physics.control_period, reference) if timesteps is None else list(timesteps)
-    runs = [scenario.with_timestep(reference)] + [scenario.with_timestep(h) for h in timesteps]  # bad input first
+    runs = [scenario.with_timestep(reference, "--reference")] + [scenario.with_timestep(h) for h in timesteps]  # bad input first
     start = time.perf_counter()
     ref = runner.execute(runs[0])
     ref_wall = time.perf_counter() - start

@@ -51,21 +51,35 @@ RECORD_MODES = ("worst", "all", "none")  # --record of campaign and compare
 def run_text(text: str, record: bool = False) -> dict:
     """Run one scenario (TOML text) in this worker: its summary, wall time and trajectory arrays, and with
     ``record`` the bytes of its ``recording.rrd``. Never raises for a run's own failure (a fault is in the
-    summary)."""
-    import tempfile
-    import tomllib
-
+    summary); a run that raised before it could report returns ``task_error`` (the exception in one line),
+    ``error`` (its full traceback) and ``where`` (where the user's code raised) instead (:func:`task_error_row`)."""
     os.environ.setdefault("MUJOCO_GL", "disable")
     import mujoco
-
-    from harness.loop import runner
-    from harness.scenarios.scenario import parse
 
     # MuJoCo prints its warnings (an unstable simulation) on the worker's terminal; the run detects them from the
     # data's warning counters all the same, and its row and summary.json carry them as the fault mujoco_warning.
     mujoco.set_mju_user_warning(_ignore)
 
     start = time.perf_counter()
+    try:
+        return _run_text(text, record, start)
+    except Exception as exc:  # noqa: BLE001 - the run could not report (a factory that raised for this sample): a
+        #                       result the engine records, not a task that fails (Dask would log it on the terminal)
+        from harness.tracebacks import full_traceback, user_frame
+
+        first = str(exc).splitlines()[0] if str(exc) else ""
+        return {"task_error": f"{type(exc).__name__}: {first}",
+                "error": getattr(exc, "full_traceback", None) or full_traceback(exc),
+                "where": getattr(exc, "where", None) or user_frame(exc)}
+
+
+def _run_text(text: str, record: bool, start: float) -> dict:
+    import tempfile
+    import tomllib
+
+    from harness.loop import runner
+    from harness.scenarios.scenario import parse
+
     scenario = parse(tomllib.loads(text))
     if not record:
         result = runner.execute(scenario)
@@ -106,6 +120,10 @@ def row_of(run, outcome: dict | None, fault: str | None = None, controller: str 
         row.update(status="failed", passed=False, fault=fault, error=error, wall_s=None, refused=None,
                    relative_margin=None, worst_verdict=None)
         return row
+    if "task_error" in outcome:  # the run raised before it could report (run_text)
+        where = outcome.get("where")
+        return row_of(run, None, f"task_error: {outcome['task_error']}", controller,
+                      outcome["task_error"] + (f" ({where})" if where else ""))
     summary = outcome["summary"]
     raised = summary.get("error")
     row.update(status="done", passed=bool(summary["passed"]),
@@ -174,6 +192,8 @@ def statistics(rows: list[dict], campaign_hash: str, total: int) -> dict:
             **_rate(sum(bool(r[f"{name}.passed"]) for r in judged_rows), len(judged_rows)),
             "margin": _quantiles([r[f"{name}.margin"] for r in judged_rows]),
             "worst_runs": worst_runs(judged_rows, key=f"{name}.margin")}
+    raised = [r for r in rows if r.get("error")]
+    out["raised"] = {"runs": len(raised), "first": [{"run_id": r["run_id"], "error": r["error"]} for r in raised[:3]]}
     return out
 
 
@@ -223,15 +243,17 @@ def write_table(path: Path, rows: list[dict]) -> None:
         pq.write_table(pa.table({c: [r.get(c) for r in rows] for c in columns}), tmp)
 
 
-def _write(out: Path, rows: list[dict], campaign_hash: str, total: int, controllers: list[str] | None = None) -> None:
+def _write(out: Path, rows: list[dict], campaign_hash: str, total: int, controllers: list[str] | None = None,
+           params: dict | None = None) -> None:
     from harness.files import write_json_atomic
 
     ordered = sorted(rows, key=lambda r: (r["index"], r.get("controller") or ""))
     write_table(out / "results.parquet", ordered)
+    given = {"params": dict(params or {})}  # --param: the controller parameters every run was given
     if controllers is None:
-        write_json_atomic(out / "campaign.json", statistics(ordered, campaign_hash, total))
+        write_json_atomic(out / "campaign.json", {**statistics(ordered, campaign_hash, total), **given})
     else:
-        write_json_atomic(out / "comparison.json", comparison(ordered, campaign_hash, controllers, total))
+        write_json_atomic(out / "comparison.json", {**comparison(ordered, campaign_hash, controllers, total), **given})
 
 
 def _save_run(out: Path, run, outcome: dict) -> None:
@@ -245,21 +267,20 @@ def _save_run(out: Path, run, outcome: dict) -> None:
         _save_recording(folder, outcome["recording"])
 
 
-def _task_error(out: Path, run, exc: BaseException) -> str:
-    """A run that raised before it could report (a factory that raised for this sample, the harness's own error):
-    its folder keeps ``scenario.toml`` and the full traceback in ``error.txt``. Returns the row's error column."""
+def task_error_row(out: Path, run, outcome: dict, controller: str | None = None) -> dict:
+    """The row of a run that raised before it could report (a factory that raised for this sample; the harness's
+    own error), from :func:`run_text`'s outcome: failed, with the fault ``task_error: ...`` and the error column
+    naming where the user's code raised. Its folder keeps ``scenario.toml`` and the full traceback in
+    ``error.txt``."""
     from harness.files import atomic_path
-    from harness.tracebacks import full_traceback, user_frame
 
     folder = out / "runs" / run.id
     folder.mkdir(parents=True, exist_ok=True)
     with atomic_path(folder / "scenario.toml") as tmp:
         tmp.write_text(run.text)
-    text = getattr(exc, "full_traceback", None) or full_traceback(exc)  # a factory's: the ScenarioError keeps it
     with atomic_path(folder / "error.txt") as tmp:
-        tmp.write_text(text)
-    where = user_frame(exc)
-    return f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}" + (f" ({where})" if where else "")
+        tmp.write_text(outcome["error"])
+    return row_of(run, outcome, controller=controller)
 
 
 def _save_recording(folder: Path, data: bytes) -> None:
@@ -337,9 +358,11 @@ def execute(campaign, out: Path, *, workers: int | None = None, scheduler: str |
     by_id = {r.id: (c, r) for c, r in labelled}
     bar = progress(len(todo)) if progress is not None else _Quiet()
     if not todo:  # nothing to run (every sample refused, or a finished campaign resumed): no cluster
-        return _execute(None, out, todo, rows, by_id, chash, total, record, controllers, bar, interrupted)
+        return _execute(None, out, todo, rows, by_id, chash, total, record, controllers, bar, interrupted,
+                        campaign.params)
     with connect(workers, scheduler) as client:
-        return _execute(client, out, todo, rows, by_id, chash, total, record, controllers, bar, interrupted)
+        return _execute(client, out, todo, rows, by_id, chash, total, record, controllers, bar, interrupted,
+                        campaign.params)
 
 
 @contextmanager
@@ -375,7 +398,8 @@ class ConnectError(ConnectionError):
     """``--scheduler`` names no scheduler that answers."""
 
 
-def _execute(client, out, todo, rows, by_id, chash, total, record, controllers, bar, interrupted) -> dict:
+def _execute(client, out, todo, rows, by_id, chash, total, record, controllers, bar, interrupted,
+             params=None) -> dict:
     from dask.distributed import as_completed
     from distributed import KilledWorker
 
@@ -392,14 +416,16 @@ def _execute(client, out, todo, rows, by_id, chash, total, record, controllers, 
             except KilledWorker:
                 rows[key] = row_of(run, None, "worker_lost", controller)
             except Exception as exc:  # noqa: BLE001 - a run's failure is a row
-                rows[key] = row_of(run, None, f"task_error: {type(exc).__name__}: {exc}", controller,
-                                   _task_error(out, run, exc))
+                rows[key] = row_of(run, None, f"task_error: {type(exc).__name__}: {exc}", controller)
             else:
-                rows[key] = row_of(run, outcome, controller=controller)
-                _save_run(out, run, outcome)  # an error writing DIR is the campaign's, not the run's
+                if "task_error" in outcome:
+                    rows[key] = task_error_row(out, run, outcome, controller)
+                else:
+                    rows[key] = row_of(run, outcome, controller=controller)
+                    _save_run(out, run, outcome)  # an error writing DIR is the campaign's, not the run's
             bar.update(bool(rows[key]["passed"]))
             if time.perf_counter() - last_write > WRITE_EVERY_S:
-                _write(out, list(rows.values()), chash, total, controllers)
+                _write(out, list(rows.values()), chash, total, controllers, params)
                 last_write = time.perf_counter()
             if interrupted():
                 stopped = True
@@ -409,7 +435,7 @@ def _execute(client, out, todo, rows, by_id, chash, total, record, controllers, 
             _record_worst(client, out, list(rows.values()), by_id, controllers, bar)
     finally:
         bar.clear()
-        _write(out, list(rows.values()), chash, total, controllers)
+        _write(out, list(rows.values()), chash, total, controllers, params)
         _figure(out, list(rows.values()), bar)
     ordered = sorted(rows.values(), key=lambda r: (r["index"], r.get("controller") or ""))
     if controllers is None:

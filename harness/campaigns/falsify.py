@@ -263,9 +263,11 @@ def execute(campaign, out, *, budget: int = DEFAULT_BUDGET, optimizer: str = "cm
         "best": None if best is None else {
             "evaluation": best.index, "objective": best.objective, "falsified": best.falsified,
             "verdict": _deciding_verdict(best.record["row"], objective), "run_id": best.record["id"],
+            "error": best.record["row"].get("error"),  # the controller raised in that run: where
             "values": {k: v for k, v in best.record["row"].items() if k in _value_columns(best.record["row"])}},
         "wall_time_s": round(wall, 3), "optimizer": settings(optimizer, dims), "seed": seed,
         "campaign": str(campaign.source), "scenario": str(campaign.scenario), "replayed": None,
+        "params": dict(campaign.params),  # --param: the controller parameters every evaluation ran with
     }
     if first is not None:
         result["replayed"] = _counterexample(out, best, objective) if replay else None

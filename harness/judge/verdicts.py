@@ -277,8 +277,14 @@ class Monitor:
         early = self.stopped_at is not None and self.stopped_at < self.duration - 1e-9
         stopped = (f"the run stopped at t = {self.stopped_at:g} s (it was to end at {self.duration:g} s)" if early
                    else "")
+        if not self.steps:  # stopped before its first control step (the controller's reset raised)
+            why = f"{stopped or 'the run stopped at t = 0 s'} before its first control step: nothing was measured"
+            if self.n > 1:
+                out["no_collision"] = why
+            if self.R is not None and len(self.g_edges):
+                out["connectivity"] = why
         if self.r0 is not None and not self.settled_steps:
-            out["region_tracking"] = (f"{stopped if early else f'the run ended at t = {ended:g} s'}, before "
+            out["region_tracking"] = (f"{stopped if early else f'the run ends at t = {ended:g} s'}, before "
                                       f"settle_time = {self.settle_time:g} s: convergence cannot be judged on the "
                                       "transient")
         if self._diverged():
@@ -292,7 +298,7 @@ class Monitor:
                               f"growth_window = {self.growth_window:g} s: over so short a window the task's own "
                               "manoeuvres move the envelopes; nothing diverged" + (f"; {stopped}" if early else ""))
         elif not (self.half_steps[0] and self.half_steps[1]):
-            out["bounded"] = (f"{stopped if early else f'the run ended at t = {ended:g} s'}, before the second half "
+            out["bounded"] = (f"{stopped if early else f'the run ends at t = {ended:g} s'}, before the second half "
                               f"of the settled window [{self.settle_time:g}, {self.duration:g}] s (from "
                               f"{self.split:g} s): growth cannot be judged; nothing diverged")
         return out
@@ -450,6 +456,8 @@ def table(verdicts: dict[str, Verdict]) -> str:
     """The verdicts as a text table, for the terminal: each verdict's result, margin, relative margin (margin /
     scale, in %), worst point and detail, one line per verdict (a log stays greppable; a narrow terminal wraps it),
     then a line naming the closest call (:func:`closest_call_line`; none without verdicts)."""
+    if not verdicts:
+        return "no verdict was judged (the claims not judged are listed below)"
     rows = [("verdict", "result", "margin", "relative", "worst point", "detail")]
     for v in verdicts.values():
         digits = 0 if v.unit == "checks" else 3  # a count

@@ -101,6 +101,7 @@ def scenario_copy(scenario, controller: str | None = None, folder: Path | None =
         f"# not set (their default, none): {', '.join(unset)}\n" if unset else "")
     if not flattened:
         text = replace_table(text, "controller", comment + _inline_arrays(tomli_w.dumps({"controller": table})))
+        text = text if text.endswith("\n") else text + "\n"
         try:
             if tomllib.loads(text) == document:
                 return text

@@ -150,7 +150,8 @@ def _import(path: str, folders: list[Path], key: str, source):
     except BaseException as exc:  # noqa: BLE001 - including SystemExit from the module's top level
         if isinstance(exc, KeyboardInterrupt):
             raise
-        raise ScenarioError([f"{key}: cannot import {path!r}: {one_line(exc)}{_shadowed(module_name, exc)}"], source,
+        hint = _shadowed(module_name, exc, folders)
+        raise ScenarioError([f"{key}: cannot import {path!r}: {one_line(exc)}{hint}"], source,
                             error=None if _not_found(module_name, exc) else exc) from None
     for part in attribute.split("."):
         if not hasattr(obj, part):
@@ -176,12 +177,19 @@ def _not_found(module_name: str, exc: BaseException) -> bool:
     return bool(missing) and (module_name == missing or module_name.startswith(missing + "."))
 
 
-def _shadowed(module_name: str, exc: BaseException) -> str:
+def _shadowed(module_name: str, exc: BaseException, folders: list[Path]) -> str:
     """A hint when the user's own package is shadowed by a top-level package of the same name already imported
     (the harness's ``controllers``, most often): '' otherwise."""
     top = module_name.split(".")[0]
     module = sys.modules.get(top)
     if not isinstance(exc, ModuleNotFoundError) or module is None or module_name == top:
+        return ""
+    import site
+
+    where_theirs = [*folders, *map(Path, site.getsitepackages()), Path(site.getusersitepackages())]
+    theirs = [f / top for f in where_theirs if (f / top).is_dir()]
+    here = Path(getattr(module, "__file__", None) or "").resolve().parent
+    if not any(t.resolve() != here for t in theirs):  # no package of theirs by that name: nothing is shadowed
         return ""
     where = getattr(module, "__file__", None) or next(iter(getattr(module, "__path__", [])), "?")
     where = Path(where).parent if Path(str(where)).name == "__init__.py" else where
@@ -341,6 +349,9 @@ def parameters_markdown(kind: str) -> str:
     a factory ``package.module:callable`` (imported as ``kind = "python"`` would import it from here), for
     ``cybership-harness controllers --params NAME`` and the docs. Raises :class:`ScenarioError` (one line, under
     ``--params``) when it cannot be found or its declaration is wrong."""
+    if kind == PYTHON:
+        raise ScenarioError(["--params: python is not a controller but how a scenario names one by import path: "
+                             "give that path, --params package.module:callable"])
     found = find(PYTHON, kind, (), None, origin="--params") if ":" in kind else find(kind, origin="--params")
     d = declared(found.factory)
     wrong = check_declaration(d, found.name)

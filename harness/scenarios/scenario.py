@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -116,7 +117,7 @@ class Scenario:
             raise ScenarioError(problems, self.source)
         return dataclasses.replace(self, duration=float(duration))
 
-    def with_timestep(self, timestep: float) -> "Scenario":
+    def with_timestep(self, timestep: float, key: str = "--timesteps") -> "Scenario":
         """The same scenario with another physics timestep (the convergence study), validated like the file's: the
         control period and the disturbance's sampling period must stay multiples of it."""
         problems = [] if math.isfinite(timestep) and timestep > 0 else [
@@ -133,8 +134,8 @@ class Scenario:
             if "period" in self.waves.params:
                 problems += check_multiple(self.waves.params["period"], timestep, "waves.period",
                                            "physics.timestep")
-        if problems:
-            raise ScenarioError(problems, self.source)
+        if problems:  # the study's timestep is the option's (--timesteps, --reference), not the file's
+            raise ScenarioError([f"{key} {timestep!r}: {p}" for p in problems], self.source)
         return dataclasses.replace(self, physics=dataclasses.replace(self.physics, timestep=float(timestep)))
 
     def with_seed(self, seed: int, key: str = "--seed") -> "Scenario":
@@ -156,22 +157,32 @@ def parse(document: dict, *, source: str | None = None, default_name: str = "sce
         values = read(document, FIELDS, SECTIONS, REQUIRED_SECTIONS, source)
     except ScenarioError as exc:
         problems = _moved_keys(document, exc.problems, source)
+        traced = None
         if resolve and not any(p.startswith("controller") for p in problems):
-            problems += _params_problems(document, source, origin)  # every problem at once, the parameters' too
-        raise ScenarioError(problems, source) from None
+            more, traced = _params_problems(document, source, origin)  # every problem at once, the parameters' too
+            problems += more
+        raise _traced(ScenarioError(problems, source), traced) from None
     return _assemble(values, [], source, default_name, origin, resolve)
 
 
-def _params_problems(document: dict, source, origin) -> list[str]:
-    """The problems of ``[controller.params]`` against the declaration, when the rest of [controller] is right."""
+def _traced(exc: ScenarioError, cause: ScenarioError | None) -> ScenarioError:
+    """``exc`` with the user's traceback of ``cause`` (the controller's import or factory raised), when it has one."""
+    if cause is not None and cause.user_traceback is not None:
+        exc.user_traceback, exc.full_traceback, exc.where = cause.user_traceback, cause.full_traceback, cause.where
+    return exc
+
+
+def _params_problems(document: dict, source, origin) -> tuple[list[str], ScenarioError | None]:
+    """The problems of ``[controller.params]`` against the declaration, when the rest of [controller] is right, and
+    the error that said them (it may carry the user's traceback)."""
     table = document.get("controller")
     try:
         found = registry.find_in(table, source, origin)
         registry.validate(registry.declared(found.factory), table.get("params"), found.name, source,
                           registry.key_of(table["kind"], origin))
     except ScenarioError as exc:
-        return exc.problems
-    return []
+        return exc.problems, exc
+    return [], None
 
 
 #: The keys of [controller] itself; anything else under it is a parameter written in the wrong place.
@@ -271,15 +282,18 @@ def _assemble(values: dict, problems: list[str], source, default_name, origin=No
     if limits is not None and np.any(np.asarray(limits) <= 0):
         problems.append(f"fleet.thrust_limits: every limit must be > 0 (N, N, N m), got {list(limits)}")
     thrusters = v["fleet.actuators"] == "thrusters"
+    traced = None
     try:
         controller = _controller(v, source, origin, resolve)
     except ScenarioError as exc:
         if origin is not None and exc.source is None:
             raise  # the option's problem (--controller), not the file's
         problems += exc.problems
+        traced = exc
         controller = ControllerSpec(v["controller.kind"], {}, v.get("controller.factory"), (), origin)
-    segments = controller.params.get("segments") if resolve else None
-    if isinstance(segments, list) and segments and len(segments[0][1]) == 5 and not thrusters:
+    segments = controller.params.get("segments") if resolve and controller.kind == "open_loop" else None
+    if (isinstance(segments, list) and segments and isinstance(segments[0], (list, tuple))
+            and len(segments[0][1]) == 5 and not thrusters):
         problems.append('controller.params.segments[0].command: commands drive thrusters; set fleet.actuators = '
                         '"thrusters" (or give tau)')
     gamma = v.get("waves.peak_enhancement")
@@ -317,7 +331,7 @@ def _assemble(values: dict, problems: list[str], source, default_name, origin=No
         if path == "circle" and v["target.omega"] == 0:
             problems.append("target.omega: a circle needs omega != 0 (use path = 'stationary' for a fixed target)")
     if problems:
-        raise ScenarioError(problems, source)
+        raise _traced(ScenarioError(problems, source), traced)
 
     def section(name: str, selector: str = "kind") -> Section:
         kind = v[f"{name}.{selector}"]
@@ -393,6 +407,8 @@ def lattice_poses(count: int, spacing: float) -> np.ndarray:
 
 def with_vessels(document: dict, count: int, source: str | None = None) -> dict:
     """The document with ``fleet.lattice.count`` set (``--vessels``)."""
+    if isinstance(count, bool) or not isinstance(count, int) or count < 1:
+        raise ScenarioError([f"--vessels: expected an integer >= 1, got {count!r}"], source)
     fleet = document.get("fleet")
     if not isinstance(fleet, dict) or not isinstance(fleet.get("lattice"), dict):
         raise ScenarioError(["--vessels: the scenario has no fleet.lattice to size"], source)
@@ -491,24 +507,72 @@ def extended(document: dict, path: Path, chain: tuple[Path, ...] = ()) -> dict:
     return merge(base, over)
 
 
+#: Keys of which a scenario gives exactly one: an override that gives one drops the base's other.
+EXCLUSIVE = {"fleet.initial_eta": "fleet.lattice", "fleet.lattice": "fleet.initial_eta"}
+
+
 def merge(base: dict, over: dict, table: str = "") -> dict:
-    """``over`` merged into ``base`` (a new dict; neither is changed): tables key by key, other values replaced; a
-    table of ``over`` whose selector (:data:`SELECTORS`, else ``kind``) differs from the base's replaces it."""
+    """``over`` merged into ``base`` (a new dict; neither is changed): tables key by key, other values replaced. A
+    table of ``over`` whose selector (:data:`SELECTORS`, else ``kind``) differs from the base's keeps only the base's
+    keys that the new kind also takes (``target.radius`` across paths; nothing of another controller's); a key of
+    :data:`EXCLUSIVE` drops the base's other (``fleet.initial_eta`` over a ``fleet.lattice``)."""
     import copy
 
     out = copy.deepcopy(base)
     for key, value in over.items():
         path = f"{table}.{key}" if table else key
         old = out.get(key)
+        if path in EXCLUSIVE:
+            other = EXCLUSIVE[path].partition(".")[2]
+            out.pop(other, None)
         if isinstance(value, dict) and isinstance(old, dict):
             selector = SELECTORS.get(path, "kind")
             if selector in value and value[selector] != old.get(selector):
-                out[key] = copy.deepcopy(value)
+                kept = {} if path == "controller" else {k: v for k, v in old.items()
+                                                        if k != selector and _applies(path, k, selector, value[selector])}
+                out[key] = merge(kept, value, path)
             else:
                 out[key] = merge(old, value, path)
         else:
             out[key] = copy.deepcopy(value)
     return out
+
+
+def _applies(section: str, key: str, selector: str, kind) -> bool:
+    """Whether ``[section] key`` is a field of a section whose selector is ``kind`` (True for a key that is no
+    field: it is reported as unknown)."""
+    f = next((f for f in FIELDS if f.key == f"{section}.{key}"), None)
+    if f is None or f.when is None or f.when[0] != f"{section}.{selector}":
+        return True
+    return kind in f.when[1]
+
+
+def _inherited(problems: list[str], path: Path, merged: dict) -> list[str]:
+    """The problems of a file that ``extends`` another, each whose key the file does not write itself (it came from
+    a base) said as inherited, naming the file's ``extends``: the fix may be in the base, or an override here."""
+    try:
+        raw, _ = _read_toml(Path(path))
+    except ScenarioError:
+        return problems
+    if EXTENDS not in raw:
+        return problems
+    out = []
+    for p in problems:
+        key = p.partition(":")[0]
+        parts = [k for k in re.split(r"\[\d+\]|\.", key) if k]
+        if parts and not key.startswith("--") and _has(merged, parts) and not _has(raw, parts):
+            p += f" (inherited: extends = {raw[EXTENDS]!r})"
+        out.append(p)
+    return out
+
+
+def _has(document, parts: list[str]) -> bool:
+    node = document
+    for part in parts:
+        if not isinstance(node, dict) or part not in node:
+            return False
+        node = node[part]
+    return True
 
 
 def _base_path(spec: str, path: Path) -> Path:
@@ -599,7 +663,7 @@ def _as_options(exc: ScenarioError, params: dict) -> ScenarioError:
             p = f"--param {name}{key.removeprefix(f'{registry.PARAMS}.{name}')}:{p.partition(':')[2]}"
         out.append(p)
     said = ScenarioError(out, exc.source)
-    said.user_traceback, said.full_traceback = exc.user_traceback, exc.full_traceback
+    said.user_traceback, said.full_traceback, said.where = exc.user_traceback, exc.full_traceback, exc.where
     return said
 
 
@@ -630,6 +694,15 @@ def load(path, *, vessels: int | None = None, controller: str | None = None, par
 
 def _load(path, vessels, controller, params) -> Scenario:
     document, source = read_document(path)
+    try:
+        return _load_document(path, document, source, vessels, controller, params)
+    except ScenarioError as exc:
+        said = ScenarioError(_inherited(exc.problems, Path(path), document), exc.source)
+        said.user_traceback, said.full_traceback, said.where = exc.user_traceback, exc.full_traceback, exc.where
+        raise said from None
+
+
+def _load_document(path, document, source, vessels, controller, params) -> Scenario:
     if vessels is not None:
         document = with_vessels(document, vessels, source)
     if controller is None:

@@ -33,11 +33,12 @@ class ScenarioError(Exception):
     def __init__(self, problems: list[str], source: str | None = None, error: BaseException | None = None):
         self.problems = list(problems)
         self.source = source
-        self.user_traceback = self.full_traceback = None
+        self.user_traceback = self.full_traceback = self.where = None
         if error is not None:
-            from harness.tracebacks import full_traceback, user_traceback
+            from harness.tracebacks import full_traceback, user_frame, user_traceback
 
             self.user_traceback, self.full_traceback = user_traceback(error), full_traceback(error)
+            self.where = user_frame(error)  # file:line in function, where the user's code raised
         prefix = f"{source}: " if source else ""
         # a problem with a command-line option (--duration, --param k1) is the option's, never the file's
         super().__init__("\n".join(("" if p.startswith("--") else prefix) + p for p in self.problems))
