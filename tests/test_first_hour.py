@@ -558,3 +558,20 @@ def test_campaign_values_get_a_did_you_mean_and_a_missing_runs_is_required(tmp_p
     assert "is neither a file beside the campaign nor a bundled scenario (did you mean 'paper_2014'?)" in err
     assert "got 'monte_carl' (did you mean 'monte_carlo'?)" in err
     assert "runs: required, the number of samples" in err
+
+
+def test_contacts_after_mujocos_reset_on_a_bad_acceleration_are_not_judged(tmp_path):
+    """k1 = 3 blows the paper's fleet up within a second: MuJoCo warns (BADQVEL) and resets the state, every hull at
+    the origin with its clock at 0. Those stacked hulls are not the physics: no contact is judged, and the closest
+    distance is the trajectory's own (checked over every recorded pair)."""
+    out = tmp_path / "k3"  # in its own process: the test session fails any test whose simulation warned
+    proc = _cli("run", "paper_2014", "--param", "k1=3", "--duration", "2", "--out", str(out), "--no-recording")
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    run = load_run(out)
+    assert run.summary["fault"]["kind"] == "mujoco_warning"
+    detail = run.verdicts["no_collision"]["detail"]
+    assert detail["contact_events"] == 0 and detail["first_contact"] is None
+    q = run.trajectory.eta[:, :, :2]
+    gaps = np.linalg.norm(q[:, :, None, :] - q[:, None, :, :], axis=-1)
+    gaps[:, np.arange(8), np.arange(8)] = np.inf
+    assert gaps.min() >= detail["min_distance"] - 1e-12 > 1.255  # sampled every 0.1 s: at least the judged minimum

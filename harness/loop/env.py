@@ -325,7 +325,11 @@ class FleetEnv:
             return self._obs
         finally:
             self.timing["physics"] += clock() - c0
-            self._contacts(sim.take_contacts())  # the stages' contacts, also of a period that ends in a fault
+            rows = sim.take_contacts()  # the stages' contacts, also of a period that ends in a fault; but not those
+            # after MuJoCo reset the state on a bad acceleration (its clock back at 0, every hull at qpos0): they
+            # are not the physics, and would be judged as collisions of the run
+            self._contacts(rows if not len(rows) or rows[:, 0].min() >= t_next - self.control_period - 1e-9
+                           else rows[rows[:, 0] >= t_next - self.control_period - 1e-9])
         self._points = sim.contact_points() if sim.hull_contacts() else _NO_POINTS
         if sim.warned():  # MuJoCo resets the state on a bad acceleration: what follows is not the physics
             self.stop(Fault("mujoco_warning", t_next, [], "MuJoCo warned: " + ", ".join(sim.warnings())))
