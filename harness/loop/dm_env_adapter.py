@@ -5,6 +5,8 @@ A module of its own so that a run, which does not need it, does not import ``dm_
 
 from __future__ import annotations
 
+import math
+
 import dm_env
 import numpy as np
 from dm_env import specs
@@ -17,6 +19,11 @@ from harness.truth.params import VesselParameters
 TARGET_FIELDS = ("q0x", "q0y", "dq0x", "dq0y", "ddq0x", "ddq0y", "dddq0x", "dddq0y", "psi_d", "dpsi_d", "ddpsi_d",
                  "radius")
 
+#: The reward's range: the relative margin (margin / scale) clipped to it. +1: a claim holds by its whole threshold
+#: (only ``no_collision``'s can be larger: the other three are at most 1); -1: it failed by its whole threshold or more
+#: (a region_tracking vessel 2 (r0 + tolerance) from q0, an envelope growth of 2 growth_factor, a divergence).
+REWARD_RANGE = (-1.0, 1.0)
+
 
 class DmEnv(dm_env.Environment):
     """The fleet behind the ``dm_env.Environment`` API (``reset``, ``step``, ``observation_spec``, ``action_spec``).
@@ -28,11 +35,16 @@ class DmEnv(dm_env.Environment):
       (row i: the vessels in G_i and in H_i(t); symmetric), and ``target`` (12,) with :data:`TARGET_FIELDS` when the
       scenario has a target. :func:`observations_from` turns it back into the ``Observations`` a controller takes,
       exactly (the same edges in the same order). The matrices are N x N: fine for tens or hundreds of vessels.
-    * **Reward**: the smallest verdict margin as it would stand if the episode ended at this step
-      (:meth:`harness.judge.verdicts.Monitor.margins`, each margin in its own unit: metres, or x for ``bounded``):
-      positive while every claim holds. ``None`` at the first step, as ``dm_env`` has it; at the last step it is the
-      smallest margin of the run's verdicts; ``None`` too while no verdict applies yet (a single vessel without a
-      target, before the settled window).
+    * **Reward**, in one unit: the smallest *relative* margin of the verdicts as they would stand if the episode
+      ended at this step, each verdict's margin (:meth:`harness.judge.verdicts.Monitor.margins`) divided by its
+      scale, its threshold in its unit (:func:`harness.judge.verdicts.relative_margin`: L, R, r0 +
+      region_tolerance, growth_factor), so that metres and growth factors compare, and clipped to
+      :data:`REWARD_RANGE`, [-1, 1]. Positive while every claim holds; -1 when a claim failed by its whole threshold
+      or more, and when the signals diverged (``bounded``'s margin of -inf): never -inf, never NaN. ``None`` at the
+      first step, as ``dm_env`` has it; at the last step it is the clipped smallest ``relative_margin`` of the
+      run's verdicts (``summary.json``'s closest call); 0.0 while no verdict applies yet (a single vessel without a
+      target, before the settled window: nothing held or failed), so that every later step's reward is a float
+      of :meth:`reward_spec`. On thrusters the judge sees the delivered force (:class:`harness.loop.env.FleetEnv`).
     * **Episode end**: at the scenario's duration, a truncation (discount 1); on a fault, a termination (discount 0).
       ``step`` after the last step starts a new episode.
     """
@@ -44,6 +56,7 @@ class DmEnv(dm_env.Environment):
         sc = self.env.scenario
         self._received = Channel.needed(sc.sensors, sc.links)  # imperfect links: what arrived, and its age, too
         self._monitor = None
+        self._scales: dict[str, float] = {}  # each verdict's scale (its threshold, fixed for an episode)
         self._needs_reset = True
 
     def reset(self):
@@ -52,6 +65,7 @@ class DmEnv(dm_env.Environment):
         env = self.env
         self._monitor = Monitor.for_scenario(env.scenario, env.links)
         env.observers = [self._monitor]
+        self._scales = {}
         obs = env.reset()
         self._needs_reset = False
         return dm_env.restart(self._pack(obs))
@@ -60,8 +74,7 @@ class DmEnv(dm_env.Environment):
         if self._needs_reset:
             return self.reset()
         obs = self.env.step(action)
-        margins = self._monitor.margins()
-        reward = float(min(margins.values())) if margins else None
+        reward = self.reward()
         packed = self._pack(obs)
         if not self.env.done:
             return dm_env.transition(reward, packed)
@@ -95,7 +108,21 @@ class DmEnv(dm_env.Environment):
         return specs.BoundedArray((n, 3), np.float64, -bound, bound, name="tau")
 
     def reward_spec(self):
-        return specs.Array((), np.float64, name="smallest_margin")
+        return specs.BoundedArray((), np.float64, *REWARD_RANGE, name="smallest_relative_margin")
+
+    def reward(self) -> float:
+        """The reward of the episode so far (see the class docstring): min over the verdicts that apply of
+        ``relative_margin(margin, scale)`` clipped to :data:`REWARD_RANGE`; 0.0 when none applies yet."""
+        from harness.judge.verdicts import relative_margin
+
+        margins = self._monitor.margins()
+        if not margins:
+            return 0.0
+        if not margins.keys() <= self._scales.keys():  # a verdict applies for the first time: learn its scale
+            self._scales.update((name, v.scale) for name, v in self._monitor.verdicts().items())
+        lo, hi = REWARD_RANGE
+        relative = [relative_margin(m, self._scales[name]) for name, m in margins.items()]
+        return min(lo if math.isnan(r) else min(max(r, lo), hi) for r in relative)  # NaN: nothing held, the floor
 
     def discount_spec(self):
         return specs.BoundedArray((), np.float64, 0.0, 1.0, name="discount")

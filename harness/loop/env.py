@@ -14,12 +14,25 @@
 period, advancing the physics ``h / physics.timestep`` steps, and returns the observations at t_{k+1}. An episode
 has ``duration / h + 1`` steps: the last, at the final time T, is judged and recorded (its tau is what the
 controller commands at T) and ends the episode without advancing the physics. ``fleet.thrust_limits`` saturate tau
-before it is applied.
+before it is applied: on ideal motors the saturated tau is exactly the force the physics applies over the period,
+and it is the tau judged and recorded.
 
-**Thrusters** (``fleet.actuators = "thrusters"``). tau is allocated to the five actuators once a period, from their
-actual state and the relative surge speed at t_k (:mod:`harness.truth.allocation`), and the commands are held for the
-period. A step may instead give the commands themselves, (N, 5) = [n1, n2, n3 (rev/s), delta1, delta2 (rad)] (a
-controller that declares ``commands = "actuators"``); tau in the trajectory is then B f of the actual forces at t_k.
+**Thrusters** (``fleet.actuators = "thrusters"``). The controller's tau (after ``fleet.thrust_limits``) is a
+*request*: it is allocated to the five actuators once a period, from their actual state and the relative surge speed
+at t_k (:mod:`harness.truth.allocation`), and the commands are held for the period. A step may instead give the
+commands themselves, (N, 5) = [n1, n2, n3 (rev/s), delta1, delta2 (rad)] (a controller that declares
+``commands = "actuators"``). Either way, the tau of the step, the one the observers judge and record
+(:attr:`Step.tau`, ``trajectory.npz`` ``tau``), is the **delivered** generalised force at t_k:
+tau_k = B f(n(t_k), delta(t_k), u_r(t_k)), the forces f = [T1, T2, T3, L1, L2] the propellers and rudders exert at the
+sample time t_k from their actual (lagged) state at t_k and the relative surge speed at t_k
+(:meth:`harness.truth.physics.Simulation.thruster_forces`), mapped to body-frame [X, Y, N] by the configuration matrix
+B (:func:`harness.truth.thrusters.allocation_matrix`). It is the force on the hull at that instant (what MuJoCo's
+first integrator stage of the period applies), computed from the same samples as the ``actuator`` and ``thrust``
+rows of t_k, so that tau = thrust @ B.T holds exactly. It is not the period's mean: during [t_k, t_{k+1}) the
+actuators move toward the new commands with their lags, and that motion shows in tau_{k+1}. A command takes effect
+through the lags only: tau_0 is the force of the actuators at rest, 0. The request is kept as
+:attr:`Step.tau_requested` and ``trajectory.npz`` ``tau_requested`` (NaN rows for a step given commands: nothing was
+requested).
 
 **The information structure holds by construction.** The environment hands out only
 :class:`controllers.base.Observations` (each vessel's own state, the target, and its neighbours' states in G_i and
@@ -59,8 +72,10 @@ from harness.scenarios.target import target_of
 class Trajectory:
     """Samples of a run: t (T,), eta (T, N, 3), nu (T, N, 3), tau (T, N, 3), and q0 (T, 2) when there is a target.
     With thrusters (``fleet.actuators = "thrusters"``) also command (T, N, 5), the commands [n1, n2, n3 (rev/s),
-    delta1, delta2 (rad)] applied from t; actuator (T, N, 5), their actual values at t; and thrust (T, N, 5), the
-    forces f = [T1, T2, T3, L1, L2] (N) at t."""
+    delta1, delta2 (rad)] applied from t; actuator (T, N, 5), their actual values at t; thrust (T, N, 5), the
+    forces f = [T1, T2, T3, L1, L2] (N) at t; and tau_requested (T, N, 3), the controller's tau after thrust limits,
+    the request that was allocated (NaN where a step gave commands). tau is then the delivered force B f at t, of
+    the same samples: tau = thrust @ B.T."""
 
     t: np.ndarray
     eta: np.ndarray
@@ -70,8 +85,9 @@ class Trajectory:
     command: np.ndarray | None = None
     actuator: np.ndarray | None = None
     thrust: np.ndarray | None = None
+    tau_requested: np.ndarray | None = None
 
-    _OPTIONAL = ("q0", "command", "actuator", "thrust")
+    _OPTIONAL = ("q0", "command", "actuator", "thrust", "tau_requested")
 
     def arrays(self) -> dict[str, np.ndarray]:
         out = {"t": self.t, "eta": self.eta, "nu": self.nu, "tau": self.tau}
@@ -124,14 +140,16 @@ class Fault:
 
 @dataclass(slots=True)
 class Step:
-    """One control step as the observers see it: the state at t and the tau applied from t. Observers read it and
-    must not change it (not frozen only because a frozen dataclass costs microseconds a step to build)."""
+    """One control step as the observers see it: the state at t and the tau applied from t (on thrusters, the force
+    delivered at t; see the module docstring). Observers read it and must not change it (not frozen only because a
+    frozen dataclass costs microseconds a step to build)."""
 
     k: int  # control step, 0 .. n_control
     t: float  # s
     eta: np.ndarray  # (N, 3) x, y (m), psi (rad), earth frame
     nu: np.ndarray  # (N, 3) u, v (m/s), r (rad/s), body frame
-    tau: np.ndarray  # (N, 3) X, Y (N), N (N m), body frame, after thrust limits
+    tau: np.ndarray  # (N, 3) X, Y (N), N (N m), body frame: on ideal motors the tau applied from t, after thrust
+    #                  limits; on thrusters the delivered B f of the actuators' actual state at t
     target: TargetState | None
     contact_points: np.ndarray  # (K, 2) m, where MuJoCo's last evaluation (an integrator stage) found hull contacts
     recorded: bool  # a sample of trajectory.npz (every physics.record_period, and the final time)
@@ -139,6 +157,8 @@ class Step:
     actuator: np.ndarray | None = None  # (N, 5) thrusters' actual n1, n2, n3 (rev/s), delta1, delta2 (rad); recorded
     #                                     steps of a fleet on thrusters only
     thrust: np.ndarray | None = None  # (N, 5) their forces T1, T2, T3, L1, L2 (N), the same steps
+    tau_requested: np.ndarray | None = None  # (N, 3) on thrusters, every step: the controller's tau after thrust
+    #                                          limits, the request allocated from t (NaN: the step gave commands)
 
 
 _NO_POINTS = np.zeros((0, 2))
@@ -226,7 +246,8 @@ class FleetEnv:
         thrusters = self._sim.thrusters is not None
         self._traj = Trajectory(np.empty(T), np.empty((T, n, 3)), np.empty((T, n, 3)), np.empty((T, n, 3)),
                                 np.empty((T, 2)) if self._target is not None else None,
-                                *((np.empty((T, n, 5)) for _ in range(3)) if thrusters else ()))
+                                *((*(np.empty((T, n, 5)) for _ in range(3)), np.empty((T, n, 3))) if thrusters
+                                  else ()))
         self._allocator = None
         if thrusters:
             from harness.truth.allocation import Allocator
@@ -267,20 +288,20 @@ class FleetEnv:
         sim = self._sim
         final = k == self.n_control
         recorded = self._row < len(self._record_steps) and self._record_steps[self._row] == k
-        command = actual = thrust = None
-        if thrusters:  # the actuators now: for the allocation, and for the record and direct commands
+        command = actual = thrust = requested = None
+        if thrusters:  # the actuators now: for the allocation, and the force they deliver now (the step's tau)
             actual = sim.actuator_state()
-            if commands or recorded:
-                thrust = sim.thruster_forces(actual)
-        if commands:  # the actuators, commanded directly; tau is what they give now
+            thrust = sim.thruster_forces(actual)
+        if commands:  # the actuators, commanded directly: nothing was requested
             command = tau
-            tau = thrust @ self._allocator.B.T
+            requested = np.full((self.n, 3), np.nan)
         limits = self.scenario.fleet.thrust_limits
         if limits is not None and not commands:
             clipped = np.clip(tau, -limits, limits)
             self._saturated += int(np.any(clipped != tau, axis=1).sum())
             tau = clipped
         if thrusters and not commands:
+            requested = tau
             current = sim.current
             allocation = self._allocator(tau, actual, eta=self._eta, nu=self._nu,
                                          current=None if current is None else current.velocity(t))
@@ -289,9 +310,12 @@ class FleetEnv:
             self._allocation_saturated += int(allocation.saturated.sum())
             self._allocation_unconverged += self._allocator.failed
             self._allocated += self.n
+        if thrusters:  # what is judged and recorded: the generalised force the actuators deliver at t, B f
+            tau = thrust @ self._allocator.B.T
         if not recorded:  # the Step carries the actuators' record on recorded steps only
             actual = thrust = None
-        step = Step(k, t, self._eta, self._nu, tau, self._tstate, self._points, recorded, final, actual, thrust)
+        step = Step(k, t, self._eta, self._nu, tau, self._tstate, self._points, recorded, final, actual, thrust,
+                    requested)
         if recorded:
             tr, row = self._traj, self._row
             tr.t[row], tr.eta[row], tr.nu[row], tr.tau[row] = t, self._eta, self._nu, tau
@@ -299,6 +323,7 @@ class FleetEnv:
                 tr.q0[row] = self._tstate.q0
             if thrusters:
                 tr.command[row], tr.actuator[row], tr.thrust[row] = command, actual, thrust
+                tr.tau_requested[row] = requested
             self._row += 1
         clock = time.perf_counter
         timing = self.timing
@@ -368,7 +393,8 @@ class FleetEnv:
 
     def metrics(self) -> dict:
         """Facts of the episode for ``summary.json``: steps, the hydrodynamics backend, MuJoCo's warnings, the
-        largest |tau| recorded and how often tau was saturated."""
+        largest |tau| recorded (on thrusters the delivered tau; the request's in ``thrusters``) and how often tau was
+        saturated by ``fleet.thrust_limits``."""
         traj = self.trajectory()  # (and refuses before reset())
         return {
             "vessels": self.n,
@@ -388,15 +414,20 @@ class FleetEnv:
         final time's included) and those whose active set did not converge (kept feasible; expected 0), the error
         ||B f - tau|| of every allocated vessel and period (N and N m in one norm) as mean, median, 95th percentile
         and maximum, the
-        saturated fraction (periods whose allocation without limits would cross one), and each actuator's largest
-        actual |n| or |delta|."""
+        saturated fraction (periods whose allocation without limits would cross one), each actuator's largest
+        actual |n| or |delta|, and the largest |tau| requested (the recorded requests; None when every step gave
+        commands)."""
         errors = self._allocation_error[:self._k + 1]
         errors = errors[np.isfinite(errors)]
         traj = self.trajectory()
         out = {"allocation": self._allocator.method, "allocated": int(self._allocated),
                "unconverged": int(self._allocation_unconverged),
                "allocation_error": None, "saturated_fraction": None,
-               "max_abs_actuator": (np.abs(traj.actuator).max(axis=(0, 1)).tolist() if len(traj.t) else None)}
+               "max_abs_actuator": (np.abs(traj.actuator).max(axis=(0, 1)).tolist() if len(traj.t) else None),
+               "max_abs_tau_requested": None}
+        asked = np.abs(traj.tau_requested)
+        if np.isfinite(asked).any():
+            out["max_abs_tau_requested"] = np.where(np.isnan(asked), -np.inf, asked).max(axis=(0, 1)).tolist()
         if len(errors):
             out["allocation_error"] = {"mean": float(errors.mean()), "median": float(np.median(errors)),
                                        "p95": float(np.quantile(errors, 0.95)), "max": float(errors.max())}

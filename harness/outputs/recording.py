@@ -9,7 +9,9 @@ Entities (vessels numbered from 1, as in the paper):
   ``map/vessels/<i>/danger``: the danger circle of radius r;
 * ``map/links``: the initial communication links G, coloured from green (short) to red (||q_ij|| = R);
 * ``map/contacts``: MuJoCo hull contacts;
-* ``tau/<i>/X|Y|N``: the tau applied;
+* ``tau/<i>/X|Y|N``: the tau applied, the ``tau`` of ``trajectory.npz``: on ideal motors the controller's after
+  ``fleet.thrust_limits``; on thrusters the generalised force B f the propellers and rudders delivered at each sample
+  (:class:`harness.loop.env.FleetEnv`), not the controller's request (``trajectory.npz`` ``tau_requested``);
 * on thrusters (``fleet.actuators = "thrusters"``): ``thrusters/n/<i>/n1|n2|n3`` (rev/s) and
   ``thrusters/delta/<i>/delta1|delta2`` (rad), the actuators' actual values, and ``thrusters/force/<i>/T1|T2|T3|L1|L2``
   (N), their forces;
@@ -104,9 +106,10 @@ class Recorder:
         self.g_edges = np.asarray(g_edges, dtype=int).reshape(-1, 2)
 
     def sample(self, t, eta, nu, tau, q0, margins: dict, diagnostics: dict, contacts, *, actuators=None) -> None:
-        """One recorded step: the state, the tau applied, the judge's margins so far (:meth:`Monitor.margins`), the
-        controller's checked diagnostics (:func:`harness.loop.diagnostics.diagnostics_of`), the contact points (K, 2) and, on thrusters,
-        (actual, forces), each (N, 5)."""
+        """One recorded step: the state, the tau applied (on thrusters, delivered), the judge's margins so far
+        (:meth:`Monitor.margins`), the controller's checked diagnostics
+        (:func:`harness.loop.diagnostics.diagnostics_of`), the contact points (K, 2) and, on thrusters, (actual,
+        forces), each (N, 5)."""
         self.rows.append({
             "t": float(t), "eta": eta.copy(), "tau": tau.copy(), "q0": None if q0 is None else np.array(q0, float),
             "margins": dict(margins), "diagnostics": diagnostics, "contacts": np.array(contacts, float).reshape(-1, 2),
