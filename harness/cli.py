@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 
 DEFAULT_SCENARIO = "paper_2014"
-EXIT_OK, EXIT_FAILED, EXIT_INVALID = 0, 1, 2
+EXIT_OK, EXIT_FAILED, EXIT_INVALID, EXIT_INCONCLUSIVE = 0, 1, 2, 3
 DISTRIBUTION = "cybership-harness"  # this project's own distribution (the bundled controllers are in it)
 #: Every exit code of every command, and what it means (``--help`` shows them; the docs have the table).
 EXIT_CODES = {
@@ -25,6 +25,8 @@ EXIT_CODES = {
        "interrupted, or falsify found a counterexample",
     2: "invalid input: the scenario, campaign, an option, the output folder, or a controller that cannot be made "
        "(one line each, nothing run)",
+    3: "inconclusive: nothing failed, but a claim that applies could not be judged (the run too short for its "
+       "settled window, say); never a pass",
     130: "interrupted by Ctrl-C outside a run (nothing was being written)",
 }
 _EPILOG = "exit codes:\n" + "\n".join(f"  {code:<4d}{meaning}" for code, meaning in EXIT_CODES.items())
@@ -301,9 +303,13 @@ def _cmd_run(args) -> int:
             _show_traceback(result.error["traceback" if _STATE["debug"] else "user_traceback"],
                             f"the controller's traceback (all of it: {out}/error.txt)")
     print()
-    print(table(result.verdicts))
+    print(table(result.claimed))
     for name, why in result.not_judged.items():
-        print(f"{name}: not judged: {why}")
+        print(f"{name}: NOT JUDGED: {why}")
+    for name, why in result.not_claimed.items():
+        measured = result.verdicts.get(name)
+        print(f"{name}: not claimed: {why}" + ("" if measured is None else
+                                               f" (measured all the same: {measured.margin:+.3f} {measured.unit})"))
     print()
     written += [] if args.no_recording else [str(out / "recording.rrd")]
     if args.junit is not None:
@@ -312,10 +318,13 @@ def _cmd_run(args) -> int:
         args.junit.parent.mkdir(parents=True, exist_ok=True)
         junit.write(args.junit, scenario.name, junit.run_cases(scenario.name, result.summary(), wall))
         written.append(str(args.junit))
-    print(f"{'PASSED' if result.passed else 'FAILED'}: wrote {', '.join(written)}")
+    status = result.status
+    what = (f" ({len(result.not_judged)} claim{'s' if len(result.not_judged) > 1 else ''} not judged: "
+            f"{', '.join(result.not_judged)})" if status == "inconclusive" else "")
+    print(f"{status.upper()}{what}: wrote {', '.join(written)}")
     if not args.no_recording:
         print(f"view the recording with: rerun {out}/recording.rrd")
-    return EXIT_OK if result.passed else EXIT_FAILED
+    return {"passed": EXIT_OK, "failed": EXIT_FAILED, "inconclusive": EXIT_INCONCLUSIVE}[status]
 
 
 def _cmd_controllers(args) -> int:
@@ -496,7 +505,10 @@ def _run_campaign(args, spec, controllers=None) -> dict:
 
 
 def _print_statistics(stats: dict, indent: str = "") -> None:
-    print(f"{indent}{stats['done']} done, {stats['refused']} refused, {stats['failed']} failed")
+    inconclusive = stats.get("inconclusive", 0)
+    print(f"{indent}{stats['done']} done, {stats['refused']} refused, {stats['failed']} failed"
+          + (f"; {inconclusive} inconclusive (a claim not judged: neither passed nor failed, and not in the rates)"
+             if inconclusive else ""))
     for name, v in stats["verdicts"].items():
         unit = v.get("unit") or _UNITS.get(name, "")
         print(f"{indent}{name}: {v['passed']}/{v['of']} passed ({100 * v['rate']:.1f} %, 95 % CI "
@@ -515,7 +527,7 @@ def _print_statistics(stats: dict, indent: str = "") -> None:
 
 
 #: The unit of each verdict's margin, for a campaign's statistics that do not carry it.
-_UNITS = {"no_collision": "m", "connectivity": "m", "region_tracking": "m", "bounded": "x",
+_UNITS = {"no_collision": "m", "connectivity": "m", "region_tracking": "m", "bounded": "Np",
           "information_structure": "checks"}
 
 
@@ -523,7 +535,18 @@ def _all_passed(stats: dict) -> bool:
     """Every sample accounted for, at least one run judged, and every judged run passed (refused samples aside)."""
     overall = stats.get("overall")
     finished = stats["done"] + stats["failed"] + stats["refused"] == stats["runs"]
-    return bool(finished and overall and overall["passed"] == overall["of"])
+    return bool(finished and overall and overall["of"] and overall["passed"] == overall["of"])
+
+
+def _campaign_exit(stats_list: list[dict]) -> int:
+    """0 when every judged run of every statistics passed and none was inconclusive; 3 when nothing failed but some
+    run was inconclusive; 1 otherwise (a failure, a lost run, an interruption, or nothing judged)."""
+    if all(_all_passed(s) for s in stats_list):
+        return EXIT_INCONCLUSIVE if any(s.get("inconclusive") for s in stats_list) else EXIT_OK
+    nothing_failed = all(s["done"] + s["failed"] + s["refused"] == s["runs"] and s.get("inconclusive")
+                         and (s.get("overall") or {}).get("passed") == (s.get("overall") or {}).get("of")
+                         for s in stats_list)
+    return EXIT_INCONCLUSIVE if nothing_failed else EXIT_FAILED
 
 
 def _wrote(out: Path, names) -> str:
@@ -566,7 +589,7 @@ def _cmd_campaign(args) -> int:
     _print_statistics(stats)
     print(f"wrote {_wrote(args.out, ('results.parquet', 'campaign.json', 'fig_margins.png'))}")
     _campaign_junit(args.junit, args.out, spec.name)
-    return EXIT_OK if _all_passed(stats) else EXIT_FAILED
+    return _campaign_exit([stats])
 
 
 def _cmd_compare(args) -> int:
@@ -594,7 +617,7 @@ def _cmd_compare(args) -> int:
               f"both failed {p['both_failed']}")
     print(f"wrote {_wrote(args.out, ('results.parquet', 'comparison.json', 'fig_margins.png'))}")
     _campaign_junit(args.junit, args.out, spec.name)
-    return EXIT_OK if all(_all_passed(result["statistics"][c]) for c in controllers) else EXIT_FAILED
+    return _campaign_exit([result["statistics"][c] for c in controllers])
 
 
 def _cmd_falsify(args) -> int:

@@ -85,8 +85,9 @@ def test_a_run_writes_all_its_files_and_exits_by_its_verdicts(tmp_path):
                                                "scenario.toml"}
     summary = json.loads((out / "summary.json").read_text())
     assert summary["scenario"] == "turning" and summary["passed"] is True
-    assert set(summary["verdicts"]) == {"no_collision"}  # no target, no links: those are left out; and 2 s of 30
-    assert set(summary["not_judged"]) == {"bounded"}  # are too short to judge growth
+    assert set(summary["verdicts"]) == {"no_collision"}  # no target, no links: those are left out; an open loop
+    assert summary["not_judged"] == {} and set(summary["not_claimed"]) == {"bounded"}  # claims no bound (Theorem 1)
+    assert summary["status"] == "passed"
     for v in summary["verdicts"].values():
         assert set(v) >= {"passed", "margin", "detail"}
     assert "no_collision" in result.stdout and "PASS" in result.stdout
@@ -105,7 +106,7 @@ def test_a_run_writes_all_its_files_and_exits_by_its_verdicts(tmp_path):
 
 def test_plot_writes_the_figures_of_a_run(tmp_path):
     out = tmp_path / "p"
-    assert _cli("run", "paper_2014", "--out", str(out), "--duration", "3", "--no-recording").returncode == 0
+    assert _cli("run", "paper_2014", "--out", str(out), "--duration", "3", "--no-recording").returncode == 3  # short
     result = _cli("plot", str(out))
     assert result.returncode == 0, result.stderr
     for name in ("fig_trajectories.png", "fig_potentials.png"):
@@ -118,7 +119,7 @@ def test_plot_writes_the_figures_of_a_run(tmp_path):
 
 def test_vessels_sizes_a_lattice_and_is_refused_elsewhere(tmp_path):
     ok = _cli("run", "lattice", "--vessels", "9", "--duration", "0.5", "--out", str(tmp_path / "l"), "--no-recording")
-    assert ok.returncode == 0, ok.stderr
+    assert ok.returncode == 3, ok.stderr  # 0.5 s: region_tracking not judged, inconclusive
     with np.load(tmp_path / "l" / "trajectory.npz") as npz:
         assert npz["eta"].shape[1] == 9
     assert "count = 9" in (tmp_path / "l" / "scenario.toml").read_text()

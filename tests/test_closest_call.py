@@ -25,7 +25,7 @@ EXACT = 1e-12
 
 def _at_rest(q0, duration=16.0, **verdicts):
     """Two vessels at rest 2 m apart (no tau, no disturbance: they do not move, to the bit), linked (R = 3 m), a
-    stationary region of r0 = 5 m at q0; judged from 5 s, growth over windows of 10 s."""
+    stationary region of r0 = 5 m at q0; judged from 5 s, growth over a settled window of at least 10 s."""
     return parse({
         "name": "rest", "duration": duration,
         "physics": {"timestep": 0.01, "control_period": 0.01, "record_period": 0.01},
@@ -36,18 +36,27 @@ def _at_rest(q0, duration=16.0, **verdicts):
     })
 
 
+def _still(scenario):
+    """The scenario's own zero-tau open loop, handed over as an object: its declaration (open loop) unknown to the
+    run, every claim is judged, as these tests of the judge want."""
+    from harness.loop.controller import make_controller
+
+    return runner.execute(scenario, make_controller(scenario).controller)
+
+
 def test_two_vessels_at_rest_give_the_hand_derived_relative_margins_worst_points_and_closest_call():
     """By hand: L = 1.255 m (the default), d = 2 m: no_collision (2 - 1.255) / 1.255 = 59.36 %; connectivity
     (3 - 2) / 3 = 33.33 %; region_tracking with q0 = (-2.9, 0): vessel 2 at 4.9 m, (5.1 - 4.9) / 5.1 = 3.92 %;
-    bounded: every envelope 0, g = 1, (2 - 1) / 2 = 50 %. Nothing moves, so every worst point is the first step
-    judged (the first of equals): t = 0 for the pair, t = 5 s (settle_time) for the region, t = 10.5 s (the
-    second half's first step) for bounded, on vessel 1's u (the first signal of equals)."""
-    result = runner.execute(_at_rest([-2.9, 0.0]))
+    bounded: every envelope 0, so every log-envelope is its floor's, every slope 0 and every growth 1x, and the
+    margin is ln 1.25 - 0 = its scale, 100 %. Nothing moves, so every worst point is the first step judged (the
+    first of equals): t = 0 for the pair, t = 5 s (settle_time) for the region, t = 14.9 s (the first step of the
+    last of the 10 windows of [5, 16] s) for bounded, on vessel 1's u (the first signal of equals)."""
+    result = _still(_at_rest([-2.9, 0.0]))
     tr = result.trajectory
     assert np.abs(tr.eta - tr.eta[0]).max() == 0.0 and np.abs(tr.nu).max() == 0.0  # at rest, as assumed
     v = result.verdicts
     expected = {"no_collision": (0.745 / 1.255, 0.0, [1, 2]), "connectivity": (1.0 / 3.0, 0.0, [1, 2]),
-                "region_tracking": (0.2 / 5.1, 5.0, [2]), "bounded": (0.5, 10.5, [1])}
+                "region_tracking": (0.2 / 5.1, 5.0, [2]), "bounded": (1.0, 14.9, [1])}
     assert set(v) == set(expected)
     summary = json.loads(json.dumps(result.summary()))
     for name, (rel, t, vessels) in expected.items():
@@ -66,8 +75,8 @@ def test_two_vessels_at_rest_give_the_hand_derived_relative_margins_worst_points
     assert lines[0].split() == ["verdict", "result", "margin", "relative", "worst", "point", "detail"]
     rows = {line.split()[0]: line for line in lines[1:-1] if not line.startswith(" ")}
     assert "+59.4 %" in rows["no_collision"] and "vessels 1-2 at t = 0.00 s" in rows["no_collision"]
-    assert "+33.3 %" in rows["connectivity"] and "+50.0 %" in rows["bounded"]
-    assert "vessel 1 u at t = 10.50 s" in rows["bounded"]
+    assert "+33.3 %" in rows["connectivity"] and "+100.0 %" in rows["bounded"] and "+0.223 Np" in rows["bounded"]
+    assert "vessel 1 u at t = 14.90 s" in rows["bounded"]
     assert len(lines) == len(result.verdicts) + 2  # a line per verdict, under the header, then the closest call
 
 
@@ -75,7 +84,7 @@ def test_vessels_tied_in_distance_give_the_first_vessel_and_a_failure_is_still_t
     """q0 = (1, 6) is as far from both vessels (sqrt(1 + 36) = 6.083 m, bit for bit: dx = -1 and +1), beyond
     r0 + 0.1: region_tracking fails by 0.983 m, -19.3 %, the closest call although it failed; the tie goes to
     vessel 1 (the first of equals), at the first settled step."""
-    result = runner.execute(_at_rest([1.0, 6.0]))
+    result = _still(_at_rest([1.0, 6.0]))
     v = result.verdicts["region_tracking"]
     d = math.sqrt(1.0 + 36.0)
     assert not v.passed and v.margin == pytest.approx(5.1 - d, abs=EXACT)
@@ -157,14 +166,19 @@ def test_the_worst_points_are_numpys_over_every_control_step(paper_every_step):
     cv = v["connectivity"]
     assert cv.detail["links"] == len(links)
     assert cv.worst["time"] == tr.t[s] and sorted(cv.worst["vessels"]) == [links[p][0] + 1, links[p][1] + 1]
-    # bounded: the largest |signal| of the second half, for the vessel and signal of the growth, and when
+    # bounded: its margin, recomputed from every control step with scipy; the largest |signal| of the last window
+    # (of the test that set the margin), for the vessel and signal of the largest lower bound of growth, and when
+    from tests.test_bounded import judged_margin
+
     bd = v["bounded"]
-    split = settle + (result.scenario.duration - settle) / 2
-    second = tr.t >= split - 1e-9
+    assert bd.margin == pytest.approx(judged_margin(tr.t, tr.nu, tr.tau, settle, result.scenario.duration)[0],
+                                      abs=1e-12)
+    windows = bd.detail["growth"]["windows"]
+    last = tr.t >= settle + (result.scenario.duration - settle) * (windows - 1) / windows - 1e-9
     i, c = bd.worst["vessels"][0] - 1, "uvrXYN".index(bd.worst["signal"])
     signal = np.concatenate([tr.nu, tr.tau], axis=2)[:, i, c]
-    assert bd.worst["time"] == tr.t[second][int(np.argmax(np.abs(signal[second])))]
-    assert bd.detail["growth"]["second_half_envelope"] == np.abs(signal[second]).max()
+    assert bd.worst["time"] == tr.t[last][int(np.argmax(np.abs(signal[last])))]
+    assert bd.detail["growth"]["envelopes"][-1] == np.abs(signal[last]).max()
     # the closest call: the smallest margin / scale, named in the table's last line
     rel = {name: x.margin / x.scale for name, x in v.items()}
     name = min(rel, key=rel.get)
@@ -201,14 +215,14 @@ def test_a_run_stopped_early_says_when_it_stopped_in_not_judged():
                                              "settle_time = 30 s")
     assert why["bounded"].startswith("the run stopped at t = 0.51 s (it was to end at 2 s), before settle_time = 30 s")
     assert not any("t = 2 s," in reason for reason in why.values())
-    # a window long enough, stopped in its first half: 'before the second half', at the time it stopped
-    stopped = runner.execute(_at_rest([-2.9, 0.0], duration=16.0), RaisesAfter(7.0))
+    # a window long enough, stopped before its end: 'before the end of the settled window', at the time it stopped
+    stopped = runner.execute(_at_rest([-2.9, 0.0], duration=16.0, region_window=2.0), RaisesAfter(7.0))
     assert stopped.not_judged["bounded"].startswith(
-        "the run stopped at t = 7.01 s (it was to end at 16 s), before the second half of the settled window "
-        "[5, 16] s (from 10.5 s)")
+        "the run stopped at t = 7.01 s (it was to end at 16 s), before the end of the settled window [5, 16] s: "
+        "growth is judged on its 10 windows complete (the last from 14.9 s)")
     assert "region_tracking" in stopped.verdicts  # judged from 5 s to 7.01 s
     # a run that ends as planned names its planned end
-    planned = runner.execute(_at_rest([-2.9, 0.0], duration=2.0, settle_time=30.0))
+    planned = _still(_at_rest([-2.9, 0.0], duration=2.0, settle_time=30.0))
     assert planned.not_judged["bounded"].startswith("the run ends at t = 2 s, before settle_time = 30 s")
     assert planned.not_judged["region_tracking"].startswith("the run ends at t = 2 s, before settle_time = 30 s")
 

@@ -130,7 +130,7 @@ def test_the_cli_flag_adds_the_verdict_to_the_table_and_the_summary(tmp_path):
     result = subprocess.run([sys.executable, "-m", "harness.cli", "run", "paper_2014", "--duration", "1", "--out",
                              str(out), "--no-recording", "--check-information-structure", "--check-steps", "5"],
                             capture_output=True, text=True, timeout=300, env=dict(os.environ, MUJOCO_GL="egl"))
-    assert result.returncode == 0, result.stderr
+    assert result.returncode == 3, result.stderr  # 1 s: region_tracking and bounded not judged
     assert "information_structure  PASS" in result.stdout
     verdict = json.loads((out / "summary.json").read_text())["verdicts"]["information_structure"]
     assert verdict["passed"] and verdict["detail"]["checks"] == 5 * 8 and verdict["unit"] == "checks"

@@ -57,7 +57,7 @@ def _cli_run(path, out):
     env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
     run = subprocess.run([sys.executable, "-m", "harness.cli", "run", str(path), "--out", str(out), "--no-recording"],
                          capture_output=True, text=True, env=env, timeout=600)
-    assert run.returncode in (0, 1), run.stderr
+    assert run.returncode in (0, 1, 3), run.stderr
     return out
 
 

@@ -71,8 +71,8 @@ def minimal_controller_section() -> tuple[str, list[str], dict[str, dict[str, tu
         cells = [cell.strip() for cell in line.strip("|").split("|")]
         claim = cells[0].strip("`")
         for header, cell in zip(headers, cells[1:]):
-            result = re.match(r"(PASS|FAIL), ([+-]\d+\.\d+) (m|x)\b", cell)
-            assert result, f"{claim}: {cell!r} does not start 'PASS, +0.123 m' or 'FAIL, -0.123 x'"
+            result = re.match(r"(PASS|FAIL), ([+-]\d+\.\d+) (m|x|Np)\b", cell)
+            assert result, f"{claim}: {cell!r} does not start 'PASS, +0.123 m' or 'FAIL, -0.123 Np'"
             claims[header][claim] = (result[1] == "PASS", float(result[2]))
     return code, command, claims
 

@@ -212,17 +212,18 @@ def test_junit_has_a_case_per_run_and_verdict_with_the_tables_margins(small):
         assert row["run_id"] in case.get("classname")
         assert (case.find("failure") is None) == row["no_collision.passed"]
         assert f"margin {row['no_collision.margin']:+.6g} m" in case.find("system-out").text
-    skipped = [c for c in cases if c.find("skipped") is not None]
-    assert len(skipped) == len(table) and all(c.get("name") == "bounded" for c in skipped)  # 3 s: not judged
-    assert int(root.get("tests")) == len(cases) == 2 * len(table) and int(root.get("failures")) == 0
+    assert not [c for c in cases if c.find("skipped") is not None]  # an open loop claims no bound: no case
+    assert int(root.get("tests")) == len(cases) == len(table) and int(root.get("failures")) == 0
 
 
 def test_compare_runs_the_same_samples_per_controller_and_counts_pairs(tmp_path):
     import xml.etree.ElementTree as ET
 
     path = tmp_path / "c.toml"
+    (tmp_path / "short.toml").write_text('extends = "paper_2014"\n[verdicts]\n'
+                                         'claims = ["no_collision", "connectivity"]  # 3 s: what they show\n')
     path.write_text("""name = "pair"
-scenario = "paper_2014"
+scenario = "short.toml"
 sampler = "monte_carlo"
 runs = 3
 seed = 4
@@ -318,7 +319,7 @@ def test_a_run_that_kills_its_worker_three_times_is_the_fault_worker_lost(tmp_pa
     text = bundled_scenarios()["turning"].read_text()
     text = text.replace('kind = "open_loop"', 'kind = "python"\nfactory = "killer:make"\npath = ["."]')
     text = "\n".join(line for line in text.splitlines() if not line.startswith("segments"))
-    (tmp_path / "s.toml").write_text(text)
+    (tmp_path / "s.toml").write_text(text + '\n[verdicts]\nclaims = ["no_collision"]  # a factory of its own: 1 s\n')
     (tmp_path / "c.toml").write_text("""name = "killer"
 scenario = "s.toml"
 sampler = "grid"

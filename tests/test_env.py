@@ -5,7 +5,6 @@ from __future__ import annotations
 import dataclasses
 
 import json
-import math
 import os
 import subprocess
 import sys
@@ -32,7 +31,7 @@ def cli_run(tmp_path_factory):
     result = subprocess.run([sys.executable, "-m", "harness.cli", "run", "paper_2014", "--duration", DURATION,
                              "--out", str(out), "--no-recording"], capture_output=True, text=True, timeout=300,
                             env=dict(os.environ, MUJOCO_GL="egl"))
-    assert result.returncode == 0, result.stderr  # 2 s: region_tracking and bounded are not judged yet
+    assert result.returncode == 3, result.stderr  # 2 s: region_tracking and bounded not judged yet: inconclusive
     with np.load(out / "trajectory.npz") as npz:
         return {k: npz[k] for k in npz.files}, json.loads((out / "summary.json").read_text())
 
@@ -86,9 +85,10 @@ def test_the_dm_env_adapter_reproduces_the_cli_bit_for_bit(cli_run):
         rewards.append(ts.reward)
     assert ts.step_type == dm_env.StepType.LAST and ts.discount == 1.0  # the duration ran out: a truncation
     _assert_same(arrays, env.env.trajectory())
-    # the reward is the smallest margin the verdicts would have if the run ended there: at the end, the summary's
-    margins = [v["margin"] for v in summary["verdicts"].values()]
-    assert rewards[-1] == min(margins)
+    # the reward is the smallest relative margin (margin / scale, clipped to [-1, 1]) the verdicts would have if the
+    # run ended there: at the end, the summary's
+    relative = [v["relative_margin"] for v in summary["verdicts"].values()]
+    assert rewards[-1] == max(-1.0, min(1.0, min(relative)))
     assert all(b <= a for a, b in zip(rewards, rewards[1:]))  # these margins are running extrema: they never rise
     after = env.step(np.zeros((n, 3)))  # after the last step, dm_env starts a new episode
     assert after.first()
@@ -126,7 +126,7 @@ def test_a_fault_ends_the_dm_env_episode_as_a_termination():
     env.reset()
     ts = env.step(np.full((scenario.fleet.n, 3), np.nan))
     assert ts.last() and ts.discount == 0.0 and env.env.fault.kind == "non_finite_tau"
-    assert ts.reward == -math.inf  # bounded fails
+    assert ts.reward == -1.0  # bounded fails with a margin of -inf: the reward is clipped, never -inf
     env.close()
 
 
@@ -238,7 +238,7 @@ def test_the_dm_env_verdicts_and_reward_are_the_runs():
 
     document = tomllib.loads(bundled_scenarios()["paper_2014"].read_text())
     document["duration"] = 1.0
-    document.setdefault("verdicts", {}).update(settle_time=0.2, growth_window=0.5)  # every verdict applies within 1 s
+    document.setdefault("verdicts", {}).update(settle_time=0.2, growth_window=0.5, region_window=0.5)  # all in 1 s
     scenario = parse(document)
     run = runner.execute(scenario)
     assert set(run.verdicts) == {"no_collision", "connectivity", "region_tracking", "bounded"}
@@ -249,17 +249,18 @@ def test_the_dm_env_verdicts_and_reward_are_the_runs():
     while not ts.last():
         ts = env.step(ctrl.act(observations_from(ts.observation)))
     np.testing.assert_array_equal(env.env.trajectory().eta, run.trajectory.eta)
-    assert ts.reward == min(v.margin for v in run.verdicts.values())
+    assert ts.reward == max(-1.0, min(1.0, min(v.relative_margin for v in run.verdicts.values())))
     assert {k: (v.passed, v.margin, v.detail) for k, v in env.verdicts().items()} == \
         {k: (v.passed, v.margin, v.detail) for k, v in run.verdicts.items()}
     env.close()
 
 
-def test_the_dm_env_reward_is_none_while_no_verdict_applies():
+def test_the_dm_env_reward_is_zero_while_no_verdict_applies():
     document = {"duration": 0.5, "physics": {"timestep": 0.01},
                 "fleet": {"initial_eta": [[0.0, 0.0, 0.0]]},
                 "controller": {"kind": "open_loop", "params": {"segments": [{"start": 0.0, "tau": [1.0, 0.0, 0.0]}]}}}
     env = DmEnv(parse(document))  # one vessel, no target, 0.5 s of a 30 s settle time: nothing to judge yet
     env.reset()
-    assert env.step(np.array([[1.0, 0.0, 0.0]])).reward is None
+    reward = env.step(np.array([[1.0, 0.0, 0.0]])).reward  # nothing held or failed; a float, as reward_spec says
+    assert reward == 0.0 and isinstance(reward, float)
     env.close()

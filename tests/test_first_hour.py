@@ -182,7 +182,7 @@ def test_the_users_frames_are_exactly_the_frames_outside_the_harness(tmp_path):
 def test_param_sets_a_gain_and_the_run_records_every_effective_parameter(tmp_path):
     out = tmp_path / "k1"
     assert main(["run", "paper_2014", "--param", "k1=2", "--param", "robust_bound=[1.0, 1.0, 0.25]", "--duration",
-                 "1", "--out", str(out), "--no-recording"]) in (0, 1)
+                 "1", "--out", str(out), "--no-recording"]) in (0, 1, 3)
     declared = {p.name: p.default for p in registry.declared(registry.find("region_tracking").factory).parameters}
     expected = {**declared, "k1": 2.0, "robust_bound": (1.0, 1.0, 0.25)}
     recorded = json.loads((out / "summary.json").read_text())["controller"]["params"]
@@ -195,7 +195,7 @@ def test_param_sets_a_gain_and_the_run_records_every_effective_parameter(tmp_pat
     assert "# not set (their default, none): target_gain" in (out / "scenario.toml").read_text()
     # the copy replays the run bit for bit, without --param
     again = tmp_path / "again"
-    assert main(["run", str(out / "scenario.toml"), "--out", str(again), "--no-recording"]) in (0, 1)
+    assert main(["run", str(out / "scenario.toml"), "--out", str(again), "--no-recording"]) in (0, 1, 3)
     a, b = load_run(out), load_run(again)
     for k in ("t", "eta", "nu", "tau"):
         np.testing.assert_array_equal(getattr(a.trajectory, k), getattr(b.trajectory, k))
@@ -247,14 +247,14 @@ def test_a_three_line_scenario_extends_the_paper_and_its_copy_replays_it_bit_for
     assert scenario.duration == paper.duration and scenario.fleet.n == 8
     np.testing.assert_array_equal(scenario.fleet.initial_eta, paper.fleet.initial_eta)
     out, again = tmp_path / "a", tmp_path / "b"
-    assert main(["run", str(mine), "--duration", "2", "--out", str(out), "--no-recording"]) in (0, 1)
+    assert main(["run", str(mine), "--duration", "2", "--out", str(out), "--no-recording"]) in (0, 1, 3)
     copy = tomllib.loads((out / "scenario.toml").read_text())
     assert "extends" not in copy and copy["name"] == "faster_gain" and copy["fleet"]["initial_eta"][1] == [-3.5, 2, 0]
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
     copied = elsewhere / "scenario.toml"
     copied.write_text((out / "scenario.toml").read_text())  # it needs nothing else
-    assert main(["run", str(copied), "--out", str(again), "--no-recording"]) in (0, 1)
+    assert main(["run", str(copied), "--out", str(again), "--no-recording"]) in (0, 1, 3)
     a, b = load_run(out), load_run(again)
     for k in ("t", "eta", "nu", "tau"):
         np.testing.assert_array_equal(getattr(a.trajectory, k), getattr(b.trajectory, k))
@@ -504,7 +504,7 @@ def test_options_and_the_python_kind_are_said_in_one_line(capsys, tmp_path):
 
 def test_a_repeated_param_warns_and_the_last_wins(capsys, tmp_path):
     assert main(["run", "paper_2014", "--param", "k1=3", "--param", "k1=0.7", "--duration", "0.1", "--out",
-                 str(tmp_path / "r"), "--no-recording"]) in (0, 1)
+                 str(tmp_path / "r"), "--no-recording"]) in (0, 1, 3)
     assert "warning: --param k1 given more than once: the last, k1=0.7, is used" in capsys.readouterr().err
     assert json.loads((tmp_path / "r" / "summary.json").read_text())["controller"]["params"]["k1"] == 0.7
 

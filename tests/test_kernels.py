@@ -48,9 +48,10 @@ def test_the_judges_measures_equal_numpy():
     eta, nu, tau = rng.normal(size=(n, 3)) * 4, rng.normal(size=(n, 3)), rng.normal(size=(n, 3)) * 50
     q0 = np.array([0.5, -0.2])
     g = np.array([[0, 1], [0, 4], [2, 7], [5, 8]])
-    first, far, env = np.full(n, np.nan), np.full(n, -np.inf), np.zeros((2, n, 6))
-    when, env_when = np.full(n, np.nan), np.full((2, n, 6), np.nan)
-    finite, dmin, i, j, link, k, largest = measure_step(eta, nu, tau, q0, True, g, True, 2.0, True, 1, first, 7.5,
+    w = 7  # the window of bounded this step falls in, of 30 (the 3 K fine windows)
+    first, far, env = np.full(n, np.nan), np.full(n, -np.inf), np.zeros((30, n, 6))
+    when, env_when = np.full(n, np.nan), np.full((30, n, 6), np.nan)
+    finite, dmin, i, j, link, k, largest = measure_step(eta, nu, tau, q0, True, g, True, 2.0, True, w, first, 7.5,
                                                          far, env, when, env_when)
     d = squareform(pdist(eta[:, :2]))
     np.fill_diagonal(d, np.inf)
@@ -62,22 +63,26 @@ def test_the_judges_measures_equal_numpy():
     np.testing.assert_array_equal(np.isnan(first), dist > 2.0)
     assert np.all(first[dist <= 2.0] == 7.5)
     assert largest == max(np.abs(eta[:, :2]).max(), np.abs(nu).max(), np.abs(tau).max())
-    np.testing.assert_array_equal(env[1], np.abs(np.c_[nu, tau]))
-    assert not env[0].any()  # the other half of the window untouched
-    assert np.all(when == 7.5) and np.all(env_when[1] == 7.5) and np.isnan(env_when[0]).all()
+    np.testing.assert_array_equal(env[w], np.abs(np.c_[nu, tau]))
+    assert not np.delete(env, w, axis=0).any()  # the other windows untouched
+    assert np.all(when == 7.5) and np.all(env_when[w] == 7.5) and np.isnan(np.delete(env_when, w, axis=0)).all()
     # a later step: the times move only where a maximum rose (a tie keeps the first time)
     eta2, nu2, tau2 = eta.copy(), nu.copy(), tau.copy()
     eta2[3, :2] = q0 + 1.5 * (eta[3, :2] - q0)  # vessel 4 farther from q0, the others where they were
     nu2[2, 0] = 2 * nu[2, 0] + np.sign(nu[2, 0])  # vessel 3's |u| larger
-    measure_step(eta2, nu2, tau2, q0, True, g, True, 2.0, True, 1, first, 7.6, far, env, when, env_when)
+    measure_step(eta2, nu2, tau2, q0, True, g, True, 2.0, True, w, first, 7.6, far, env, when, env_when)
     expected = np.full(n, 7.5)
     expected[3] = 7.6
     np.testing.assert_array_equal(when, expected)
     expected = np.full((n, 6), 7.5)
     expected[2, 0] = 7.6
-    np.testing.assert_array_equal(env_when[1], expected)
+    np.testing.assert_array_equal(env_when[w], expected)
+    # the next window: its own envelopes, from its first step; the earlier window's stay
+    measure_step(eta, 0.5 * nu, tau, q0, True, g, True, 2.0, True, w + 1, first, 7.7, far, env, when, env_when)
+    np.testing.assert_array_equal(env[w + 1], np.abs(np.c_[0.5 * nu, tau]))
+    assert np.all(env_when[w + 1] == 7.7) and env[w, 2, 0] == abs(nu2[2, 0])
     tau[4, 1] = np.nan
-    assert not measure_step(eta, nu, tau, q0, True, g, True, 2.0, True, 1, first, 8.0, far, env, when, env_when)[0]
+    assert not measure_step(eta, nu, tau, q0, True, g, True, 2.0, True, w, first, 8.0, far, env, when, env_when)[0]
 
 
 def test_the_fleet_state_and_the_checks_of_a_step():

@@ -26,7 +26,7 @@ def recorded(tmp_path_factory):
     doc = tomllib.loads(bundled_scenarios()["paper_2014"].read_text())
     doc["duration"] = 12.0
     doc["physics"]["timestep"] = 0.01
-    doc.setdefault("verdicts", {}).update(settle_time=4.0, growth_window=4.0)  # every verdict applies within the 12 s
+    doc.setdefault("verdicts", {}).update(settle_time=4.0, growth_window=4.0, region_window=4.0)  # all judged in 12 s
     scenario = parse(doc)
     path = tmp_path_factory.mktemp("rec") / "recording.rrd"
     result = runner.execute(scenario, recorder=Recorder(path))
@@ -94,7 +94,8 @@ def test_the_recorded_margins_are_the_judges_and_end_at_the_summarys(recorded):
         assert np.array(margins)[-1, 0] == verdict["margin"], name  # exactly: one implementation of each margin
         assert t[-1] == pytest.approx(result.trajectory.t[-1], abs=1e-9)
     t, region = _columns(path, "/verdicts/region_tracking")
-    assert t[0] == pytest.approx(scenario.verdicts["settle_time"], abs=1e-9)  # none before it applies
+    # none before it applies: a settled window of region_window from settle_time
+    assert t[0] == pytest.approx(scenario.verdicts["settle_time"] + scenario.verdicts["region_window"], abs=1e-9)
 
 
 def _component(path: Path, entity: str, component: str, static: bool = False) -> tuple[np.ndarray, list]:

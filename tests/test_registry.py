@@ -294,7 +294,7 @@ def test_a_python_factory_is_found_beside_the_scenario_file(tmp_path):
     doc = _doc({"kind": "python", "factory": "beside_the_scenario:make", "params": {"gain": 2.0}})
     (folder / "s.toml").write_text(_toml(doc))
     run = _cli("run", str(folder / "s.toml"), "--out", str(tmp_path / "out"), "--no-recording", cwd=tmp_path)
-    assert run.returncode == 0, run.stderr
+    assert run.returncode == 3, run.stderr  # 0.5 s of a closed loop: ran, and inconclusive
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert summary["controller"]["factory"] == "beside_the_scenario:make"
     assert summary["controller"]["params"] == {"gain": 2.0, "label": "x"}
@@ -339,14 +339,14 @@ def test_a_factory_found_beside_the_scenario_is_written_into_the_run_folders_cop
     (folder / "found_here.py").write_text(FACTORY_MODULE)
     (folder / "s.toml").write_text(_toml(_doc({"kind": "python", "factory": "found_here:make", "params": {"gain": 2.0}})))
     first = _cli("run", str(folder / "s.toml"), "--out", str(tmp_path / "a"), "--no-recording", cwd=tmp_path)
-    assert first.returncode == 0, first.stderr
+    assert first.returncode == 3, first.stderr  # 0.5 s: inconclusive
     copy = tomllib.loads((tmp_path / "a" / "scenario.toml").read_text())
     assert copy["controller"]["path"] == [str(folder.resolve())]
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
     again = _cli("run", str(tmp_path / "a" / "scenario.toml"), "--out", str(tmp_path / "b"), "--no-recording",
                  cwd=elsewhere)
-    assert again.returncode == 0, again.stderr
+    assert again.returncode == 3, again.stderr
     with np.load(tmp_path / "a" / "trajectory.npz") as a, np.load(tmp_path / "b" / "trajectory.npz") as b:
         np.testing.assert_array_equal(a["eta"], b["eta"])
 
@@ -412,7 +412,7 @@ def test_an_installed_plugin_runs_by_its_entry_point_name_and_by_module_callable
 
     by_name = _cli("run", str(EXAMPLE / "pd_formation.toml"), "--duration", "5", "--out", str(tmp_path / "name"),
                    "--no-recording", pythonpath=plugin_path)
-    assert by_name.returncode in (0, 1), by_name.stderr
+    assert by_name.returncode in (0, 1, 3), by_name.stderr  # 5 s of 60: inconclusive, unless a claim failed
     assert "controller pd_formation (cybership-pd-formation 0.1.0)" in by_name.stdout
     summary = json.loads((tmp_path / "name" / "summary.json").read_text())
     assert summary["controller"] == {"kind": "pd_formation", "factory": "pd_formation:make",
@@ -449,7 +449,7 @@ def test_an_installed_plugin_runs_by_its_entry_point_name_and_by_module_callable
     (tmp_path / "python.toml").write_text(_toml(document))
     stiffer = _cli("run", str(tmp_path / "python.toml"), "--duration", "5", "--out", str(tmp_path / "kp"),
                    "--no-recording", pythonpath=plugin_path)
-    assert stiffer.returncode in (0, 1), stiffer.stderr
+    assert stiffer.returncode in (0, 1, 3), stiffer.stderr
     with np.load(tmp_path / "kp" / "trajectory.npz") as npz:
         assert not np.array_equal(npz["tau"], reference["tau"])
 

@@ -21,7 +21,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def paper_run(tmp_path_factory):
     """2 s of the paper scenario with its recording: the region-tracking law offers its diagnostics."""
     out = tmp_path_factory.mktemp("run") / "paper"
-    assert main(["run", "paper_2014", "--duration", "2", "--out", str(out)]) == 0
+    assert main(["run", "paper_2014", "--duration", "2", "--out", str(out)]) == 3  # 2 s: inconclusive
     return out
 
 
@@ -119,5 +119,5 @@ def test_a_folder_that_is_not_a_run_or_a_campaign_is_refused_in_one_line(tmp_pat
         with pytest.raises(ResultsError) as info:
             load_run(broken)
         assert str(info.value).startswith(f"{broken}: {message}") and "\n" not in str(info.value), info.value
-    assert repr(load_run(paper_run)) == (f"Run({str(paper_run)!r}, passed=True, verdicts: no_collision PASS, "
+    assert repr(load_run(paper_run)) == (f"Run({str(paper_run)!r}, status=inconclusive, verdicts: no_collision PASS, "
                                          "connectivity PASS)")

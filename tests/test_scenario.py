@@ -316,7 +316,7 @@ def test_the_cli_prints_the_warning_and_the_summary_keeps_it(tmp_path):
                     "[target]\nradius = 1.5\npath = \"stationary\"\n[controller]\nkind = \"backstepping\"\n")
     run = subprocess.run([sys.executable, "-m", "harness.cli", "run", str(path), "--out", str(tmp_path / "out"),
                           "--no-recording"], capture_output=True, text=True)
-    assert run.returncode in (0, 1), run.stderr
+    assert run.returncode in (0, 1, 3), run.stderr
     warnings = [line for line in run.stderr.splitlines() if line.startswith("warning:")]
     assert len(warnings) == 1 and "danger radius" in warnings[0] and "Traceback" not in run.stderr
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())

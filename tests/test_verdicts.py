@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from harness.loop import runner
+from harness.loop.controller import make_controller
 from harness.scenarios.scenario import parse
 from harness.judge.verdicts import Monitor
 
@@ -21,7 +22,10 @@ def _open_loop(eta, tau, duration, **extra):
         "controller": {"kind": "open_loop", "params": {"segments": [{"start": 0.0, "tau": tau}]}},
         **extra,
     }
-    return runner.execute(parse(doc))
+    scenario = parse(doc)
+    # the open-loop law handed over as an object: its declaration (open loop) unknown to the run, every claim is
+    # judged, as these tests of the judge want
+    return runner.execute(scenario, make_controller(scenario).controller)
 
 
 def _pair_distance(traj, i=0, j=1):
@@ -105,48 +109,50 @@ def _single(duration=60.0, **verdicts):
     })
 
 
-def _growth_of(traj, settle=30.0, duration=60.0):
-    """The growth of ``bounded``, computed from the recorded samples on its own: envelopes of |u|, |v|, |r|, |X|,
-    |Y|, |N| over [settle, split) and [split, T], floors added, the largest ratio."""
-    split = settle + (duration - settle) / 2
-    signals = np.concatenate([traj.nu, traj.tau], axis=2)  # (T, N, 6)
-    first = np.abs(signals[(traj.t >= settle) & (traj.t < split)]).max(axis=0)
-    second = np.abs(signals[traj.t >= split]).max(axis=0)
-    floors = np.array([0.01, 0.01, 0.01, 0.1, 0.1, 0.1])
-    return ((second + floors) / (first + floors)).max()
+def _bounded_margin_of(traj, settle=30.0, duration=60.0, **settings):
+    """The margin of ``bounded``, computed from the recorded samples (every control step) on its own: the Theil-Sen
+    trends of the log-envelopes over 10 and 30 windows (tests/test_bounded.py, with scipy)."""
+    from tests.test_bounded import judged_margin
+
+    return judged_margin(traj.t, traj.nu, traj.tau, settle, duration, **settings)[0]
 
 
 def test_bounded_fails_on_signals_that_stay_finite_but_grow():
     """The issue's case: tau = [0.05 e^(t/12) sin t, 0, 0] on one vessel for 60 s, settle_time 30 s. Every value is
-    modest (tau reaches 7.4 N), but its envelope grows e-fold every 12 s, 3.5-fold from one half to the next."""
+    modest (tau reaches 7.4 N), but its envelope grows e-fold every 12 s: at least 8-fold over [30, 60] s, at 99 %."""
     result = runner.execute(_single(), Tau(lambda t: [0.05 * math.exp(t / 12.0) * math.sin(t), 0.0, 0.0]))
     b = result.verdicts["bounded"]
-    g = _growth_of(result.trajectory)
-    assert 3.0 < g < 3.6 and np.abs(result.trajectory.tau).max() < 8.0
-    assert not b.passed and b.margin == pytest.approx(2.0 - g, abs=1e-12)
-    assert b.detail["growth"]["vessel"] == 1 and b.detail["growth"]["signal"] == "X"
+    assert np.abs(result.trajectory.tau).max() < 8.0
+    assert not b.passed and b.margin == pytest.approx(_bounded_margin_of(result.trajectory), abs=1e-12)
+    assert b.margin < -1.5 and b.detail["growth"]["lower_bound"] > 8.0
+    assert b.detail["growth"]["vessel"] == 1 and b.detail["growth"]["signal"] in ("u", "X")
     assert result.fault is None  # nothing diverged: it is the growth that fails
 
 
 def test_bounded_passes_a_steady_oscillation_with_its_margin():
     result = runner.execute(_single(), Tau(lambda t: [2.0 * math.sin(t), 0.0, 0.5 * math.cos(0.7 * t)]))
     b = result.verdicts["bounded"]
-    g = _growth_of(result.trajectory)
-    assert b.passed and g < 1.1 and b.margin == pytest.approx(2.0 - g, abs=1e-12)
-    stricter = runner.execute(_single(growth_factor=0.9), Tau(lambda t: [2.0 * math.sin(t), 0.0, 0.0]))
-    assert not stricter.verdicts["bounded"].passed  # the factor is what it is judged against
+    assert b.passed and b.margin == pytest.approx(_bounded_margin_of(result.trajectory), abs=1e-12)
+    assert b.detail["growth"]["lower_bound"] <= 1.0  # no growth: the bound at or below 1x
+    grow = lambda t: [(1.0 + 0.5 * max(t - 30.0, 0.0) / 30.0) * math.sin(t), 0.0, 0.0]  # noqa: E731  +50 %
+    assert not runner.execute(_single(), Tau(grow)).verdicts["bounded"].passed
+    looser = runner.execute(_single(growth_factor=1.6), Tau(grow))
+    assert looser.verdicts["bounded"].passed  # the factor is what it is judged against
 
 
 def test_bounded_fails_on_a_non_finite_state_or_a_magnitude_beyond_bound():
-    m = Monitor(n=2, L=1.0, g_edges=np.zeros((0, 2)), R=None, r0=None, duration=1.0, settle_time=0.0,
-                region_tolerance=0.1, bound=1e9, growth_window=0.0)
     eta = np.array([[0.0, 0.0, 0.0], [3.0, 0.0, 0.0]])
-    m.update(0.0, eta, np.zeros((2, 3)), np.ones((2, 3)), None)
-    m.update(0.6, eta, np.zeros((2, 3)), np.ones((2, 3)), None)
-    assert m.verdicts()["bounded"].passed
-    m.update(0.7, eta, np.full((2, 3), np.nan), np.ones((2, 3)), None)
-    b = m.verdicts()["bounded"]
-    assert not b.passed and b.margin == -math.inf and b.detail["first_nonfinite_time"] == 0.7
+    for nan_at in (None, 0.7):
+        m = Monitor(n=2, L=1.0, g_edges=np.zeros((0, 2)), R=None, r0=None, duration=1.0, settle_time=0.0,
+                    region_tolerance=0.1, bound=1e9, growth_window=0.0)
+        for k in range(101):  # every control step of 10 ms, into each of the windows of bounded
+            t = round(0.01 * k, 10)
+            m.update(t, eta, np.full((2, 3), np.nan) if t == nan_at else np.zeros((2, 3)), np.ones((2, 3)), None)
+        b = m.verdicts()["bounded"]
+        if nan_at is None:
+            assert b.passed
+        else:
+            assert not b.passed and b.margin == -math.inf and b.detail["first_nonfinite_time"] == 0.7
     huge = Monitor(n=1, L=1.0, g_edges=np.zeros((0, 2)), R=None, r0=None, duration=100.0, settle_time=30.0,
                    region_tolerance=0.1, bound=1e3)
     huge.update(0.0, eta[:1], np.zeros((1, 3)), np.full((1, 3), 2e3), None)  # before the settled window, even
@@ -157,15 +163,15 @@ def test_bounded_fails_on_a_non_finite_state_or_a_magnitude_beyond_bound():
 
 def test_a_settled_window_shorter_than_growth_window_leaves_bounded_out_and_says_why():
     """The growing tau over 40 s: a 10 s window, a third of growth_window, is not judged (over so short a window the
-    paper's own target manoeuvres grow an envelope 14-fold); with growth_window = 10 s it is, over [30, 35) and
-    [35, 40] s."""
+    paper's own target manoeuvres grow an envelope 8-fold); with growth_window = 10 s it is, over 10 windows of 1 s
+    (and 30 of a third)."""
     grow = lambda t: [0.05 * math.exp(t / 12.0) * math.sin(t), 0.0, 0.0]  # noqa: E731
     short = runner.execute(_single(duration=40.0), Tau(grow))
     assert "bounded" not in short.verdicts
     assert short.not_judged["bounded"].startswith("the settled window [30, 40] s is shorter than growth_window = 30 s")
     judged = runner.execute(_single(duration=40.0, growth_window=10.0), Tau(grow))
-    g = _growth_of(judged.trajectory, duration=40.0)
-    assert judged.verdicts["bounded"].margin == pytest.approx(2.0 - g, abs=1e-12)
+    margin = _bounded_margin_of(judged.trajectory, duration=40.0)
+    assert judged.verdicts["bounded"].margin == pytest.approx(margin, abs=1e-12)
 
 
 def test_a_run_shorter_than_settle_time_leaves_region_tracking_and_bounded_out_and_says_why():

@@ -113,12 +113,12 @@ def row_of(run, outcome: dict | None, fault: str | None = None, controller: str 
     row = {"run_id": run.id, "index": run.index, **({} if controller is None else {"controller": controller}),
            **run.values, "seed": run.seed}
     if run.refused is not None:
-        row.update(status="refused", passed=None, fault=None, error=None, wall_s=None, refused=run.refused,
-                   relative_margin=None, worst_verdict=None)
+        row.update(status="refused", passed=None, outcome=None, fault=None, error=None, wall_s=None,
+                   refused=run.refused, relative_margin=None, worst_verdict=None)
         return row
     if outcome is None:
-        row.update(status="failed", passed=False, fault=fault, error=error, wall_s=None, refused=None,
-                   relative_margin=None, worst_verdict=None)
+        row.update(status="failed", passed=False, outcome="failed", fault=fault, error=error, wall_s=None,
+                   refused=None, relative_margin=None, worst_verdict=None)
         return row
     if "task_error" in outcome:  # the run raised before it could report (run_text)
         where = outcome.get("where")
@@ -127,6 +127,7 @@ def row_of(run, outcome: dict | None, fault: str | None = None, controller: str 
     summary = outcome["summary"]
     raised = summary.get("error")
     row.update(status="done", passed=bool(summary["passed"]),
+               outcome=summary.get("status", "passed" if summary["passed"] else "failed"),
                fault=None if summary["fault"] is None else summary["fault"]["kind"],
                error=None if raised is None else f"{raised['type']}: {raised['message']}".splitlines()[0]
                + (f" ({raised['where']})" if raised["where"] else ""), wall_s=outcome["wall_s"], refused=None)
@@ -175,9 +176,11 @@ def statistics(rows: list[dict], campaign_hash: str, total: int) -> dict:
     """The content of ``campaign.json`` from the table's rows."""
     done = [r for r in rows if r["status"] == "done"]
     failed = [r for r in rows if r["status"] == "failed"]
+    inconclusive = [r for r in done if r.get("outcome") == "inconclusive"]
     out = {"campaign_hash": campaign_hash, "runs": total, "done": len(done), "refused":
-           sum(r["status"] == "refused" for r in rows), "failed": len(failed), "verdicts": {}}
-    judged = done + failed
+           sum(r["status"] == "refused" for r in rows), "failed": len(failed), "inconclusive": len(inconclusive),
+           "verdicts": {}}
+    judged = [r for r in done if r.get("outcome") != "inconclusive"] + failed  # a claim unjudged is no pass
     if judged:
         out["overall"] = _rate(sum(bool(r["passed"]) for r in judged), len(judged))
         relative = [r["relative_margin"] for r in done if r.get("relative_margin") is not None]
@@ -185,6 +188,8 @@ def statistics(rows: list[dict], campaign_hash: str, total: int) -> dict:
             out["overall"]["relative_margin"] = _quantiles(relative)
         out["overall"]["worst_runs"] = worst_runs(rows)
         out["overall"]["failed_runs"] = [r["run_id"] for r in failed]
+    if inconclusive:
+        out["inconclusive_runs"] = [r["run_id"] for r in inconclusive]
     names = sorted({key[:-len(".passed")] for r in done for key in r if key.endswith(".passed")})
     for name in names:
         judged_rows = [r for r in done if r.get(f"{name}.passed") is not None]
@@ -206,8 +211,9 @@ def comparison(rows: list[dict], campaign_hash: str, controllers: list[str], tot
            "statistics": {c: statistics(by[c], campaign_hash, total) for c in controllers}, "paired": []}
     for i, a in enumerate(controllers):
         for b in controllers[i + 1:]:
-            ra = {r["index"]: r for r in by[a] if r["status"] != "refused"}
-            rb = {r["index"]: r for r in by[b] if r["status"] != "refused"}
+            decided = ("refused",)  # and inconclusive runs: neither passed nor failed
+            ra = {r["index"]: r for r in by[a] if r["status"] not in decided and r.get("outcome") != "inconclusive"}
+            rb = {r["index"]: r for r in by[b] if r["status"] not in decided and r.get("outcome") != "inconclusive"}
             both = sorted(ra.keys() & rb.keys())
             pa = [bool(ra[k]["passed"]) for k in both]
             pb = [bool(rb[k]["passed"]) for k in both]
@@ -221,7 +227,8 @@ def comparison(rows: list[dict], campaign_hash: str, controllers: list[str], tot
 
 
 #: The columns of a row that are not a varied value (falsify adds its own: evaluation, generation, objective, ...).
-FIXED_COLUMNS = {"run_id", "index", "controller", "seed", "status", "passed", "fault", "error", "wall_s", "refused",
+FIXED_COLUMNS = {"run_id", "index", "controller", "seed", "status", "passed", "outcome", "fault", "error", "wall_s",
+                 "refused",
                  "relative_margin", "worst_verdict", "evaluation", "generation", "objective", "falsified"}
 
 

@@ -183,7 +183,8 @@ def objective_of(row: dict, objective: str) -> tuple[float | None, bool]:
         return None, False
     if objective == "any":
         value = row.get("relative_margin")
-        return (None if value is None else float(value)), not row["passed"]
+        outcome = row.get("outcome") or ("passed" if row["passed"] else "failed")
+        return (None if value is None else float(value)), outcome == "failed"  # an inconclusive run falsifies nothing
     if row.get(f"{objective}.passed") is None:
         return None, False
     return float(row[f"{objective}.margin"]), not row[f"{objective}.passed"]

@@ -11,7 +11,7 @@ from numba import njit
 
 
 @njit(cache=True)
-def measure_step(eta, nu, tau, q0, has_q0, g_edges, direct, r0, settled, half, first_entry, t, max_dist_settled,
+def measure_step(eta, nu, tau, q0, has_q0, g_edges, direct, r0, settled, window, first_entry, t, max_dist_settled,
                  envelopes, worst_time, envelope_time):
     """What the judge takes from one control step (:meth:`harness.judge.verdicts.Monitor.update`).
 
@@ -20,10 +20,11 @@ def measure_step(eta, nu, tau, q0, has_q0, g_edges, direct, r0, settled, half, f
     length and index in ``g_edges`` (-inf, -1 without links); the largest magnitude of the positions, nu and tau.
     With a target (``has_q0``): the first time each vessel is within r0 of q0 goes into ``first_entry`` (NaN until
     then) and, when ``settled``, the largest distance into ``max_dist_settled``, and the time t of the step where it
-    rose into ``worst_time`` (N,). When finite and ``settled``, the envelopes of |nu| and |tau| of half ``half`` (0 or
-    1) of the settled window are raised: ``envelopes`` (2, N, 6), and the time of the step where each rose (the
-    first step of the half included) goes into ``envelope_time`` (2, N, 6; NaN until then). A maximum reached again
-    later keeps its first time, as a NaN distance keeps its first (it sticks, as np.maximum has it).
+    rose into ``worst_time`` (N,). When finite and ``settled``, the envelopes of |nu| and |tau| of window ``window``
+    (0 to K - 1) of the K equal windows of the settled window are raised: ``envelopes`` (K, N, 6), and the time of the
+    step where each rose (the first step of the window included) goes into ``envelope_time`` (K, N, 6; NaN until
+    then). A maximum reached again later keeps its first time, as a NaN distance keeps its first (it sticks, as
+    np.maximum has it). The cost per step does not depend on K: one window's row is touched.
     """
     n = eta.shape[0]
     finite = True
@@ -67,11 +68,11 @@ def measure_step(eta, nu, tau, q0, has_q0, g_edges, direct, r0, settled, half, f
             for i in range(n):
                 for c in range(3):
                     x = abs(nu[i, c])
-                    if x > envelopes[half, i, c] or math.isnan(envelope_time[half, i, c]):
-                        envelopes[half, i, c] = max(envelopes[half, i, c], x)
-                        envelope_time[half, i, c] = t
+                    if x > envelopes[window, i, c] or math.isnan(envelope_time[window, i, c]):
+                        envelopes[window, i, c] = max(envelopes[window, i, c], x)
+                        envelope_time[window, i, c] = t
                     x = abs(tau[i, c])
-                    if x > envelopes[half, i, 3 + c] or math.isnan(envelope_time[half, i, 3 + c]):
-                        envelopes[half, i, 3 + c] = max(envelopes[half, i, 3 + c], x)
-                        envelope_time[half, i, 3 + c] = t
+                    if x > envelopes[window, i, 3 + c] or math.isnan(envelope_time[window, i, 3 + c]):
+                        envelopes[window, i, 3 + c] = max(envelopes[window, i, 3 + c], x)
+                        envelope_time[window, i, 3 + c] = t
     return finite, dmin, bi, bj, link, bk, largest

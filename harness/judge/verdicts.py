@@ -20,23 +20,33 @@ controller's potentials cannot bias its own verdict.
 * ``region_tracking`` (m): r0 + region_tolerance - max over vessels and control steps with t >= settle_time of
   ||q_i - q0||. Also reports when each vessel first entered the region. Left out without a target, and when the run
   ends before settle_time (one sample says nothing of convergence).
-* ``bounded`` (a growth factor): the paper's signals are *ultimately* bounded, so over the settled window
-  [settle_time, T] they must not keep growing. The window is cut in two halves of equal length; for every vessel
-  and every component of nu and tau, the envelope (the largest magnitude) over the second half, plus a floor, is
-  divided by that over the first half, plus the same floor. The growth g is the largest such ratio, and the margin
-  is ``growth_factor - g`` (default 2: the envelope may not double). The floors (:data:`FLOORS`: 0.01 m/s, 0.01 m/s,
-  0.01 rad/s, 0.1 N, 0.1 N, 0.1 N m) keep signals that are all but zero from making a ratio of noise. It fails with
-  -inf when anything was not finite, a fault of divergence stopped the run, or a magnitude exceeded ``bound``; it is
-  left out (unless it failed so) when the run ends before the second half begins, or when the settled window is
-  shorter than ``growth_window`` (30 s): over a short window the task's own manoeuvres move the envelopes (the
-  paper's target turns, and over [30, 40] s the yaw moment of one vessel grows 14-fold with nothing diverging; from
-  a 30 s window on, the paper's growth stays below 1.42).
+* ``bounded`` (Np, nepers: the natural log of a growth factor): the paper's signals are *ultimately* bounded, so
+  over the settled window [settle_time, T] (of length W) they must not keep growing. Two trend tests, with a stated
+  false-alarm rate. For every vessel and every component of nu and tau (6N signals), the envelope (the largest
+  magnitude) is taken over each of K = ``growth_windows`` (10) windows of equal length (the *growth* test), and over
+  each third of them (the *fast growth* test, 3K windows). y_k = ln(envelope_k + floor) (:data:`FLOORS`: 0.01 m/s,
+  0.01 m/s, 0.01 rad/s, 0.1 N, 0.1 N, 0.1 N m, so that signals that are all but zero make no trend of noise), at the
+  window's centre t_k. The Theil-Sen slope of y_k on t_k (``scipy.stats.theilslopes``), times W, is the log of the
+  envelope's fitted growth over the settled window; Sen's confidence bound on it, one-sided at level
+  ``growth_alpha`` / (2 x 6N) (Bonferroni over both tests and every signal: the family-wise false-alarm rate on
+  envelopes that do not grow, independent from window to window, is at most ``growth_alpha``, 1 %), its lower bound
+  ln G_low. The claim fails when, for some signal, even that bound is beyond ``growth_factor`` (1.25) in the growth
+  test, or beyond ``growth_fast_factor`` (4) in the fast one (finer windows resolve a fast growth in a noisy envelope;
+  their envelopes are more correlated, hence the larger factor). The margin is the smaller of ln(growth_factor) -
+  max ln G_low and ln(growth_fast_factor) - max ln G_low (fast), in Np; its scale ln(growth_factor). Stationary
+  envelopes have a fitted growth near 1 and a lower bound below it (the noisier, the lower): a margin beyond the
+  scale means that. It fails with -inf when anything was not finite, a fault of divergence stopped the run, or a
+  magnitude exceeded ``bound``; it is left out (unless it failed so) when the run ends before the last window is
+  complete, or when the settled window is shorter than ``growth_window`` (30 s): over a short window the task's own
+  manoeuvres move the envelopes (the paper's target turns, and over [30, 40] s the sway force of one vessel grows
+  8.5-fold, at least 3.7-fold at 99 %, with nothing diverging; from a 30 s window on, the paper's largest lower
+  bound stays at or below 0.74).
 
 Every verdict has a scale, its threshold in its unit, and so a relative margin, margin / scale
 (:func:`relative_margin`), and a worst point (:attr:`Verdict.worst`): the control step's time and the vessel or pair
-where its margin was set (for ``bounded``, the vessel and signal of the largest growth, at the step of that
-signal's largest magnitude in the second half of the window). The run's *closest call* (:func:`closest_call`, the
-last line of :func:`table`) is the verdict of the smallest relative margin.
+where its margin was set (for ``bounded``, the vessel and signal of the largest lower bound of growth in the test
+that set the margin, at the step of that signal's largest magnitude in that test's last window). The run's *closest
+call* (:func:`closest_call`, the last line of :func:`table`) is the verdict of the smallest relative margin.
 """
 
 from __future__ import annotations
@@ -45,14 +55,17 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy import stats
 
 from harness.truth.geometry import DIRECT_BELOW, closest_pair
 from harness.judge.measures import measure_step
 
-#: Floors of the growth ratio of ``bounded``, per component of nu (u, v, r) then tau (X, Y, N).
+#: Floors of the log-envelopes of ``bounded`` (ln(envelope + floor)), per component of nu (u, v, r) then tau (X, Y, N).
 FLOORS = np.array([0.01, 0.01, 0.01, 0.1, 0.1, 0.1])
 SIGNALS = ("u", "v", "r", "X", "Y", "N")
 SIGNAL_UNITS = ("m/s", "m/s", "rad/s", "N", "N", "N m")
+#: ``bounded``'s fast-growth test cuts each of the K windows of its growth test in this many.
+FAST = 3
 DIVERGENCE = ("non_finite_state", "non_finite_tau", "mujoco_warning", "mujoco_error")
 _NO_Q0 = np.zeros(2)
 
@@ -93,7 +106,7 @@ def _worst(worst: dict | None) -> dict:
 
 def relative_margin(margin: float, scale: float) -> float:
     """A margin as a fraction of its verdict's threshold (:attr:`Verdict.scale`): L for ``no_collision``, R for
-    ``connectivity``, r0 + region_tolerance for ``region_tracking``, growth_factor for ``bounded``, the number of
+    ``connectivity``, r0 + region_tolerance for ``region_tracking``, ln(growth_factor) for ``bounded``, the number of
     checks for ``information_structure``. Metres and growth factors then compare: a campaign's worst run, and
     falsification's objective, is the run with the smallest relative margin over its verdicts."""
     return float(margin) / float(scale)
@@ -107,7 +120,7 @@ class Monitor:
     """Accumulates what the verdicts need, one control step at a time (vessels are numbered from 1 in reports).
 
     An observer of :class:`harness.loop.env.FleetEnv`: :meth:`on_step` judges each step, :meth:`on_fault` a fault.
-    ``duration`` (s) places the two halves of the settled window of ``bounded``.
+    ``duration`` (s) places the K windows of the settled window of ``bounded``.
     """
 
     timing_key = "verdicts"
@@ -123,17 +136,27 @@ class Monitor:
                    **scenario.verdicts)
 
     def __init__(self, *, n: int, L: float, g_edges: np.ndarray, R: float | None, r0: float | None, duration: float,
-                 settle_time: float, region_tolerance: float, bound: float, growth_factor: float = 2.0,
-                 growth_window: float = 30.0, stage_spacing: float = 0.005, contacts: bool = True):
+                 settle_time: float, region_tolerance: float, bound: float, growth_factor: float = 1.25,
+                 growth_window: float = 30.0, growth_windows: int = 10, growth_fast_factor: float = 4.0,
+                 growth_alpha: float = 0.01, region_window: float = 10.0, stage_spacing: float = 0.005,
+                 contacts: bool = True):
         self.n, self.L, self.R, self.r0 = n, L, R, r0
         self.g_edges = np.asarray(g_edges, dtype=int).reshape(-1, 2)
         self._g = np.ascontiguousarray(self.g_edges, dtype=np.int64)
         self.settle_time, self.region_tolerance, self.bound = settle_time, region_tolerance, bound
-        self.growth_factor = growth_factor
+        self.growth_factor, self.growth_fast_factor = growth_factor, growth_fast_factor
         self.growth_window = growth_window
+        self.growth_windows, self.growth_alpha = int(growth_windows), float(growth_alpha)  # K, the family-wise level
+        self.region_window = region_window  # s: region_tracking needs a settled window at least this long
         self._window_ok = duration - settle_time >= growth_window - 1e-9
         self.duration = duration
-        self.split = settle_time + (duration - settle_time) / 2.0  # where the second half of the settled window begins
+        k = FAST * max(self.growth_windows, 1)  # the fine windows the envelopes are taken over: 3 K
+        span = max(duration - settle_time, 0.0)  # W (s): the settled window's length
+        self._window_length = span / k  # s: each fine window
+        self.window_edges = settle_time + self._window_length * np.arange(k + 1)  # s: [edges[k], edges[k + 1]) each
+        self.signals = 6 * n  # the signals: u, v, r, X, Y, N of every vessel
+        self.one_sided_level = min(self.growth_alpha / (2 * self.signals), 0.25)  # Bonferroni: 2 tests x 6 N signals
+        self._trend_cache = None  # (envelopes, trends): the trends of the envelopes as they stood when last computed
         self.stage_spacing = stage_spacing  # s between the integrator's evaluations (where contacts are found)
         self.contacts_detected = contacts
         self.min_gap = (math.inf, None, None)  # (distance, pair, t)
@@ -151,11 +174,11 @@ class Monitor:
         self.largest = 0.0
         self.finite = True
         self.first_nonfinite = None
-        self.envelopes = np.zeros((2, n, 6))  # the largest |nu|, |tau| of each vessel in each half of the window
-        self.envelope_time = np.full((2, n, 6), np.nan)  # s: the control step of each of those largest magnitudes
+        self.envelopes = np.zeros((k, n, 6))  # the largest |nu|, |tau| of each vessel in each of the 3 K fine windows
+        self.envelope_time = np.full((k, n, 6), np.nan)  # s: the control step of each of those largest magnitudes
         self.largest_time = None  # s: the control step of the largest magnitude (of the finite steps)
         self.stopped_at = None  # s: when a fault (or Ctrl-C) stopped the run, as the fault has it
-        self.half_steps = [0, 0]
+        self.window_steps = np.zeros(k, dtype=np.int64)  # the finite control steps judged in each fine window
         self.steps = 0
         self.fault_detail = None
         self.first_collision = None  # (t, pair): the first step with ||q_i - q_j|| <= L (P_ij's domain left)
@@ -197,12 +220,12 @@ class Monitor:
         self.steps += 1
         self.last_t = t
         settled = t >= self.settle_time - 1e-9
-        half = 1 if t >= self.split - 1e-9 else 0
+        window = self._window_of(t) if settled else 0
         direct = self.n < DIRECT_BELOW
         has_q0 = q0 is not None
         finite, dmin, i, j, link, k, largest = measure_step(
             _floats(eta), _floats(nu), _floats(tau), q0 if has_q0 else _NO_Q0, has_q0, self._g, direct,
-            -1.0 if self.r0 is None else float(self.r0), settled, half, self.first_entry, float(t),
+            -1.0 if self.r0 is None else float(self.r0), settled, window, self.first_entry, float(t),
             self.max_dist_settled, self.envelopes, self.worst_time, self.envelope_time)
         if self.n > 1 and finite:
             if not direct:  # a KD-tree, its search pruned just beyond the last step's closest distance
@@ -228,7 +251,7 @@ class Monitor:
         if largest > self.largest:
             self.largest, self.largest_time = largest, t
         if settled:
-            self.half_steps[half] += 1
+            self.window_steps[window] += 1
 
     def fault(self, fault) -> None:
         """A run stopped by a fault: divergence (non-finite state or tau, a MuJoCo warning or error) fails ``bounded``;
@@ -241,11 +264,73 @@ class Monitor:
 
     # --- the verdicts -----------------------------------------------------------------------------------------------
 
-    def _growth(self):
-        """(g, vessel, component) of ``bounded``: the largest ratio of the envelopes of the two halves."""
-        ratio = (self.envelopes[1] + FLOORS) / (self.envelopes[0] + FLOORS)
-        i, c = np.unravel_index(int(np.argmax(ratio)), ratio.shape)
-        return float(ratio[i, c]), int(i), int(c)
+    def _window_of(self, t: float) -> int:
+        """Which of the 3 K fine windows of ``bounded`` the control step at t (settled) falls in: [edges[k],
+        edges[k + 1]), the last one closed at the end (and the steps of a run that goes on beyond it)."""
+        if self._window_length <= 0.0:
+            return 0
+        k = int(math.floor((t - self.settle_time + 1e-9) / self._window_length))
+        return min(max(k, 0), len(self.window_steps) - 1)
+
+    def _growth_judged(self) -> bool:
+        """Whether ``bounded``'s trends can be judged: a settled window of at least ``growth_window``, at least three
+        windows, and every one of them complete: a finite step judged in each fine window, the last at the end of the
+        run (a window cut short would have a smaller envelope than the others)."""
+        return (self._window_ok and self.growth_windows >= 3 and bool(self.window_steps.all())
+                and self.last_t is not None and self.last_t >= self.duration - 1e-9)
+
+    def growth_tests(self) -> list[dict]:
+        """The two trend tests of ``bounded``, each a dict: ``name`` (``growth``, then ``fast growth``), ``windows``
+        (K, then 3 K), ``factor`` (growth_factor, growth_fast_factor), ``edges`` (K + 1,) s, ``centres`` (K,) s,
+        ``envelopes`` and ``times`` (K, N, 6): the largest |signal| over each window (over the K windows, the largest
+        of their three fine windows) and the control step where it was first reached."""
+        fine, times = self.envelopes, self.envelope_time
+        k = len(fine) // FAST
+        grouped = fine.reshape(k, FAST, *fine.shape[1:])
+        first = grouped.argmax(axis=1)[:, None]  # the first of equals: the earliest fine window
+        coarse_times = np.take_along_axis(times.reshape(grouped.shape), first, axis=1)[:, 0]
+        out = []
+        for name, env, when, edges, factor in (
+                ("growth", grouped.max(axis=1), coarse_times, self.window_edges[::FAST], self.growth_factor),
+                ("fast growth", fine, times, self.window_edges, self.growth_fast_factor)):
+            out.append({"name": name, "windows": len(env), "factor": factor, "edges": edges,
+                        "centres": 0.5 * (edges[:-1] + edges[1:]), "envelopes": env, "times": when})
+        return out
+
+    def trend(self) -> list[np.ndarray]:
+        """The trend of every signal's log-envelope in each of :meth:`growth_tests`, (3, N, 6) each: Sen's lower
+        confidence bound, the Theil-Sen slope and Sen's upper bound (``scipy.stats.theilslopes`` of ln(envelope +
+        floor) on the windows' centres, the bounds one-sided at ``one_sided_level`` = growth_alpha / (2 x 6 N)
+        each), times W: the natural log of the envelope's growth over the settled window. Computed once for the
+        envelopes as they stand (the margins and the verdict ask for it)."""
+        if self._trend_cache is not None and np.array_equal(self._trend_cache[0], self.envelopes):
+            return self._trend_cache[1]
+        span = self.duration - self.settle_time
+        confidence = 1.0 - 2.0 * self.one_sided_level  # theilslopes' two-sided interval
+        out = []
+        for test in self.growth_tests():
+            env = test["envelopes"]
+            fit = np.empty((3,) + env.shape[1:])
+            for i in range(env.shape[1]):
+                for c in range(env.shape[2]):
+                    r = stats.theilslopes(np.log(env[:, i, c] + FLOORS[c]), test["centres"], confidence)
+                    fit[:, i, c] = (r.low_slope * span, r.slope * span, r.high_slope * span)
+            out.append(fit)
+        self._trend_cache = (self.envelopes.copy(), out)
+        return out
+
+    def _growth_margin(self) -> tuple[float, int]:
+        """(margin, which test set it): min over the two tests of ln(factor) - the largest lower bound (Np); of
+        equals, the first test."""
+        margins = [math.log(test["factor"]) - float(fit[0].max()) for test, fit in zip(self.growth_tests(),
+                                                                                        self.trend())]
+        which = int(np.argmin(margins))
+        return margins[which], which
+
+    def _growth_scale(self) -> float:
+        """``bounded``'s scale, its threshold in Np: ln(growth_factor); 1 Np when growth_factor <= 1 (envelopes that
+        must shrink: no threshold above 0 to compare with)."""
+        return math.log(self.growth_factor) if self.growth_factor > 1.0 else 1.0
 
     def _diverged(self) -> bool:
         return not self.finite or self.largest > self.bound
@@ -260,13 +345,18 @@ class Monitor:
                 out["no_collision"] = min(out["no_collision"], -self.deepest[0])
         if self.R is not None and len(self.g_edges) and self.max_link[1] is not None:
             out["connectivity"] = self.R - self.max_link[0]
-        if self.r0 is not None and self.settled_steps:
+        if self.r0 is not None and self._region_judged():
             out["region_tracking"] = self.r0 + self.region_tolerance - float(self.max_dist_settled.max())
         if self._diverged():
             out["bounded"] = -math.inf
-        elif self._window_ok and self.half_steps[0] and self.half_steps[1]:
-            out["bounded"] = self.growth_factor - self._growth()[0]
+        elif self._growth_judged():
+            out["bounded"] = self._growth_margin()[0]
         return out
+
+    def _region_judged(self) -> bool:
+        """Whether region_tracking has a settled window to judge: control steps from settle_time on, spanning at
+        least ``region_window`` (one sample, or a moment, says nothing of staying in the region)."""
+        return bool(self.settled_steps) and self.last_t - self.settle_time >= self.region_window - 1e-9
 
     def not_judged(self) -> dict[str, str]:
         """Why a verdict that could apply to this scenario was left out of this run. A run stopped early (a fault,
@@ -287,6 +377,11 @@ class Monitor:
             out["region_tracking"] = (f"{stopped if early else f'the run ends at t = {ended:g} s'}, before "
                                       f"settle_time = {self.settle_time:g} s: convergence cannot be judged on the "
                                       "transient")
+        elif self.r0 is not None and not self._region_judged():
+            out["region_tracking"] = (f"{stopped if early else f'the run ends at t = {ended:g} s'}, "
+                                      f"{ended - self.settle_time:g} s after settle_time = {self.settle_time:g} s: "
+                                      f"staying in the region is judged over at least region_window = "
+                                      f"{self.region_window:g} s")
         if self._diverged():
             pass
         elif self.duration <= self.settle_time + 1e-9:
@@ -297,10 +392,18 @@ class Monitor:
             out["bounded"] = (f"the settled window [{self.settle_time:g}, {self.duration:g}] s is shorter than "
                               f"growth_window = {self.growth_window:g} s: over so short a window the task's own "
                               "manoeuvres move the envelopes; nothing diverged" + (f"; {stopped}" if early else ""))
-        elif not (self.half_steps[0] and self.half_steps[1]):
-            out["bounded"] = (f"{stopped if early else f'the run ends at t = {ended:g} s'}, before the second half "
-                              f"of the settled window [{self.settle_time:g}, {self.duration:g}] s (from "
-                              f"{self.split:g} s): growth cannot be judged; nothing diverged")
+        elif self.growth_windows < 3:
+            out["bounded"] = (f"growth_windows = {self.growth_windows}: a trend needs at least 3 windows of the "
+                              "settled window; nothing diverged")
+        elif self.last_t is None or self.last_t < self.duration - 1e-9:
+            out["bounded"] = (f"{stopped if early else f'the run ends at t = {ended:g} s'}, before the end of the "
+                              f"settled window [{self.settle_time:g}, {self.duration:g}] s: growth is judged on its "
+                              f"{self.growth_windows} windows complete (the last from "
+                              f"{self.window_edges[-1 - FAST]:g} s); nothing diverged")
+        elif not self.window_steps.all():
+            out["bounded"] = (f"{int((self.window_steps == 0).sum())} of the {len(self.window_steps)} windows of "
+                              f"{self._window_length:g} s of the settled window (3 growth_windows) hold no control "
+                              "step: growth cannot be judged at this control period; nothing diverged")
         return out
 
     def verdicts(self) -> dict[str, Verdict]:
@@ -361,35 +464,48 @@ class Monitor:
         return out
 
     def _bounded(self, margin: float) -> Verdict:
+        scale = self._growth_scale()
         detail = {"finite": self.finite, "first_nonfinite_time": self.first_nonfinite, "largest_magnitude": self.largest,
                   "bound": self.bound, "growth_factor": self.growth_factor, "fault": self.fault_detail,
-                  "windows": [[self.settle_time, self.split], [self.split, self.duration]], "growth": None}
+                  "test": "theil_sen", "growth_fast_factor": self.growth_fast_factor, "growth_alpha": self.growth_alpha,
+                  "signals": self.signals, "one_sided_level": self.one_sided_level,
+                  "windows": [[float(a), float(b)] for a, b in zip(self.window_edges[:-FAST:FAST],
+                                                                   self.window_edges[FAST::FAST])],
+                  "fast_windows": len(self.window_steps), "growth": None}
         if not self.finite:
             summary = f"diverged at t = {self.first_nonfinite:.3f} s" + (
                 f": {self.fault_detail['message']}" if self.fault_detail else "")
             vessels = self.fault_detail["vessels"] if self.fault_detail and self.fault_detail.get("vessels") else None
-            return Verdict("bounded", False, margin, "x", detail, summary, self.growth_factor,
+            return Verdict("bounded", False, margin, "Np", detail, summary, scale,
                            {"time": self.first_nonfinite, "vessels": vessels})
         if self.largest > self.bound:
-            return Verdict("bounded", False, margin, "x", detail,
-                           f"a magnitude reached {self.largest:.4g}, beyond bound = {self.bound:g}", self.growth_factor,
+            return Verdict("bounded", False, margin, "Np", detail,
+                           f"a magnitude reached {self.largest:.4g}, beyond bound = {self.bound:g}", scale,
                            {"time": self.largest_time, "vessels": None})
-        g, i, c = self._growth()
-        e1, e2 = float(self.envelopes[0, i, c]), float(self.envelopes[1, i, c])
-        when = float(self.envelope_time[1, i, c])  # the largest |signal| of the second half: where the envelope is
-        detail["growth"] = {"ratio": g, "vessel": i + 1, "signal": SIGNALS[c], "unit": SIGNAL_UNITS[c],
-                            "first_half_envelope": e1, "second_half_envelope": e2, "floor": float(FLOORS[c]),
-                            "first_half_time": float(self.envelope_time[0, i, c]), "second_half_time": when}
-        summary = (f"envelope growth {g:.3f}x (allowed {self.growth_factor:g}x): vessel {i + 1} {SIGNALS[c]} "
-                   f"{e1:.3g} -> {e2:.3g} {SIGNAL_UNITS[c]} from [{self.settle_time:g}, {self.split:g}) to "
-                   f"[{self.split:g}, {self.duration:g}] s")
-        return Verdict("bounded", margin > 0, margin, "x", detail, summary, self.growth_factor,
-                       {"time": when, "vessels": [i + 1], "signal": SIGNALS[c]})
+        _, which = self._growth_margin()
+        test, fit = self.growth_tests()[which], self.trend()[which]
+        i, c = np.unravel_index(int(np.argmax(fit[0])), fit[0].shape)  # the first of equals: vessel, then u ... N
+        low, fitted, high = (math.exp(float(x)) for x in fit[:, i, c])
+        env, times = test["envelopes"][:, i, c], test["times"][:, i, c]
+        when = float(times[-1])  # the largest |signal| of the last window: where the envelope is
+        detail["growth"] = {"test": test["name"], "windows": test["windows"], "factor": test["factor"], "ratio": low,
+                            "lower_bound": low, "fitted": fitted, "upper_bound": high, "vessel": int(i) + 1,
+                            "signal": SIGNALS[c], "unit": SIGNAL_UNITS[c], "floor": float(FLOORS[c]),
+                            "envelopes": [float(e) for e in env], "envelope_times": [float(x) for x in times],
+                            "last_window_time": when}
+        level = 100.0 * (1.0 - self.growth_alpha)
+        length = (self.duration - self.settle_time) / test["windows"]
+        summary = (f"{test['name']} at least {low:.3f}x at {level:g} % (allowed {test['factor']:g}x over "
+                   f"{test['windows']} windows of {length:.3g} s in [{self.settle_time:g}, {self.duration:g}] s): "
+                   f"vessel {i + 1} {SIGNALS[c]}, fitted {fitted:.3f}x, {env[0]:.3g} -> {env[-1]:.3g} "
+                   f"{SIGNAL_UNITS[c]}")
+        return Verdict("bounded", margin > 0, margin, "Np", detail, summary, scale,
+                       {"time": when, "vessels": [int(i) + 1], "signal": SIGNALS[c]})
 
 
 #: How the closest-call line names each verdict's threshold (its scale).
 _THRESHOLDS = {"no_collision": ("L", "m"), "connectivity": ("R", "m"), "region_tracking": ("r0 + tolerance", "m"),
-               "bounded": ("growth_factor", "x")}
+               "bounded": ("ln growth_factor", "Np")}
 
 
 def closest(verdicts: dict[str, Verdict]) -> Verdict | None:
@@ -437,6 +553,8 @@ def _threshold(v: Verdict) -> str:
     label, unit = _THRESHOLDS.get(v.name, (None, v.unit))
     if v.unit == "checks":
         return f"{v.scale:g} checks"
+    if unit == "Np":  # bounded: ln growth_factor
+        return f"{label} = {v.scale:.3g} Np" if label else f"{v.scale:.3g} Np"
     value = f"{v.scale:g}x" if unit == "x" else f"{v.scale:g} {unit}"
     return f"{label} = {value}" if label else value
 

@@ -26,6 +26,7 @@ from harness.loop.env import Fault, FleetEnv, Trajectory
 from harness.truth.params import VesselParameters
 from harness.loop.controller import Made, make_controller, output_width
 from harness.scenarios.scenario import Scenario
+from harness.judge import claims as claim_rules
 from harness.judge.verdicts import Monitor, closest_call
 
 __all__ = ["execute", "run", "RunResult", "Fault", "Trajectory", "NullRecorder", "sigint_flag"]
@@ -45,10 +46,23 @@ class RunResult:
     controller: dict = field(default_factory=dict)  # which controller ran (summary.json)
     not_judged: dict = field(default_factory=dict)  # verdict -> why it was left out of this run (summary.json)
     error: dict | None = None  # the controller's exception: type, message, where, and its tracebacks (error.txt)
+    not_claimed: dict = field(default_factory=dict)  # verdict -> why it is no claim of this run ([verdicts] claims)
+    claims: tuple = claim_rules.CLAIMS  # the claims the run makes (harness.judge.claims.claimed)
+
+    @property
+    def claimed(self) -> dict:
+        """The verdicts of the run's claims (``verdicts`` holds every one measured, claimed or not)."""
+        return {k: v for k, v in self.verdicts.items() if k in self.claims}
+
+    @property
+    def status(self) -> str:
+        """passed, failed or inconclusive (:func:`harness.judge.claims.status`): no claim passes unjudged, and only
+        claims count."""
+        return claim_rules.status(self.claimed, self.not_judged, self.fault)
 
     @property
     def passed(self) -> bool:
-        return self.fault is None and all(v.passed for v in self.verdicts.values())
+        return self.status == "passed"
 
     def summary(self) -> dict:
         """The content of ``summary.json``."""
@@ -56,12 +70,15 @@ class RunResult:
             "scenario": self.scenario.name,
             "controller": self.controller,
             "passed": self.passed,
+            "status": self.status,
             "scenario_warnings": list(self.scenario.warnings),
             "interrupted": self.fault is not None and self.fault.kind == "interrupted",
             "fault": None if self.fault is None else self.fault.as_dict(),
-            "verdicts": {name: v.as_dict() for name, v in self.verdicts.items()},
-            "closest_call": closest_call(self.verdicts),  # the verdict of the smallest margin / scale, and where
+            "verdicts": {name: v.as_dict() for name, v in self.claimed.items()},
+            "closest_call": closest_call(self.claimed),  # the verdict of the smallest margin / scale, and where
             "not_judged": self.not_judged,
+            "not_claimed": {name: {"why": why, "measured": None if name not in self.verdicts else
+                                   self.verdicts[name].as_dict()} for name, why in self.not_claimed.items()},
             "metrics": self.metrics,
             "error": None if self.error is None else {
                 "file": "error.txt", **{k: self.error[k] for k in ("type", "message", "where")}},
@@ -200,8 +217,12 @@ def execute(scenario: Scenario, controller=None, *, params: VesselParameters | N
             else:  # left out, as a verdict that does not apply is; but the run says why
                 not_judged["information_structure"] = ("no control step was checked with another vessel to perturb "
                                                        "(a fleet of one vessel, or a run that ended at once)")
+        # a controller handed over as an object, not made from the scenario: its declaration is unknown, so every
+        # claim applies to it
+        made_claims = claim_rules.claimed(scenario, len(env.links), actor is not ctrl, None if made is not None else True)
+        claimed, not_judged, not_claimed = claim_rules.split(verdicts, not_judged, made_claims, scenario)
         c0 = clock()
-        recorder.finish(verdicts, env.fault.time if env.fault is not None else scenario.duration)
+        recorder.finish(claimed, env.fault.time if env.fault is not None else scenario.duration)
         spent = {"physics": env.timing["physics"], "observations": env.timing["observations"],
                  "controller": spent_controller - getattr(actor, "spent", 0.0),
                  "verdicts": env.timing.get("verdicts", 0.0),
@@ -220,7 +241,7 @@ def execute(scenario: Scenario, controller=None, *, params: VesselParameters | N
             metrics["stopped_at_s"] = env.fault.time
         timing = {"wall_time_s": round(wall, 3), "time_breakdown_s": {k: round(v, 3) for k, v in spent.items()}}
         return RunResult(scenario, trajectory, env.simulation, verdicts, metrics, env.fault, timing, described, not_judged,
-                         error)
+                         error, not_claimed, made_claims)
     finally:
         env.close()
 

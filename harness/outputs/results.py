@@ -71,7 +71,7 @@ class Run:
 
     def __repr__(self) -> str:
         verdicts = ", ".join(f"{k} {'PASS' if v['passed'] else 'FAIL'}" for k, v in self.summary["verdicts"].items())
-        return f"Run({str(self.folder)!r}, passed={self.passed}, verdicts: {verdicts or 'none'})"
+        return f"Run({str(self.folder)!r}, status={self.status}, verdicts: {verdicts or 'none'})"
 
     @property
     def verdicts(self) -> dict[str, dict]:
@@ -88,6 +88,12 @@ class Run:
     @property
     def passed(self) -> bool:
         return bool(self.summary["passed"])
+
+    @property
+    def status(self) -> str:
+        """passed, failed or inconclusive (a claim not judged: never a pass); a run written before statuses existed
+        reads as passed or failed."""
+        return self.summary.get("status") or ("passed" if self.passed else "failed")
 
     @property
     def error(self) -> str | None:

@@ -7,6 +7,7 @@ factory declares its own (:mod:`harness.scenarios.registry`), and ``[controller.
 
 from __future__ import annotations
 
+from harness.judge.claims import CLAIMS
 from harness.scenarios import registry
 from harness.scenarios.schema import REQUIRED, Field
 from harness.scenarios.schema import fields_markdown as _markdown
@@ -133,14 +134,32 @@ FIELDS: tuple[Field, ...] = (
           "region_tracking and bounded are judged from this time on; a run that ends before it leaves region_tracking "
           "out", nonnegative=True),
     Field("verdicts.region_tolerance", "float", 0.1, "m", "region_tracking passes within r0 + this", nonnegative=True),
-    Field("verdicts.growth_factor", "float", 2.0, "-",
-          "bounded: over the second half of [settle_time, duration], the envelope of each component of nu and tau may "
-          "be at most this times that over the first half", positive=True),
+    Field("verdicts.growth_factor", "float", 1.25, "-",
+          "bounded: the growth allowed of the envelope of each component of nu and tau over [settle_time, duration]: "
+          "it fails when the Theil-Sen trend's lower confidence bound of a growth is beyond this (1.25: +25 %)",
+          positive=True),
     Field("verdicts.growth_window", "float", 30.0, "s",
           "bounded: growth is judged only over a settled window [settle_time, duration] at least this long",
           nonnegative=True),
+    Field("verdicts.growth_windows", "int", 10, "",
+          "bounded: K, the number of equal windows [settle_time, duration] is cut into, an envelope each: the points "
+          "of the growth trend (at least 3); the fast-growth trend takes 3 K", positive=True),
+    Field("verdicts.growth_fast_factor", "float", 4.0, "-",
+          "bounded: the growth allowed in the fast-growth test (the trend over 3 K windows): it fails when the "
+          "lower confidence bound of a growth is beyond this", positive=True),
+    Field("verdicts.growth_alpha", "float", 0.01, "-",
+          "bounded: the family-wise false-alarm level of the two trend tests, Bonferroni over both and the 6 N "
+          "signals (each bound one-sided at growth_alpha / 12 N)", positive=True),
     Field("verdicts.bound", "float", 1e9, "-", "bounded: states and tau must stay below this in magnitude",
           positive=True),
+    Field("verdicts.claims", "names", None, "",
+          "the claims the scenario makes, when it narrows them on purpose (the others are reported as not claimed, "
+          "not as unjudged); by default every claim that applies: no_collision with two vessels or more, "
+          "connectivity with links, region_tracking with a target and bounded in closed loop",
+          choices=CLAIMS[:4], default_doc="every claim that applies"),
+    Field("verdicts.region_window", "float", 10.0, "s",
+          "region_tracking is judged only over a settled window [settle_time, end] at least this long (one sample "
+          "says nothing of staying in the region)", nonnegative=True),
     Field("disturbance.kind", "str", "none", "", "none, constant, sinusoidal, gauss_markov (earth frame)",
           choices=DISTURBANCE_KINDS),
     Field("disturbance.force", "vec3_or_rows3", REQUIRED, "N, N, N m",

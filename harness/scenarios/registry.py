@@ -37,7 +37,7 @@ from pathlib import Path
 
 from controllers.base import REQUIRED as PARAMETER_REQUIRED
 from controllers.base import PARAMETER_TYPES, Declaration, Parameter
-from harness.scenarios.schema import REQUIRED, Field, ScenarioError, cell, convert, default_text, suggest
+from harness.scenarios.schema import REQUIRED, Field, ScenarioError, _bare, cell, convert, default_text, suggest
 
 GROUP = "cybership_harness.controllers"
 PYTHON = "python"  # the kind that names its factory by import path instead of by a registered name
@@ -338,7 +338,8 @@ def validate(declared_: Declared, table: dict | None, name: str, source: str | N
             out[extra] = value
         else:
             takes = ", ".join(names) or "no parameters"
-            problems.append(f"{PARAMS}.{extra}: not a parameter of {name}{suggest(extra, names)} (it takes: {takes})")
+            problems.append(f"{PARAMS}.{_bare(extra)}: not a parameter of {name}{suggest(str(extra), names)} (it "
+                            f"takes: {takes})")
     if problems:
         raise ScenarioError(problems, source)
     return out

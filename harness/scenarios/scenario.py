@@ -101,11 +101,14 @@ class Scenario:
     links: dict = field(default_factory=lambda: {"delay": 0.0, "drop_probability": 0.0, "drop_burst": None,
                                                  "eta_sigma": np.zeros(3), "nu_sigma": np.zeros(3)})
     verdicts: dict = field(default_factory=lambda: {"settle_time": 30.0, "region_tolerance": 0.1, "bound": 1e9,
-                                                    "growth_factor": 2.0, "growth_window": 30.0})
+                                                    "growth_factor": 1.25, "growth_window": 30.0,
+                                                    "growth_windows": 10, "growth_fast_factor": 4.0,
+                                                    "growth_alpha": 0.01, "region_window": 10.0})
     truth: dict = field(default_factory=lambda: {"mass": 1.0, "added_mass": 1.0, "linear_damping": 1.0,
                                                  "nonlinear_damping": 1.0})  # factors on the truth model ([truth])
     source: str | None = None
     warnings: tuple[str, ...] = ()  # problems that do not stop a run (Assumption 5 at the danger radius)
+    claims: tuple[str, ...] | None = None  # [verdicts] claims: the claims narrowed on purpose (None: all that apply)
 
     def with_duration(self, duration: float) -> "Scenario":
         """The same scenario with another duration (``--duration``), validated like the file's."""
@@ -322,6 +325,13 @@ def _assemble(values: dict, problems: list[str], source, default_name, origin=No
         if closed_loop and has_target:
             errors, warnings = conditions.region_room(n, v["target.radius"], L, r)
             problems += errors
+    for i, claim in enumerate(v.get("verdicts.claims") or ()):  # a claim the scenario cannot make
+        needs = {"no_collision": (n > 1, "two vessels or more"),
+                 "connectivity": (R is not None, "fleet.communication_radius (the links of eq. (5))"),
+                 "region_tracking": (has_target and closed_loop, "a [target] and a controller that closes the loop"),
+                 "bounded": (closed_loop, "a controller that closes the loop")}.get(claim, (True, ""))
+        if not needs[0]:
+            problems.append(f"verdicts.claims[{i}]: {claim} needs {needs[1]}")
     if has_target:
         path = v["target.path"]
         if path == "sinusoid" and v["target.speed"] == 0:
@@ -359,10 +369,12 @@ def _assemble(values: dict, problems: list[str], source, default_name, origin=No
                    None if v[f"links.{k}"] is None else float(v[f"links.{k}"]))
                for k in ("delay", "drop_probability", "drop_burst", "eta_sigma", "nu_sigma")},
         verdicts={k: v[f"verdicts.{k}"] for k in ("settle_time", "region_tolerance", "bound", "growth_factor",
-                                                   "growth_window")},
+                                                   "growth_window", "growth_windows", "growth_fast_factor",
+                                                   "growth_alpha", "region_window")},
         truth={k: v[f"truth.{k}"] for k in ("mass", "added_mass", "linear_damping", "nonlinear_damping")},
         source=source,
         warnings=tuple(warnings),
+        claims=v.get("verdicts.claims"),
     )
 
 

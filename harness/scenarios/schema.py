@@ -186,6 +186,21 @@ def _convert(f: Field, value, path: str, problems: list[str]):
         return _components(value, path, problems)
     elif t == "table":
         return _keywords(value, path, problems)
+    elif t == "names":  # a list of names, each one of the choices, none twice
+        choices = f.choices() if callable(f.choices) else f.choices
+        if not isinstance(value, list) or not all(isinstance(x, str) for x in value):
+            problems.append(f"{path}: expected a list of names ({', '.join(map(repr, choices))}), got {_show(value)}")
+            return None
+        bad = False
+        for i, x in enumerate(value):
+            if x not in choices:
+                problems.append(f"{path}[{i}]: must be one of {', '.join(map(repr, choices))}, got {x!r}"
+                                f"{suggest(x, list(choices))}")
+                bad = True
+            elif x in value[:i]:
+                problems.append(f"{path}[{i}]: {x!r} is named twice")
+                bad = True
+        return None if bad else tuple(value)
     elif t == "paths":
         if not isinstance(value, list) or not all(isinstance(x, str) and x for x in value):
             problems.append(f"{path}: expected a list of folder names, got {_show(value)}")

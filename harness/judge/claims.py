@@ -1,0 +1,87 @@
+"""Which claims a run makes, and its status: passed, failed or inconclusive. No claim passes unjudged.
+
+A scenario's claims are the verdicts that apply to it (:func:`applicable`), unless its ``[verdicts] claims`` narrows
+them on purpose; then only those are claimed, and the others are reported as *not claimed*, not as unjudged:
+
+* ``no_collision``: a fleet of two or more vessels;
+* ``connectivity``: a communication radius and at least one initial link (eq. (5));
+* ``region_tracking``: a ``[target]``, and a controller that closes the loop (Theorem 1 is about the closed loop);
+* ``bounded``: a controller that closes the loop;
+* ``information_structure``: when the run checks it (``--check-information-structure``), in a fleet of two or
+  more.
+
+A run's status (:func:`status`):
+
+* **failed** when a claimed verdict failed, or a fault stopped the run (divergence, the controller's exception, a
+  malformed tau, Ctrl-C): whatever else was judged, the run did not show the claims;
+* **inconclusive** when nothing failed but a claim could not be judged (the run too short for the settled window,
+  stopped before its first step): exit code 3, never a pass;
+* **passed** when every claim was judged and held.
+
+Nothing here imports the code under test: whether the controller closes the loop is what its factory declared,
+read from the scenario (:class:`harness.scenarios.scenario.ControllerSpec`).
+"""
+
+from __future__ import annotations
+
+#: Every claim a run can make, in the order the verdict table shows them.
+CLAIMS = ("no_collision", "connectivity", "region_tracking", "bounded", "information_structure")
+#: A run's status, and the exit code of each (``cybership-harness run``).
+STATUSES = {"passed": 0, "failed": 1, "inconclusive": 3}
+
+
+def applicable(scenario, n_links: int, checked_information_structure: bool = False,
+               closes_loop: bool | None = None) -> tuple[str, ...]:
+    """The claims that apply to ``scenario`` (a :class:`harness.scenarios.scenario.Scenario`) whose initial graph has
+    ``n_links`` links, in :data:`CLAIMS` order. ``closes_loop`` is whether the controller closes the loop: by default
+    what the scenario's controller declared (a controller handed to the run as an object, whose declaration is
+    unknown, is held to every claim)."""
+    if closes_loop is None:
+        closes_loop = bool(getattr(scenario.controller, "closed_loop", True))
+    out = []
+    if scenario.fleet.n > 1:
+        out.append("no_collision")
+    if scenario.fleet.communication_radius is not None and n_links:
+        out.append("connectivity")
+    if scenario.target is not None and closes_loop:
+        out.append("region_tracking")
+    if closes_loop:
+        out.append("bounded")
+    if checked_information_structure and scenario.fleet.n > 1:  # one vessel has nothing it must not know
+        out.append("information_structure")
+    return tuple(out)
+
+
+def claimed(scenario, n_links: int, checked_information_structure: bool = False,
+            closes_loop: bool | None = None) -> tuple[str, ...]:
+    """The claims the run makes: ``[verdicts] claims`` when the scenario narrows them (with the information-structure
+    check when it is asked for), else every applicable one (:func:`applicable`)."""
+    narrowed = getattr(scenario, "claims", None)
+    if narrowed is None:
+        return applicable(scenario, n_links, checked_information_structure, closes_loop)
+    extra = ("information_structure",) if checked_information_structure and scenario.fleet.n > 1 else ()
+    return tuple(c for c in CLAIMS if c in narrowed or c in extra)
+
+
+def split(verdicts: dict, not_judged: dict, claims: tuple[str, ...], scenario=None) -> tuple[dict, dict, dict]:
+    """The claimed verdicts, the claimed ones not judged (with why), and those measured or considered but not
+    claimed (with why: ``[verdicts] claims`` leaves them out, or they do not apply). A claim neither judged nor
+    explained is not judged, said so: it never passes by being absent."""
+    kept = {k: v for k, v in verdicts.items() if k in claims}
+    unjudged = {k: why for k, why in not_judged.items() if k in claims and k not in kept}
+    for c in claims:
+        if c not in kept and c not in unjudged:
+            unjudged[c] = "no measurement of this claim was made in the run"
+    narrowed = getattr(scenario, "claims", None) is not None
+    others = {k: ("left out by verdicts.claims" if narrowed else "does not apply: Theorem 1 claims it of a controller "
+                  "that closes the loop") for k in CLAIMS if (k in verdicts or k in not_judged) and k not in claims}
+    return kept, unjudged, others
+
+
+def status(verdicts: dict, not_judged: dict, fault) -> str:
+    """passed, failed or inconclusive (see the module docstring): ``verdicts`` the claimed verdicts (each with
+    ``passed``), ``not_judged`` the claimed ones that could not be judged, ``fault`` the fault that stopped the run
+    or None."""
+    if fault is not None or any(not v.passed for v in verdicts.values()):
+        return "failed"
+    return "inconclusive" if not_judged else "passed"
