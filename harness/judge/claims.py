@@ -30,6 +30,16 @@ CLAIMS = ("no_collision", "connectivity", "region_tracking", "bounded", "informa
 STATUSES = {"passed": 0, "failed": 1, "inconclusive": 3}
 
 
+def needs(n_vessels: int, has_links: bool, has_target: bool, closes_loop: bool) -> dict[str, tuple[bool, str]]:
+    """For every claim of :data:`CLAIMS` but the information structure, whether a scenario of this kind can make it,
+    and what it needs: the one statement of the rules above (the scenario's ``[verdicts] claims`` is checked against
+    it too)."""
+    return {"no_collision": (n_vessels > 1, "two vessels or more"),
+            "connectivity": (has_links, "fleet.communication_radius (the links of eq. (5))"),
+            "region_tracking": (has_target and closes_loop, "a [target] and a controller that closes the loop"),
+            "bounded": (closes_loop, "a controller that closes the loop")}
+
+
 def applicable(scenario, n_links: int, checked_information_structure: bool = False,
                closes_loop: bool | None = None) -> tuple[str, ...]:
     """The claims that apply to ``scenario`` (a :class:`harness.scenarios.scenario.Scenario`) whose initial graph has
@@ -38,16 +48,11 @@ def applicable(scenario, n_links: int, checked_information_structure: bool = Fal
     unknown, is held to every claim)."""
     if closes_loop is None:
         closes_loop = bool(getattr(scenario.controller, "closed_loop", True))
-    out = []
-    if scenario.fleet.n > 1:
-        out.append("no_collision")
-    if scenario.fleet.communication_radius is not None and n_links:
-        out.append("connectivity")
-    if scenario.target is not None and closes_loop:
-        out.append("region_tracking")
-    if closes_loop:
-        out.append("bounded")
-    if checked_information_structure and scenario.fleet.n > 1:  # one vessel has nothing it must not know
+    n = scenario.fleet.n
+    made = needs(n, scenario.fleet.communication_radius is not None and n_links > 0, scenario.target is not None,
+                 closes_loop)
+    out = [c for c in CLAIMS if c in made and made[c][0]]
+    if checked_information_structure and n > 1:  # one vessel has nothing it must not know
         out.append("information_structure")
     return tuple(out)
 

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from harness.judge import claims as claim_rules
 from harness.scenarios import conditions, registry
 from harness.scenarios.fields import FIELDS, REQUIRED_SECTIONS, SECTIONS
 from harness.scenarios.schema import FACTORY, ScenarioError, check_multiple, read, suggest
@@ -325,13 +326,10 @@ def _assemble(values: dict, problems: list[str], source, default_name, origin=No
         if closed_loop and has_target:
             errors, warnings = conditions.region_room(n, v["target.radius"], L, r)
             problems += errors
+    needs = claim_rules.needs(n, R is not None, has_target, closed_loop)
     for i, claim in enumerate(v.get("verdicts.claims") or ()):  # a claim the scenario cannot make
-        needs = {"no_collision": (n > 1, "two vessels or more"),
-                 "connectivity": (R is not None, "fleet.communication_radius (the links of eq. (5))"),
-                 "region_tracking": (has_target and closed_loop, "a [target] and a controller that closes the loop"),
-                 "bounded": (closed_loop, "a controller that closes the loop")}.get(claim, (True, ""))
-        if not needs[0]:
-            problems.append(f"verdicts.claims[{i}]: {claim} needs {needs[1]}")
+        if not needs[claim][0]:
+            problems.append(f"verdicts.claims[{i}]: {claim} needs {needs[claim][1]}")
     if has_target:
         path = v["target.path"]
         if path == "sinusoid" and v["target.speed"] == 0:
@@ -674,9 +672,7 @@ def _as_options(exc: ScenarioError, params: dict) -> ScenarioError:
         if key.startswith(f"{registry.PARAMS}.") and name in params:
             p = f"--param {name}{key.removeprefix(f'{registry.PARAMS}.{name}')}:{p.partition(':')[2]}"
         out.append(p)
-    said = ScenarioError(out, exc.source)
-    said.user_traceback, said.full_traceback, said.where = exc.user_traceback, exc.full_traceback, exc.where
-    return said
+    return _traced(ScenarioError(out, exc.source), exc)
 
 
 def check_params(document: dict, params: dict, source: str | None = None) -> None:
@@ -709,9 +705,7 @@ def _load(path, vessels, controller, params) -> Scenario:
     try:
         return _load_document(path, document, source, vessels, controller, params)
     except ScenarioError as exc:
-        said = ScenarioError(_inherited(exc.problems, Path(path), document), exc.source)
-        said.user_traceback, said.full_traceback, said.where = exc.user_traceback, exc.full_traceback, exc.where
-        raise said from None
+        raise _traced(ScenarioError(_inherited(exc.problems, Path(path), document), exc.source), exc) from None
 
 
 def _load_document(path, document, source, vessels, controller, params) -> Scenario:
