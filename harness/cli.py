@@ -43,7 +43,7 @@ class InputError(Exception):
 
 def _parser() -> argparse.ArgumentParser:
     from harness.campaigns.engine import RECORD_MODES
-    from harness.campaigns.falsify import OPTIMIZERS
+    from harness.campaigns.optimizers import DEFAULT as DEFAULT_OPTIMIZER
 
     formatter = argparse.RawDescriptionHelpFormatter
     parser = argparse.ArgumentParser(
@@ -184,19 +184,31 @@ def _parser() -> argparse.ArgumentParser:
     _param_option(est)
     _time_limit_option(est, _CAMPAIGN_LIMIT)
     fals = command("falsify", "search a campaign's box for a run that breaks the claims",
-                   "Search a campaign file's [[vary]] box for a run that breaks the claims (CMA-ES or uniform random), "
+                   "Search a campaign file's [[vary]] box for a run that breaks the claims (a registered optimiser: the default portfolio, CMA-ES, TPE, Halton, random, or a plugin's), "
                    "and write the counterexample as a scenario that replays, checked by replaying it in a fresh "
                    "process.")
     fals.add_argument("file", type=Path, help="a campaign file: its [[vary]] ranges are the search box")
     fals.add_argument("--out", type=Path, required=True, help="output folder")
     fals.add_argument("--budget", type=int, default=None, metavar="K",
                       help="the most evaluations (simulations) to spend (default 100)")
-    fals.add_argument("--optimizer", choices=OPTIMIZERS, default="cmaes",
-                      help="cmaes (pycma's CMA-ES, the default) or random (uniform, the baseline)")
-    fals.add_argument("--objective", default="any", metavar="any|VERDICT|REQUIREMENT",
+    fals.add_argument("--optimizer", default=DEFAULT_OPTIMIZER, metavar="NAME",
+                      help=f"a registered optimiser (cybership-harness optimizers lists them; default "
+                      f"{DEFAULT_OPTIMIZER}: corners and Halton points, then local CMA-ES on every signal)")
+    fals.add_argument("--objective", default="any", metavar="any|VERDICT|REQUIREMENT[,...]",
                       help="minimise the smallest relative margin over the verdicts (any, the default), or one "
                       "verdict's margin: no_collision, connectivity, region_tracking, bounded, or a requirement's "
-                      "robustness (a [[requirements]] name of the campaign or its scenario)")
+                      "robustness (a [[requirements]] name of the campaign or its scenario), or a set of them "
+                      "separated by commas (the smallest relative margin; a run falsifies when any member fails)")
+    fals.add_argument("--guide", metavar="REQUIREMENT[,...]", default=None,
+                      help="requirements whose robustness the optimiser observes as signals that warn of a failure, "
+                      "a failure of theirs falsifying nothing (default: the campaign file's guides)")
+    fals.add_argument("--shrink", action=argparse.BooleanOptionalAction, default=True,
+                      help="once a counterexample is found, move it toward the nominal scenario to the pass/fail "
+                      "boundary (bisection on the segment, then per axis) and hand that over (default: on; "
+                      "off with --minimise)")
+    fals.add_argument("--shrink-tolerance", type=float, default=None, metavar="F",
+                      help="how close to the boundary --shrink stops, as a fraction of each axis's range "
+                      "(default 0.001)")
     fals.add_argument("--seed", type=int, default=0, metavar="S", help="the optimiser's seed (default 0)")
     fals.add_argument("--minimise", action="store_true",
                       help="spend the whole budget looking for the worst run (default: stop at the first falsifying "
@@ -207,6 +219,9 @@ def _parser() -> argparse.ArgumentParser:
     _time_limit_option(fals, _CAMPAIGN_LIMIT)
     command("scenarios", "list the bundled scenarios", "List the bundled scenarios: name, fleet size, duration, "
             "description, and the file (a scenario of your own can extend one: extends = \"NAME\").")
+    command("optimizers", "list the registered optimisers of falsify",
+            "List the optimisers falsify --optimizer can name: the bundled ones and those installed distributions "
+            "register under the entry-point group cybership_harness.optimizers (docs/falsification.md).")
     ctrls = command("controllers", "list the registered controllers, or one controller's parameters",
                     "List the registered controllers (the entry-point group cybership_harness.controllers), or with "
                     "--params one controller's parameter table.")
@@ -468,6 +483,17 @@ def _cmd_controllers(args) -> int:
         origin = f"{r['distribution']} {r['version']}" if r["distribution"] else "(no distribution)"
         print(f"{r['kind']:{width}s}  {r['factory']}  [{origin}]")
     print(f"{PYTHON:{width}s}  any factory named by controller.factory = 'package.module:callable'")
+    return EXIT_OK
+
+
+def _cmd_optimizers(args) -> int:
+    from harness.campaigns.optimizers import registered
+
+    rows = registered()
+    width = max(len(r["name"]) for r in rows)
+    for r in rows:
+        origin = f"{r['distribution']} {r['version']}" if r["distribution"] else "(no distribution)"
+        print(f"{r['name']:{width}s}  {r['factory']}  [{origin}]" + ("  (the default)" if r["default"] else ""))
     return EXIT_OK
 
 
@@ -1258,28 +1284,54 @@ def _cmd_falsify(args) -> int:
     if earlier:
         raise InputError(f"--out {out}: holds an earlier falsification ({', '.join(earlier)}); choose another folder")
     spec = _with_time_limit(campaign_mod.load(args.file, search=True, params=_params(args)), args)
+    from harness.scenarios.schema import suggest
+
     written = [r.get("name") for r in spec.document.get("requirements") or [] if isinstance(r, dict)]
-    if args.objective not in falsify.OBJECTIVES + tuple(written):  # a claim, or a requirement the runs are judged on
-        raise InputError(f"--objective: expected one of {', '.join(falsify.OBJECTIVES + tuple(written))}, got "
-                         f"{args.objective!r}")
+    objective = falsify.members(args.objective)
+    for name in objective or ("",):  # each a claim, or a requirement the runs are judged on
+        if name not in falsify.OBJECTIVES + tuple(written):
+            raise InputError(f"--objective: expected one of {', '.join(falsify.OBJECTIVES + tuple(written))} (or "
+                             f"several, separated by commas), got {name!r}{suggest(name, list(written))}")
+    guides = spec.guides if args.guide is None else falsify.members(args.guide)
+    for name in guides:
+        if name not in written:
+            raise InputError(f"--guide: {name!r} is not a requirement of the campaign or its scenario"
+                             f"{suggest(name, written)}" + (f" ({', '.join(written)})" if written else ""))
+        if name in objective:
+            raise InputError(f"--guide: {name!r} is in --objective too; a guide warns, the objective falsifies")
+    from harness.campaigns.optimizers import OptimizerError, names as optimizer_names
+
+    tolerance = falsify.SHRINK_TOLERANCE if args.shrink_tolerance is None else args.shrink_tolerance
+    if not 0 < tolerance < 0.5:
+        raise InputError(f"--shrink-tolerance: expected a fraction of each axis's range in (0, 0.5), got {tolerance}")
+
+    if args.optimizer not in optimizer_names():
+        raise InputError(f"--optimizer: no optimizer named {args.optimizer!r} is registered"
+                         f"{suggest(args.optimizer, list(optimizer_names()))}; registered: "
+                         f"{', '.join(optimizer_names())} (cybership-harness optimizers)")
     falsify.check(spec)
     _check_params(spec)
     _check_controllers(spec)
     _make_out(out)
     from harness.campaigns.campaign import dimensions
 
-    dims = dimensions(spec)
-    print(f"falsify {spec.name}: {args.optimizer} over {dims} dimensions of {spec.scenario.name}, objective "
-          f"{args.objective}, budget {budget} simulations, seed {args.seed}", flush=True)
+    from harness.campaigns.campaign import free_dimensions
+
+    dims, free = dimensions(spec), len(free_dimensions(spec))
+    print(f"falsify {spec.name}: {args.optimizer} over {free} dimensions of {spec.scenario.name}"
+          + (f" ({dims - free} of zero width fixed)" if free < dims else "") + f", objective {','.join(objective)}"
+          + (f", guided by {', '.join(guides)}" if guides else "")
+          + f", budget {budget} simulations, seed {args.seed}", flush=True)
     from harness.campaigns.engine import ConnectError
 
     try:
         with sigint_flag() as interrupted:
             result = falsify.execute(spec, out, budget=budget, optimizer=args.optimizer, objective=args.objective,
-                                     seed=args.seed, minimise=args.minimise, workers=args.workers,
+                                     guides=guides, seed=args.seed, shrink=args.shrink,
+                                     shrink_tolerance=tolerance, minimise=args.minimise, workers=args.workers,
                                      scheduler=args.scheduler, interrupted=interrupted,
                                      progress=lambda line: print(line, file=sys.stderr, flush=True))
-    except ConnectError as exc:
+    except (ConnectError, OptimizerError) as exc:  # an optimiser that cannot be made, or asks for nonsense
         raise InputError(str(exc)) from None
     best = result["best"]
     written = [f"{out}/{f}" for f in ("evaluations.parquet", "falsification.json", "arch.csv")]
@@ -1306,6 +1358,16 @@ def _cmd_falsify(args) -> int:
     if best.get("fault") == "timeout":
         print("note: that run took longer than its time limit (the fault timeout): a controller that hangs or is too "
               "slow stops the run, which counts as failed, as its exception would")
+    shrunk = result.get("shrink")
+    if shrunk and shrunk.get("text"):
+        print(f"shrunk toward the nominal scenario in {shrunk['simulations']} simulations (within "
+              f"{shrunk['tolerance']:g} of each axis's range of the boundary"
+              + ("" if shrunk["complete"] else "; stopped at its limit, not at the boundary") + f"): {shrunk['text']}"
+              + (f"; as found: {out}/found.toml" if result.get("counterexample") else ""))
+    elif shrunk and shrunk.get("skipped"):
+        print(f"not shrunk: {shrunk['skipped']}")
+    elif shrunk and shrunk.get("interrupted"):
+        print("shrinking interrupted: the counterexample is handed over as found", file=sys.stderr)
     if replayed and replayed["equal"] and best.get("fault") == "timeout":
         print(f"the counterexample times out again in a fresh process: {out}/counterexample/ "
               f"(cybership-harness run {out}/counterexample.toml)")
@@ -1346,7 +1408,7 @@ def _dispatch(args) -> int:
 
     try:
         return {"run": _cmd_run, "plot": _cmd_plot, "scenarios": _cmd_scenarios, "fields": _cmd_fields,
-                "models": _cmd_models, "controllers": _cmd_controllers, "signals": _cmd_signals, "judge": _cmd_judge,
+                "models": _cmd_models, "controllers": _cmd_controllers, "optimizers": _cmd_optimizers, "signals": _cmd_signals, "judge": _cmd_judge,
                 "convergence": _cmd_convergence, "campaign": _cmd_campaign, "compare": _cmd_compare,
                 "falsify": _cmd_falsify, "estimate": _cmd_estimate}[
             args.command

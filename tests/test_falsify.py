@@ -90,16 +90,33 @@ def found(tmp_path_factory):
 
 
 @pytest.mark.slow  # falsify on a local Dask cluster
-def test_a_counterexample_is_written_replayed_and_reported(found, tmp_path):
+def test_a_counterexample_is_written_shrunk_replayed_and_reported(found, tmp_path):
     folder, out, code = found
     assert code == 1
     result = json.loads((out / "falsification.json").read_text())
-    assert result["falsified"] and result["replayed"]["equal"] and result["optimizer"]["name"] == "cmaes"
+    assert result["falsified"] and result["replayed"]["equal"] and result["optimizer"]["name"] == "portfolio"
+    assert result["free_dimensions"] == [0, 1, 3, 4]  # the headings' offsets are of zero width: not searched
     table = pq.read_table(out / "evaluations.parquet").to_pylist()
     assert [r["evaluation"] for r in table] == list(range(len(table))) == list(range(result["simulations_run"]))
     first = next(r for r in table if r["falsified"])
     assert result["simulations"] == first["evaluation"] + 1 and not first["passed"]
     assert first["objective"] == pytest.approx(first["no_collision.margin"] / 1.255, abs=1e-12)  # margin / L
+    # shrunk: the counterexample handed over is the one nearest the nominal scenario (no offsets) that still fails
+    shrink = result["shrink"]
+    assert shrink["complete"] and not shrink["nominal_fails"] and shrink["tolerance"] == 0.001
+    rows = pq.read_table(out / "shrink.parquet").to_pylist()
+    assert len(rows) == shrink["simulations"] and {r["generation"] for r in rows} == {-1}
+    shrunk = next(r for r in rows if r["run_id"] == result["counterexample"]["run_id"])
+    assert shrunk["falsified"] and not shrunk["passed"]
+    gap = lambda r: r["fleet.initial_eta[1][0]"] - r["fleet.initial_eta[0][0]"]  # noqa: E731
+    assert gap(first) <= gap(shrunk) < 4.0  # nearer the nominal 4 m than the search's, and still meeting in 6 s
+    for change in shrink["changes"]:  # within the tolerance of the boundary: 0.001 of the axis's range (2 x offset)
+        width = 2 * (1.0 if change["key"].endswith("[0]") else 0.3)
+        assert abs(change["value"] - change["passes_at"]) <= 0.001 * width + 1e-12
+        assert abs(change["passes_at"] - change["nominal"]) < abs(change["value"] - change["nominal"])
+    passed = [r for r in rows if r["passed"]]  # every bracket's passing end was run and passed
+    assert all(any(r[c["key"]] == c["passes_at"] for r in passed) for c in shrink["changes"])
+    assert "nothing else changed" in shrink["text"] and (out / "found.toml").exists()
     # replayed here too, as a new user would: the same failing verdict and margin, bit for bit
     again = tmp_path / "again"
     proc = subprocess.run([sys.executable, "-m", "harness.cli", "run", str(out / "counterexample.toml"), "--out",
@@ -107,16 +124,14 @@ def test_a_counterexample_is_written_replayed_and_reported(found, tmp_path):
                           env=dict(os.environ, MUJOCO_GL="egl"), timeout=300)
     assert proc.returncode == 1, proc.stderr
     verdict = json.loads((again / "summary.json").read_text())["verdicts"]["no_collision"]
-    assert not verdict["passed"] and verdict["margin"] == first["no_collision.margin"]
+    assert not verdict["passed"] and verdict["margin"] == shrunk["no_collision.margin"]
     assert (out / "counterexample" / "recording.rrd").exists()
     with open(out / "arch.csv", newline="") as f:
-        rows = list(csv.DictReader(f))
-    assert list(rows[0]) == ["system", "property", "instance", "input", "parameters", "falsified", "simulations",
+        arch = list(csv.DictReader(f))
+    assert list(arch[0]) == ["system", "property", "instance", "input", "parameters", "falsified", "simulations",
                              "time", "robustness"]
-    assert rows[0]["falsified"] == "yes" and int(rows[0]["simulations"]) == result["simulations"]
-    assert float(rows[0]["robustness"]) == first["objective"]
-    gap = first["fleet.initial_eta[1][0]"] - first["fleet.initial_eta[0][0]"]
-    assert gap < 4.0 and rows[0]["parameters"].startswith("[")  # started closer than 4 m: they meet within 6 s
+    assert arch[0]["falsified"] == "yes" and int(arch[0]["simulations"]) == result["simulations"]
+    assert float(arch[0]["robustness"]) == first["objective"] and arch[0]["parameters"].startswith("[")
 
 
 @pytest.mark.slow  # falsify on a local Dask cluster
@@ -209,3 +224,54 @@ def test_a_counterexample_that_does_not_replay_is_no_answer(found, tmp_path, mon
     assert main(["falsify", str(folder / "problem.toml"), "--out", str(tmp_path / "o"), "--budget", "60", "--seed",
                  "2", "--workers", "2"]) == 3
     assert "the counterexample did not replay as found: margins differ" in capsys.readouterr().err
+
+
+# --- objective sets and guides --------------------------------------------------------------------------------
+
+ROW = {"status": "failed", "passed": False, "relative_margin": -0.5, "worst_verdict": "thrust_headroom",
+       "fault": None, "no_collision.passed": True, "no_collision.margin": 0.6, "no_collision.relative_margin": 0.5,
+       "keeps_apart.passed": True, "keeps_apart.margin": 0.28, "keeps_apart.relative_margin": 0.2,
+       "thrust_headroom.passed": False, "thrust_headroom.margin": -0.49, "thrust_headroom.relative_margin": -0.5}
+
+
+def test_an_objective_set_takes_the_smallest_relative_margin_and_a_guide_falsifies_nothing():
+    # one member: its margin in its unit; it falsifies when it failed
+    assert falsify.objective_of(ROW, "keeps_apart") == (0.28, False)
+    assert falsify.objective_of(ROW, "thrust_headroom") == (-0.49, True)
+    # a set: the smallest relative margin (margin / scale) over its members; any member failing falsifies
+    assert falsify.objective_of(ROW, "no_collision,keeps_apart") == (0.2, False)
+    assert falsify.objective_of(ROW, "keeps_apart,thrust_headroom") == (-0.5, True)
+    # any, with thrust_headroom a guide: the guide's failure is not the run's, and its margin is not the objective
+    assert falsify.objective_of(ROW, "any") == (-0.5, True)
+    assert falsify.objective_of(ROW, "any", guides=("thrust_headroom",)) == (0.2, False)
+    assert falsify.signals_of(ROW, "any", ("thrust_headroom",)) == {"thrust_headroom": -0.5}
+    assert falsify.signals_of(ROW, "keeps_apart,no_collision", ("thrust_headroom",)) == {
+        "keeps_apart": 0.2, "no_collision": 0.5, "thrust_headroom": -0.5}
+    assert falsify._deciding_verdict(ROW, "any", ("thrust_headroom",)) == "keeps_apart"
+    faulted = {**ROW, "status": "fault", "fault": "diverged"}
+    assert falsify.objective_of(faulted, "any", guides=("thrust_headroom",)) == (0.2, True)  # a fault falsifies
+
+
+def test_bad_objectives_and_guides_are_one_line_with_exit_2(tmp_path, capsys):
+    (tmp_path / "head_on.toml").write_text(head_on_text(6.0))
+    requirement = '\n[[requirements]]\nname = "apart"\nformula = "always (min_distance >= 1.0)"\n'
+    (tmp_path / "p.toml").write_text(PROBLEM + requirement)
+    (tmp_path / "g.toml").write_text('guides = ["apartt"]\n' + PROBLEM + requirement)
+    cases = [
+        (["--objective", "any,speed"], "--objective: expected one of any, no_collision, connectivity, region_tracking,"
+         " bounded, apart (or several, separated by commas), got 'speed'"),
+        (["--guide", "apat"], "--guide: 'apat' is not a requirement of the campaign or its scenario (did you mean "
+         "'apart'?) (apart)"),
+        (["--guide", "apart", "--objective", "any,apart"], "--guide: 'apart' is in --objective too"),
+        (["--optimizer", "cmae"], "--optimizer: no optimizer named 'cmae' is registered (did you mean 'cmaes'?)"),
+        (["--shrink-tolerance", "0.7"], "--shrink-tolerance: expected a fraction"),
+    ]
+    for i, (options, message) in enumerate(cases):
+        assert main(["falsify", str(tmp_path / "p.toml"), "--out", str(tmp_path / f"o{i}"), *options]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and message in err and "Traceback" not in err, err
+        assert not (tmp_path / f"o{i}").exists()
+    assert main(["falsify", str(tmp_path / "g.toml"), "--out", str(tmp_path / "g")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "guides[0]: 'apartt' is not a requirement of the campaign or its scenario (did " \
+        "you mean 'apart'?)" in err, err

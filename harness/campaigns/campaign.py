@@ -58,7 +58,7 @@ import numpy as np
 from harness.scenarios.schema import ScenarioError, suggest
 
 SAMPLERS = ("monte_carlo", "sobol", "grid", "saltelli")
-TOP_KEYS = ("name", "description", "scenario", "sampler", "runs", "seed", "duration", "vary", "requirements")
+TOP_KEYS = ("name", "description", "scenario", "sampler", "runs", "seed", "duration", "vary", "requirements", "guides")
 AXIS_KEYS = ("key", "offset", "low", "high", "values", "distribution", "mean", "sigma")
 DISTRIBUTIONS = ("uniform", "normal", "truncated_normal")  # of a [[vary]] box: its values' law
 PER_RUN = "per_run"
@@ -106,6 +106,7 @@ class Campaign:
     document: dict = field(repr=False, default_factory=dict)  # the scenario file's document
     params: dict = field(default_factory=dict)  # --param: [controller.params] keys set for every run
     time_limit: float | None = None  # --time-limit (s): every run's, in place of the scenario's and the default
+    guides: tuple[str, ...] = ()  # falsify: requirements whose robustness guides the search, not its objective
 
 
 #: A campaign's run whose scenario sets no ``time_limit`` (and no ``--time-limit`` is given) gets
@@ -233,11 +234,32 @@ def load(path, search: bool = False, params: dict | None = None) -> Campaign:
                         f"whole); split it into campaigns of other seeds")
     if base is not None and ("requirements" in document or (base.get("requirements") and duration is not None)):
         base = _with_requirements(base, document.get("requirements"), duration, scenario_path, problems)
+    guides = _guides(document.get("guides", []), base, problems)
     if problems:
         raise ScenarioError(problems, source)
     return Campaign(str(document.get("name", path.stem)), str(document.get("description", "")), scenario_path,
                     sampler, int(runs), int(seed), None if duration is None else float(duration), tuple(axes), source,
-                    base, dict(params or {}))
+                    base, dict(params or {}), guides=guides)
+
+
+def _guides(guides, base: dict | None, problems: list[str]) -> tuple[str, ...]:
+    """``guides``: names of requirements the runs are judged on (the scenario's or the campaign's) whose
+    robustness falsify gives its optimiser as signals that warn of a failure, without a failure of theirs
+    falsifying (docs/falsification.md)."""
+    if not isinstance(guides, list) or not all(isinstance(g, str) for g in guides):
+        problems.append(f"guides: expected a list of requirement names, got {guides!r}")
+        return ()
+    if base is None:
+        return tuple(guides)
+    written = [r.get("name") for r in base.get("requirements") or [] if isinstance(r, dict)]
+    for i, name in enumerate(guides):
+        if name not in written:
+            problems.append(f"guides[{i}]: {name!r} is not a requirement of the campaign or its scenario"
+                            f"{suggest(name, written)}" + (f" ({', '.join(written)})" if written else
+                                                          " (it has none: add [[requirements]])"))
+    for name in sorted({g for g in guides if guides.count(g) > 1}):
+        problems.append(f"guides: {name} is named more than once")
+    return tuple(guides)
 
 
 def _saltelli_runs(runs: int, axes: list[Axis], problems: list[str]) -> int:
@@ -573,6 +595,52 @@ def saltelli_design(campaign: Campaign) -> np.ndarray:
     points = np.full((len(design), dimensions(campaign)), 0.5)
     points[:, free] = design
     return points
+
+
+def nominal_point(campaign: Campaign) -> tuple[np.ndarray, list[str]]:
+    """The nominal scenario's point of the unit cube, and where each axis's nominal came from: an offset axis at
+    0.5 (no offset: the scenario file's value); a box axis at the scenario's own value where the file (or the
+    field's default, or the controller's declared default) gives one inside the box, element by element, else at
+    the box's centre (0.5). ``falsify --shrink`` moves a counterexample toward this point."""
+    from harness.scenarios.fields import FIELDS
+    from harness.scenarios.schema import REQUIRED
+
+    fields = {f.key: f for f in FIELDS}
+    _, defaults = _numeric_keys(campaign.document, None if campaign.scenario is None else str(campaign.scenario))
+    point, said = [], []
+    for a in campaign.axes:
+        size = a.continuous_size
+        if a.kind != "box":
+            point += [0.5] * size
+            said.append(f"{a.key}: the scenario's value" if a.kind == "offset" else f"{a.key}: the middle choice")
+            continue
+        value = _get(campaign.document or {}, a.key)
+        if value is None and a.key in fields and fields[a.key].default is not REQUIRED:
+            value = fields[a.key].default
+        if value is None:
+            value = defaults.get(a.key)
+        shape = (a.low if a.low is not None else a.mean).shape
+        try:
+            v = np.broadcast_to(np.asarray(value, float), shape) if value is not None else None
+        except (TypeError, ValueError):
+            v = None
+        if v is None or a.low is None:
+            point += [0.5] * size
+            said.append(f"{a.key}: the box's centre")
+            continue
+        width = a.high - a.low
+        inside = (v >= a.low) & (v <= a.high) & (width > 0)
+        if a.distribution == "uniform":
+            u = np.where(inside, (v - a.low) / np.where(width > 0, width, 1.0), 0.5)
+        else:  # truncated normal: the law's distribution function at the value
+            from scipy.stats import truncnorm
+
+            lo, hi = (a.low - a.mean) / a.sigma, (a.high - a.mean) / a.sigma
+            u = np.where(inside, truncnorm.cdf(v, lo, hi, loc=a.mean, scale=a.sigma), 0.5)
+        point += [float(x) for x in np.ravel(u)]
+        said.append(f"{a.key}: the scenario's value" if np.all(inside | (width == 0)) else
+                    f"{a.key}: the scenario's value where inside the box, else the box's centre")
+    return np.array(point, float), said
 
 
 def values_at(campaign: Campaign, u) -> dict:

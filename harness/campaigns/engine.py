@@ -170,7 +170,7 @@ def row_of(run, outcome: dict | None, fault: str | None = None, controller: str 
         margin = float(verdict["margin"])  # "inf" and "-inf" (summary.json's) read as floats
         row[f"{name}.passed"] = bool(verdict["passed"])
         row[f"{name}.margin"] = margin
-        relative[name] = relative_margin(margin, verdict["scale"])
+        relative[name] = row[f"{name}.relative_margin"] = relative_margin(margin, verdict["scale"])
     ranked = {k: (v if v == v else math.inf) for k, v in relative.items()}  # a NaN ranks last
     worst = min(ranked, key=ranked.get) if relative else None  # the first of equals, in the judge's order
     row["relative_margin"] = relative[worst] if relative else None
@@ -339,7 +339,7 @@ FIXED_COLUMNS = {"run_id", "index", "controller", "seed", "status", "passed", "f
 def varied_columns(rows: list[dict]) -> list[str]:
     """The varied value columns of a table (every column a run's values put there), in table order."""
     return [c for c in dict.fromkeys(k for r in rows for k in r)
-            if c not in FIXED_COLUMNS and not c.endswith((".passed", ".margin"))]
+            if c not in FIXED_COLUMNS and not c.endswith((".passed", ".margin", ".relative_margin"))]
 
 
 def write_table(path: Path, rows: list[dict]) -> None:

@@ -46,21 +46,23 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from harness.campaigns import optimizers
+from harness.campaigns.optimizers import DEFAULT as DEFAULT_OPTIMIZER
+from harness.campaigns.optimizers import OptimizerError, population  # noqa: F401 - population: the generation
 from harness.scenarios.schema import ScenarioError
 
-OPTIMIZERS = ("cmaes", "random")
 VERDICTS = ("no_collision", "connectivity", "region_tracking", "bounded")
 OBJECTIVES = ("any",) + VERDICTS
 CLIP = 1e3  # the objective the optimiser sees is clipped to [-CLIP, CLIP] (a diverged run's -inf, and penalties)
-SIGMA0 = 0.3  # CMA-ES's initial step, in units of the unit cube's side
-IMPROVEMENT = 1e-4  # an improvement of the best objective (relative margins: 0.01 % of a threshold) that counts
 DEFAULT_BUDGET = 100
+SHRINK_TOLERANCE = 1e-3  # --shrink stops within this fraction of each axis's range of the pass/fail boundary
 
 
 @dataclass
 class Evaluation:
     """One point the optimiser proposed: its number (from 0, in proposal order), generation, point in the unit
-    cube, objective (None: no evidence), whether it falsified, and the harness's record of the run."""
+    cube, objective (None: no evidence), whether it falsified, the harness's record of the run, and the signals
+    the optimiser may observe (name -> relative robustness, None: not judged)."""
 
     index: int
     generation: int
@@ -68,64 +70,43 @@ class Evaluation:
     objective: float | None
     falsified: bool
     record: dict = field(default_factory=dict)
+    signals: dict = field(default_factory=dict)
 
     @property
     def seen(self) -> float:
         """The objective as the optimiser sees it."""
-        if self.objective is None or math.isnan(self.objective):
-            return CLIP
-        return float(np.clip(self.objective, -CLIP, CLIP))
+        return seen(self.objective)
 
 
-def population(dims: int) -> int:
-    """pycma's default population, 4 + floor(3 ln D): CMA-ES's generation, and random search's batch."""
-    return 4 + int(3 * math.log(dims))
+def seen(value: float | None) -> float:
+    """A value as the optimiser sees it: clipped to [-CLIP, CLIP], and +CLIP for no evidence (None or NaN)."""
+    if value is None or math.isnan(value):
+        return CLIP
+    return float(np.clip(value, -CLIP, CLIP))
 
 
-def pycma_seed(seed: int) -> int:
-    """pycma's seed for ``--seed`` S: never 0, which pycma takes as the clock."""
-    return int(np.random.SeedSequence([seed]).generate_state(1)[0] % (2**31 - 1)) + 1
-
-
-def search(evaluate, dims: int, *, budget: int, optimizer: str = "cmaes", seed: int = 0, minimise: bool = False,
-           on_generation=None, interrupted=lambda: False) -> list[Evaluation]:
-    """Minimise the objective over [0, 1]^dims. ``evaluate(points, first_index, generation)`` returns an
+def search(evaluate, dims: int, *, budget: int, optimizer=DEFAULT_OPTIMIZER, seed: int = 0,
+           minimise: bool = False, on_generation=None, interrupted=lambda: False) -> list[Evaluation]:
+    """Minimise the objective over [0, 1]^dims with ``optimizer`` (a registered name, or an object with
+    ask/tell, :mod:`harness.campaigns.optimizers`). ``evaluate(points, first_index, generation)`` returns an
     :class:`Evaluation` per point, in order. Stops at the budget, after the first generation with a falsifying
-    evaluation (unless ``minimise``), or when ``interrupted()``. ``on_generation(evaluations so far)`` after each."""
-    if optimizer not in OPTIMIZERS:
-        raise ValueError(f"optimizer: expected one of {', '.join(OPTIMIZERS)}, got {optimizer!r}")
-    lam = population(dims)
+    evaluation (unless ``minimise``), or when ``interrupted()``. ``on_generation(evaluations so far)`` after each.
+    An optimiser that asks for nothing, or for points of the wrong length, is an :class:`OptimizerError`."""
+    name = optimizer if isinstance(optimizer, str) else type(optimizer).__name__
+    opt = optimizers.make(optimizer, dims, seed=seed, budget=budget) if isinstance(optimizer, str) else optimizer
     done: list[Evaluation] = []
     generation = 0
-    if optimizer == "random":
-        points = np.random.default_rng(seed).random((budget, dims))
-        while len(done) < budget:
-            batch = points[len(done):len(done) + lam]
-            done += evaluate(list(batch), len(done), generation)
-            generation += 1
-            if on_generation is not None:
-                on_generation(done)
-            if (not minimise and any(e.falsified for e in done)) or interrupted():
-                break
-        return done
-    restart, best, since = 0, math.inf, 0
-    es = _cmaes(dims, seed, restart, np.full(dims, 0.5))
     while len(done) < budget:
-        if es.stop() or since >= stagnation(dims, population(dims) * 2**restart):
-            restart += 1  # IPOP: from a random point of the box, with twice the population
-            start = np.random.default_rng([seed, restart]).random(dims)
-            es = _cmaes(dims, seed, restart, start)
-            best, since = math.inf, 0
-        asked = es.ask()
+        asked = _asked(opt, name, dims)
         batch = asked[:budget - len(done)]
-        evaluations = evaluate([np.asarray(x, float) for x in batch], len(done), generation)
+        evaluations = evaluate(batch, len(done), generation)
         done += evaluations
         generation += 1
-        if len(batch) == len(asked):
-            es.tell(asked, [e.seen for e in evaluations])
-        generation_best = min(e.seen for e in evaluations)
-        since = 0 if generation_best < best - IMPROVEMENT else since + 1
-        best = min(best, generation_best)
+        if hasattr(opt, "observe"):
+            names = dict.fromkeys(k for e in evaluations for k in e.signals)
+            opt.observe(batch, {"objective": [e.seen for e in evaluations],
+                                **{k: [seen(e.signals.get(k)) for e in evaluations] for k in names}})
+        opt.tell(batch, [e.seen for e in evaluations])
         if on_generation is not None:
             on_generation(done)
         if (not minimise and any(e.falsified for e in done)) or interrupted():
@@ -133,33 +114,24 @@ def search(evaluate, dims: int, *, budget: int, optimizer: str = "cmaes", seed: 
     return done
 
 
-def stagnation(dims: int, popsize: int) -> int:
-    """Generations without an improvement of the best objective by :data:`IMPROVEMENT` after which CMA-ES restarts:
-    10, or more for a large search (about 30 D / popsize, the evaluations of a few steps in every direction)."""
-    return max(10, int(30 * dims / popsize))
+def _asked(opt, name: str, dims: int) -> list[np.ndarray]:
+    """The optimiser's next generation as points of the unit cube (clipped to it), checked."""
+    try:
+        asked = [np.clip(np.asarray(x, float).reshape(-1), 0.0, 1.0) for x in opt.ask()]
+    except (TypeError, ValueError) as exc:
+        raise OptimizerError(f"--optimizer: {name}'s ask() gave something that is not points: {exc}") from None
+    if not asked:
+        raise OptimizerError(f"--optimizer: {name}'s ask() gave no points")
+    wrong = [len(x) for x in asked if len(x) != dims]
+    if wrong:
+        raise OptimizerError(f"--optimizer: {name}'s ask() gave a point of {wrong[0]} coordinates; the search has "
+                             f"{dims} dimensions")
+    return asked
 
 
-def _cmaes(dims: int, seed: int, restart: int, x0: np.ndarray):
-    import cma
-
-    options = {"bounds": [0.0, 1.0], "seed": pycma_seed(seed + 7919 * restart), "verbose": -9,
-               "popsize": population(dims) * 2**restart}
-    return cma.CMAEvolutionStrategy(x0, SIGMA0, options)
-
-
-def settings(optimizer: str, dims: int) -> dict:
+def settings(optimizer: str, dims: int, seed: int = 0, budget: int = DEFAULT_BUDGET) -> dict:
     """The optimiser's settings, as falsification.json reports them."""
-    out = {"name": optimizer, "dimensions": dims, "population": population(dims)}
-    if optimizer == "cmaes":
-        import cma
-
-        out.update({"library": f"cma {cma.__version__}", "x0": "centre of the box", "sigma0": SIGMA0,
-                    "bounds": [0.0, 1.0], "restarts": "IPOP: when pycma stops, or after "
-                    f"{stagnation(dims, population(dims))} generations without an improvement of {IMPROVEMENT:g}: "
-                    "from a random point, twice the population, the next seed"})
-    else:
-        out.update({"sampler": "numpy.random.default_rng(seed).random", "batch": population(dims)})
-    return out
+    return optimizers.settings_of(optimizers.make(optimizer, dims, seed=seed, budget=budget), optimizer, dims)
 
 
 def check(campaign) -> None:
@@ -181,51 +153,99 @@ def check(campaign) -> None:
         raise ScenarioError(problems, campaign.source)
 
 
-def objective_of(row: dict, objective: str) -> tuple[float | None, bool]:
+def members(objective) -> tuple[str, ...]:
+    """The objective set: ``"any"``, one name, or names separated by commas (``"keeps_apart,settles"``), in order,
+    each once."""
+    names = objective.split(",") if isinstance(objective, str) else list(objective)
+    return tuple(dict.fromkeys(n.strip() for n in names if n.strip()))
+
+
+def objective_of(row: dict, objective, guides=()) -> tuple[float | None, bool]:
     """(objective, falsified) of a run's table row (:func:`harness.campaigns.engine.row_of`). A fault (a run that
     diverged, raised or timed out) is the controller's doing: judged on what it finished, and with ``any`` it
-    falsifies. A run lost, refused, inconclusive or met by the harness's own error falsifies nothing."""
+    falsifies. A run lost, refused, inconclusive or met by the harness's own error falsifies nothing.
+
+    One verdict or requirement: its margin, in its unit; it falsifies when that failed. A set of them (and ``any``
+    among them): the smallest relative margin (margin / scale) over the set; it falsifies when any member does.
+    ``guides`` are left out of ``any``: a guide warns, and its failure falsifies nothing."""
     if row["status"] not in ("passed", "failed", "fault", "inconclusive"):
         return None, False
-    if objective == "any":
+    names = members(objective)
+    if names == ("any",) and not guides:
         value = row.get("relative_margin")
         return (None if value is None else float(value)), row["status"] in ("failed", "fault")
-    if row.get(f"{objective}.passed") is None:
-        return None, False
-    return float(row[f"{objective}.margin"]), not row[f"{objective}.passed"]
+    if len(names) == 1 and names[0] != "any":
+        if row.get(f"{names[0]}.passed") is None:
+            return None, False
+        return float(row[f"{names[0]}.margin"]), not row[f"{names[0]}.passed"]
+    values, falsified = [], False
+    for name in names:
+        if name == "any":
+            judged = [k[:-len(".passed")] for k in row if k.endswith(".passed") and row[k] is not None
+                      and k[:-len(".passed")] not in guides]
+            falsified |= row["status"] == "fault" or any(not row[f"{v}.passed"] for v in judged)
+            values += [row[f"{v}.relative_margin"] for v in judged]
+        elif row.get(f"{name}.passed") is not None:
+            falsified |= not row[f"{name}.passed"]
+            values.append(row[f"{name}.relative_margin"])
+    values = [float(v) for v in values if v is not None]
+    if not values:
+        return None, falsified
+    return min(values, key=lambda v: math.inf if math.isnan(v) else v), falsified
 
 
-def execute(campaign, out, *, budget: int = DEFAULT_BUDGET, optimizer: str = "cmaes", objective: str = "any",
-            seed: int = 0, minimise: bool = False, workers: int | None = None, scheduler: str | None = None,
-            progress=print, interrupted=lambda: False, replay: bool = True, client=None) -> dict:
+def signals_of(row: dict, objective, guides=()) -> dict:
+    """What the optimiser may observe of a run beside its objective: the relative margin (margin / scale) of each
+    verdict or requirement in the objective set and of each guide, by name (None: not judged)."""
+    names = [n for n in members(objective) if n != "any"] + [g for g in guides if g not in members(objective)]
+    return {n: row.get(f"{n}.relative_margin") for n in names}
+
+
+def execute(campaign, out, *, budget: int = DEFAULT_BUDGET, optimizer: str = DEFAULT_OPTIMIZER,
+            objective: str = "any", guides=None, seed: int = 0, minimise: bool = False, workers: int | None = None,
+            scheduler: str | None = None, progress=print, interrupted=lambda: False, replay: bool = True,
+            client=None, shrink: bool = True, shrink_tolerance: float = SHRINK_TOLERANCE) -> dict:
     """Search ``campaign``'s box on the Dask engine and write ``out`` (see docs/falsification.md):
     ``evaluations.parquet`` (after every generation), ``falsification.json``, ``arch.csv``, and when a run
     falsified, ``counterexample.toml`` and its run folder ``counterexample/``, replayed in a fresh process and
-    checked to give the evaluation's margins bit for bit (unless not ``replay``). ``client``: a Dask client to use
-    instead of connecting (the benchmark's replications share one). Returns falsification.json's content."""
+    checked to give the evaluation's margins bit for bit (unless not ``replay``). ``objective``: ``any``, a verdict,
+    a requirement, or a set of them separated by commas; ``guides``: requirements whose robustness the optimiser
+    observes (None: the campaign file's ``guides``). The optimiser searches the free dimensions only (an element
+    of zero width stays at its value). ``client``: a Dask client to use instead of connecting (the benchmark's
+    replications share one). Returns falsification.json's content."""
     from contextlib import nullcontext
 
     import time
 
     from harness.campaigns import engine
-    from harness.campaigns.campaign import dimensions, make_run, values_at
+    from harness.campaigns.campaign import dimensions, free_dimensions, make_run, values_at
 
     check(campaign)
-    dims = dimensions(campaign)
+    objective = ",".join(members(objective))
+    guides = tuple(campaign.guides if guides is None else guides)
+    free = free_dimensions(campaign)
+    dims = len(free)
+    optimizer_object = optimizers.make(optimizer, dims, seed=seed, budget=budget)
     started = time.perf_counter()
     out.mkdir(parents=True, exist_ok=True)
 
+    def full(u) -> np.ndarray:
+        point = np.full(dimensions(campaign), 0.5)
+        point[free] = u
+        return point
+
     def evaluate_with(client):
         def evaluate(points, first, generation):
-            runs = [make_run(campaign, first + i, values_at(campaign, u)) for i, u in enumerate(points)]
+            runs = [make_run(campaign, first + i, values_at(campaign, full(u))) for i, u in enumerate(points)]
             evaluations = []
             for i, (u, run, row) in enumerate(zip(points, runs, engine.batch_rows(client, runs, "eval"))):
-                value, falsified = objective_of(row, objective)
+                value, falsified = objective_of(row, objective, guides)
+                signals = signals_of(row, objective, guides)
                 row = {"evaluation": first + i, "generation": generation, **row, "objective": value,
                        "falsified": falsified}
                 row.pop("index", None)
-                evaluations.append(Evaluation(first + i, generation, np.asarray(u), value, falsified,
-                                              {"row": row, "text": run.text, "id": run.id}))
+                evaluations.append(Evaluation(first + i, generation, full(u), value, falsified,
+                                              {"row": row, "text": run.text, "id": run.id}, signals))
             return evaluations
         return evaluate
 
@@ -239,37 +259,157 @@ def execute(campaign, out, *, budget: int = DEFAULT_BUDGET, optimizer: str = "cm
             text += f"; falsified at simulation {first.index + 1}"
         progress(text)
 
+    shrunk, shrink_report = None, None
     with (nullcontext(client) if client is not None else engine.connect(workers, scheduler)) as client:
-        done = search(evaluate_with(client), dims, budget=budget, optimizer=optimizer, seed=seed, minimise=minimise,
-                      on_generation=on_generation, interrupted=interrupted)
-    _write_table(out, done)
-    falsifying = [e for e in done if e.falsified]
-    first = falsifying[0] if falsifying else None
-    best = (min(falsifying, key=lambda e: e.seen) if minimise and falsifying else first) or min(
-        done, key=lambda e: e.seen, default=None)
+        done = search(evaluate_with(client), dims, budget=budget, optimizer=optimizer_object, seed=seed,
+                      minimise=minimise, on_generation=on_generation, interrupted=interrupted)
+        _write_table(out, done)
+        falsifying = [e for e in done if e.falsified]
+        first = falsifying[0] if falsifying else None
+        best = (min(falsifying, key=lambda e: e.seen) if minimise and falsifying else first) or min(
+            done, key=lambda e: e.seen, default=None)
+        if shrink and first is not None and not minimise and not interrupted():
+            shrunk, shrink_report = _shrink(campaign, client, best, objective, guides, evaluate_with(client),
+                                            tolerance=shrink_tolerance, first_index=len(done), out=out,
+                                            progress=progress, interrupted=interrupted)
     wall = time.perf_counter() - started
     judged = sum(e.objective is not None for e in done)
     result = {
         "falsified": first is not None, "interrupted": bool(interrupted()) and len(done) < budget,
         "judged": judged, "simulations": first.index + 1 if first is not None else len(done),
         "simulations_run": len(done), "budget": budget, "objective": objective, "minimise": minimise,
-        "best": None if best is None else {
-            "evaluation": best.index, "objective": best.objective, "falsified": best.falsified,
-            "verdict": _deciding_verdict(best.record["row"], objective), "run_id": best.record["id"],
-            "error": best.record["row"].get("error"),  # the controller raised in that run: where
-            "fault": best.record["row"].get("fault"),  # the fault that stopped it (timeout: past its time limit)
-            "values": {k: v for k, v in best.record["row"].items() if k in _value_columns(best.record["row"])}},
-        "wall_time_s": round(wall, 3), "optimizer": settings(optimizer, dims), "seed": seed,
+        "best": None if best is None else _block(best, objective, guides),
+        "wall_time_s": round(wall, 3), "guides": list(guides), "seed": seed,
+        "optimizer": optimizers.settings_of(optimizer_object, optimizer, dims),
+        "free_dimensions": free,  # the coordinates of the unit point searched (of zero width: not)
         "campaign": str(campaign.source), "scenario": str(campaign.scenario), "replayed": None,
         "params": dict(campaign.params),  # --param: the controller parameters every evaluation ran with
     }
+    result["shrink"] = shrink_report
     if first is not None:
-        result["replayed"] = _counterexample(out, best, objective) if replay else None
+        handed = shrunk or best
+        if shrunk is not None:
+            _write_found(out, best, objective)
+            result["counterexample"] = _block(shrunk, objective, guides)
+        result["replayed"] = _counterexample(out, handed, objective) if replay else None
     from harness.files import write_json_atomic
 
     write_json_atomic(out / "falsification.json", result)
     _write_arch(out, campaign, result, best, time.perf_counter() - started)
     return result
+
+
+def _block(e: Evaluation, objective: str, guides) -> dict:
+    """An evaluation as falsification.json reports it."""
+    row = e.record["row"]
+    return {"evaluation": e.index, "objective": e.objective, "falsified": e.falsified,
+            "verdict": _deciding_verdict(row, objective, guides), "run_id": e.record["id"],
+            "error": row.get("error"),  # the controller raised in that run: where
+            "fault": row.get("fault"),  # the fault that stopped it (timeout: past its time limit)
+            "values": {k: v for k, v in row.items() if k in _value_columns(row)}}
+
+
+class _Stopped(Exception):
+    """Ctrl-C during the shrinking: the counterexample is handed over as found."""
+
+
+def _shrink(campaign, client, found: Evaluation, objective: str, guides, evaluate, *, tolerance: float,
+            first_index: int, out, progress, interrupted) -> tuple[Evaluation | None, dict]:
+    """``--shrink``: move the counterexample toward the nominal scenario (:func:`harness.campaigns.campaign.
+    nominal_point`) to the pass/fail boundary, within ``tolerance`` of each axis's range
+    (:func:`harness.campaigns.shrink.shrink`, points evaluated as many at once as the cluster has threads); write
+    ``shrink.parquet``; return the shrunk counterexample's evaluation (None when nothing moved) and the report."""
+    from harness.campaigns.campaign import free_dimensions, nominal_point
+    from harness.campaigns.shrink import shrink
+    from harness.campaigns.engine import write_table
+
+    if found.record["row"].get("fault") == "timeout":  # how far a run gets by its time limit depends on the machine
+        return None, {"skipped": "a counterexample that timed out is not shrunk (its margins depend on the machine)"}
+    nominal, said = nominal_point(campaign)
+    free = free_dimensions(campaign)
+    parallel = max(1, sum(client.nthreads().values()))
+    seen: list[Evaluation] = []
+
+    def fails(points):
+        if interrupted():
+            raise _Stopped
+        evaluations = evaluate([np.asarray(p)[free] for p in points], first_index + len(seen), -1)
+        seen.extend(evaluations)
+        write_table(out / "shrink.parquet", [e.record["row"] for e in seen])
+        progress(f"shrinking: {len(seen)} simulations")
+        return [e.falsified if e.objective is not None or e.falsified else None for e in evaluations]
+
+    try:
+        result = shrink(fails, found.u, nominal, tolerance=tolerance, parallel=parallel, free=free)
+    except _Stopped:
+        return None, {"interrupted": True, "simulations": len(seen)}
+    by_point = {tuple(e.u): e for e in seen}
+    shrunk = by_point.get(tuple(result.u))  # None: the counterexample as found is the smallest seen
+    report = {"tolerance": tolerance, "simulations": len(seen), "complete": result.complete,
+              "nominal": said, "nominal_fails": result.nominal_fails,
+              "changes": _changes(campaign, result, nominal), "parallel": parallel}
+    report["text"] = _change_text(report)
+    return shrunk, report
+
+
+def _changes(campaign, result, nominal) -> list[dict]:
+    """Per element of the box: the nominal value, the shrunk counterexample's, and the nearest passing value seen
+    on that axis (the bracket), in the field's unit."""
+    from harness.campaigns.campaign import columns, values_at
+    from harness.campaigns.sensitivity import axis_names
+
+    names = axis_names(campaign)
+    at = lambda u: columns(values_at(campaign, u))  # noqa: E731
+    base, fail = at(nominal), at(result.u)
+    out = []
+    for i, name in enumerate(names):
+        if i in result.unchanged or fail[name] == base[name]:
+            continue
+        passing = result.boundary.get(i)
+        bracket = None
+        if passing is not None:
+            u = np.array(result.u, float)
+            u[i] = passing[1]
+            bracket = at(u)[name]
+        out.append({"key": name, "nominal": base[name], "value": fail[name], "change": fail[name] - base[name],
+                    "passes_at": bracket, "unit": _unit(name)})
+    return out
+
+
+def _unit(column: str) -> str:
+    """The unit of a table column's field (``disturbance.force[0]``: N; ``[2]``: N m), or ''."""
+    from harness.scenarios.fields import FIELDS
+
+    key, _, rest = column.partition("[")
+    unit = next((f.unit for f in FIELDS if f.key == key), "")
+    parts = [p.strip() for p in unit.split(",")] if unit else []
+    if len(parts) > 1 and rest:
+        index = int(rest.rstrip("]").split("][")[-1])
+        return parts[index] if index < len(parts) else ""
+    return "" if unit == "-" else unit
+
+
+def _change_text(report: dict) -> str:
+    """The minimal failing change in words: 'disturbance.force[0] = -1.431 N (nominal 0; passes at -1.428),
+    nothing else changed'."""
+    if report["nominal_fails"]:
+        return "the nominal scenario itself fails: nothing to shrink"
+    parts = []
+    for c in report["changes"]:
+        unit = f" {c['unit']}" if c["unit"] else ""
+        passes = "" if c["passes_at"] is None else f"; passes at {c['passes_at']:.6g}"
+        parts.append(f"{c['key']} = {c['value']:.6g}{unit} (nominal {c['nominal']:.6g}{passes})")
+    return ", ".join(parts) + ", nothing else changed" if parts else "no change from nominal"
+
+
+def _write_found(out, found: Evaluation, objective: str) -> None:
+    """found.toml: the counterexample as the search found it, before shrinking."""
+    from harness.files import atomic_path
+
+    header = (f"# The counterexample as cybership-harness falsify found it (evaluation {found.index}, objective "
+              f"{objective} = {found.objective!r}), before --shrink moved it to counterexample.toml.\n")
+    with atomic_path(out / "found.toml") as tmp:
+        tmp.write_text(header + found.record["text"])
 
 
 def _value_columns(row: dict) -> list[str]:
@@ -278,12 +418,19 @@ def _value_columns(row: dict) -> list[str]:
     return varied_columns([row])
 
 
-def _deciding_verdict(row: dict, objective: str) -> str | None:
-    """The verdict the objective came from: the objective's own, or (``any``) the one of smallest margin / scale
-    (the row's ``worst_verdict``), with the fault when one stopped the run."""
-    if objective != "any":
-        return objective
-    worst = row.get("worst_verdict")
+def _deciding_verdict(row: dict, objective: str, guides=()) -> str | None:
+    """The verdict the objective came from: the objective's own, or (``any``, a set) the one of smallest margin /
+    scale, with the fault when one stopped the run."""
+    names = members(objective)
+    if len(names) == 1 and names[0] != "any":
+        return names[0]
+    if names == ("any",) and not guides:
+        worst = row.get("worst_verdict")
+    else:
+        judged = [k[:-len(".passed")] for k in row if k.endswith(".passed") and row[k] is not None]
+        pool = [v for v in judged if (v in names or ("any" in names and v not in guides))]
+        ranked = {v: row[f"{v}.relative_margin"] for v in pool if row.get(f"{v}.relative_margin") is not None}
+        worst = min(ranked, key=lambda v: math.inf if math.isnan(ranked[v]) else ranked[v], default=None)
     if row.get("fault"):
         return f"{worst} (fault: {row['fault']})" if worst else f"fault: {row['fault']}"
     return worst
@@ -305,7 +452,9 @@ def _counterexample(out, best: Evaluation, objective: str) -> dict:
     from harness.files import atomic_path
 
     row = best.record["row"]
-    header = (f"# A counterexample found by cybership-harness falsify (evaluation {best.index}, objective "
+    what = ("shrunk toward the nominal scenario by --shrink from found.toml" if best.generation < 0 else
+            f"evaluation {best.index}")
+    header = (f"# A counterexample found by cybership-harness falsify ({what}, objective "
               f"{objective} = {best.objective!r}). Replay it: cybership-harness run counterexample.toml\n")
     path = out / "counterexample.toml"
     with atomic_path(path) as tmp:
