@@ -30,8 +30,8 @@ the same way, in this project's ``pyproject.toml``:
 * ``halton``: scipy's scrambled Halton sequence (``scipy.stats.qmc.Halton``), seeded: space-filling;
 * ``cmaes``: pycma's CMA-ES from the box's centre, with IPOP restarts (Auger & Hansen, CEC 2005);
 * ``tpe``: Optuna's multivariate tree-structured Parzen estimator, a model-based optimiser (Optuna pinned);
-* ``portfolio`` (the default): the box's corners interleaved with Halton points, then local CMA-ES searches, one per
-  signal, chosen generation by generation by a bandit (UCB1) on how much each improves its own signal.
+* ``portfolio`` (the default): four of the box's corners interleaved with Halton points, then local CMA-ES searches,
+  one per signal, chosen generation by generation by a bandit (UCB1) on how much each improves its own signal.
 """
 
 from __future__ import annotations
@@ -46,9 +46,9 @@ import numpy as np
 GROUP = "cybership_harness.optimizers"
 DEFAULT = "portfolio"
 SIGMA0 = 0.3  # cmaes's initial step, in units of the unit cube's side
-LOCAL_SIGMA0 = 0.1  # portfolio's local searches' initial step
+LOCAL_SIGMA0 = 0.2  # portfolio's local searches' initial step (chosen by measurement: docs/falsification.md)
 IMPROVEMENT = 1e-4  # an improvement of the best objective (relative margins: 0.01 % of a threshold) that counts
-MAX_CORNERS = 16  # portfolio's corners: all 2^D up to this many, else this many distinct ones drawn at random
+MAX_CORNERS = 4  # portfolio's corners: all 2^D up to this many, else this many distinct ones drawn at random
 
 
 class OptimizerError(ValueError):
@@ -266,10 +266,11 @@ def corners(dims: int, seed: int, most: int = MAX_CORNERS) -> np.ndarray:
 class Portfolio:
     """Space-filling and corners first, then local search, on every signal the search gives:
 
-    1. **Corners and Halton points, interleaved**: the box's corners (:func:`corners`) alternating with scrambled
-       Halton points, 2 x (number of corners) points. Failures in this harness are often at an extreme of the box
-       (the largest disturbance, the strongest mismatch), where a margin-led search may never go on a deceptive
-       landscape; the Halton points cover the interior.
+    1. **Corners and Halton points, interleaved**: :data:`MAX_CORNERS` of the box's corners (:func:`corners`: all
+       of them in two dimensions) alternating with scrambled Halton points. Failures in this harness are often at an
+       extreme of the box (the largest disturbance, the strongest mismatch), where a margin-led search may never go
+       on a deceptive landscape; the Halton points cover the interior. More corners cost the problems whose failure
+       is inside the box (measured: docs/falsification.md).
     2. **Local CMA-ES searches, one per signal** (the objective, and each requirement of the objective set and its
        guides, :meth:`observe`): each starts at the best point of everything evaluated so far by its own signal, with
        step :data:`LOCAL_SIGMA0` and IPOP restarts. Each generation goes to one of them, chosen by UCB1 (Auer et al.,
@@ -278,14 +279,20 @@ class Portfolio:
        the generations while it improves, though the objective's smallest margin lies elsewhere.
     """
 
+    CORNERS = MAX_CORNERS  # the most corners tried
+    EVERY = 2  # one corner in every EVERY points of the first stage, Halton points between
+    SIGMA = LOCAL_SIGMA0
+
     def __init__(self, dims: int, *, seed: int, budget: int):
         from scipy.stats import qmc
 
         self.dims, self.seed, self.budget, self.lam = dims, seed, budget, population(dims)
         halton = qmc.Halton(d=dims, scramble=True, seed=np.random.default_rng([seed, 2]))
-        c = corners(dims, seed)
-        h = halton.random(len(c))
-        self.first = [p for pair in zip(c, h) for p in pair]
+        c = corners(dims, seed, self.CORNERS)
+        h = list(halton.random(len(c) * (self.EVERY - 1)))
+        self.first = []
+        for corner in c:  # a corner, then EVERY - 1 Halton points
+            self.first += [corner] + [h.pop(0) for _ in range(self.EVERY - 1)]
         self.points: list[np.ndarray] = []
         self.signals: dict[str, list[float]] = {}
         self.arms: dict[str, dict] = {}  # signal -> {"es": CMAES, "pulls", "reward"}
@@ -306,7 +313,7 @@ class Portfolio:
         if arm is None:
             best = int(np.argmin(self._signal(name)))
             arm = self.arms[name] = {"es": CMAES(self.dims, seed=self.seed + 104729 * (len(self.arms) + 1),
-                                                 budget=self.budget, x0=self.points[best], sigma0=LOCAL_SIGMA0),
+                                                 budget=self.budget, x0=self.points[best], sigma0=self.SIGMA),
                                      "pulls": 0, "reward": 0.0}
         self.current = name
         self._before = min(self._signal(name))
@@ -342,7 +349,7 @@ class Portfolio:
                    + math.sqrt(2 * math.log(total) / self.arms[n]["pulls"]))
 
     def settings(self) -> dict:
-        return {"population": self.lam, "stage 1": f"{len(corners(self.dims, self.seed))} corners interleaved with "
-                "as many scrambled Halton points (scipy.stats.qmc.Halton)", "stage 2": "a local CMA-ES per signal "
-                f"(sigma0 {LOCAL_SIGMA0}, from its signal's best point, IPOP restarts), a generation at a time by "
+        return {"population": self.lam, "stage 1": f"{len(corners(self.dims, self.seed, self.CORNERS))} corners "
+                "interleaved with as many scrambled Halton points (scipy.stats.qmc.Halton)", "stage 2": "a local CMA-ES per signal "
+                f"(sigma0 {self.SIGMA}, from its signal's best point, IPOP restarts), a generation at a time by "
                 "UCB1 on the relative improvement of its signal"}
