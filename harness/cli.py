@@ -1298,7 +1298,8 @@ def _cmd_falsify(args) -> int:
             raise InputError(f"--guide: {name!r} is not a requirement of the campaign or its scenario"
                              f"{suggest(name, written)}" + (f" ({', '.join(written)})" if written else ""))
         if name in objective:
-            raise InputError(f"--guide: {name!r} is in --objective too; a guide warns, the objective falsifies")
+            where = "--guide" if args.guide is not None else f"{args.file}: guides"
+            raise InputError(f"{where}: {name!r} is in --objective too; a guide warns, the objective falsifies")
     from harness.campaigns.optimizers import OptimizerError, names as optimizer_names
 
     tolerance = falsify.SHRINK_TOLERANCE if args.shrink_tolerance is None else args.shrink_tolerance
@@ -1312,10 +1313,14 @@ def _cmd_falsify(args) -> int:
     falsify.check(spec)
     _check_params(spec)
     _check_controllers(spec)
-    _make_out(out)
-    from harness.campaigns.campaign import dimensions
+    from harness.campaigns.campaign import dimensions, free_dimensions
+    from harness.campaigns.optimizers import make as make_optimizer
 
-    from harness.campaigns.campaign import free_dimensions
+    try:  # an optimiser whose factory fails is refused before anything is written
+        make_optimizer(args.optimizer, len(free_dimensions(spec)), seed=args.seed, budget=budget)
+    except OptimizerError as exc:
+        raise InputError(str(exc)) from None
+    _make_out(out)
 
     dims, free = dimensions(spec), len(free_dimensions(spec))
     print(f"falsify {spec.name}: {args.optimizer} over {free} dimensions of {spec.scenario.name}"

@@ -9,6 +9,7 @@ import math
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
@@ -19,6 +20,7 @@ from harness.campaigns import falsify
 from harness.cli import main
 from tests.reference import head_on_text
 
+ROOT = Path(__file__).resolve().parents[1]
 CENTRE, RADIUS = np.array([0.85, 0.8]), 0.06  # the failing disc, inside the unit square
 AREA = math.pi * RADIUS**2
 
@@ -275,3 +277,29 @@ def test_bad_objectives_and_guides_are_one_line_with_exit_2(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "guides[0]: 'apartt' is not a requirement of the campaign or its scenario (did " \
         "you mean 'apart'?)" in err, err
+
+
+def test_the_nominal_point_and_the_change_in_words(tmp_path):
+    from harness.campaigns import campaign
+
+    spec = campaign.load(ROOT / "campaigns" / "falsify" / "damping_holds.toml", search=True)
+    u, said = campaign.nominal_point(spec)
+    # damping factors 1.0 in [0.7, 1.5]: (1.0 - 0.7) / 0.8 = 0.375; the force's box (no disturbance): its centre
+    assert u.tolist() == pytest.approx([0.375, 0.375, 0.5, 0.5, 0.5], abs=1e-15)
+    assert said[0] == "truth.linear_damping: the scenario's value" and said[2] == "disturbance.force: the box's centre"
+    assert falsify._unit("disturbance.force[0]") == "N" and falsify._unit("disturbance.force[2]") == "N m"
+    assert falsify._unit("truth.linear_damping") == ""
+    report = {"nominal_fails": False, "changes": [
+        {"key": "disturbance.force[0]", "nominal": 0.0, "value": -1.4296875, "passes_at": -1.4267578, "unit": "N"},
+        {"key": "truth.linear_damping", "nominal": 1.0, "value": 1.3, "passes_at": None, "unit": ""}]}
+    assert falsify._change_text(report) == (
+        "disturbance.force[0] = -1.42969 N (nominal 0; passes at -1.42676), truth.linear_damping = 1.3 (nominal 1; "
+        "no passing value of this axis seen), nothing else changed")
+
+
+def test_a_box_of_zero_width_is_refused(tmp_path, capsys):
+    (tmp_path / "head_on.toml").write_text(head_on_text(6.0))
+    (tmp_path / "p.toml").write_text(PROBLEM.replace("offset = [1.0, 0.3, 0.0]", "offset = [0.0, 0.0, 0.0]"))
+    assert main(["falsify", str(tmp_path / "p.toml"), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "vary: every element of the box has zero width" in err, err

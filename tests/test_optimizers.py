@@ -74,6 +74,36 @@ def test_an_unknown_or_broken_optimizer_is_one_line_naming_the_option():
     with pytest.raises(optimizers.OptimizerError, match="gave no points"):
         falsify.search(region([0.5, 0.5], 0.1), 2, budget=5, optimizer=Empty())
 
+    class NotFinite(Wrong):
+        def ask(self):
+            return [np.array([0.5, np.nan])]
+
+    with pytest.raises(optimizers.OptimizerError, match="^--optimizer mine: its ask\\(\\) gave a point that is not finite"):
+        falsify.search(region([0.5, 0.5], 0.1), 2, budget=5, optimizer=NotFinite(), name="mine")
+
+    class Raises(Wrong):
+        def ask(self):
+            return [np.array([0.5, 0.5])]
+
+        def tell(self, points, values):
+            raise RuntimeError("a bug of the plugin's\nsecond line")
+
+    with pytest.raises(optimizers.OptimizerError) as error:
+        falsify.search(region([0.9, 0.9], 0.01), 2, budget=5, optimizer=Raises(), name="mine")
+    assert str(error.value) == ("--optimizer mine: its tell() raised RuntimeError: a bug of the plugin's after 1 "
+                                "simulations (evaluations.parquet keeps them)")
+
+
+@pytest.mark.parametrize("name", BUNDLED)
+def test_every_bundled_optimizer_searches_one_dimension(name):
+    # pycma cannot run a bounded search in one dimension: cmaes (and the portfolio's local searches) add a dummy
+    def near(points, first, generation):  # a minimum at 0.3 that never falsifies: the whole budget is spent
+        return [falsify.Evaluation(first + k, generation, np.asarray(u), abs(float(u[0]) - 0.3) + 0.01, False)
+                for k, u in enumerate(points)]
+    done = falsify.search(near, 1, budget=120, optimizer=name, seed=1)
+    assert len(done) == 120 and all(e.u.shape == (1,) for e in done)
+    assert min(e.objective for e in done) < 0.02
+
 
 @pytest.mark.parametrize("name", BUNDLED)
 def test_every_bundled_optimizer_is_deterministic_stays_in_the_cube_and_respects_the_budget(name):
@@ -96,37 +126,53 @@ def test_halton_fills_the_cube_more_evenly_than_random_points():
     assert qmc.discrepancy(points("halton")) < 0.5 * qmc.discrepancy(points("random"))
 
 
-def test_the_portfolio_tries_four_corners_first_interleaved_with_halton_points():
-    done = falsify.search(region([9, 9], 0.1), 2, budget=8, optimizer="portfolio", seed=0, minimise=True)
-    corners = [tuple(e.u) for e in done[0::2]]
-    assert sorted(corners) == [(0.0, 0.0), (0.0, 1.0), (1.0, 0.0), (1.0, 1.0)]  # in two dimensions: every corner
-    assert all(((e.u > 0) & (e.u < 1)).all() for e in done[1::2])  # Halton points: inside
-    done = falsify.search(region([9] * 5, 0.1), 5, budget=8, optimizer="portfolio", seed=3, minimise=True)
-    assert len({tuple(e.u) for e in done[0::2]}) == 4 and all(set(e.u) <= {0.0, 1.0} for e in done[0::2])
-    # so a failure at a corner of two dimensions (the strongest disturbance on both axes) is found within 7
+def test_the_portfolio_is_random_search_with_two_corners_at_the_end_of_its_first_generation():
+    lam = optimizers.population(2)  # 6
+    far = region([9, 9], 0.1)  # never falsified
+    mine = [e.u for e in falsify.search(far, 2, budget=100, optimizer="portfolio", seed=3, minimise=True)]
+    baseline = [e.u for e in falsify.search(far, 2, budget=100, optimizer="random", seed=3, minimise=True)]
+    assert all(set(u) <= {0.0, 1.0} for u in mine[lam - 2:lam]) and not np.array_equal(mine[lam - 2], mine[lam - 1])
+    # the rest is random's own stream, shifted by the two corners (common random numbers), until the local searches
+    # take every other generation after a quarter of the budget: 25 points, so from the 6th generation (31st point)
+    assert np.array_equal(np.array(mine[:lam - 2] + mine[lam:5 * lam]), np.array(baseline[:5 * lam - 2]))
+    assert not np.array_equal(mine[5 * lam], baseline[5 * lam - 2])
+
+
+def test_the_portfolio_costs_random_search_at_most_its_two_corners_while_it_explores():
+    # before the local searches begin (a quarter of the budget, at least two generations), the portfolio's first
+    # failure is random's, two later when it came after the corners: worked out seed by seed
+    lam, budget = optimizers.population(2), 150
+    explore = max(2 * lam, budget // 4)
+    problem = region([0.85, 0.8], 0.06)  # area 0.0113
+    checked = 0
+    for seed in range(20):
+        r = simulations(falsify.search(problem, 2, budget=budget, optimizer="random", seed=seed))
+        if r + 2 <= explore:
+            checked += 1
+            mine = simulations(falsify.search(problem, 2, budget=budget, optimizer="portfolio", seed=seed))
+            assert mine == (r if r <= lam - 2 else r + 2), (seed, r, mine)
+    assert checked >= 5
+    # and a failure at a corner of the box is met at the end of the first generation when it is one of the two
     for seed in range(10):
         done = falsify.search(region([1, 0], 0.2), 2, budget=100, optimizer="portfolio", seed=seed)
-        assert simulations(done) <= 7
-
-
-def test_the_portfolio_beats_random_search_on_an_interior_region():
-    # the failing disc of tests/test_falsify.py (area 0.0113): random's median is about ln 2 / area = 61
-    sims = [simulations(falsify.search(region([0.85, 0.8], 0.06), 2, budget=150, optimizer="portfolio", seed=s))
-            for s in range(10)]
-    assert max(sims) <= 150 and np.median(sims) < 0.5 * math.log(2) / (math.pi * 0.06**2)
+        if any(np.array_equal(e.u, [1.0, 0.0]) for e in done[lam - 2:lam]):
+            assert simulations(done) <= lam
 
 
 def test_a_guide_that_warns_leads_the_portfolio_where_the_objective_misleads():
-    # The objective leads to the far side of the box (its minimum, +0.05, never fails); the failure is a disc on
-    # an edge, not at a corner; the guide (the distance to it) warns. With the guide, the bandit gives the
-    # generations to the guide's local search, which improves; without it, the search sits at the decoy.
+    # The objective leads to the far side of the box (its minimum, +0.05, never fails); the failure is a small disc
+    # on an edge (radius 0.02, area 0.0013: random search needs about 550 simulations), not at a corner; the guide
+    # (the distance to it) warns. With the guide, the bandit gives the local generations to the guide's search,
+    # which improves; without it, they sit at the decoy, and only the uniform generations can find it.
     fail, decoy = [0.5, 0.95], np.array([0.5, 0.05])
-    guided = [simulations(falsify.search(region(fail, 0.05, guide=True, deceive=decoy), 2, budget=120,
-                                         optimizer="portfolio", seed=s)) for s in range(10)]
-    blind = [simulations(falsify.search(region(fail, 0.05, deceive=decoy), 2, budget=120, optimizer="portfolio",
-                                        seed=s)) for s in range(10)]
-    # measured: guided 9 of 10 within the budget, unguided 2
-    assert sum(s <= 120 for s in guided) >= 8 and sum(s <= 120 for s in blind) <= 3, (guided, blind)
+
+    def runs(optimizer, guide):
+        return [simulations(falsify.search(region(fail, 0.02, guide=guide, deceive=decoy), 2, budget=200,
+                                           optimizer=optimizer, seed=s)) for s in range(10)]
+    guided, blind, uniform = runs("portfolio", True), runs("portfolio", False), runs("random", False)
+    # measured: guided 9 of 10 within the budget, unguided 3, random 3
+    found = lambda sims: sum(s <= 200 for s in sims)  # noqa: E731
+    assert found(guided) >= 8 and found(blind) <= 4 and found(uniform) <= 4, (guided, blind, uniform)
 
 
 def test_tpe_a_model_based_search_beats_random_on_an_interior_region():
@@ -170,8 +216,7 @@ def test_an_installed_optimizer_runs_by_its_entry_point_name_from_the_cli(plugin
     assert result["optimizer"]["name"] == "sweep"
     assert result["optimizer"]["distribution"] == "cybership-sweep-optimizer 0.1.0"
     assert result["optimizer"]["grid"].startswith("3, 5, 9")
-    # the sweep's first generation is the grid's outermost points: with 4 free coordinates of 6 (the offsets of
-    # vessels 1 and 2 in x and y; the headings' offsets are of zero width), coordinates of 0 or 1 only
+    # 4 free coordinates of 6: the offsets of vessels 1 and 2 in x and y (the headings' offsets are of zero width)
     import pyarrow.parquet as pq
 
     table = pq.read_table(tmp_path / "o" / "evaluations.parquet").to_pylist()

@@ -7,6 +7,8 @@ The search space is the campaign file's ``[[vary]]`` axes (:mod:`harness.campaig
 ``seed = "per_run"`` are refused (a point must be one scenario, and the box continuous); ``sampler`` and ``runs``
 are not used.
 
+The optimiser searches the free dimensions only (an element of zero width stays at its value).
+
 The objective is a robustness value (the verdicts' signed margins):
 
 * ``any`` (the default): the run's ``relative_margin``, the smallest over its judged verdicts of margin / scale,
@@ -14,29 +16,25 @@ The objective is a robustness value (the verdicts' signed margins):
   region_tolerance, growth_factor), so that metres and growth factors compare. A run falsifies when it did not
   pass: a judged verdict failed, or a fault stopped it. A run past its time limit (the fault ``timeout``) is the
   controller's fault, as its exception is: its objective is of what it finished, and it falsifies.
-* ``VERDICT`` (``no_collision``, ``connectivity``, ``region_tracking``, ``bounded``): that verdict's margin, in its
-  unit; a run falsifies when that verdict failed. A run that does not judge it counts as no evidence.
+* ``NAME`` (a verdict: ``no_collision``, ``connectivity``, ``region_tracking``, ``bounded``; or a requirement the
+  runs are judged on): its margin, in its unit; a run falsifies when it failed. A run that does not judge it
+  counts as no evidence.
+* a set, ``"a,b"``: the smallest relative margin over its members; a run falsifies when any member does.
+
+**Guides** (``--guide``, the campaign key ``guides``) are requirements whose relative margins the optimiser
+observes beside the objective; a guide's failure falsifies nothing, and ``any`` leaves guides out.
 
 The optimiser sees the objective clipped to [-:data:`CLIP`, +:data:`CLIP`]; a point refused by the scenario rules,
-a run whose worker was lost, and a run that does not judge the objective's verdict get +:data:`CLIP` (and count
-against the budget: the budget is of evaluations).
-
-Optimisers:
-
-* ``cmaes`` (the default): pycma's CMA-ES through ask/tell on [0, 1]^D (its ``bounds`` option), started at the
-  centre of the box with sigma0 = :data:`SIGMA0`, with pycma's default population 4 + 3 ln D, and its seed derived
-  from ``--seed`` (pycma takes 0 to mean "the clock"). It restarts as IPOP-CMA-ES does (Auger & Hansen, CEC
-  2005) when pycma stops by its own tolerances, or when the best objective has not improved by
-  :data:`IMPROVEMENT` for :func:`stagnation` generations (a search stuck in a minimum that does not falsify, on a
-  deceptive landscape): from a uniform random point of the box (seeded by (seed, restart)), with twice the
-  population and the next seed. Each generation is evaluated in parallel on the Dask engine.
-* ``random``: uniform points of [0, 1]^D from ``numpy.random.default_rng(seed)``, evaluated in batches of the
-  same size as CMA-ES's population; the baseline.
+a run whose worker was lost, and a run that does not judge the objective get +:data:`CLIP` (and count against the
+budget: the budget is of evaluations). Optimisers are plugins (:mod:`harness.campaigns.optimizers`): ``random``,
+``halton``, ``cmaes``, ``tpe`` and the default ``portfolio``, each a generation at a time, evaluated in parallel on
+the Dask engine.
 
 By default the search stops after the generation holding the first falsifying run; ``minimise`` spends the whole
 budget and keeps the worst. ``simulations`` is the number of evaluations up to and including the first falsifying
 one, in the order the optimiser proposed them (what a sequential search would count; the runs of its generation
-after it were run too, in parallel: ``simulations_run``).
+after it were run too, in parallel: ``simulations_run``). Then ``shrink`` (the default, not with ``minimise``)
+moves the counterexample toward the nominal scenario (:mod:`harness.campaigns.shrink`) and hands that over.
 """
 
 from __future__ import annotations
@@ -56,6 +54,7 @@ OBJECTIVES = ("any",) + VERDICTS
 CLIP = 1e3  # the objective the optimiser sees is clipped to [-CLIP, CLIP] (a diverged run's -inf, and penalties)
 DEFAULT_BUDGET = 100
 SHRINK_TOLERANCE = 1e-3  # --shrink stops within this fraction of each axis's range of the pass/fail boundary
+SHRINK_PARALLEL = 2  # --shrink's points a round (a k-section with k = 2: a third of the bracket a round)
 
 
 @dataclass
@@ -86,27 +85,30 @@ def seen(value: float | None) -> float:
 
 
 def search(evaluate, dims: int, *, budget: int, optimizer=DEFAULT_OPTIMIZER, seed: int = 0,
-           minimise: bool = False, on_generation=None, interrupted=lambda: False) -> list[Evaluation]:
+           minimise: bool = False, on_generation=None, interrupted=lambda: False, name: str | None = None
+           ) -> list[Evaluation]:
     """Minimise the objective over [0, 1]^dims with ``optimizer`` (a registered name, or an object with
-    ask/tell, :mod:`harness.campaigns.optimizers`). ``evaluate(points, first_index, generation)`` returns an
-    :class:`Evaluation` per point, in order. Stops at the budget, after the first generation with a falsifying
-    evaluation (unless ``minimise``), or when ``interrupted()``. ``on_generation(evaluations so far)`` after each.
-    An optimiser that asks for nothing, or for points of the wrong length, is an :class:`OptimizerError`."""
-    name = optimizer if isinstance(optimizer, str) else type(optimizer).__name__
+    ask/tell, :mod:`harness.campaigns.optimizers`; ``name``: how messages call it). ``evaluate(points, first_index,
+    generation)`` returns an :class:`Evaluation` per point, in order. Stops at the budget, after the first
+    generation with a falsifying evaluation (unless ``minimise``), or when ``interrupted()``.
+    ``on_generation(evaluations so far)`` after each. An optimiser that raises, asks for nothing, or for points of
+    the wrong length or not finite, is an :class:`OptimizerError` naming it and its method."""
+    name = name or (optimizer if isinstance(optimizer, str) else type(optimizer).__name__)
     opt = optimizers.make(optimizer, dims, seed=seed, budget=budget) if isinstance(optimizer, str) else optimizer
     done: list[Evaluation] = []
     generation = 0
     while len(done) < budget:
-        asked = _asked(opt, name, dims)
+        asked = _asked(opt, name, dims, len(done))
         batch = asked[:budget - len(done)]
         evaluations = evaluate(batch, len(done), generation)
         done += evaluations
         generation += 1
         if hasattr(opt, "observe"):
             names = dict.fromkeys(k for e in evaluations for k in e.signals)
-            opt.observe(batch, {"objective": [e.seen for e in evaluations],
-                                **{k: [seen(e.signals.get(k)) for e in evaluations] for k in names}})
-        opt.tell(batch, [e.seen for e in evaluations])
+            _call(name, "observe", len(done), opt.observe, batch, {
+                "objective": [e.seen for e in evaluations],
+                **{k: [seen(e.signals.get(k)) for e in evaluations] for k in names}})
+        _call(name, "tell", len(done), opt.tell, batch, [e.seen for e in evaluations])
         if on_generation is not None:
             on_generation(done)
         if (not minimise and any(e.falsified for e in done)) or interrupted():
@@ -114,19 +116,34 @@ def search(evaluate, dims: int, *, budget: int, optimizer=DEFAULT_OPTIMIZER, see
     return done
 
 
-def _asked(opt, name: str, dims: int) -> list[np.ndarray]:
-    """The optimiser's next generation as points of the unit cube (clipped to it), checked."""
+def _call(name: str, method: str, after: int, function, *args):
+    """An optimiser's method, its exception one line naming it (the evaluations so far are kept)."""
+    from harness.scenarios.registry import one_line
+
     try:
-        asked = [np.clip(np.asarray(x, float).reshape(-1), 0.0, 1.0) for x in opt.ask()]
+        return function(*args)
+    except Exception as exc:  # noqa: BLE001 - the optimiser's own bug, in one line
+        raise OptimizerError(f"--optimizer {name}: its {method}() raised {one_line(exc)}"
+                             + (f" after {after} simulations (evaluations.parquet keeps them)" if after else "")
+                             ) from None
+
+
+def _asked(opt, name: str, dims: int, after: int) -> list[np.ndarray]:
+    """The optimiser's next generation as points of the unit cube (clipped to it), checked."""
+    raw = _call(name, "ask", after, opt.ask)
+    try:
+        asked = [np.asarray(x, float).reshape(-1) for x in raw]
     except (TypeError, ValueError) as exc:
-        raise OptimizerError(f"--optimizer: {name}'s ask() gave something that is not points: {exc}") from None
+        raise OptimizerError(f"--optimizer {name}: its ask() gave something that is not points: {exc}") from None
     if not asked:
-        raise OptimizerError(f"--optimizer: {name}'s ask() gave no points")
+        raise OptimizerError(f"--optimizer {name}: its ask() gave no points")
     wrong = [len(x) for x in asked if len(x) != dims]
     if wrong:
-        raise OptimizerError(f"--optimizer: {name}'s ask() gave a point of {wrong[0]} coordinates; the search has "
+        raise OptimizerError(f"--optimizer {name}: its ask() gave a point of {wrong[0]} coordinates; the search has "
                              f"{dims} dimensions")
-    return asked
+    if not all(np.isfinite(x).all() for x in asked):
+        raise OptimizerError(f"--optimizer {name}: its ask() gave a point that is not finite")
+    return [np.clip(x, 0.0, 1.0) for x in asked]
 
 
 def settings(optimizer: str, dims: int, seed: int = 0, budget: int = DEFAULT_BUDGET) -> dict:
@@ -149,6 +166,11 @@ def check(campaign) -> None:
                             'low and high, or distribution = "truncated_normal")')
     if not campaign.axes:
         problems.append("vary: falsify needs at least one [[vary]] axis to search")
+    elif not problems:
+        from harness.campaigns.campaign import free_dimensions
+
+        if not free_dimensions(campaign):
+            problems.append("vary: every element of the box has zero width (low = high): nothing to search")
     if problems:
         raise ScenarioError(problems, campaign.source)
 
@@ -262,7 +284,7 @@ def execute(campaign, out, *, budget: int = DEFAULT_BUDGET, optimizer: str = DEF
     shrunk, shrink_report = None, None
     with (nullcontext(client) if client is not None else engine.connect(workers, scheduler)) as client:
         done = search(evaluate_with(client), dims, budget=budget, optimizer=optimizer_object, seed=seed,
-                      minimise=minimise, on_generation=on_generation, interrupted=interrupted)
+                      minimise=minimise, on_generation=on_generation, interrupted=interrupted, name=optimizer)
         _write_table(out, done)
         falsifying = [e for e in done if e.falsified]
         first = falsifying[0] if falsifying else None
@@ -295,7 +317,8 @@ def execute(campaign, out, *, budget: int = DEFAULT_BUDGET, optimizer: str = DEF
     from harness.files import write_json_atomic
 
     write_json_atomic(out / "falsification.json", result)
-    _write_arch(out, campaign, result, best, time.perf_counter() - started)
+    handed = (shrunk or best) if first is not None else best  # arch.csv: the counterexample handed over
+    _write_arch(out, campaign, result, handed, time.perf_counter() - started)
     return result
 
 
@@ -327,7 +350,7 @@ def _shrink(campaign, client, found: Evaluation, objective: str, guides, evaluat
         return None, {"skipped": "a counterexample that timed out is not shrunk (its margins depend on the machine)"}
     nominal, said = nominal_point(campaign)
     free = free_dimensions(campaign)
-    parallel = max(1, sum(client.nthreads().values()))
+    parallel = SHRINK_PARALLEL  # fixed, not the cluster's threads: the same counterexample on any cluster
     seen: list[Evaluation] = []
 
     def fails(points):
@@ -366,8 +389,9 @@ def _changes(campaign, result, nominal) -> list[dict]:
         if i in result.unchanged or fail[name] == base[name]:
             continue
         passing = result.boundary.get(i)
-        bracket = None
-        if passing is not None:
+        bracket = None  # the nearest value of this axis seen to pass, with the others as they were then
+        if passing is not None and any(answer is False and float(point[i]) == float(passing[1])
+                                       for point, answer in result.evaluations):
             u = np.array(result.u, float)
             u[i] = passing[1]
             bracket = at(u)[name]
@@ -397,7 +421,8 @@ def _change_text(report: dict) -> str:
     parts = []
     for c in report["changes"]:
         unit = f" {c['unit']}" if c["unit"] else ""
-        passes = "" if c["passes_at"] is None else f"; passes at {c['passes_at']:.6g}"
+        passes = ("; no passing value of this axis seen" if c["passes_at"] is None
+                  else f"; passes at {c['passes_at']:.6g}")
         parts.append(f"{c['key']} = {c['value']:.6g}{unit} (nominal {c['nominal']:.6g}{passes})")
     return ", ".join(parts) + ", nothing else changed" if parts else "no change from nominal"
 

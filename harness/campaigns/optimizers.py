@@ -18,8 +18,9 @@ and the object it returns has
   point that gave no evidence, refused or lost, is told +1000). The search may end a generation early at the
   budget: it then tells the points it ran, a prefix of those asked;
 * optionally ``observe(points, signals)``, called before ``tell``: ``signals`` maps a name to a value per point,
-  the objective (``"objective"``) and each requirement of the search's objective set and its guides, each
-  relative to its scale (margin / scale) so that they compare (docs/falsification.md). An optimiser that searches
+  the objective (``"objective"``, what ``tell`` gets: in its unit for one verdict or requirement, else relative)
+  and each requirement of the search's objective set and its guides, relative to its scale (margin / scale) so
+  that they compare (docs/falsification.md). An optimiser that searches
   on more than one signal uses them; the others ignore them;
 * optionally ``settings() -> dict``, reported in falsification.json.
 
@@ -30,8 +31,8 @@ the same way, in this project's ``pyproject.toml``:
 * ``halton``: scipy's scrambled Halton sequence (``scipy.stats.qmc.Halton``), seeded: space-filling;
 * ``cmaes``: pycma's CMA-ES from the box's centre, with IPOP restarts (Auger & Hansen, CEC 2005);
 * ``tpe``: Optuna's multivariate tree-structured Parzen estimator, a model-based optimiser (Optuna pinned);
-* ``portfolio`` (the default): four of the box's corners interleaved with Halton points, then local CMA-ES searches,
-  one per signal, chosen generation by generation by a bandit (UCB1) on how much each improves its own signal.
+* ``portfolio`` (the default): uniform points with two of the box's corners, then, every other generation, local
+  CMA-ES searches, one per signal, chosen by a bandit (UCB1) on how much each improves its own signal.
 """
 
 from __future__ import annotations
@@ -48,7 +49,7 @@ DEFAULT = "portfolio"
 SIGMA0 = 0.3  # cmaes's initial step, in units of the unit cube's side
 LOCAL_SIGMA0 = 0.2  # portfolio's local searches' initial step (chosen by measurement: docs/falsification.md)
 IMPROVEMENT = 1e-4  # an improvement of the best objective (relative margins: 0.01 % of a threshold) that counts
-MAX_CORNERS = 4  # portfolio's corners: all 2^D up to this many, else this many distinct ones drawn at random
+MAX_CORNERS = 4  # corners(): all 2^D up to this many, else this many distinct ones drawn at random
 
 
 class OptimizerError(ValueError):
@@ -108,7 +109,12 @@ def settings_of(optimizer, name: str, dims: int) -> dict:
     if ep is not None and ep.dist is not None:
         out["distribution"] = f"{ep.dist.name} {ep.dist.version}"
     if hasattr(optimizer, "settings"):
-        out.update(optimizer.settings())
+        from harness.scenarios.registry import one_line
+
+        try:
+            out.update(optimizer.settings())
+        except Exception as exc:  # noqa: BLE001 - a plugin's report of itself failed: say so, keep the search
+            out["settings_error"] = one_line(exc)
     return out
 
 
@@ -182,7 +188,9 @@ class CMAES:
 
         options = {"bounds": [0.0, 1.0], "seed": pycma_seed(self.seed + 7919 * self.restart), "verbose": -9,
                    "popsize": population(self.dims) * 2**self.restart}
-        with warnings.catch_warnings():  # pycma warns of a 1-D search ("not recommended"): it works
+        if self.dims == 1:  # pycma's bounded search cannot run in one dimension (its tell raises): a second,
+            x0 = np.append(x0, 0.5)  # dummy coordinate the objective ignores, dropped from what is asked
+        with warnings.catch_warnings():  # pycma warns of a 2-D search of a 1-D problem
             warnings.simplefilter("ignore")
             return cma.CMAEvolutionStrategy(x0, self.sigma0, options)
 
@@ -192,7 +200,7 @@ class CMAES:
             self.es = self._es(np.random.default_rng([self.seed, self.restart]).random(self.dims))
             self.best, self.since = math.inf, 0
         self.asked = [np.asarray(x, float) for x in self.es.ask()]
-        return self.asked
+        return [x[:self.dims] for x in self.asked]
 
     def tell(self, points, values):
         if self.asked is not None and len(points) == len(self.asked):
@@ -264,39 +272,47 @@ def corners(dims: int, seed: int, most: int = MAX_CORNERS) -> np.ndarray:
 
 
 class Portfolio:
-    """Space-filling and corners first, then local search, on every signal the search gives:
+    """Corners and uniform points first, local search on every signal once they have not sufficed:
 
-    1. **Corners and Halton points, interleaved**: :data:`MAX_CORNERS` of the box's corners (:func:`corners`: all
-       of them in two dimensions) alternating with scrambled Halton points. Failures in this harness are often at an
-       extreme of the box (the largest disturbance, the strongest mismatch), where a margin-led search may never go
-       on a deceptive landscape; the Halton points cover the interior. More corners cost the problems whose failure
-       is inside the box (measured: docs/falsification.md).
-    2. **Local CMA-ES searches, one per signal** (the objective, and each requirement of the objective set and its
-       guides, :meth:`observe`): each starts at the best point of everything evaluated so far by its own signal, with
-       step :data:`LOCAL_SIGMA0` and IPOP restarts. Each generation goes to one of them, chosen by UCB1 (Auer et al.,
-       2002) on its reward: the relative improvement of its own signal's best in the generations it was given,
-       clipped to [0, 1]. A signal that warns of a failure (thrust headroom shrinking toward a head wind) gets
-       the generations while it improves, though the objective's smallest margin lies elsewhere.
+    1. **Uniform points with two corners**: the first generation is uniform points and, last, two of the box's
+       corners (:func:`corners`, drawn from the seed); then uniform points. Failures in this harness are often at an
+       extreme of the box (the largest disturbance, the strongest mismatch), where a search led by margins may never
+       go on a deceptive landscape; the uniform points are the baseline's own stream
+       (``numpy.random.default_rng(seed)``, as ``random``), so that what the corners and the local searches add or
+       cost is measured against it with common random numbers. The corners come last in their generation and are
+       two: more, or earlier, delay the problems whose failure is inside the box (measured:
+       ``benchmarks/portfolio_design.py``, docs/falsification.md).
+    2. **After :data:`EXPLORE` of the budget** (at least two generations), every other generation goes to a **local
+       CMA-ES search, one per signal** (the objective, and each requirement of the objective set and its guides,
+       :meth:`observe`): each starts at the best point of everything evaluated so far by its own signal, with step
+       :data:`LOCAL_SIGMA0` and IPOP restarts. Which one is chosen by UCB1 (Auer et al., 2002) on its reward: the
+       relative improvement of its own signal's best in the generations it was given, clipped to [0, 1]. A signal
+       that warns of a failure (thrust headroom shrinking toward a head wind) gets the generations while it
+       improves, though the objective's smallest margin lies elsewhere. The others stay uniform.
     """
 
-    CORNERS = MAX_CORNERS  # the most corners tried
-    EVERY = 2  # one corner in every EVERY points of the first stage, Halton points between
+    CORNERS = 2  # the corners tried, last in the first generation
+    CORNERS_FIRST = False  # benchmarks/portfolio_design.py: the corners first instead
+    EXPLORE = 0.25  # the fraction of the budget of uniform points (and corners) before local searches begin
     SIGMA = LOCAL_SIGMA0
 
     def __init__(self, dims: int, *, seed: int, budget: int):
-        from scipy.stats import qmc
-
         self.dims, self.seed, self.budget, self.lam = dims, seed, budget, population(dims)
-        halton = qmc.Halton(d=dims, scramble=True, seed=np.random.default_rng([seed, 2]))
-        c = corners(dims, seed, self.CORNERS)
-        h = list(halton.random(len(c) * (self.EVERY - 1)))
-        self.first = []
-        for corner in c:  # a corner, then EVERY - 1 Halton points
-            self.first += [corner] + [h.pop(0) for _ in range(self.EVERY - 1)]
+        self.rng = np.random.default_rng(seed)  # random's stream
+        self.queue: list[np.ndarray] = []
+        self.corners = list(corners(dims, seed, self.CORNERS))
+        self.explore = max(2 * self.lam, int(self.EXPLORE * budget))
+        self.generation = 0
         self.points: list[np.ndarray] = []
         self.signals: dict[str, list[float]] = {}
         self.arms: dict[str, dict] = {}  # signal -> {"es": CMAES, "pulls", "reward"}
         self.current = None
+
+    def _uniform(self, n: int) -> list[np.ndarray]:
+        while len(self.queue) < n:  # drawn a generation at a time, as random draws them
+            self.queue += list(self.rng.random((self.lam, self.dims)))
+        out, self.queue = self.queue[:n], self.queue[n:]
+        return out
 
     def observe(self, points, signals):
         for name, values in signals.items():
@@ -304,10 +320,15 @@ class Portfolio:
         self._pending = len(points)
 
     def ask(self):
-        if self.first:
-            batch, self.first = self.first[:self.lam], self.first[self.lam:]
-            self.current = None
-            return batch
+        self.generation += 1
+        self.current = None
+        if self.generation == 1:
+            k = min(len(self.corners), self.lam - 1)
+            if self.CORNERS_FIRST:
+                return self.corners[:k] + self._uniform(self.lam - k)
+            return self._uniform(self.lam - k) + self.corners[:k]
+        if len(self.points) < self.explore or self.generation % 2 == 1:
+            return self._uniform(self.lam)
         name = self._choose()
         arm = self.arms.get(name)
         if arm is None:
@@ -349,7 +370,8 @@ class Portfolio:
                    + math.sqrt(2 * math.log(total) / self.arms[n]["pulls"]))
 
     def settings(self) -> dict:
-        return {"population": self.lam, "stage 1": f"{len(corners(self.dims, self.seed, self.CORNERS))} corners "
-                "interleaved with as many scrambled Halton points (scipy.stats.qmc.Halton)", "stage 2": "a local CMA-ES per signal "
+        return {"population": self.lam, "stage 1": f"uniform points (numpy.random.default_rng(seed), random's stream) "
+                f"with {len(self.corners)} of the box's corners last in the first generation, for {self.explore} "
+                "simulations", "stage 2": "every other generation uniform; the others a local CMA-ES per signal "
                 f"(sigma0 {self.SIGMA}, from its signal's best point, IPOP restarts), a generation at a time by "
                 "UCB1 on the relative improvement of its signal"}

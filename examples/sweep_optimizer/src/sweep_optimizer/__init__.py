@@ -1,7 +1,7 @@
 """An example optimiser for ``cybership-harness falsify --optimizer sweep``: the ask/tell interface, nothing more.
 
-It proposes, a generation at a time, the points of a grid that grows finer: first the box's centre and the centres
-of its faces, then every point of a grid of 3, 5, 9, ... levels per axis not asked before. It ignores the objective
+It proposes, four at a time, the points of a grid that grows finer: a grid of 3, 5, 9, ... levels per axis, each
+level's points not asked before, the farthest from the box's centre (in the max-norm) first. It ignores the objective
 (``tell`` only counts); a real optimiser would use it. Registered in this package's pyproject.toml under the
 entry-point group ``cybership_harness.optimizers``.
 """
