@@ -4,8 +4,9 @@ optimiser, with the same budget per problem, on one LocalCluster of 2 workers.
 Prints, per problem and optimiser, the falsification rate, the mean and median simulations to falsify (over the
 replications that falsified), the median counting a miss as the whole budget, and the wall time, in one Markdown
 table; then, for each problem, the default optimiser's median (a miss as the budget) against uniform random's, and
-whether a problem listed as holding reported a counterexample (a false alarm). Seeds 0-9. The replay check of each
-counterexample is left out here (the falsify command runs it; tests/test_falsify.py checks it).
+whether a problem listed as holding reported a counterexample (a false alarm). Seeds 0-9. The replay check and
+the shrinking of each counterexample are left out here (the falsify command runs them; tests/test_falsify.py checks
+them). Each row is printed as it is finished too, so that a stopped run keeps them.
 Usage: python benchmarks/falsification.py [--reps 10] [--optimizers portfolio,random,tpe] [--problems head_wind,...]
 """
 
@@ -59,6 +60,9 @@ def main() -> None:
                              "median": statistics.median(hits) if hits else None,
                              "median_all": statistics.median(s if f else budget for f, s in sims),
                              "wall": time.perf_counter() - start})
+                r = rows[-1]  # each row as it is finished: an interrupted benchmark keeps them
+                print(f"row: {name} {optimizer}: {r['found']}/{r['reps']} falsified, median (a miss as the budget) "
+                      f"{r['median_all']:.1f}, {r['wall']:.0f} s", flush=True)
     fmt = lambda x: "-" if x is None else f"{x:.1f}"  # noqa: E731
     print()
     print("| problem | optimiser | budget | falsified | mean simulations | median simulations | median, a miss counted "
