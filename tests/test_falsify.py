@@ -133,7 +133,8 @@ def test_a_counterexample_is_written_shrunk_replayed_and_reported(found, tmp_pat
     assert list(arch[0]) == ["system", "property", "instance", "input", "parameters", "falsified", "simulations",
                              "time", "robustness"]
     assert arch[0]["falsified"] == "yes" and int(arch[0]["simulations"]) == result["simulations"]
-    assert float(arch[0]["robustness"]) == first["objective"] and arch[0]["parameters"].startswith("[")
+    # arch.csv describes the counterexample handed over (the shrunk one), the simulations are the search's
+    assert float(arch[0]["robustness"]) == shrunk["objective"] and arch[0]["parameters"].startswith("[")
 
 
 @pytest.mark.slow  # falsify on a local Dask cluster
