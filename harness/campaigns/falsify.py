@@ -146,11 +146,6 @@ def _asked(opt, name: str, dims: int, after: int) -> list[np.ndarray]:
     return [np.clip(x, 0.0, 1.0) for x in asked]
 
 
-def settings(optimizer: str, dims: int, seed: int = 0, budget: int = DEFAULT_BUDGET) -> dict:
-    """The optimiser's settings, as falsification.json reports them."""
-    return optimizers.settings_of(optimizers.make(optimizer, dims, seed=seed, budget=budget), optimizer, dims)
-
-
 def check(campaign) -> None:
     """Refuse a campaign whose axes cannot be searched (one line per problem, with its key path)."""
     problems = []
