@@ -452,7 +452,7 @@ def _cmd_run(args) -> int:
     for name, why in result.not_claimed.items():
         measured = result.verdicts.get(name)
         print(f"{name}: not claimed: {why}" + ("" if measured is None else
-                                               f" (measured all the same: {measured.margin:+.3f} {measured.unit})"))
+                                               f" (measured all the same: {_margin_text(measured)})"))
     print()
     written += [] if args.no_recording else [str(out / "recording.rrd")]
     if args.junit is not None:
@@ -464,7 +464,8 @@ def _cmd_run(args) -> int:
     status = result.status
     what = (f" ({len(result.not_judged)} claim{'s' if len(result.not_judged) > 1 else ''} not judged: "
             f"{', '.join(result.not_judged)})" if status == "inconclusive" and result.not_judged else
-            " (interrupted before the claims were shown)" if status == "inconclusive" else "")
+            " (interrupted before the claims were shown)" if status == "inconclusive" and result.fault is not None else
+            " (the run makes no claim: nothing it claims was judged)" if status == "inconclusive" else "")
     print(f"{status.upper()}{what}: wrote {', '.join(written)}")
     if not args.no_recording:
         print(f"view the recording with: rerun {out}/recording.rrd")
@@ -678,6 +679,11 @@ def _read_run(folder: Path, signals: bool = True):
     return run, scenario, base
 
 
+def _margin_text(verdict) -> str:
+    """A verdict's margin and its unit (none for a ratio): ``+0.514 m``, ``-264.876``."""
+    return f"{verdict.margin:+.3f}" + (f" {verdict.unit}" if verdict.unit else "")
+
+
 def _requirements_file(path: Path) -> tuple:
     """The requirements of a ``--requirements`` file: ``[[requirements]]`` tables and nothing else, read by the
     scenario's own schema (one line per problem, with its key path)."""
@@ -691,7 +697,8 @@ def _requirements_file(path: Path) -> tuple:
     if not values["requirements"]:
         raise ScenarioError(["requirements: missing: the file holds [[requirements]] tables (name, formula, "
                              "description) and nothing else"], source)
-    return tuple(Requirement(r["name"], r["formula"], r["description"]) for r in values["requirements"])
+    return tuple(Requirement(r["name"], r["formula"], r["description"], guide=r.get("guide", False))
+                 for r in values["requirements"])
 
 
 def _check_requirements(requirements, scenario, source: str, where: str = "") -> None:
@@ -715,8 +722,11 @@ def _judged(scenario, base, requirements) -> tuple[dict, dict, str]:
         verdicts, not_judged = judge_requirements(scenario, base, requirements)
     except RequirementError as exc:  # checked before; a mismatch of the folder's files would say it here
         raise InputError(f"{scenario.source}: {exc}") from None
-    status = ("failed" if any(not v.passed for v in verdicts.values()) else
-              "inconclusive" if not_judged else "passed")
+    from harness.judge.requirements import is_guide
+
+    told = {r.name for r in requirements if is_guide(r)}  # guides, and requirements on the controller's report
+    status = ("failed" if any(not v.passed for k, v in verdicts.items() if k not in told) else
+              "inconclusive" if set(not_judged) - told or len(told) == len(requirements) else "passed")
     return verdicts, not_judged, status
 
 
@@ -771,15 +781,24 @@ def _judge_run(args, started: float) -> int:
         write_json_atomic(out, document)
     except OSError as exc:
         raise InputError(f"{out}: cannot write it: {exc.strerror}") from None
+    from harness.judge.claims import GUIDE_WHY, REPORTED_WHY
+    from harness.judge.requirements import is_guide, reads_report
+
+    told = {r.name for r in requirements if is_guide(r)}
     print()
-    print(table(verdicts))
+    print(table({k: v for k, v in verdicts.items() if k not in told}))
     for name, why in not_judged.items():
-        print(f"{name}: NOT JUDGED: {why}")
+        print(f"{name}: {'not judged' if name in told else 'NOT JUDGED'}: {why}")
+    for name in (r.name for r in requirements if r.name in told and r.name in verdicts):
+        why = REPORTED_WHY if reads_report(next(r for r in requirements if r.name == name)) else GUIDE_WHY
+        print(f"{name}: not claimed: {why} (measured all the same: {_margin_text(verdicts[name])})")
     print()
     took = (run.timing or {}).get("wall_time_s")
     print(f"judged in {wall:.3f} s wall ({judging:.3f} s of it judging), without simulating"
           + ("" if took is None else f"; the run took {took:g} s"))
-    what = (f" ({len(not_judged)} not judged: {', '.join(not_judged)})" if status == "inconclusive" else "")
+    unjudged = [k for k in not_judged if k not in told]
+    what = ("" if status != "inconclusive" else f" ({len(unjudged)} not judged: {', '.join(unjudged)})" if unjudged
+            else " (every requirement is a guide: no claim to judge)")
     print(f"{status.upper()}{what}: wrote {out}")
     return _STATUS_EXIT[status]
 
@@ -1293,6 +1312,8 @@ def _cmd_falsify(args) -> int:
             raise InputError(f"--objective: expected one of {', '.join(falsify.OBJECTIVES + tuple(written))} (or "
                              f"several, separated by commas), got {name!r}{suggest(name, list(written))}")
     guides = spec.guides if args.guide is None else falsify.members(args.guide)
+    if args.guide is not None:  # the runs judge --guide's requirements as guides, and the file's others as claims
+        spec = campaign_mod.with_guides(spec, [g for g in guides if g in written])
     for name in guides:
         if name not in written:
             raise InputError(f"--guide: {name!r} is not a requirement of the campaign or its scenario"
@@ -1300,6 +1321,16 @@ def _cmd_falsify(args) -> int:
         if name in objective:
             where = "--guide" if args.guide is not None else f"{args.file}: guides"
             raise InputError(f"{where}: {name!r} is in --objective too; a guide warns, the objective falsifies")
+    from harness.judge.requirements import Requirement, reads_report
+
+    for r in spec.document.get("requirements") or []:  # checked by the campaign's load: a name and a formula
+        said = reads_report(Requirement(r["name"], r["formula"]))
+        if said and r["name"] in objective:
+            raise InputError(f"--objective: {r['name']!r} reads {', '.join(said)}, what the controller reports about "
+                             "itself: it can guide the search (--guide), never decide what falsifies")
+        if said and r["name"] not in guides:
+            raise InputError(f"{args.file}: requirement {r['name']!r} reads {', '.join(said)}, what the controller "
+                             "reports about itself: in a search it can only be a guide (name it in guides or --guide)")
     from harness.campaigns.optimizers import OptimizerError, names as optimizer_names
 
     tolerance = falsify.SHRINK_TOLERANCE if args.shrink_tolerance is None else args.shrink_tolerance

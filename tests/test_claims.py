@@ -96,7 +96,9 @@ def test_the_status_rules():
     assert claims.status({"a": V(True)}, {"b": "too short"}, None) == "inconclusive"
     assert claims.status({"a": V(False)}, {"b": "too short"}, None) == "failed"  # a failure decides
     assert claims.status({"a": V(True)}, {}, object()) == "failed"  # a fault is the controller's failure
-    assert claims.status({}, {}, None) == "passed"  # a scenario that claims nothing (a single open-loop vessel)
+    # a run that claims nothing (a single open-loop vessel; [verdicts] claims = [] with no requirement, or only
+    # requirements on what the controller reports about itself) showed nothing: never a pass
+    assert claims.status({}, {}, None) == "inconclusive"
 
 
 def test_a_claim_neither_judged_nor_explained_is_not_judged():

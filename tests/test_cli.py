@@ -135,6 +135,7 @@ def test_a_seed_override_is_written_into_the_run_folders_scenario(tmp_path):
     path.write_text('duration = 0.1\n[fleet]\ninitial_eta = [[0.0, 0.0, 0.0]]\n'
                     '[controller]\nkind = "open_loop"\n[controller.params]\nsegments = [{ start = 0.0, tau = [1.0, 0.0, 0.0] }]\n')
     result = _cli("run", str(path), "--seed", "4", "--out", str(tmp_path / "r"), "--no-recording")
-    assert result.returncode == 0, result.stderr
+    # one open-loop vessel makes no claim: the run is inconclusive, never passed
+    assert result.returncode == 3 and "the run makes no claim" in result.stdout, result.stderr
     copy = tomllib.loads((tmp_path / "r" / "scenario.toml").read_text())
     assert copy["seed"] == 4 and copy["fleet"]["initial_eta"] == [[0.0, 0.0, 0.0]]

@@ -412,7 +412,8 @@ def _base3():
     rng = np.random.default_rng(3)
     steps = 50
     return Base(np.arange(steps) * PERIOD, rng.normal(size=(steps, 3, 3)), rng.normal(size=(steps, 3, 3)),
-                rng.normal(size=(steps, 3, 3)), rng.normal(size=(steps, 2)), F3)
+                rng.normal(size=(steps, 3, 3)), rng.normal(size=(steps, 2)), F3,
+                {"w_norm": rng.uniform(0, 5, size=(steps, 3))})
 
 
 def _expected(name, stem, idx, base):
@@ -430,6 +431,10 @@ def _expected(name, stem, idx, base):
         return np.linalg.norm(q - q0[:, None], axis=2).max(axis=1)
     if name == "max_thrust_use":
         return (np.abs(tau) / limits).max(axis=(1, 2))
+    if name == "reported_w_norm":
+        return base.reported["w_norm"].max(axis=1)
+    if stem == "reported_w_norm":
+        return base.reported["w_norm"][:, idx[0]]
     if stem in ("distance", "link_length"):
         return np.linalg.norm(q[:, idx[0]] - q[:, idx[1]], axis=1)
     i = idx[0]

@@ -235,6 +235,8 @@ def load(path, search: bool = False, params: dict | None = None) -> Campaign:
     if base is not None and ("requirements" in document or (base.get("requirements") and duration is not None)):
         base = _with_requirements(base, document.get("requirements"), duration, scenario_path, problems)
     guides = _guides(document.get("guides", []), base, problems)
+    if base is not None and not problems:
+        base = marked_guides(base, guides)
     if problems:
         raise ScenarioError(problems, source)
     return Campaign(str(document.get("name", path.stem)), str(document.get("description", "")), scenario_path,
@@ -260,6 +262,22 @@ def _guides(guides, base: dict | None, problems: list[str]) -> tuple[str, ...]:
     for name in sorted({g for g in guides if guides.count(g) > 1}):
         problems.append(f"guides: {name} is named more than once")
     return tuple(guides)
+
+
+def marked_guides(base: dict, guides) -> dict:
+    """The scenario document with its requirements named in ``guides`` marked ``guide = true`` (judged and shown
+    in every run, never claimed: a guide warns of a failure, it is not one), and the others not."""
+    requirements = [{k: v for k, v in r.items() if k != "guide"} | ({"guide": True} if r.get("name") in guides
+                                                                      else {})
+                    for r in base.get("requirements") or []]
+    return {**base, "requirements": requirements} if requirements else base
+
+
+def with_guides(campaign: "Campaign", guides) -> "Campaign":
+    """The campaign with ``guides`` as its guides (``falsify --guide``), its runs' scenarios marked so."""
+    import dataclasses
+
+    return dataclasses.replace(campaign, guides=tuple(guides), document=marked_guides(campaign.document, guides))
 
 
 def _saltelli_runs(runs: int, axes: list[Axis], problems: list[str]) -> int:

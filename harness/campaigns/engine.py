@@ -171,6 +171,14 @@ def row_of(run, outcome: dict | None, fault: str | None = None, controller: str 
         row[f"{name}.passed"] = bool(verdict["passed"])
         row[f"{name}.margin"] = margin
         relative[name] = row[f"{name}.relative_margin"] = relative_margin(margin, verdict["scale"])
+    for name, entry in (summary.get("not_claimed") or {}).items():
+        # a guide (marked so, or on what the controller reports about itself): its columns for a search, but no
+        # part of the row's status, relative margin or worst verdict (it is no claim)
+        if entry.get("guide") and entry.get("measured") is not None:
+            margin = float(entry["measured"]["margin"])
+            row[f"{name}.passed"] = bool(entry["measured"]["passed"])
+            row[f"{name}.margin"] = margin
+            row[f"{name}.relative_margin"] = relative_margin(margin, entry["measured"]["scale"])
     ranked = {k: (v if v == v else math.inf) for k, v in relative.items()}  # a NaN ranks last
     worst = min(ranked, key=ranked.get) if relative else None  # the first of equals, in the judge's order
     row["relative_margin"] = relative[worst] if relative else None

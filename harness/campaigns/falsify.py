@@ -22,7 +22,9 @@ The objective is a robustness value (the verdicts' signed margins):
 * a set, ``"a,b"``: the smallest relative margin over its members; a run falsifies when any member does.
 
 **Guides** (``--guide``, the campaign key ``guides``) are requirements whose relative margins the optimiser
-observes beside the objective; a guide's failure falsifies nothing, and ``any`` leaves guides out.
+observes beside the objective; the runs judge them as guides (``guide = true``: shown, never claimed), so a guide's
+failure falsifies nothing, and ``any`` leaves guides out. A requirement on a reported signal (what the controller
+says about itself: ``reported_w_norm``) can only be a guide.
 
 The optimiser sees the objective clipped to [-:data:`CLIP`, +:data:`CLIP`]; a point refused by the scenario rules,
 a run whose worker was lost, and a run that does not judge the objective get +:data:`CLIP` (and count against the
@@ -240,6 +242,11 @@ def execute(campaign, out, *, budget: int = DEFAULT_BUDGET, optimizer: str = DEF
     check(campaign)
     objective = ",".join(members(objective))
     guides = tuple(campaign.guides if guides is None else guides)
+    if set(guides) != set(campaign.guides):  # the runs judge the guides as guides: shown, never claimed
+        from harness.campaigns.campaign import with_guides
+
+        written = {r.get("name") for r in campaign.document.get("requirements") or [] if isinstance(r, dict)}
+        campaign = with_guides(campaign, [g for g in guides if g in written])
     free = free_dimensions(campaign)
     dims = len(free)
     optimizer_object = optimizers.make(optimizer, dims, seed=seed, budget=budget)

@@ -15,7 +15,7 @@ A run's status (:func:`status`):
 * **failed** when a claimed verdict failed, or a fault stopped the run (divergence, the controller's exception, a
   malformed tau, Ctrl-C): whatever else was judged, the run did not show the claims;
 * **inconclusive** when nothing failed but a claim could not be judged (the run too short for the settled window,
-  stopped before its first step): exit code 3, never a pass;
+  stopped before its first step), or the run makes no claim at all: exit code 3, never a pass;
 * **passed** when every claim was judged and held.
 
 Nothing here imports the code under test: whether the controller closes the loop is what its factory declared,
@@ -61,9 +61,14 @@ def claimed(scenario, n_links: int, checked_information_structure: bool = False,
             closes_loop: bool | None = None) -> tuple[str, ...]:
     """The claims the run makes: ``[verdicts] claims`` when the scenario narrows them (with the information-structure
     check when it is asked for), else every applicable one (:func:`applicable`); and every requirement the
-    scenario writes (``[[requirements]]``, :mod:`harness.judge.requirements`), after them."""
+    scenario writes (``[[requirements]]``, :mod:`harness.judge.requirements`), after them, but its guides
+    (:func:`harness.judge.requirements.is_guide`: marked ``guide = true``, as a campaign's guides are, or reading a
+    reported signal, since the controller's word is no claim's evidence)."""
+    from harness.judge.requirements import is_guide
+
     narrowed = getattr(scenario, "claims", None)
-    written = tuple(r.name for r in getattr(scenario, "requirements", ()))  # a requirement written is claimed
+    # a requirement written is claimed, unless it is a guide (marked so, or reading the controller's own report)
+    written = tuple(r.name for r in getattr(scenario, "requirements", ()) if not is_guide(r))
     if narrowed is None:
         return applicable(scenario, n_links, checked_information_structure, closes_loop) + written
     extra = ("information_structure",) if checked_information_structure and scenario.fleet.n > 1 else ()
@@ -82,7 +87,22 @@ def split(verdicts: dict, not_judged: dict, claims: tuple[str, ...], scenario=No
     narrowed = getattr(scenario, "claims", None) is not None
     others = {k: ("left out by verdicts.claims" if narrowed else "does not apply: Theorem 1 claims it of a controller "
                   "that closes the loop") for k in CLAIMS if (k in verdicts or k in not_judged) and k not in claims}
+    from harness.judge.requirements import reads_report
+
+    marked = {r.name: r for r in getattr(scenario, "requirements", ())}
+    for k in (*verdicts, *not_judged):
+        if k in CLAIMS or k in claims or k in others:
+            continue
+        why = REPORTED_WHY if k in marked and reads_report(marked[k]) else GUIDE_WHY
+        others[k] = why if k in verdicts else f"{why}; not judged: {not_judged[k]}"
     return kept, unjudged, others
+
+
+#: Why a guide is not claimed (it starts every such ``not_claimed`` entry): marked guide = true.
+GUIDE_WHY = "a guide (guide = true): it warns of a failure, judged and shown, never claimed"
+#: Why a requirement that reads a reported signal is not claimed.
+REPORTED_WHY = ("reads what the controller reports about itself (a reported signal): a guide for a search, never a "
+                "claim, since the verdicts rest on what the harness measures")
 
 
 #: The fault of a run stopped by Ctrl-C: not the controller's doing, and no answer (inconclusive) unless a claim had
@@ -98,5 +118,7 @@ def status(verdicts: dict, not_judged: dict, fault) -> str:
         return "failed"
     if fault is not None and getattr(fault, "kind", None) != INTERRUPTED:
         return "failed"
-    # Ctrl-C stopped the run before it showed the claims (and none had failed): no answer, never a pass
-    return "inconclusive" if not_judged or fault is not None else "passed"
+    # Ctrl-C stopped the run before it showed the claims (and none had failed): no answer, never a pass; nor is a
+    # run that makes no claim at all ([verdicts] claims = [] and no requirement, or only requirements on what the
+    # controller reports about itself)
+    return "inconclusive" if not_judged or fault is not None or not verdicts else "passed"

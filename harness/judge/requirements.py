@@ -32,6 +32,7 @@ region), a test checks it on every bundled scenario.
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 import re
@@ -40,7 +41,7 @@ from fractions import Fraction
 
 import numpy as np
 
-from harness.judge.signals import SIGNALS, Base, Facts, derive, resolve
+from harness.judge.signals import SIGNALS, Base, Facts, derive, report_field, reported, resolve
 
 #: Names a signal cannot have in RTAMT's grammar (its keywords and units): none of ours is one, and a test checks it.
 RESERVED = frozenset("""s ms us ns ps G F U W H O S X Y sX sY always eventually until unless historically once since
@@ -56,6 +57,7 @@ class Requirement:
     formula: str
     description: str = ""
     builtin: bool = False
+    guide: bool = False  # judged and shown, never claimed: it warns of a failure (a campaign's guides)
 
 
 @dataclass
@@ -277,6 +279,11 @@ def judge(compiled: Compiled, base: Base, planned_duration: float, series: dict 
         return None, (f"the run ends at t = {ended:g} s, before the formula's horizon of {compiled.horizon:g} s"
                       + ("" if ended >= planned_duration - 1e-9 else f" (it was to end at {planned_duration:g} s)"))
     signals = derive(base, compiled.signals)
+    for name in compiled.signals:
+        if reported(name) and np.isnan(signals[name]).any():
+            first = float(base.t[np.flatnonzero(np.isnan(signals[name]))[0]])
+            return None, (f"{name} is what the controller reports about itself, and it reported none at t = "
+                          f"{first:g} s (Diagnostics.{report_field(name)})")
     detail = {"formula": req.formula, "description": req.description, "signals": list(compiled.signals),
               "horizon_s": compiled.horizon, "steps": steps, "builtin": req.builtin}
     bad = [name for name, s in signals.items() if not np.all(np.isfinite(s))]
@@ -307,6 +314,23 @@ def judge_requirements(scenario, base: Base, requirements=None, series: dict | N
         else:
             not_judged[req.name] = why
     return verdicts, not_judged
+
+
+def is_guide(requirement: Requirement) -> bool:
+    """Whether a requirement is judged and shown but never claimed: marked ``guide = true`` (a campaign's guides
+    are), or reading what the controller reports about itself (:func:`reads_report`)."""
+    return requirement.guide or bool(reads_report(requirement))
+
+
+def reads_report(requirement: Requirement) -> tuple[str, ...]:
+    """The reported signals a requirement reads (:func:`harness.judge.signals.reported`): the controller's word, so
+    the requirement is never claimed, and can only guide a search."""
+    return _reported_in(requirement.formula)
+
+
+@functools.lru_cache(maxsize=1024)
+def _reported_in(formula: str) -> tuple[str, ...]:
+    return tuple(dict.fromkeys(n for n in identifiers(formula) if reported(n)))
 
 
 def claim_requirements(scenario, links: int) -> list[Requirement]:

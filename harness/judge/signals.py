@@ -11,6 +11,14 @@ give the same numbers, bit for bit.
 (numbered from 1, ``x_3``), per pair (``distance_1_2``) and per initial link (``link_length_1_2``). A name is
 resolved for a scenario by :func:`resolve`: an unknown name, a vessel beyond N, a signal the scenario cannot have
 (a target distance without a target, a thrust use without thrust limits) are one line each.
+
+One kind is not measured: the **reported** signals (``reported_w_norm``, ``needs = "report"``) are what the
+controller says about itself (its :class:`controllers.base.Diagnostics`), kept in the base as it said it
+(:data:`REPORTED`). They can warn a search (a falsification's ``guides``: the adaptive weights' growth), but a
+requirement that reads one is never claimed (:func:`harness.judge.claims.claimed`): the verdicts rest on what the
+harness measures, and a controller cannot pass, or fail, a claim by what it reports. A controller that reports no
+such value at some step leaves it NaN there, and the requirement not judged; a value it reports that is not finite
+is kept as +inf.
 """
 
 from __future__ import annotations
@@ -60,9 +68,17 @@ SIGNALS: tuple[Signal, ...] = (
            "target"),
     Signal("thrust_use_i", "1", "the largest |tau| / limit over vessel i's axes, as max_thrust_use", "vessel",
            "thrust_limits"),
+    Signal("reported_w_norm", "1", "the largest ||W_hat_i|| over vessels, the size of the adaptive weights as the "
+           "controller reports it (Diagnostics.w_norm, its own units): its word, not a measure, so a requirement on "
+           "it is never claimed and can only guide a search", "fleet", "report"),
+    Signal("reported_w_norm_i", "1", "vessel i's ||W_hat_i||, as the controller reports it (as reported_w_norm)",
+           "vessel", "report"),
     Signal("distance_i_j", "m", "||q_i - q_j||, the centre distance of vessels i and j", "pair", "pairs"),
     Signal("link_length_i_j", "m", "||q_i - q_j|| of an initial link (i, j) in G (eq. (5))", "link", "links"),
 )
+
+#: The reported signals' stems, and the field of the controller's diagnostics (harness.loop.diagnostics) each is.
+REPORTED = {"reported_w_norm": "w_norm"}
 
 _BY_STEM = {s.name.removesuffix("_i_j").removesuffix("_i"): s for s in SIGNALS}
 _VESSEL = re.compile(r"^([A-Za-z]+(?:_[a-z]+)*)_(\d+)$")
@@ -106,6 +122,18 @@ def resolve(name: str, facts: Facts) -> str | None:
     return None
 
 
+def reported(name: str) -> bool:
+    """Whether a signal is the controller's own report (``needs = "report"``), not the harness's measure."""
+    signal, _ = _parse(name)
+    return signal is not None and signal.needs == "report"
+
+
+def report_field(name: str) -> str:
+    """The field of the controller's diagnostics a reported signal is (``w_norm``)."""
+    signal, _ = _parse(name)
+    return REPORTED[signal.name.removesuffix("_i")]
+
+
 def _parse(name: str) -> tuple[Signal | None, tuple[int, ...]]:
     """The signal a name stands for, and its vessels (numbered from 1)."""
     plain = next((s for s in SIGNALS if s.family in ("fleet", "time") and s.name == name), None)
@@ -123,7 +151,9 @@ def _parse(name: str) -> tuple[Signal | None, tuple[int, ...]]:
 @dataclass
 class Base:
     """What every signal is derived from, at every control step (S of them): ``t`` (S,) s, ``eta``, ``nu`` and
-    ``tau`` (S, N, 3), ``q0`` (S, 2) m (None without a target), and the scenario's facts."""
+    ``tau`` (S, N, 3), ``q0`` (S, 2) m (None without a target), and the scenario's facts; ``reported``, when a
+    requirement reads a reported signal, the controller's own values by diagnostics field (``{"w_norm": (S, N)}``,
+    NaN where it reported none)."""
 
     t: np.ndarray
     eta: np.ndarray
@@ -131,11 +161,13 @@ class Base:
     tau: np.ndarray
     q0: np.ndarray | None
     facts: Facts
+    reported: dict | None = None
 
     def save(self, path) -> None:
         """As ``signals.npz`` (uncompressed float64: what was judged, bit for bit)."""
         f = self.facts
         extra = {} if self.q0 is None else {"q0": self.q0}
+        extra.update({f"reported_{k}": v for k, v in (self.reported or {}).items()})
         np.savez(path, t=self.t, eta=self.eta, nu=self.nu, tau=self.tau, links=np.asarray(f.links, dtype=np.int64)
                  .reshape(-1, 2), thrust_limits=np.asarray(f.thrust_limits if f.thrust_limits is not None else
                                                             [np.nan] * 3, dtype=float), **extra)
@@ -147,7 +179,8 @@ class Base:
             q0 = z["q0"] if "q0" in z.files else None
             facts = Facts(int(z["eta"].shape[1]), q0 is not None, tuple(map(tuple, z["links"].tolist())),
                           None if np.isnan(limits).all() else tuple(float(x) for x in limits))
-            return cls(z["t"], z["eta"], z["nu"], z["tau"], q0, facts)
+            reported = {k.removeprefix("reported_"): z[k] for k in z.files if k.startswith("reported_")}
+            return cls(z["t"], z["eta"], z["nu"], z["tau"], q0, facts, reported or None)
 
 
 def derive(base: Base, names) -> dict[str, np.ndarray]:
@@ -166,6 +199,12 @@ def _one(base: Base, signal: Signal, idx: tuple[int, ...]) -> np.ndarray:
     stem = signal.name.removesuffix("_i_j").removesuffix("_i")
     if signal.family == "time":
         return np.asarray(base.t, dtype=float)
+    if signal.needs == "report":  # the controller's word, as it gave it (NaN where it gave none)
+        field = REPORTED[stem]
+        values = (base.reported or {}).get(field)
+        if values is None:
+            return np.full(len(base.t), np.nan)
+        return np.ascontiguousarray(values[:, idx[0]]) if idx else values.max(axis=1)
     if signal.family == "vessel":
         i = idx[0]
         columns = {"x": (eta, 0), "y": (eta, 1), "psi": (eta, 2), "u": (nu, 0), "v": (nu, 1), "r": (nu, 2),
@@ -223,9 +262,13 @@ class SignalLog:
 
     timing_key = "signals"
 
-    def __init__(self, n_control: int, facts: Facts):
+    def __init__(self, n_control: int, facts: Facts, report=None):
         s, n = n_control + 1, facts.n
         self.facts = facts
+        # report(): the controller's checked diagnostics (harness.loop.diagnostics.diagnostics_of), called at every
+        # step only when a requirement reads a reported signal
+        self.report = report
+        self.reported = None if report is None else {f: np.full((s, n), np.nan) for f in REPORTED.values()}
         self.t = np.empty(s)
         self.eta, self.nu, self.tau = np.empty((s, n, 3)), np.empty((s, n, 3)), np.empty((s, n, 3))
         self.q0 = np.empty((s, 2)) if facts.has_target else None
@@ -239,10 +282,18 @@ class SignalLog:
         self.eta[k], self.nu[k], self.tau[k] = step.eta, step.nu, step.tau
         if self.q0 is not None:
             self.q0[k] = step.target.q0
+        if self.report is not None:
+            # what the controller reports after its act at t_k, the one that gave the tau applied from t_k (a step
+            # is observed then); a value reported not finite is kept as +inf (not finite), none as NaN
+            said = self.report()
+            for f, values in self.reported.items():
+                row = np.asarray(said[f], dtype=float) if f in said else np.nan
+                values[k] = np.where(np.isfinite(row), row, np.inf) if f in said else np.nan
         self.steps = k + 1
 
     def base(self) -> Base:
         """The steps logged so far (a run stopped early has fewer than planned)."""
         k = self.steps
         return Base(self.t[:k].copy(), self.eta[:k].copy(), self.nu[:k].copy(), self.tau[:k].copy(),
-                    None if self.q0 is None else self.q0[:k].copy(), self.facts)
+                    None if self.q0 is None else self.q0[:k].copy(), self.facts,
+                    None if self.reported is None else {f: v[:k].copy() for f, v in self.reported.items()})

@@ -29,6 +29,7 @@ from harness.loop.controller import Made, VesselOutputError, make_controller, ou
 from harness.scenarios.scenario import Scenario
 from harness.judge import claims as claim_rules
 from harness.judge.requirements import judge_requirements
+from harness.judge.requirements import reads_report as requirements_reading_report
 from harness.judge.signals import Base, SignalLog
 from harness.judge.verdicts import Monitor, closest_call
 from harness.scenarios.scenario import signal_facts
@@ -86,7 +87,9 @@ class RunResult:
             "closest_call": closest_call(self.claimed),  # the verdict of the smallest margin / scale, and where
             "not_judged": self.not_judged,
             "not_claimed": {name: {"why": why, "measured": None if name not in self.verdicts else
-                                   self.verdicts[name].as_dict()} for name, why in self.not_claimed.items()},
+                                   self.verdicts[name].as_dict(),
+                                   **({"guide": True} if name not in claim_rules.CLAIMS else {})}
+                            for name, why in self.not_claimed.items()},
             "metrics": self.metrics,
             "error": None if self.error is None else {
                 "file": "error.txt", **{k: self.error[k] for k in ("type", "message", "where")}},
@@ -173,9 +176,11 @@ def execute(scenario: Scenario, controller=None, *, params: VesselParameters | N
     recorder = recorder if recorder is not None else NullRecorder()
     env = FleetEnv(scenario, params=params)
     monitor = Monitor.for_scenario(scenario, env.links)
+    reads_report = any(requirements_reading_report(r) for r in scenario.requirements)
     log = SignalLog(env.n_control, signal_facts(scenario.fleet.n, scenario.fleet.initial_eta,
                                                 scenario.fleet.communication_radius, scenario.target is not None,
-                                                scenario.fleet.thrust_limits))
+                                                scenario.fleet.thrust_limits),
+                    report=(lambda: diagnostics_of(ctrl, scenario.fleet.n)) if reads_report else None)
     env.observers = ([monitor, log] + ([_RecorderFeed(recorder, monitor, ctrl)] if not isinstance(recorder, NullRecorder)
                                        else []) + ([progress] if progress is not None else []))
     actor = ctrl

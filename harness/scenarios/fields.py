@@ -54,7 +54,8 @@ FIELDS: tuple[Field, ...] = (
           "[[requirements]] tables: name (an identifier, unique; the verdict's name), formula (Signal Temporal "
           "Logic in RTAMT's syntax over the signals of `cybership-harness signals`, time bounds in s) and "
           "description; each is judged beside the claims, its margin the formula's robustness at t = 0 (see "
-          "'Requirements')", default_doc="none"),
+          "'Requirements'); guide = true (default false) makes it a guide: judged and shown, never claimed (a "
+          "campaign's guides are marked so)", default_doc="none"),
     Field("physics.timestep", "float", 0.01, "s", "MuJoCo physics timestep", positive=True),
     Field("physics.integrator", "str", "RK4", "", "MuJoCo integrator: Euler, RK4, implicit, implicitfast",
           choices=INTEGRATORS),

@@ -356,7 +356,8 @@ def _assemble(values: dict, problems: list[str], source, default_name, origin=No
             problems.append("target.speed: must be >= 0 for a line (set heading for the direction)")
         if path == "circle" and v["target.omega"] == 0:
             problems.append("target.omega: a circle needs omega != 0 (use path = 'stationary' for a fixed target)")
-    requirements = tuple(Requirement(r["name"], r["formula"], r["description"]) for r in v.get("requirements") or ())
+    requirements = tuple(Requirement(r["name"], r["formula"], r["description"], guide=r.get("guide", False))
+                         for r in v.get("requirements") or ())
     problems += _requirement_problems(requirements, eta, R, has_target, limits, control_period, v["duration"])
     if problems:
         raise _traced(ScenarioError(problems, source), traced)

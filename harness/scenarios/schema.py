@@ -332,9 +332,10 @@ REQUIREMENT_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 
 
 def _requirements(value, path: str, problems: list[str]):
-    """``[[requirements]]``: tables of name, formula (STL, checked against the scenario's signals later) and an
-    optional description; names unique identifiers. Returns a list of dicts."""
-    items = _table_items(value, path, {"name": True, "formula": True, "description": False}, problems)
+    """``[[requirements]]``: tables of name, formula (STL, checked against the scenario's signals later), an
+    optional description and ``guide`` (true: judged and shown, never claimed); names unique identifiers. Returns a
+    list of dicts."""
+    items = _table_items(value, path, {"name": True, "formula": True, "description": False, "guide": False}, problems)
     if items is None:
         return None
     out, ok = [], True
@@ -348,10 +349,15 @@ def _requirements(value, path: str, problems: list[str]):
         if not ok or "name" not in item or "formula" not in item:
             ok = False
             continue
+        guide = item.get("guide", False)
+        if not isinstance(guide, bool):
+            problems.append(f"{where}.guide: expected true or false, got {_show(guide)}")
+            ok = False
         if not REQUIREMENT_NAME.fullmatch(name):
             problems.append(f"{where}.name: expected an identifier (letters, digits and _), got {name!r}")
             ok = False
-        out.append({"name": name, "formula": formula, "description": description})
+        out.append({"name": name, "formula": formula, "description": description, **({"guide": True} if guide
+                                                                                        else {})})
     return out if ok else None
 
 
