@@ -25,7 +25,7 @@ HERE = Path(__file__).resolve().parent
 SUITE = HERE.parent / "campaigns" / "falsify"
 # (campaign file in campaigns/falsify/, budget, whether it has a counterexample)
 PROBLEMS = [("head_wind", 100, True), ("narrow_region_mismatch", 100, True), ("pd_formation_requirement", 100, True),
-            ("thrusters_current", 100, True), ("damping_holds", 30, False)]
+            ("thrusters_current", 100, True), ("stretched_link", 100, True), ("damping_holds", 30, False)]
 
 
 def main() -> None:

@@ -19,7 +19,7 @@ part of it the harness imports.
 :func:`harness.outputs.results.load_campaign`.
 """
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 __all__ = ["load_run", "load_campaign"]
 
 

@@ -679,6 +679,31 @@ def _read_run(folder: Path, signals: bool = True):
     return run, scenario, base
 
 
+def _refuse_guides_as_objective(spec, objective) -> None:
+    """A guide (marked ``guide = true``, as a campaign's guides are) or a requirement on what the controller reports
+    about itself cannot be what a search or an estimate counts as failure: one line, exit 2."""
+    from harness.judge.requirements import Requirement, reads_report
+
+    for r in spec.document.get("requirements") or []:  # checked by the campaign's load: a name and a formula
+        if r["name"] not in objective:
+            continue
+        said = reads_report(Requirement(r["name"], r["formula"]))
+        if said:
+            raise InputError(f"--objective: {r['name']!r} reads {', '.join(said)}, what the controller reports about "
+                             "itself: it can guide a search (--guide), never decide what fails")
+        if r.get("guide"):
+            raise InputError(f"--objective: {r['name']!r} is a guide (guide = true, or the campaign's guides): it "
+                             "warns of a failure, it decides none")
+
+
+def _guide_why(requirement) -> str:
+    """Why a guide is not claimed (:data:`harness.judge.claims.GUIDE_WHY` or ``REPORTED_WHY``)."""
+    from harness.judge.claims import GUIDE_WHY, REPORTED_WHY
+    from harness.judge.requirements import reads_report
+
+    return REPORTED_WHY if reads_report(requirement) else GUIDE_WHY
+
+
 def _margin_text(verdict) -> str:
     """A verdict's margin and its unit (none for a ratio): ``+0.514 m``, ``-264.876``."""
     return f"{verdict.margin:+.3f}" + (f" {verdict.unit}" if verdict.unit else "")
@@ -765,15 +790,24 @@ def _judge_run(args, started: float) -> int:
               "there")
     c0 = time.perf_counter()
     verdicts, not_judged, status = _judged(scenario, base, requirements)
-    judging = time.perf_counter() - c0  # RTAMT's monitoring and the signals' derivation, the rest is reading files
+    judging = time.perf_counter() - c0
+    from harness.judge.requirements import is_guide
+
+    guides = {r.name for r in requirements if is_guide(r)}  # judged and shown, never claimed  # RTAMT's monitoring and the signals' derivation, the rest is reading files
     out = args.out if args.out is not None else _free_name(folder, ".json")
     wall = time.perf_counter() - started
     document = {
         "run": str(folder), "run_absolute": str(folder.resolve()), "scenario": scenario.name,
         "requirements_file": None if args.requirements is None else str(args.requirements),
-        "requirements": [{"name": r.name, "formula": r.formula, "description": r.description} for r in requirements],
+        "requirements": [{"name": r.name, "formula": r.formula, "description": r.description,
+                          **({"guide": True} if is_guide(r) else {})} for r in requirements],
         "status": status, "passed": status == "passed",
-        "verdicts": {name: v.as_dict() for name, v in verdicts.items()}, "not_judged": not_judged,
+        "verdicts": {name: v.as_dict() for name, v in verdicts.items() if name not in guides},
+        "not_judged": {name: why for name, why in not_judged.items() if name not in guides},
+        "not_claimed": {name: {"why": _guide_why(r), "measured": None if r.name not in verdicts else
+                               verdicts[r.name].as_dict(), "guide": True,
+                               **({"not_judged": not_judged[r.name]} if r.name in not_judged else {})}
+                        for r in requirements if (name := r.name) in guides},
         "signals": {"file": "signals.npz", "steps": steps, "end_s": end}, "wall_time_s": round(wall, 4),
         "judging_time_s": round(judging, 4),
     }
@@ -781,22 +815,18 @@ def _judge_run(args, started: float) -> int:
         write_json_atomic(out, document)
     except OSError as exc:
         raise InputError(f"{out}: cannot write it: {exc.strerror}") from None
-    from harness.judge.claims import GUIDE_WHY, REPORTED_WHY
-    from harness.judge.requirements import is_guide, reads_report
-
-    told = {r.name for r in requirements if is_guide(r)}
     print()
-    print(table({k: v for k, v in verdicts.items() if k not in told}))
+    print(table({k: v for k, v in verdicts.items() if k not in guides}))
     for name, why in not_judged.items():
-        print(f"{name}: {'not judged' if name in told else 'NOT JUDGED'}: {why}")
-    for name in (r.name for r in requirements if r.name in told and r.name in verdicts):
-        why = REPORTED_WHY if reads_report(next(r for r in requirements if r.name == name)) else GUIDE_WHY
-        print(f"{name}: not claimed: {why} (measured all the same: {_margin_text(verdicts[name])})")
+        print(f"{name}: {'not judged' if name in guides else 'NOT JUDGED'}: {why}")
+    for r in requirements:
+        if r.name in guides and r.name in verdicts:
+            print(f"{r.name}: not claimed: {_guide_why(r)} (measured all the same: {_margin_text(verdicts[r.name])})")
     print()
     took = (run.timing or {}).get("wall_time_s")
     print(f"judged in {wall:.3f} s wall ({judging:.3f} s of it judging), without simulating"
           + ("" if took is None else f"; the run took {took:g} s"))
-    unjudged = [k for k in not_judged if k not in told]
+    unjudged = [k for k in not_judged if k not in guides]
     what = ("" if status != "inconclusive" else f" ({len(unjudged)} not judged: {', '.join(unjudged)})" if unjudged
             else " (every requirement is a guide: no claim to judge)")
     print(f"{status.upper()}{what}: wrote {out}")
@@ -837,6 +867,8 @@ def _judge_campaign(args, started: float) -> int:
     if lacking:
         shown = ", ".join(lacking[:10]) + (f", ... ({len(lacking)} in all)" if len(lacking) > 10 else "")
         print(f"{len(lacking)} run{'s' if len(lacking) != 1 else ''} kept no signals.npz, not judged: {shown}")
+    from harness.judge.requirements import is_guide
+
     rows, units, statuses = [], {}, []
     for run_id in kept:
         _, scenario, base = _read_run(runs / run_id)
@@ -847,6 +879,8 @@ def _judge_campaign(args, started: float) -> int:
             v = verdicts.get(req.name)
             row[f"{req.name}.passed"] = None if v is None else v.passed
             row[f"{req.name}.margin"] = None if v is None else v.margin
+            if is_guide(req):
+                row[f"{req.name}.guide"] = True  # judged and shown, never claimed
             if v is not None:
                 units.setdefault(req.name, v.unit)
         row["not_judged"] = "; ".join(f"{k}: {why}" for k, why in not_judged.items()) or None
@@ -867,14 +901,16 @@ def _judge_campaign(args, started: float) -> int:
         median = statistics.median(m for m, _ in margins)
         passed = sum(bool(r[f"{req.name}.passed"]) for r in judged)
         unit = units.get(req.name, "")
-        print(f"{req.name}: {passed}/{len(judged)} passed; margin min {margins[0][0]:+.3f} {unit} (run "
+        label = f"{req.name} (a guide, not claimed)" if is_guide(req) else req.name
+        print(f"{label}: {passed}/{len(judged)} passed; margin min {margins[0][0]:+.3f} {unit} (run "
               f"{margins[0][1]}), median {median:+.3f} {unit}"
               + (f"; not judged in {len(rows) - len(judged)}" if len(judged) < len(rows) else ""))
     wall = time.perf_counter() - started
     print(f"judged {len(rows)} runs in {wall:.3f} s wall, without simulating")
     status = ("failed" if "failed" in statuses else
               "inconclusive" if "inconclusive" in statuses or lacking else "passed")
-    what = " (some runs not judged)" if status == "inconclusive" else ""
+    what = ("" if status != "inconclusive" else " (every requirement is a guide: no claim to judge)"
+            if all(is_guide(r) for r in requirements) else " (some runs not judged)")
     print(f"{status.upper()}{what}: wrote {out}")
     return _STATUS_EXIT[status]
 
@@ -1014,7 +1050,7 @@ def _run_campaign(args, spec, controllers=None, decide=None) -> dict:
 
 #: How each status reads in the campaign's first line (the counts of campaign.json's ``counts``).
 _STATUS_WORDS = {"passed": "passed", "failed": "failed", "fault": "fault (the controller's: counted as failed)",
-                 "inconclusive": "inconclusive (a claim not judged: in no rate)",
+                 "inconclusive": "inconclusive (a claim not judged, or none made: in no rate)",
                  "harness_error": "harness error (the harness's own: in no rate)",
                  "worker_lost": "worker lost (in no rate)", "refused": "refused by the scenario rules"}
 
@@ -1027,10 +1063,11 @@ def _print_statistics(stats: dict, indent: str = "") -> None:
     size = str(stats["runs"]) if done == stats["runs"] else f"{done} of {stats['runs']}"
     print(f"{indent}{size} runs: " + ", ".join(said)
           + (f" [{', '.join(f'{k} {n}' for k, n in kinds.items())}]" if kinds else ""))
-    for name, v in stats["verdicts"].items():
+    for name, v in [*stats["verdicts"].items(), *((stats.get("guides") or {}).items())]:
         unit = v.get("unit") or _UNITS.get(name, "")
         margin = v.get("margin")
-        print(f"{indent}{name}: {v['passed']}/{v['of']} passed ({100 * v['rate']:.1f} %, 95 % CI "
+        label = f"{name} (a guide, not claimed)" if name in (stats.get("guides") or {}) else name
+        print(f"{indent}{label}: {v['passed']}/{v['of']} passed ({100 * v['rate']:.1f} %, 95 % CI "
               f"{100 * v['ci95'][0]:.1f}-{100 * v['ci95'][1]:.1f} %)"
               + (f"; margin min {margin['min']:+.3f} {unit}, median {margin['median']:+.3f} {unit}" if margin else ""))
     raised = stats.get("raised") or {}
@@ -1245,6 +1282,7 @@ def _cmd_estimate(args) -> int:
     if args.objective not in falsify.OBJECTIVES + tuple(written):
         raise InputError(f"--objective: expected one of {', '.join(falsify.OBJECTIVES + tuple(written))}, got "
                          f"{args.objective!r}")
+    _refuse_guides_as_objective(spec, (args.objective,))
     try:
         laws = campaign_mod.marginals(spec)
     except ValueError as exc:
@@ -1321,16 +1359,7 @@ def _cmd_falsify(args) -> int:
         if name in objective:
             where = "--guide" if args.guide is not None else f"{args.file}: guides"
             raise InputError(f"{where}: {name!r} is in --objective too; a guide warns, the objective falsifies")
-    from harness.judge.requirements import Requirement, reads_report
-
-    for r in spec.document.get("requirements") or []:  # checked by the campaign's load: a name and a formula
-        said = reads_report(Requirement(r["name"], r["formula"]))
-        if said and r["name"] in objective:
-            raise InputError(f"--objective: {r['name']!r} reads {', '.join(said)}, what the controller reports about "
-                             "itself: it can guide the search (--guide), never decide what falsifies")
-        if said and r["name"] not in guides:
-            raise InputError(f"{args.file}: requirement {r['name']!r} reads {', '.join(said)}, what the controller "
-                             "reports about itself: in a search it can only be a guide (name it in guides or --guide)")
+    _refuse_guides_as_objective(spec, objective)
     from harness.campaigns.optimizers import OptimizerError, names as optimizer_names
 
     tolerance = falsify.SHRINK_TOLERANCE if args.shrink_tolerance is None else args.shrink_tolerance

@@ -121,7 +121,12 @@ def test_a_run_whose_only_claim_is_a_report_is_inconclusive_never_passed(tmp_pat
         'extends = "paper_2014"\nduration = 2.0\n[verdicts]\nclaims = []\n'
         '[[requirements]]\nname = "weights"\nformula = "always (reported_w_norm <= 1e6)"\n')
     out = tmp_path / "r"
-    assert main(["run", str(scenario_file), "--out", str(out), "--no-recording"]) == 3
+    junit = tmp_path / "r.xml"
+    assert main(["run", str(scenario_file), "--out", str(out), "--no-recording", "--junit", str(junit)]) == 3
+    from junitparser import JUnitXml, Skipped
+
+    cases = [c for suite in JUnitXml.fromfile(str(junit)) for c in suite]
+    assert [(c.name, type(c.result[0])) for c in cases] == [("run", Skipped)]  # never an empty, green file
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "inconclusive" and summary["verdicts"] == {}
     assert summary["not_claimed"]["weights"]["measured"]["passed"] is True  # the bundled law reports its weights
@@ -151,20 +156,51 @@ class _Run:
     id, index, values, seed, refused = "r0", 0, {}, 0, None
 
 
-def test_falsify_takes_a_reported_requirement_as_a_guide_only(tmp_path, capsys):
-    """As the objective, or written but not a guide: one line naming it, exit 2, before any run."""
+def test_a_guide_or_a_report_is_never_the_objective_of_falsify_or_estimate(tmp_path, capsys):
+    """One line naming it, exit 2, before any run: a requirement on the controller's report, and one its file
+    marks guide = true (which the campaign's run texts keep marked, with the campaign's own guides)."""
+    from harness.campaigns.campaign import load, make_run, values_at
+
     campaign = tmp_path / "c.toml"
     campaign.write_text(
-        'name = "c"\nscenario = "paper_2014"\nduration = 5.0\n'
+        'name = "c"\nscenario = "paper_2014"\nduration = 5.0\nguides = ["listed"]\n'
         '[[vary]]\nkey = "disturbance.force"\nlow = [-0.5, 0.0, 0.0]\nhigh = [0.5, 0.0, 0.0]\n'
-        '[[requirements]]\nname = "weights"\nformula = "always (reported_w_norm <= 500.0)"\n')
-    code = main(["falsify", str(campaign), "--out", str(tmp_path / "f1"), "--objective", "weights"])
-    err = capsys.readouterr().err
-    assert code == 2 and "--objective: 'weights' reads reported_w_norm" in err and "Traceback" not in err
-    code = main(["falsify", str(campaign), "--out", str(tmp_path / "f2")])
-    err = capsys.readouterr().err
-    assert code == 2 and "requirement 'weights' reads reported_w_norm" in err and "guides" in err
-    assert not (tmp_path / "f1").exists() and not (tmp_path / "f2").exists()
+        '[[requirements]]\nname = "weights"\nformula = "always (reported_w_norm <= 500.0)"\n'
+        '[[requirements]]\nname = "marked"\nformula = "always (min_distance >= 0.5)"\nguide = true\n'
+        '[[requirements]]\nname = "listed"\nformula = "always (min_distance >= 0.6)"\n'
+        '[[requirements]]\nname = "claimed"\nformula = "always (min_distance >= 0.7)"\n')
+    for command, name, said in (("falsify", "weights", "reads reported_w_norm"), ("falsify", "marked", "is a guide"),
+                                ("estimate", "weights", "reads reported_w_norm"), ("estimate", "marked", "is a guide"),
+                                ("estimate", "listed", "is a guide")):
+        out = tmp_path / f"{command}-{name}"
+        code = main([command, str(campaign), "--out", str(out), "--objective", name])
+        err = capsys.readouterr().err
+        assert code == 2 and f"--objective: {name!r} {said}" in err and "Traceback" not in err, err
+        assert not out.exists()
+    spec = load(campaign, search=True)
+    text = make_run(spec, 0, values_at(spec, np.full(3, 0.5))).text
+    scenario = parse(__import__("tomllib").loads(text), source="<run>")
+    assert {r.name: r.guide for r in scenario.requirements} == {"weights": False, "marked": True, "listed": True,
+                                                                "claimed": False}
+    from harness.campaigns.campaign import with_guides
+
+    again = with_guides(spec, ["claimed"])  # falsify --guide claimed: the file's mark stays, its guides' go
+    marks = {r["name"]: r.get("guide", False) for r in again.document["requirements"]}
+    assert marks == {"weights": False, "marked": True, "listed": False, "claimed": True}
+
+
+def test_any_leaves_out_every_guide_column_whatever_the_guides_given():
+    """A row whose controller reported huge weights: the guide's columns are marked, and `any` with other guides
+    named leaves them out all the same."""
+    from harness.campaigns import falsify
+
+    row = {"status": "passed", "passed": True, "relative_margin": 0.4, "worst_verdict": "no_collision",
+           "no_collision.passed": True, "no_collision.margin": 0.5, "no_collision.relative_margin": 0.4,
+           "x.passed": True, "x.margin": 1.0, "x.relative_margin": 0.9, "x.guide": True,
+           "weights.passed": False, "weights.margin": -1e9, "weights.relative_margin": -1e9, "weights.guide": True}
+    assert falsify.objective_of(row, "any", ("x",)) == (0.4, False)
+    assert falsify.objective_of(row, "any") == (0.4, False)
+    assert falsify._deciding_verdict(row, "any", ("x",)) == "no_collision"
 
 
 def test_a_guide_marked_so_is_shown_and_never_claimed(tmp_path):
@@ -197,3 +233,5 @@ def test_a_campaigns_guides_are_judged_in_every_run_and_claimed_in_none(tmp_path
         assert [r["never.passed"] for r in rows] == [False, False]
         assert [r["status"] for r in rows] == (["passed"] * 2 if code == 0 else ["failed"] * 2)
         assert all(r["worst_verdict"] == ("no_collision" if code == 0 else "never") for r in rows)
+        stats = json.loads((out / "campaign.json").read_text())
+        assert ("never" in stats["verdicts"]) is (code == 1) and ("never" in stats.get("guides", {})) is (code == 0)

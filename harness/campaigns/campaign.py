@@ -264,20 +264,27 @@ def _guides(guides, base: dict | None, problems: list[str]) -> tuple[str, ...]:
     return tuple(guides)
 
 
-def marked_guides(base: dict, guides) -> dict:
+def marked_guides(base: dict, guides, unmark=()) -> dict:
     """The scenario document with its requirements named in ``guides`` marked ``guide = true`` (judged and shown
-    in every run, never claimed: a guide warns of a failure, it is not one), and the others not."""
-    requirements = [{k: v for k, v in r.items() if k != "guide"} | ({"guide": True} if r.get("name") in guides
-                                                                      else {})
-                    for r in base.get("requirements") or []]
+    in every run, never claimed: a guide warns of a failure, it is not one). A requirement its file marked stays
+    marked; ``unmark`` names requirements marked by a campaign's ``guides`` that are guides no longer."""
+    def mark(r):
+        kept = {k: v for k, v in r.items() if k != "guide"}
+        guide = r.get("name") in guides or (r.get("guide") and r.get("name") not in unmark)
+        return kept | ({"guide": True} if guide else {})
+
+    requirements = [mark(r) for r in base.get("requirements") or []]
     return {**base, "requirements": requirements} if requirements else base
 
 
 def with_guides(campaign: "Campaign", guides) -> "Campaign":
-    """The campaign with ``guides`` as its guides (``falsify --guide``), its runs' scenarios marked so."""
+    """The campaign with ``guides`` in place of its file's ``guides`` (``falsify --guide``), its runs' scenarios
+    marked so (a requirement marked ``guide = true`` in its own table stays a guide)."""
     import dataclasses
 
-    return dataclasses.replace(campaign, guides=tuple(guides), document=marked_guides(campaign.document, guides))
+    unmark = [g for g in campaign.guides if g not in guides]
+    return dataclasses.replace(campaign, guides=tuple(guides),
+                               document=marked_guides(campaign.document, guides, unmark))
 
 
 def _saltelli_runs(runs: int, axes: list[Axis], problems: list[str]) -> int:

@@ -179,6 +179,7 @@ def row_of(run, outcome: dict | None, fault: str | None = None, controller: str 
             row[f"{name}.passed"] = bool(entry["measured"]["passed"])
             row[f"{name}.margin"] = margin
             row[f"{name}.relative_margin"] = relative_margin(margin, entry["measured"]["scale"])
+            row[f"{name}.guide"] = True  # what tells a guide's columns from a claim's
     ranked = {k: (v if v == v else math.inf) for k, v in relative.items()}  # a NaN ranks last
     worst = min(ranked, key=ranked.get) if relative else None  # the first of equals, in the judge's order
     row["relative_margin"] = relative[worst] if relative else None
@@ -292,10 +293,13 @@ def statistics(rows: list[dict], campaign_hash: str, total: int) -> dict:
     # which fail every verdict whatever the verdicts of however far they got
     reported = [r for r in rows if r["status"] in JUDGED or r["status"] == "inconclusive"]
     names = sorted({key[:-len(".passed")] for r in reported for key in r if key.endswith(".passed")})
+    guides = {n for n in names if any(r.get(f"{n}.guide") for r in reported)}
     for name in names:
         judged_rows = [r for r in reported if r.get(f"{name}.passed") is not None or r["status"] == "fault"]
         margins = [r[f"{name}.margin"] for r in judged_rows if r.get(f"{name}.margin") is not None]
-        out["verdicts"][name] = {
+        # a guide's rate apart (``guides``): it warns, it is no claim (a fault fails it too, as every verdict)
+        section = out.setdefault("guides", {}) if name in guides else out["verdicts"]
+        section[name] = {
             **_rate(sum(bool(r.get(f"{name}.passed")) and r["status"] != "fault" for r in judged_rows),
                     len(judged_rows)),
             **({"margin": _quantiles(margins)} if margins else {}),
@@ -347,7 +351,7 @@ FIXED_COLUMNS = {"run_id", "index", "controller", "seed", "status", "passed", "f
 def varied_columns(rows: list[dict]) -> list[str]:
     """The varied value columns of a table (every column a run's values put there), in table order."""
     return [c for c in dict.fromkeys(k for r in rows for k in r)
-            if c not in FIXED_COLUMNS and not c.endswith((".passed", ".margin", ".relative_margin"))]
+            if c not in FIXED_COLUMNS and not c.endswith((".passed", ".margin", ".relative_margin", ".guide"))]
 
 
 def write_table(path: Path, rows: list[dict]) -> None:

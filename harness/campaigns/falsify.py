@@ -201,7 +201,7 @@ def objective_of(row: dict, objective, guides=()) -> tuple[float | None, bool]:
     for name in names:
         if name == "any":
             judged = [k[:-len(".passed")] for k in row if k.endswith(".passed") and row[k] is not None
-                      and k[:-len(".passed")] not in guides]
+                      and k[:-len(".passed")] not in guides and not row.get(f"{k[:-len('.passed')]}.guide")]
             falsified |= row["status"] == "fault" or any(not row[f"{v}.passed"] for v in judged)
             values += [row[f"{v}.relative_margin"] for v in judged]
         elif row.get(f"{name}.passed") is not None:
@@ -455,7 +455,8 @@ def _deciding_verdict(row: dict, objective: str, guides=()) -> str | None:
         worst = row.get("worst_verdict")
     else:
         judged = [k[:-len(".passed")] for k in row if k.endswith(".passed") and row[k] is not None]
-        pool = [v for v in judged if (v in names or ("any" in names and v not in guides))]
+        pool = [v for v in judged if (v in names or ("any" in names and v not in guides
+                                                     and not row.get(f"{v}.guide")))]
         ranked = {v: row[f"{v}.relative_margin"] for v in pool if row.get(f"{v}.relative_margin") is not None}
         worst = min(ranked, key=lambda v: math.inf if math.isnan(ranked[v]) else ranked[v], default=None)
     if row.get("fault"):
@@ -505,7 +506,9 @@ def _counterexample(out, best: Evaluation, objective: str) -> dict:
                 "differences": [] if fault == "timeout" else [f"the replay did not time out (fault: {fault})"],
                 "note": "a run that timed out replays as timed out; its margins, of how far it got, are not compared"}
     differences = []
-    for name, verdict in summary["verdicts"].items():
+    guides = {name: entry["measured"] for name, entry in (summary.get("not_claimed") or {}).items()
+              if entry.get("guide") and entry.get("measured") is not None}  # the guides' margins are compared too
+    for name, verdict in {**summary["verdicts"], **guides}.items():
         margin = float(verdict["margin"])
         if row.get(f"{name}.margin") != margin or row.get(f"{name}.passed") != verdict["passed"]:
             differences.append(f"{name}: {row.get(f'{name}.margin')!r} in the search, {margin!r} replayed")

@@ -119,6 +119,5 @@ def status(verdicts: dict, not_judged: dict, fault) -> str:
     if fault is not None and getattr(fault, "kind", None) != INTERRUPTED:
         return "failed"
     # Ctrl-C stopped the run before it showed the claims (and none had failed): no answer, never a pass; nor is a
-    # run that makes no claim at all ([verdicts] claims = [] and no requirement, or only requirements on what the
-    # controller reports about itself)
+    # run that makes no claim at all ([verdicts] claims = [] and no requirement, or only guides)
     return "inconclusive" if not_judged or fault is not None or not verdicts else "passed"

@@ -280,6 +280,9 @@ def judge(compiled: Compiled, base: Base, planned_duration: float, series: dict 
                       + ("" if ended >= planned_duration - 1e-9 else f" (it was to end at {planned_duration:g} s)"))
     signals = derive(base, compiled.signals)
     for name in compiled.signals:
+        if reported(name) and report_field(name) not in (base.reported or {}):
+            return None, (f"{name} is what the controller reports about itself, and this run kept none (no "
+                          "requirement read a reported signal when it ran, so none was logged)")
         if reported(name) and np.isnan(signals[name]).any():
             first = float(base.t[np.flatnonzero(np.isnan(signals[name]))[0]])
             return None, (f"{name} is what the controller reports about itself, and it reported none at t = "

@@ -82,7 +82,8 @@ class RunResult:
             "interrupted": self.fault is not None and self.fault.kind == "interrupted",
             "fault": None if self.fault is None else self.fault.as_dict(),
             "verdicts": {name: v.as_dict() for name, v in self.claimed.items()},
-            "requirements": [{"name": r.name, "formula": r.formula, "description": r.description}
+            "requirements": [{"name": r.name, "formula": r.formula, "description": r.description,
+                              **({"guide": True} if r.name in self.not_claimed else {})}
                              for r in self.scenario.requirements],
             "closest_call": closest_call(self.claimed),  # the verdict of the smallest margin / scale, and where
             "not_judged": self.not_judged,

@@ -4,7 +4,8 @@
 One test case per run and verdict: its ``classname`` is the run (the scenario's name, or ``campaign.run-<index>``
 and the run id, with the controller in ``compare``), its ``name`` the verdict. A verdict that failed is a
 ``<failure>`` whose message gives the margin with its unit and the verdict's one-line detail; one that passed
-carries the same text in ``<system-out>``. A verdict left out of a run is ``<skipped>`` with the reason. A run that
+carries the same text in ``<system-out>``. A verdict left out of a run is ``<skipped>`` with the reason; a run that
+makes no claim is one skipped case ``run``; guides are no test cases (they are not claimed). A run that
 never ran to a verdict (refused by the scenario rules, or its worker lost) is one test case ``run``: skipped with
 the rule, or an ``<error>``. The XML is written by ``junitparser``; the file is replaced atomically.
 """
@@ -36,6 +37,11 @@ def run_cases(classname: str, summary: dict, time: float | None = None) -> list:
     for name, why in summary.get("not_judged", {}).items():
         case = TestCase(name, classname)
         case.result = [Skipped(why)]
+        cases.append(case)
+    if not cases and summary.get("status", "inconclusive") == "inconclusive" and summary.get("fault") is None:
+        # a run that makes no claim (nothing judged, nothing unjudged): no answer, which a CI must not read as green
+        case = TestCase("run", classname, time)
+        case.result = [Skipped("inconclusive: the run makes no claim (nothing it claims was judged)")]
         cases.append(case)
     fault = summary.get("fault")
     if fault is not None:  # the run stopped early: it failed, whatever its verdicts say

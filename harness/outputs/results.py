@@ -89,13 +89,25 @@ class Run:
 
     @property
     def requirements(self) -> dict[str, dict]:
-        """The run's ``[[requirements]]`` (STL formulas), by name: ``formula``, ``description``, ``verdict`` (as in
-        :attr:`verdicts`, where it is too; None when it was not judged) and ``not_judged`` (why, or None). Empty for
-        a run without requirements."""
+        """The run's ``[[requirements]]`` (STL formulas), by name: ``formula``, ``description``, ``guide`` (a guide:
+        judged and shown, never claimed), ``verdict`` (as in :attr:`verdicts`, where a claimed one is too; a guide's
+        as measured; None when it was not judged) and ``not_judged`` (why, or None). Empty for a run without
+        requirements."""
         verdicts, not_judged = self.verdicts, self.not_judged
-        return {r["name"]: {"formula": r["formula"], "description": r.get("description", ""),
-                            "verdict": verdicts.get(r["name"]), "not_judged": not_judged.get(r["name"])}
-                for r in self.summary.get("requirements") or ()}
+        guides = {name: entry for name, entry in (self.summary.get("not_claimed") or {}).items() if entry.get("guide")}
+        out = {}
+        for r in self.summary.get("requirements") or ():
+            name = r["name"]
+            if name in guides:
+                measured = guides[name].get("measured")
+                verdict = None if measured is None else {
+                    k: _number(v) if k in ("margin", "scale", "relative_margin") else v for k, v in measured.items()}
+                why = guides[name]["why"].partition("; not judged: ")[2] or None
+            else:
+                verdict, why = verdicts.get(name), not_judged.get(name)
+            out[name] = {"formula": r["formula"], "description": r.get("description", ""),
+                         "guide": name in guides, "verdict": verdict, "not_judged": why}
+        return out
 
     def signals(self):
         """The base signals the requirements were judged on, at every control step (``signals.npz``, a
