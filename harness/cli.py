@@ -193,7 +193,8 @@ def _parser() -> argparse.ArgumentParser:
                       help="the most evaluations (simulations) to spend (default 100)")
     fals.add_argument("--optimizer", default=DEFAULT_OPTIMIZER, metavar="NAME",
                       help=f"a registered optimiser (cybership-harness optimizers lists them; default "
-                      f"{DEFAULT_OPTIMIZER}: corners and Halton points, then local CMA-ES on every signal)")
+                      f"{DEFAULT_OPTIMIZER}: uniform points with two corners, then local CMA-ES searches, one per signal, "
+                      "chosen by a bandit)")
     fals.add_argument("--objective", default="any", metavar="any|VERDICT|REQUIREMENT[,...]",
                       help="minimise the smallest relative margin over the verdicts (any, the default), or one "
                       "verdict's margin: no_collision, connectivity, region_tracking, bounded, or a requirement's "
