@@ -148,8 +148,9 @@ key = "controller.params.repulsion"
 low = 0.05
 high = 2.0
 ''')
+    # --no-shrink: shrinking is tested in tests/test_falsify.py and tests/test_shrink.py; here it would add 40 runs
     proc = _cli("falsify", "f.toml", "--objective", "keeps_apart", "--optimizer", "random", "--budget", "4",
-                "--workers", "2", "--out", "out", cwd=tmp_path)
+                "--workers", "2", "--no-shrink", "--out", "out", cwd=tmp_path)
     out = proc.stdout + proc.stderr
     table = pq.read_table(tmp_path / "out" / "evaluations.parquet").to_pylist()
     for row in table:  # the objective is the requirement's robustness, as its column has it
