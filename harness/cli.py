@@ -697,14 +697,6 @@ def _refuse_guides_as_objective(spec, objective) -> None:
                              "warns of a failure, it decides none")
 
 
-def _guide_why(requirement) -> str:
-    """Why a guide is not claimed (:data:`harness.judge.claims.GUIDE_WHY` or ``REPORTED_WHY``)."""
-    from harness.judge.claims import GUIDE_WHY, REPORTED_WHY
-    from harness.judge.requirements import reads_report
-
-    return REPORTED_WHY if reads_report(requirement) else GUIDE_WHY
-
-
 def _margin_text(verdict) -> str:
     """A verdict's margin and its unit (none for a ratio): ``+0.514 m``, ``-264.876``."""
     return f"{verdict.margin:+.3f}" + (f" {verdict.unit}" if verdict.unit else "")
@@ -740,8 +732,9 @@ def _check_requirements(requirements, scenario, source: str, where: str = "") ->
         raise ScenarioError([p + where for p in problems], source)
 
 
-def _judged(scenario, base, requirements) -> tuple[dict, dict, str]:
-    """The verdicts, the requirements not judged (with why) and the status: the runner's own code path."""
+def _judged(scenario, base, requirements) -> tuple[dict, dict, str, set]:
+    """The verdicts, the requirements not judged (with why), the status and the guides (judged and shown, never
+    claimed: they decide no status): the runner's own code path."""
     from harness.judge.requirements import RequirementError, judge_requirements
 
     try:
@@ -750,10 +743,10 @@ def _judged(scenario, base, requirements) -> tuple[dict, dict, str]:
         raise InputError(f"{scenario.source}: {exc}") from None
     from harness.judge.requirements import is_guide
 
-    told = {r.name for r in requirements if is_guide(r)}  # guides, and requirements on the controller's report
-    status = ("failed" if any(not v.passed for k, v in verdicts.items() if k not in told) else
-              "inconclusive" if set(not_judged) - told or len(told) == len(requirements) else "passed")
-    return verdicts, not_judged, status
+    guides = {r.name for r in requirements if is_guide(r)}  # marked so, or on the controller's own report
+    status = ("failed" if any(not v.passed for k, v in verdicts.items() if k not in guides) else
+              "inconclusive" if set(not_judged) - guides or len(guides) == len(requirements) else "passed")
+    return verdicts, not_judged, status, guides
 
 
 def _free_name(folder: Path, suffix: str) -> Path:
@@ -790,22 +783,20 @@ def _judge_run(args, started: float) -> int:
         print(f"note: the run stopped on the fault {fault.get('kind')} at t = {fault.get('time')} s: its signals end "
               "there")
     c0 = time.perf_counter()
-    verdicts, not_judged, status = _judged(scenario, base, requirements)
-    judging = time.perf_counter() - c0
-    from harness.judge.requirements import is_guide
-
-    guides = {r.name for r in requirements if is_guide(r)}  # judged and shown, never claimed  # RTAMT's monitoring and the signals' derivation, the rest is reading files
+    verdicts, not_judged, status, guides = _judged(scenario, base, requirements)
+    judging = time.perf_counter() - c0  # RTAMT's monitoring and the signals' derivation, the rest is reading files
+    from harness.judge.claims import guide_why
     out = args.out if args.out is not None else _free_name(folder, ".json")
     wall = time.perf_counter() - started
     document = {
         "run": str(folder), "run_absolute": str(folder.resolve()), "scenario": scenario.name,
         "requirements_file": None if args.requirements is None else str(args.requirements),
         "requirements": [{"name": r.name, "formula": r.formula, "description": r.description,
-                          **({"guide": True} if is_guide(r) else {})} for r in requirements],
+                          **({"guide": True} if r.name in guides else {})} for r in requirements],
         "status": status, "passed": status == "passed",
         "verdicts": {name: v.as_dict() for name, v in verdicts.items() if name not in guides},
         "not_judged": {name: why for name, why in not_judged.items() if name not in guides},
-        "not_claimed": {name: {"why": _guide_why(r), "measured": None if r.name not in verdicts else
+        "not_claimed": {name: {"why": guide_why(r), "measured": None if r.name not in verdicts else
                                verdicts[r.name].as_dict(), "guide": True,
                                **({"not_judged": not_judged[r.name]} if r.name in not_judged else {})}
                         for r in requirements if (name := r.name) in guides},
@@ -822,7 +813,7 @@ def _judge_run(args, started: float) -> int:
         print(f"{name}: {'not judged' if name in guides else 'NOT JUDGED'}: {why}")
     for r in requirements:
         if r.name in guides and r.name in verdicts:
-            print(f"{r.name}: not claimed: {_guide_why(r)} (measured all the same: {_margin_text(verdicts[r.name])})")
+            print(f"{r.name}: not claimed: {guide_why(r)} (measured all the same: {_margin_text(verdicts[r.name])})")
     print()
     took = (run.timing or {}).get("wall_time_s")
     print(f"judged in {wall:.3f} s wall ({judging:.3f} s of it judging), without simulating"
@@ -868,19 +859,17 @@ def _judge_campaign(args, started: float) -> int:
     if lacking:
         shown = ", ".join(lacking[:10]) + (f", ... ({len(lacking)} in all)" if len(lacking) > 10 else "")
         print(f"{len(lacking)} run{'s' if len(lacking) != 1 else ''} kept no signals.npz, not judged: {shown}")
-    from harness.judge.requirements import is_guide
-
-    rows, units, statuses = [], {}, []
+    rows, units, statuses, guides = [], {}, [], set()
     for run_id in kept:
         _, scenario, base = _read_run(runs / run_id)
-        verdicts, not_judged, status = _judged(scenario, base, requirements)
+        verdicts, not_judged, status, guides = _judged(scenario, base, requirements)
         statuses.append(status)
         row = {"run_id": run_id, **given.get(run_id, {}), "status": status, "passed": status == "passed"}
         for req in requirements:
             v = verdicts.get(req.name)
             row[f"{req.name}.passed"] = None if v is None else v.passed
             row[f"{req.name}.margin"] = None if v is None else v.margin
-            if is_guide(req):
+            if req.name in guides:
                 row[f"{req.name}.guide"] = True  # judged and shown, never claimed
             if v is not None:
                 units.setdefault(req.name, v.unit)
@@ -902,7 +891,7 @@ def _judge_campaign(args, started: float) -> int:
         median = statistics.median(m for m, _ in margins)
         passed = sum(bool(r[f"{req.name}.passed"]) for r in judged)
         unit = units.get(req.name, "")
-        label = f"{req.name} (a guide, not claimed)" if is_guide(req) else req.name
+        label = f"{req.name} (a guide, not claimed)" if req.name in guides else req.name
         print(f"{label}: {passed}/{len(judged)} passed; margin min {margins[0][0]:+.3f} {unit} (run "
               f"{margins[0][1]}), median {median:+.3f} {unit}"
               + (f"; not judged in {len(rows) - len(judged)}" if len(judged) < len(rows) else ""))
@@ -911,7 +900,7 @@ def _judge_campaign(args, started: float) -> int:
     status = ("failed" if "failed" in statuses else
               "inconclusive" if "inconclusive" in statuses or lacking else "passed")
     what = ("" if status != "inconclusive" else " (every requirement is a guide: no claim to judge)"
-            if all(is_guide(r) for r in requirements) else " (some runs not judged)")
+            if len(guides) == len(requirements) else " (some runs not judged)")
     print(f"{status.upper()}{what}: wrote {out}")
     return _STATUS_EXIT[status]
 

@@ -200,8 +200,7 @@ def objective_of(row: dict, objective, guides=()) -> tuple[float | None, bool]:
     values, falsified = [], False
     for name in names:
         if name == "any":
-            judged = [k[:-len(".passed")] for k in row if k.endswith(".passed") and row[k] is not None
-                      and k[:-len(".passed")] not in guides and not row.get(f"{k[:-len('.passed')]}.guide")]
+            judged = [v for v in _judged(row) if not _guide(row, v, guides)]
             falsified |= row["status"] == "fault" or any(not row[f"{v}.passed"] for v in judged)
             values += [row[f"{v}.relative_margin"] for v in judged]
         elif row.get(f"{name}.passed") is not None:
@@ -445,6 +444,16 @@ def _value_columns(row: dict) -> list[str]:
     return varied_columns([row])
 
 
+def _judged(row: dict) -> list[str]:
+    """The verdicts and requirements a row judged (its ``<name>.passed`` columns that are not empty)."""
+    return [k[:-len(".passed")] for k in row if k.endswith(".passed") and row[k] is not None]
+
+
+def _guide(row: dict, name: str, guides) -> bool:
+    """Whether ``name`` is a guide of the row: named in ``guides``, or its run judged it as one (``<name>.guide``)."""
+    return name in guides or bool(row.get(f"{name}.guide"))
+
+
 def _deciding_verdict(row: dict, objective: str, guides=()) -> str | None:
     """The verdict the objective came from: the objective's own, or (``any``, a set) the one of smallest margin /
     scale, with the fault when one stopped the run."""
@@ -454,9 +463,7 @@ def _deciding_verdict(row: dict, objective: str, guides=()) -> str | None:
     if names == ("any",) and not guides:
         worst = row.get("worst_verdict")
     else:
-        judged = [k[:-len(".passed")] for k in row if k.endswith(".passed") and row[k] is not None]
-        pool = [v for v in judged if (v in names or ("any" in names and v not in guides
-                                                     and not row.get(f"{v}.guide")))]
+        pool = [v for v in _judged(row) if v in names or ("any" in names and not _guide(row, v, guides))]
         ranked = {v: row[f"{v}.relative_margin"] for v in pool if row.get(f"{v}.relative_margin") is not None}
         worst = min(ranked, key=lambda v: math.inf if math.isnan(ranked[v]) else ranked[v], default=None)
     if row.get("fault"):

@@ -87,15 +87,20 @@ def split(verdicts: dict, not_judged: dict, claims: tuple[str, ...], scenario=No
     narrowed = getattr(scenario, "claims", None) is not None
     others = {k: ("left out by verdicts.claims" if narrowed else "does not apply: Theorem 1 claims it of a controller "
                   "that closes the loop") for k in CLAIMS if (k in verdicts or k in not_judged) and k not in claims}
-    from harness.judge.requirements import reads_report
-
     marked = {r.name: r for r in getattr(scenario, "requirements", ())}
     for k in (*verdicts, *not_judged):
         if k in CLAIMS or k in claims or k in others:
             continue
-        why = REPORTED_WHY if k in marked and reads_report(marked[k]) else GUIDE_WHY
+        why = guide_why(marked[k]) if k in marked else GUIDE_WHY
         others[k] = why if k in verdicts else f"{why}; not judged: {not_judged[k]}"
     return kept, unjudged, others
+
+
+def guide_why(requirement) -> str:
+    """Why a guide is not claimed: :data:`REPORTED_WHY` when it reads a reported signal, else :data:`GUIDE_WHY`."""
+    from harness.judge.requirements import reads_report
+
+    return REPORTED_WHY if reads_report(requirement) else GUIDE_WHY
 
 
 #: Why a guide is not claimed (it starts every such ``not_claimed`` entry): marked guide = true.

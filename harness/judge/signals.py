@@ -287,8 +287,10 @@ class SignalLog:
             # is observed then); a value reported not finite is kept as +inf (not finite), none as NaN
             said = self.report()
             for f, values in self.reported.items():
-                row = np.asarray(said[f], dtype=float) if f in said else np.nan
-                values[k] = np.where(np.isfinite(row), row, np.inf) if f in said else np.nan
+                if f in said:
+                    values[k] = np.where(np.isfinite(said[f]), said[f], np.inf)
+                else:
+                    values[k] = np.nan
         self.steps = k + 1
 
     def base(self) -> Base:

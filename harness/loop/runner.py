@@ -28,8 +28,7 @@ from harness.truth.params import VesselParameters
 from harness.loop.controller import Made, VesselOutputError, make_controller, output_width
 from harness.scenarios.scenario import Scenario
 from harness.judge import claims as claim_rules
-from harness.judge.requirements import judge_requirements
-from harness.judge.requirements import reads_report as requirements_reading_report
+from harness.judge.requirements import judge_requirements, reads_report
 from harness.judge.signals import Base, SignalLog
 from harness.judge.verdicts import Monitor, closest_call
 from harness.scenarios.scenario import signal_facts
@@ -177,11 +176,11 @@ def execute(scenario: Scenario, controller=None, *, params: VesselParameters | N
     recorder = recorder if recorder is not None else NullRecorder()
     env = FleetEnv(scenario, params=params)
     monitor = Monitor.for_scenario(scenario, env.links)
-    reads_report = any(requirements_reading_report(r) for r in scenario.requirements)
+    logs_reports = any(reads_report(r) for r in scenario.requirements)  # only then: diagnostics at every step
     log = SignalLog(env.n_control, signal_facts(scenario.fleet.n, scenario.fleet.initial_eta,
                                                 scenario.fleet.communication_radius, scenario.target is not None,
                                                 scenario.fleet.thrust_limits),
-                    report=(lambda: diagnostics_of(ctrl, scenario.fleet.n)) if reads_report else None)
+                    report=(lambda: diagnostics_of(ctrl, scenario.fleet.n)) if logs_reports else None)
     env.observers = ([monitor, log] + ([_RecorderFeed(recorder, monitor, ctrl)] if not isinstance(recorder, NullRecorder)
                                        else []) + ([progress] if progress is not None else []))
     actor = ctrl
