@@ -76,3 +76,82 @@ def measure_step(eta, nu, tau, q0, has_q0, g_edges, direct, r0, settled, window,
                         envelopes[window, i, 3 + c] = max(envelopes[window, i, 3 + c], x)
                         envelope_time[window, i, 3 + c] = t
     return finite, dmin, bi, bj, link, bk, largest
+
+
+# The slots of a monitor's running state (:attr:`harness.judge.verdicts.Monitor.state`, float64): what
+# :func:`judge_step` keeps between control steps, so that the Python loop and the native one
+# (:mod:`harness.loop.native`) judge a step with the same compiled code. A pair or link of -1 is none yet; a time of
+# NaN is none yet.
+(S_STEPS, S_LAST_T, S_GAP, S_GAP_I, S_GAP_J, S_GAP_T, S_LINK, S_LINK_K, S_LINK_T, S_COLL_T, S_COLL_I, S_COLL_J,
+ S_BREAK_T, S_BREAK_K, S_SETTLED, S_FINITE, S_NONFINITE_T, S_LARGEST, S_LARGEST_T, S_LAST_GAP) = range(20)
+N_SLOTS = 20
+
+
+def initial_state() -> np.ndarray:
+    """A monitor's state before its first control step."""
+    s = np.full(N_SLOTS, np.nan)
+    s[S_STEPS], s[S_SETTLED], s[S_LARGEST] = 0.0, 0.0, 0.0
+    s[S_GAP], s[S_GAP_I], s[S_GAP_J] = np.inf, -1.0, -1.0
+    s[S_LINK], s[S_LINK_K] = -np.inf, -1.0
+    s[S_COLL_I], s[S_COLL_J], s[S_BREAK_K] = -1.0, -1.0, -1.0
+    s[S_FINITE] = 1.0
+    return s
+
+
+@njit(cache=True)
+def window_of(t, settle_time, window_length, windows):
+    """Which of the ``windows`` fine windows of ``bounded`` the settled control step at t falls in: [edges[k],
+    edges[k + 1]) with edges[k] = settle_time + k window_length, the last one closed at the end (and the steps of a
+    run that goes on beyond it)."""
+    if window_length <= 0.0:
+        return 0
+    k = int(math.floor((t - settle_time + 1e-9) / window_length))
+    return min(max(k, 0), windows - 1)
+
+
+@njit(cache=True)
+def judge_gap(state, dmin, i, j, t, L):
+    """The closest pair of a finite step (dmin, i < j, 0-based) into the state: the smallest so far, and the first
+    step at or below L."""
+    if dmin < state[S_GAP]:
+        state[S_GAP], state[S_GAP_I], state[S_GAP_J], state[S_GAP_T] = dmin, i, j, t
+    if dmin <= L and state[S_COLL_I] < 0:
+        state[S_COLL_T], state[S_COLL_I], state[S_COLL_J] = t, i, j
+
+
+@njit(cache=True)
+def judge_step(state, t, eta, nu, tau, q0, has_q0, g_edges, direct, r0, R, L, settle_time, window_length,
+               first_entry, max_dist_settled, envelopes, worst_time, envelope_time, window_steps):
+    """Judge one control step (:meth:`harness.judge.verdicts.Monitor.update`): :func:`measure_step`, then the running
+    state (``state``, the slots above): the closest pair (with ``direct``; otherwise the caller's KD-tree gives it to
+    :func:`judge_gap`), the longest link and the first at or beyond R (R < 0: no links), the settled steps, the
+    first non-finite step, the largest magnitude and the finite steps of each fine window. Returns whether the
+    step was finite."""
+    state[S_STEPS] += 1.0
+    state[S_LAST_T] = t
+    settled = t >= settle_time - 1e-9
+    windows = window_steps.shape[0]
+    window = window_of(t, settle_time, window_length, windows) if settled else 0
+    n = eta.shape[0]
+    finite, dmin, i, j, link, k, largest = measure_step(
+        eta, nu, tau, q0, has_q0, g_edges, direct, r0, settled, window, first_entry, t, max_dist_settled, envelopes,
+        worst_time, envelope_time)
+    if n > 1 and finite and direct:
+        judge_gap(state, dmin, i, j, t, L)
+    if k >= 0:
+        if link > state[S_LINK]:
+            state[S_LINK], state[S_LINK_K], state[S_LINK_T] = link, k, t
+        if R >= 0 and link >= R and state[S_BREAK_K] < 0:
+            state[S_BREAK_T], state[S_BREAK_K] = t, k
+    if has_q0 and settled:
+        state[S_SETTLED] += 1.0
+    if not finite:
+        if state[S_FINITE] != 0.0:
+            state[S_FINITE] = 0.0
+            state[S_NONFINITE_T] = t
+        return False
+    if largest > state[S_LARGEST]:
+        state[S_LARGEST], state[S_LARGEST_T] = largest, t
+    if settled:
+        window_steps[window] += 1
+    return True

@@ -58,7 +58,10 @@ import numpy as np
 from scipy import stats
 
 from harness.truth.geometry import DIRECT_BELOW, closest_pair
-from harness.judge.measures import measure_step
+from harness.judge.measures import (S_BREAK_K, S_BREAK_T, S_COLL_I, S_COLL_J, S_COLL_T, S_FINITE, S_GAP, S_GAP_I,
+                                    S_GAP_J, S_GAP_T, S_LARGEST, S_LARGEST_T, S_LAST_GAP, S_LAST_T, S_LINK,
+                                    S_LINK_K, S_LINK_T, S_NONFINITE_T, S_SETTLED, S_STEPS, initial_state, judge_gap,
+                                    judge_step, window_of)
 
 #: Floors of the log-envelopes of ``bounded`` (ln(envelope + floor)), per component of nu (u, v, r) then tau (X, Y, N).
 FLOORS = np.array([0.01, 0.01, 0.01, 0.1, 0.1, 0.1])
@@ -159,9 +162,11 @@ class Monitor:
         self._trend_cache = None  # (envelopes, trends): the trends of the envelopes as they stood when last computed
         self.stage_spacing = stage_spacing  # s between the integrator's evaluations (where contacts are found)
         self.contacts_detected = contacts
-        self.min_gap = (math.inf, None, None)  # (distance, pair, t)
-        self._last_gap = None  # the closest distance at the last step (prunes the KD-tree search)
-        self.max_link = (-math.inf, None, None)
+        #: The running state of the control steps judged (:data:`harness.judge.measures.N_SLOTS` float64 slots):
+        #: what :func:`harness.judge.measures.judge_step` updates, in the Python loop and in the native one alike.
+        #: The closest pair, the longest link, their first violations, the settled steps, finiteness and the largest
+        #: magnitude are read from it (the properties below).
+        self.state = initial_state()
         self.contact_events = 0
         self.first_contact = None  # (t, pair) of the first event
         self.deepest = (0.0, None, None)  # (penetration depth, pair, t)
@@ -169,20 +174,11 @@ class Monitor:
         self.first_entry = np.full(n, np.nan)  # s: when each vessel first came within r0 of q0 (NaN: not yet)
         self.max_dist_settled = np.full(n, -math.inf)
         self.worst_time = np.full(n, np.nan)  # s: the control step of each vessel's largest settled distance
-        self.last_t = None
-        self.settled_steps = 0
-        self.largest = 0.0
-        self.finite = True
-        self.first_nonfinite = None
         self.envelopes = np.zeros((k, n, 6))  # the largest |nu|, |tau| of each vessel in each of the 3 K fine windows
         self.envelope_time = np.full((k, n, 6), np.nan)  # s: the control step of each of those largest magnitudes
-        self.largest_time = None  # s: the control step of the largest magnitude (of the finite steps)
         self.stopped_at = None  # s: when a fault (or Ctrl-C) stopped the run, as the fault has it
         self.window_steps = np.zeros(k, dtype=np.int64)  # the finite control steps judged in each fine window
-        self.steps = 0
         self.fault_detail = None
-        self.first_collision = None  # (t, pair): the first step with ||q_i - q_j|| <= L (P_ij's domain left)
-        self.first_break = None  # (t, link): the first step with a link >= R (Q_ij's domain left)
 
     # --- the observer -----------------------------------------------------------------------------------------------
 
@@ -217,49 +213,92 @@ class Monitor:
 
         The step's measures are compiled (:func:`harness.judge.measures.measure_step`); the closest pair of a large fleet
         comes from a KD-tree (:func:`harness.truth.geometry.closest_pair`)."""
-        self.steps += 1
-        self.last_t = t
-        settled = t >= self.settle_time - 1e-9
-        window = self._window_of(t) if settled else 0
-        direct = self.n < DIRECT_BELOW
         has_q0 = q0 is not None
-        finite, dmin, i, j, link, k, largest = measure_step(
-            _floats(eta), _floats(nu), _floats(tau), q0 if has_q0 else _NO_Q0, has_q0, self._g, direct,
-            -1.0 if self.r0 is None else float(self.r0), settled, window, self.first_entry, float(t),
-            self.max_dist_settled, self.envelopes, self.worst_time, self.envelope_time)
-        if self.n > 1 and finite:
-            if not direct:  # a KD-tree, its search pruned just beyond the last step's closest distance
-                last = self._last_gap
-                dmin, i, j = closest_pair(eta[:, :2], bound=None if last is None else 1.05 * last + 1e-6)
-                self._last_gap = dmin
-            if dmin < self.min_gap[0]:
-                self.min_gap = (dmin, (i + 1, j + 1), t)
-            if dmin <= self.L and self.first_collision is None:
-                self.first_collision = (t, [i + 1, j + 1])
-        if k >= 0:
-            if link > self.max_link[0]:
-                self.max_link = (link, (int(self._g[k, 0]) + 1, int(self._g[k, 1]) + 1), t)
-            if self.R is not None and link >= self.R and self.first_break is None:
-                self.first_break = (t, [int(self._g[k, 0]) + 1, int(self._g[k, 1]) + 1])
-        if has_q0 and settled:
-            self.settled_steps += 1
-        if not finite:
-            if self.finite:
-                self.finite = False
-                self.first_nonfinite = t
-            return
-        if largest > self.largest:
-            self.largest, self.largest_time = largest, t
-        if settled:
-            self.window_steps[window] += 1
+        direct = self.n < DIRECT_BELOW
+        finite = judge_step(self.state, float(t), _floats(eta), _floats(nu), _floats(tau), q0 if has_q0 else _NO_Q0,
+                            has_q0, self._g, direct, -1.0 if self.r0 is None else float(self.r0),
+                            -1.0 if self.R is None else float(self.R), float(self.L), float(self.settle_time),
+                            float(self._window_length), self.first_entry, self.max_dist_settled, self.envelopes,
+                            self.worst_time, self.envelope_time, self.window_steps)
+        if self.n > 1 and finite and not direct:  # a KD-tree, its search pruned just beyond the last step's closest
+            last = self.state[S_LAST_GAP]
+            dmin, i, j = closest_pair(eta[:, :2], bound=None if math.isnan(last) else 1.05 * last + 1e-6)
+            self.state[S_LAST_GAP] = dmin
+            judge_gap(self.state, dmin, i, j, float(t), float(self.L))
+
+    # --- the running state, as the verdicts read it -----------------------------------------------------------------
+
+    @property
+    def steps(self) -> int:
+        return int(self.state[S_STEPS])
+
+    @property
+    def last_t(self) -> float | None:
+        """s: the last control step judged (None before the first)."""
+        return None if math.isnan(self.state[S_LAST_T]) else float(self.state[S_LAST_T])
+
+    @property
+    def min_gap(self) -> tuple:
+        """(distance, pair (1-based), t) of the closest approach; (inf, None, None) before one."""
+        s = self.state
+        if s[S_GAP_I] < 0:
+            return (math.inf, None, None)
+        return (float(s[S_GAP]), (int(s[S_GAP_I]) + 1, int(s[S_GAP_J]) + 1), float(s[S_GAP_T]))
+
+    @property
+    def max_link(self) -> tuple:
+        """(length, link (1-based), t) of the longest initial link; (-inf, None, None) without one."""
+        s = self.state
+        if s[S_LINK_K] < 0:
+            return (-math.inf, None, None)
+        k = int(s[S_LINK_K])
+        return (float(s[S_LINK]), (int(self._g[k, 0]) + 1, int(self._g[k, 1]) + 1), float(s[S_LINK_T]))
+
+    @property
+    def first_collision(self) -> tuple | None:
+        """(t, pair) of the first step with ||q_i - q_j|| <= L (P_ij's domain left), or None."""
+        s = self.state
+        return None if s[S_COLL_I] < 0 else (float(s[S_COLL_T]), [int(s[S_COLL_I]) + 1, int(s[S_COLL_J]) + 1])
+
+    @property
+    def first_break(self) -> tuple | None:
+        """(t, link) of the first step with a link >= R (Q_ij's domain left), or None."""
+        s = self.state
+        if s[S_BREAK_K] < 0:
+            return None
+        k = int(s[S_BREAK_K])
+        return (float(s[S_BREAK_T]), [int(self._g[k, 0]) + 1, int(self._g[k, 1]) + 1])
+
+    @property
+    def settled_steps(self) -> int:
+        return int(self.state[S_SETTLED])
+
+    @property
+    def finite(self) -> bool:
+        return bool(self.state[S_FINITE])
+
+    @property
+    def first_nonfinite(self) -> float | None:
+        """s: the first step that was not finite, or the time of a divergence's fault (None: none)."""
+        return None if math.isnan(self.state[S_NONFINITE_T]) else float(self.state[S_NONFINITE_T])
+
+    @property
+    def largest(self) -> float:
+        """The largest magnitude of the positions, nu and tau of the finite steps."""
+        return float(self.state[S_LARGEST])
+
+    @property
+    def largest_time(self) -> float | None:
+        """s: the control step of the largest magnitude (of the finite steps)."""
+        return None if math.isnan(self.state[S_LARGEST_T]) else float(self.state[S_LARGEST_T])
 
     def fault(self, fault) -> None:
         """A run stopped by a fault: divergence (non-finite state or tau, a MuJoCo warning or error) fails ``bounded``;
         every fault (a controller's too, and Ctrl-C) ends the run early, which :meth:`not_judged` says."""
         self.stopped_at = float(fault.time)
         if fault.kind in DIVERGENCE and self.finite:
-            self.finite = False
-            self.first_nonfinite = fault.time
+            self.state[S_FINITE] = 0.0
+            self.state[S_NONFINITE_T] = fault.time
             self.fault_detail = fault.as_dict()
 
     # --- the verdicts -----------------------------------------------------------------------------------------------
@@ -267,10 +306,7 @@ class Monitor:
     def _window_of(self, t: float) -> int:
         """Which of the 3 K fine windows of ``bounded`` the control step at t (settled) falls in: [edges[k],
         edges[k + 1]), the last one closed at the end (and the steps of a run that goes on beyond it)."""
-        if self._window_length <= 0.0:
-            return 0
-        k = int(math.floor((t - self.settle_time + 1e-9) / self._window_length))
-        return min(max(k, 0), len(self.window_steps) - 1)
+        return window_of(float(t), float(self.settle_time), float(self._window_length), len(self.window_steps))
 
     def _growth_judged(self) -> bool:
         """Whether ``bounded``'s trends can be judged: a settled window of at least ``growth_window``, at least three
