@@ -244,6 +244,27 @@ class VesselController(Protocol):
 
 
 @dataclass
+class NativeStep:
+    """A per-vessel controller's compiled step, for the harness's native loop (what its ``native()`` returns; see
+    ``docs/controllers.md``, "A compiled step").
+
+    ``kernel`` is a numba ``@njit`` function (``cache=True, nogil=True``), called every control period for each
+    vessel i as ``kernel(i, t, eta, nu, target, edge_i, edge_j, edge_eta, edge_nu, edge_in_g, edge_in_h, args,
+    tau)``: eta and nu (1, 3) are vessel i's own rows, target (9,) is [q0x, q0y, dq0x, dq0y, dpsi_d, ddq0x, ddq0y,
+    ddpsi_d, psi_d], the edge arrays are vessel i's own edge rows as :class:`Observation` has them (``edge_i`` all
+    0: the row of a fleet of one), and it writes tau (1, 3). ``args`` is a tuple of arrays, this vessel's state and
+    constants, each with a leading axis of length 1; the harness stacks the N vessels' along that axis and hands the
+    kernel the stack, of which it must read and write row i only. ``load(rows)`` is called with this vessel's rows
+    of the stack (views, in the order of ``args``) when the harness hands control back: at recorded steps and at
+    the end, so that the controller's state and ``diagnostics`` are what its Python ``act`` would have left.
+    """
+
+    kernel: Callable
+    args: tuple
+    load: Callable
+
+
+@dataclass
 class Diagnostics:
     """What a controller may offer for inspection, as its attribute ``diagnostics``, read after every ``act``.
 

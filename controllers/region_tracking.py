@@ -38,8 +38,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controllers.base import (ControllerContext, Diagnostics, NominalModel, Observation, Observations, Parameter,
-                              declare, to_body, to_earth)
+from controllers.base import (ControllerContext, Diagnostics, NativeStep, NominalModel, Observation, Observations,
+                              Parameter, declare, to_body, to_earth)
 from controllers.potentials import (
     VARIANTS,
     PotentialParams,
@@ -267,6 +267,7 @@ class VesselRegionTracking:
         self._rows = {}  # edge_i of a fleet of one, by the number of edges
 
     def reset(self, n_vessels: int, control_period: float) -> None:
+        self.n_vessels = int(n_vessels)
         self.law.reset(1, control_period)
 
     def act(self, observation: Observation) -> np.ndarray:
@@ -283,6 +284,39 @@ class VesselRegionTracking:
     @property
     def diagnostics(self) -> Diagnostics:
         return self.law.diagnostics
+
+    def native(self) -> NativeStep | None:
+        """The compiled step for the harness's native loop (:class:`controllers.base.NativeStep`): the same kernel
+        as :meth:`act` (:func:`controllers.region_tracking_kernel.vessel_step`), on this vessel's W_hat_i and command
+        filter; None for the readable numpy form (``compiled=False``). Call after :meth:`reset`."""
+        law = self.law
+        if not law.compiled or law.net.axis is None:
+            return None
+        from controllers.region_tracking_kernel import G_H, vessel_step
+
+        pot, gains, eps_star, axis, vscale, M, Minv, DL = law._packed()
+        gains = gains.copy()
+        gains[G_H] = law._h
+        n_edges = max(self.n_vessels - 1, 0)  # the most edge rows one vessel can have: every other vessel
+        have_f = law._alpha_f is not None
+        args = (pot[None], gains[None], eps_star[None], axis[None], vscale[None], M[None], Minv[None], DL[None],
+                law.W.copy(), np.zeros((1, 3)) if not have_f else law._alpha_f.copy(),
+                np.array([[1.0 if have_f else 0.0]]), np.zeros((1, 3)), np.zeros(1), np.zeros((1, n_edges)),
+                np.zeros((1, n_edges)), np.zeros(1), np.zeros(1), np.full(1, -1, dtype=np.int64),
+                np.zeros((1, n_edges), dtype=np.int64), np.zeros((1, n_edges), dtype=bool),
+                np.zeros((1, n_edges), dtype=bool))
+        return NativeStep(vessel_step, args, self._load)
+
+    def _load(self, rows) -> None:
+        """Take the state back from the native loop's rows (:meth:`native`)."""
+        law = self.law
+        W, alpha_f, flags, alpha, P0, Pe, Qe, wnorm, V1, nedges, edge_j, in_g, in_h = rows[8:]
+        law.W[...] = W
+        law._alpha_f = alpha_f.copy() if flags[0, 0] != 0.0 else None
+        k = int(nedges[0])
+        if k >= 0:  # the last step's outputs, for the diagnostics (as step() leaves them)
+            law._last = (np.zeros(k, dtype=np.int64), edge_j[0, :k].copy(), in_g[0, :k].copy(), in_h[0, :k].copy(),
+                         alpha.copy(), P0.copy(), Pe[0, :k].copy(), Qe[0, :k].copy(), wnorm.copy(), float(V1[0]))
 
 
 def _kernel():

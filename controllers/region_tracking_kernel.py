@@ -206,3 +206,25 @@ def step(eta, nu, q0, deta_d, ddeta_d, psi_d, ei, ej, e_eta, e_nu, e_g, e_h, pot
             for a in range(3):
                 alpha_f[i, a] = alpha[a] + (alpha_f[i, a] - alpha[a]) * ef
     return V1
+
+
+@njit(cache=True, fastmath=False, nogil=True)
+def vessel_step(i, t, eta, nu, tgt, rows0, ej, e_eta, e_nu, e_g, e_h, args, tau):
+    """The law for vessel i in the harness's native loop (:class:`controllers.base.NativeStep`): :func:`step` on
+    vessel i's own observation, as :meth:`controllers.region_tracking.RegionTracking.step` calls it for a fleet of
+    one. ``args`` are the vessels' rows stacked (:meth:`controllers.region_tracking.VesselRegionTracking.native`);
+    only row i is read or written. ``tgt`` is [q0 (2), dq0 and dpsi_d, ddq0 and ddpsi_d, psi_d]."""
+    (pot, gains, eps_star, axis, vscale, M, Minv, DL, W, alpha_f, flags, alpha, P0, Pe, Qe, wnorm, V1, nedges,
+     last_j, last_g, last_h) = args
+    k = ej.shape[0]
+    have_f = flags[i, 0] != 0.0
+    if not have_f:
+        alpha_f[i, :] = 0.0
+    wnorm[i] = 0.0
+    V1[i] = step(eta, nu, tgt[0:2], tgt[2:5], tgt[5:8], tgt[8], rows0, ej, e_eta, e_nu, e_g, e_h, pot[i], gains[i],
+                 eps_star[i], axis[i], vscale[i], M[i], Minv[i], DL[i], W[i:i + 1], alpha_f[i:i + 1], have_f, tau,
+                 alpha[i:i + 1], P0[i:i + 1], Pe[i, :k], Qe[i, :k], wnorm[i:i + 1])
+    nedges[i] = k
+    for r in range(k):  # the edges of the step, for the diagnostics' pairs and links
+        last_j[i, r], last_g[i, r], last_h[i, r] = ej[r], e_g[r], e_h[r]
+    flags[i, 0] = gains[i, G_FILTER]  # the filter's state is kept from the first step on; the analytic form has none

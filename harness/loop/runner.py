@@ -26,6 +26,7 @@ from harness.loop.diagnostics import diagnostics_of
 from harness.loop.env import Fault, FleetEnv, Trajectory
 from harness.truth.params import VesselParameters
 from harness.loop.controller import Made, VesselOutputError, make_controller, output_width
+from harness.loop.native import plan as plan_native
 from harness.scenarios.scenario import Scenario
 from harness.judge import claims as claim_rules
 from harness.judge.requirements import judge_requirements, reads_report
@@ -154,7 +155,7 @@ class _RecorderFeed:
 
 def execute(scenario: Scenario, controller=None, *, params: VesselParameters | None = None, recorder=None,
             on_start=None, progress=None, check_information_structure: int | None = None,
-            information_window: int | None = None) -> RunResult:
+            information_window: int | None = None, loop: str = "auto") -> RunResult:
     """Run a scenario to its end, judging the verdicts on every control step.
 
     ``controller`` is a :class:`harness.loop.controller.Made`, any object with ``reset`` and ``act``, or None for the
@@ -164,6 +165,8 @@ def execute(scenario: Scenario, controller=None, *, params: VesselParameters | N
     adds the ``information_structure`` verdict, checked at K control steps, each by replays of the
     ``information_window`` control steps before it (None: :data:`harness.loop.conformance.DEFAULT_WINDOW`; 0: the
     current observation alone). ``on_start()`` is called when the model is built and the control loop begins.
+    ``loop`` is ``auto`` (the native loop, :mod:`harness.loop.native`, when the controller declares a compiled step
+    and the run allows it; bit-identical to the Python loop) or ``python``.
     """
     started = time.perf_counter()
     if controller is None:
@@ -197,9 +200,15 @@ def execute(scenario: Scenario, controller=None, *, params: VesselParameters | N
         actor = open_check = OpenLoopCheck(actor, n_control=env.n_control, seed=scenario.seed, probe=ctrl)
     width = output_width(ctrl)  # tau (N, 3), or thruster commands (N, 5) from a controller that declares them
     clock = time.perf_counter
+    # the native loop (one compiled call per control period) when the controller declares a compiled step and the
+    # run allows it (harness.loop.native.plan); else, or with loop = "python", the Python loop
+    vessels, loop_why = (None, "loop = python") if loop == "python" else plan_native(
+        scenario, made, env, wrapped=actor is not ctrl, logs_reports=logs_reports)
+    native = None if vessels is None else {"controllers": vessels, "monitor": monitor, "log": log,
+                                           "others": env.observers[2:]}
     try:
         # the control loop, from the episode's reset to its end (_Loop); with a time limit, in a thread of its own
-        looped = _Loop(env, actor, recorder, width, on_start, scenario.time_limit)
+        looped = _Loop(env, actor, recorder, width, on_start, scenario.time_limit, native)
         with sigint_flag() as interrupted:
             looped.run(interrupted)
         spent_controller, error, loop = looped.spent_controller, looped.error, looped.wall
@@ -231,6 +240,7 @@ def execute(scenario: Scenario, controller=None, *, params: VesselParameters | N
         c0 = clock()
         recorder.finish(claimed, env.fault.time if env.fault is not None else scenario.duration, robustness)
         spent = {"physics": env.timing["physics"], "observations": env.timing["observations"],
+                 **({"native_loop": looped.native_spent} if native is not None else {}),
                  "controller": spent_controller - sum(w.spent for w in (open_check, checked) if w is not None and w is not ctrl),
                  "verdicts": env.timing.get("verdicts", 0.0) + env.timing.get("signals", 0.0) + requirements_time,
                  "recording": env.timing.get("recording", 0.0) + clock() - c0}
@@ -248,7 +258,9 @@ def execute(scenario: Scenario, controller=None, *, params: VesselParameters | N
             metrics["final_distance_to_q0"] = dist.tolist()
         if env.fault is not None:
             metrics["stopped_at_s"] = env.fault.time
-        timing = {"wall_time_s": round(wall, 3), "time_breakdown_s": {k: round(v, 3) for k, v in spent.items()}}
+        timing = {"wall_time_s": round(wall, 3), "time_breakdown_s": {k: round(v, 3) for k, v in spent.items()},
+                  "loop": "native" if native is not None else "python",
+                  **({"python_loop_because": loop_why} if native is None else {})}
         return RunResult(scenario, trajectory, env.simulation, verdicts, metrics, env.fault, timing, described, not_judged,
                          error, not_claimed, made_claims, base)
     finally:
@@ -293,8 +305,10 @@ class _Loop:
     harness's own code, which ends; seconds, or some 20 s on numba's cold cache) is not counted, nor cut short.
     """
 
-    def __init__(self, env: FleetEnv, actor, recorder, width: int, on_start, limit: float | None):
+    def __init__(self, env: FleetEnv, actor, recorder, width: int, on_start, limit: float | None, native=None):
         self.env, self.actor, self.recorder, self.width, self.on_start = env, actor, recorder, width, on_start
+        self.native = native  # the native loop's parts (harness.loop.native), or None: the Python loop
+        self.native_spent = 0.0  # s in the native loop's compiled calls
         self.limit = limit
         self.deadline = None  # time.perf_counter() past which the run stops: the limit after the model is built
         self.spent_controller = 0.0  # s in the controller's calls
@@ -355,6 +369,8 @@ class _Loop:
             self._loop_start = clock()
             if self.on_start is not None:
                 self.on_start()
+            if self.native is not None and not env.done:
+                self._run_native(interrupted)
             while not env.done:
                 if interrupted():
                     env.stop(Fault("interrupted", env.time, [], "interrupted by SIGINT (Ctrl-C)"))
@@ -387,6 +403,26 @@ class _Loop:
         finally:
             if self._loop_start is not None and not self.abandoned:
                 self.wall = clock() - self._loop_start
+
+    def _run_native(self, interrupted) -> None:
+        """The loop as the native one (:class:`harness.loop.native.NativeLoop`): Ctrl-C and the time limit are
+        checked at every recorded step."""
+        from harness.loop.native import NativeLoop
+
+        parts = self.native
+        native = NativeLoop(self.env, parts["controllers"], parts["monitor"], parts["log"], parts["others"])
+
+        def stop():
+            if interrupted():
+                return Fault("interrupted", self.env.time, [], "interrupted by SIGINT (Ctrl-C)")
+            if self.deadline is not None and time.perf_counter() >= self.deadline:
+                return self._timeout()
+            return None
+
+        try:
+            native.run(stop)
+        finally:
+            self.native_spent = native.spent
 
     def _call(self, name: str, method, *args):
         """``method(*args)``, a call of the controller's: while it runs, the controller has control."""

@@ -1,0 +1,283 @@
+"""The native closed loop: for a controller that declares a compiled step, a control period is one compiled call.
+
+The runner (:mod:`harness.loop.runner`) takes this loop instead of the Python one when :func:`plan` finds the run
+can: the controller is made per vessel and every instance offers a :class:`controllers.base.NativeStep`; the fleet
+is on ideal motors (tau), with the native hydrodynamics callback, perfect sensors and links, and fewer than
+:data:`harness.truth.geometry.DIRECT_BELOW` vessels; no requirement reads a reported signal, and neither
+conformance check (the information structure, a declared open loop) wraps the controller. Otherwise the Python loop
+runs, and :func:`plan` says why (``timing.json`` ``loop``).
+
+What runs compiled (:func:`harness.loop.native_kernel.periods`): the physics (``mj_step`` through MuJoCo's C API),
+the observations with the links (:func:`harness.loop.observe.observe_edges`), each vessel's controller on its own
+observation, the judge's per-step measures (:func:`harness.judge.measures.judge_step`) and the requirement signals
+(:class:`harness.judge.signals.SignalLog`'s arrays). These are the functions the Python loop calls, in the same
+order and on the same values, so both loops give bit-identical trajectories, signals and verdicts
+(``tests/test_native_loop.py`` checks every bundled scenario the native loop takes). Python sees each recorded step
+(the recorder, the progress line, Ctrl-C and the time limit are checked there), every contact (the judge counts
+contact events), the faults and the end.
+
+Not covered, so the Python loop runs: thrusters (the allocation is Python), imperfect sensors or links, the numpy
+hydrodynamics, a large fleet (the judge's KD-tree), reported signals, the conformance checks. A MuJoCo error raised
+inside the compiled call (``mju_error``: out of arena memory under a pile of contacts) cannot be turned into the
+fault ``mujoco_error`` there, and ends the process; the Python loop reports it.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import glob
+import os
+import time
+
+import numpy as np
+
+from harness.loop.env import Fault, Step, _timing_key
+from harness.truth.geometry import DIRECT_BELOW
+
+#: ``--loop``'s choices: auto (the native loop when :func:`plan` allows it), python (always the Python loop).
+LOOPS = ("auto", "python")
+
+
+def plan(scenario, made, env, *, wrapped: bool, logs_reports: bool) -> tuple[list | None, str]:
+    """(the per-vessel controllers, "native") when the native loop can run this run, else (None, why not)."""
+    from harness.loop.controller import PerVessel
+
+    ctrl = None if made is None else made.controller
+    fleet = scenario.fleet
+    if not isinstance(ctrl, PerVessel):
+        return None, "the controller is not made per vessel with a compiled step"
+    if not all(callable(getattr(c, "native", None)) for c in ctrl.controllers):
+        return None, "the controller declares no compiled step (native())"
+    if ctrl.width != 3:
+        return None, "the controller commands the actuators"
+    if getattr(fleet, "actuators", "tau") != "tau":
+        return None, "the fleet is on thrusters (the allocation runs in Python)"
+    if scenario.physics.hydrodynamics != "native":
+        return None, "physics.hydrodynamics is not native"
+    if fleet.n >= DIRECT_BELOW:
+        return None, f"a fleet of {fleet.n} vessels (the judge's closest pair is a KD-tree from {DIRECT_BELOW} on)"
+    from harness.loop.neighbours import Channel
+
+    if Channel.needed(scenario.sensors, scenario.links):
+        return None, "imperfect sensors or links ([sensors], [links])"
+    if logs_reports:
+        return None, "a requirement reads a reported signal"
+    if wrapped:
+        return None, "a conformance check wraps the controller"
+    return list(ctrl.controllers), "native"
+
+
+_LIB = None
+_PERIODS: dict = {}
+
+
+def periods_for(kernel):
+    """The compiled loop (:func:`harness.loop.native_kernel.periods`) calling ``kernel``: the module itself for the
+    bundled law's kernel; for another, a copy of its source with the kernel's import line naming that kernel,
+    written once to the user's cache folder (``$XDG_CACHE_HOME/cybership-harness/native``) and imported from there,
+    so that numba caches it beside it."""
+    from harness.loop import native_kernel
+
+    if kernel is native_kernel.kernel:
+        return native_kernel.periods
+    found = _PERIODS.get(kernel)
+    if found is not None:
+        return found
+    import hashlib
+    import importlib.util
+    from pathlib import Path
+
+    py = getattr(kernel, "py_func", None)
+    if py is None:
+        raise TypeError(f"the compiled step {kernel!r} is not a numba @njit function")
+    module, name = py.__module__, py.__name__
+    source = Path(native_kernel.__file__).read_text()
+    line = next(x for x in source.splitlines() if x.endswith("# KERNEL"))
+    source = source.replace(line, f"from {module} import {name} as kernel  # KERNEL", 1)
+    digest = hashlib.sha256(source.encode()).hexdigest()[:16]
+    folder = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "cybership-harness" / "native"
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"periods_{digest}.py"
+    if not path.exists() or path.read_text() != source:  # written once: numba's cache is stamped with its mtime
+        tmp = path.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_text(source)
+        os.replace(tmp, path)
+    spec = importlib.util.spec_from_file_location(f"harness_native_periods_{digest}", path)
+    loaded = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(loaded)
+    _PERIODS[kernel] = loaded.periods
+    return loaded.periods
+
+
+def _mujoco_functions():
+    """(mj_step, mj_forward) of the MuJoCo library the bindings loaded, as ctypes function pointers."""
+    global _LIB
+    if _LIB is None:
+        import mujoco
+
+        folder = os.path.dirname(mujoco.__file__)
+        paths = sorted(glob.glob(os.path.join(folder, "libmujoco.so*")) + glob.glob(os.path.join(folder, "libmujoco*.dylib"))
+                       + glob.glob(os.path.join(folder, "mujoco.dll")))
+        if not paths:
+            raise RuntimeError(f"no MuJoCo library in {folder}")
+        lib = ctypes.CDLL(paths[0])
+        functions = []
+        for name in ("mj_step", "mj_forward"):
+            f = getattr(lib, name)
+            f.argtypes, f.restype = [ctypes.c_void_p, ctypes.c_void_p], None
+            functions.append(f)
+        _LIB = tuple(functions)
+    return _LIB
+
+
+class NativeLoop:
+    """One run's native loop, over a :class:`harness.loop.env.FleetEnv` reset, the controllers reset, and the
+    runner's monitor and signal log (see the module docstring). ``others`` are the observers Python feeds at the
+    recorded steps (the recorder's feed, the progress line)."""
+
+    def __init__(self, env, controllers: list, monitor, log, others: list):
+        from harness.loop import native_kernel as nk
+
+        self.nk = nk
+        self.env, self.controllers, self.monitor, self.log, self.others = env, controllers, monitor, log, others
+        sim = env.simulation
+        n, s = env.n, env.n_control + 1
+        steps = [c.native() for c in controllers]
+        if any(x is None for x in steps):
+            raise RuntimeError("a controller's native() returned None")
+        kernels = {x.kernel for x in steps}
+        if len(kernels) != 1:
+            raise RuntimeError("the vessels' controllers have different compiled steps")
+        self.kernel = kernels.pop()
+        self.periods = periods_for(self.kernel)
+        self.steps = steps
+        self.args = tuple(np.ascontiguousarray(np.concatenate([x.args[a] for x in steps])) for a in
+                          range(len(steps[0].args)))
+        self.step_fn, self.forward_fn = _mujoco_functions()
+        if sim.index.actuator is None:
+            self.ctrl = sim.hydrodynamics.tau  # the callback applies it (physics.actuation = "callback")
+        elif sim._ctrl_in_order:
+            self.ctrl = sim._ctrl
+        else:
+            raise RuntimeError("the motors are not in vessel order")
+        tt = env._targets
+        self.targets = np.zeros((s, 9))
+        if tt is not None:
+            self.targets[:, 0:2], self.targets[:, 2:4], self.targets[:, 4] = tt.q, tt.dq, tt.dpsi
+            self.targets[:, 5:7], self.targets[:, 7], self.targets[:, 8] = tt.ddq, tt.ddpsi, tt.psi
+        self.recorded = np.zeros(s, dtype=np.bool_)
+        self.recorded[env._record_steps] = True
+        g = env._info._g
+        self.g = g
+        size = 2 * (len(g) + n * (n - 1) // 2)
+        self.ei, self.ej = np.empty(size, np.int64), np.empty(size, np.int64)
+        self.e_eta, self.e_nu = np.empty((size, 3)), np.empty((size, 3))
+        self.in_g, self.in_h = np.empty(size, np.bool_), np.empty(size, np.bool_)
+        self.order = np.empty(size, np.int64)
+        self.v_ej, self.v_eta, self.v_nu = np.empty(n, np.int64), np.empty((n, 3)), np.empty((n, 3))
+        self.v_g, self.v_h, self.rows0 = np.empty(n, np.bool_), np.empty(n, np.bool_), np.zeros(n, np.int64)
+        self.eta, self.nu = np.ascontiguousarray(env._eta, dtype=float).copy(), np.ascontiguousarray(env._nu).copy()
+        self.tau = np.zeros((n, 3))
+        limits = env.scenario.fleet.thrust_limits
+        self.limits = np.zeros(3) if limits is None else np.asarray(limits, dtype=float)
+        self.counters = np.zeros(3, dtype=np.int64)
+        self.bad = np.empty(n, dtype=np.int64)
+        obs = env._obs
+        u = len(obs.edge_i) // 2
+        m = 2 * u
+        self.ei[:m], self.ej[:m], self.e_eta[:m], self.e_nu[:m] = obs.edge_i, obs.edge_j, obs.edge_eta, obs.edge_nu
+        self.in_g[:m], self.in_h[:m] = obs.edge_in_g, obs.edge_in_h
+        self.counters[nk.C_EDGES] = u
+        self.q0 = log.q0 if log.q0 is not None else np.zeros((s, 2))
+        mon = monitor
+        self.judge = (mon.state, mon.n < DIRECT_BELOW, -1.0 if mon.r0 is None else float(mon.r0),
+                      -1.0 if mon.R is None else float(mon.R), float(mon.L), float(mon.settle_time),
+                      float(mon._window_length), mon.first_entry, mon.max_dist_settled, mon.envelopes,
+                      mon.worst_time, mon.envelope_time, mon.window_steps)
+        self.k, self.phase = 0, nk.DECIDE
+        self.points = env._points
+        self.spent = 0.0  # s in the compiled calls
+
+    def _call(self, stop_at: int):
+        env, sim = self.env, self.env.simulation
+        c0 = time.perf_counter()
+        out = self.periods(
+            self.k, self.phase, stop_at, env.n_control, env.substeps, self.recorded, self.step_fn, self.forward_fn,
+            sim.model._address, sim.data._address, sim.data.qpos, sim.data.qvel, self.ctrl, sim._qidx, sim._dof,
+            sim._warning_counts, sim.hydrodynamics.contact_count, self.targets, env._targets is not None, self.g,
+            -1.0 if env._info.danger_radius is None else float(env._info.danger_radius), self.ei, self.ej,
+            self.e_eta, self.e_nu, self.in_g, self.in_h, self.order, self.v_ej, self.v_eta, self.v_nu, self.v_g,
+            self.v_h, self.rows0, self.eta, self.nu, self.tau, self.limits, env.scenario.fleet.thrust_limits is not None,
+            self.counters, self.bad, self.args, self.log.t, self.log.eta, self.log.nu, self.log.tau,
+            self.q0, *self.judge, float(env.control_period))
+        self.spent += time.perf_counter() - c0
+        return out
+
+    def load(self) -> None:
+        """Hand each controller its rows of the stacked state (its W_hat, its diagnostics)."""
+        for i, x in enumerate(self.steps):
+            x.load(tuple(a[i:i + 1] for a in self.args))
+
+    def run(self, stop) -> None:
+        """Run to the end, a fault, or until ``stop()`` (checked at every recorded step) returns a Fault."""
+        nk, env, sim = self.nk, self.env, self.env.simulation
+        h = env.control_period
+        from harness.truth import hydrodynamics
+
+        with hydrodynamics.installed(sim._native, sim._bias):
+            while not env.done:
+                k, phase, why = self._call(env.n_control)
+                self.k, self.phase = k, phase
+                env._k = k
+                if why == nk.CONTACTS:
+                    rows = sim.take_contacts()
+                    if phase == nk.AFTER_PHYSICS:  # as FleetEnv.step filters them (a reset by MuJoCo)
+                        t_next = (k + 1) * h
+                        if len(rows) and rows[:, 0].min() < t_next - h - 1e-9:
+                            rows = rows[rows[:, 0] >= t_next - h - 1e-9]
+                        self.points = sim.contact_points() if sim.hull_contacts() else env._points[:0]
+                    env._contacts(rows)
+                elif why == nk.PRE_FORWARD:
+                    self.points = sim.contact_points() if sim.hull_contacts() else env._points[:0]
+                elif why in (nk.RECORD, nk.FINAL):
+                    self.log.steps = k + 1
+                    self._recorded_step(k, why == nk.FINAL)
+                    if why == nk.FINAL:
+                        env.done = True
+                        break
+                    fault = stop()
+                    if fault is not None:
+                        self.load()
+                        env.stop(fault)
+                        break
+                elif why == nk.TAU_NOT_FINITE:
+                    self.log.steps = k
+                    bad = np.flatnonzero(~np.all(np.isfinite(self.tau), axis=1))
+                    env.stop(Fault("non_finite_tau", k * h, (bad + 1).tolist(), "the controller returned NaN or inf"))
+                elif why == nk.WARNED:
+                    env.stop(Fault("mujoco_warning", (k + 1) * h, [], "MuJoCo warned: " + ", ".join(sim.warnings())))
+                elif why == nk.STATE_NOT_FINITE:
+                    bad = self.bad[:self.counters[nk.C_BAD]]
+                    env.stop(Fault("non_finite_state", k * h, (bad + 1).tolist(), "the state became NaN or inf"))
+        env._saturated = int(self.counters[nk.C_SATURATED])
+        self.load()
+
+    def _recorded_step(self, k: int, final: bool) -> None:
+        """A recorded step, after its decide: its trajectory row, and the observers Python feeds."""
+        env = self.env
+        self.load()  # the controllers' diagnostics of this step
+        t = k * env.control_period
+        target = env._targets.state(k) if env._targets is not None else None
+        eta, nu, tau = self.eta.copy(), self.nu.copy(), self.tau.copy()
+        tr, row = env._traj, env._row
+        tr.t[row], tr.eta[row], tr.nu[row], tr.tau[row] = t, eta, nu, tau
+        if tr.q0 is not None:
+            tr.q0[row] = target.q0
+        env._row += 1
+        step = Step(k, t, eta, nu, tau, target, self.points, True, final)
+        clock, timing = time.perf_counter, env.timing
+        for observer in self.others:
+            c0 = clock()
+            observer.on_step(step)
+            key = _timing_key(observer)
+            timing[key] = timing.get(key, 0.0) + clock() - c0

@@ -1,0 +1,144 @@
+"""The native closed loop's compiled part: control periods of a fleet on ideal motors as one numba call
+(:mod:`harness.loop.native` drives it; cached on disk, ``nogil``).
+
+Each control period does, in this order, what the Python loop (:class:`harness.loop.env.FleetEnv` with the runner's
+observers) does, with the same compiled functions where the Python loop has them:
+
+1. **decide** step k: each vessel's compiled controller on vessel i's own observation (its own rows, and the edge
+   rows with ``edge_i == i`` in their order, as :meth:`controllers.base.Observations.vessels` unpacks them), tau
+   checked finite and saturated by ``fleet.thrust_limits``, the requirement signals' row k (:class:`SignalLog`'s
+   arrays) and the judge's step (:func:`harness.judge.measures.judge_step`);
+2. **physics**: tau into the motors (or the callback's buffer), ``mj_step`` ``substeps`` times through MuJoCo's C
+   API (a ctypes function pointer: the passive callback installed is the native one, which needs no GIL);
+3. **after the physics**: MuJoCo's warnings; before the final step, the final state's ``mj_forward``;
+4. **observe**: the state (:func:`harness.truth.state.fleet_state`) and the edges
+   (:func:`harness.loop.observe.observe_edges`).
+
+It returns to Python whenever Python has something to do: a recorded step (after its decide: the recorder, the
+progress line), the final step, contacts logged by the callback (the judge's contact events are counted in Python),
+a fault (tau or state not finite, a warning), or the end of the block asked for.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from harness.judge.measures import judge_step
+from harness.loop.observe import observe_edges
+from harness.truth.state import fleet_state
+
+# The controller's compiled step (controllers.base.NativeStep.kernel), a global, so that numba caches this module's
+# loop on disk (a kernel passed as an argument, or closed over, is typed anew in every process, and the cache misses).
+# For another kernel, harness.loop.native generates a copy of this file with this line naming it instead.
+from controllers.region_tracking_kernel import vessel_step as kernel  # KERNEL
+
+# phases: where a control period stands when the call returns, and where the next call resumes
+DECIDE, PHYSICS, AFTER_PHYSICS, FORWARD, OBSERVE = range(5)
+# why the call returned
+RECORD, FINAL, TAU_NOT_FINITE, CONTACTS, WARNED, STATE_NOT_FINITE, BLOCK, PRE_FORWARD = range(8)
+# the slots of the int64 counters array
+C_SATURATED, C_EDGES, C_BAD = range(3)
+
+
+@njit(cache=True, nogil=True)
+def periods(k, phase, stop_at, n_control, substeps, recorded, step_fn, forward_fn, m_ptr, d_ptr, qpos, qvel, ctrl,
+            qidx, dof, warnings, contact_count, targets, has_target, g_edges, danger_radius, ei, ej, e_eta, e_nu,
+            in_g, in_h, order, v_ej, v_eta, v_nu, v_g, v_h, rows0, eta, nu, tau, limits, has_limits, counters, bad,
+            args, sig_t, sig_eta, sig_nu, sig_tau, sig_q0, j_state, j_direct, j_r0, j_R, j_L, j_settle,
+            j_wlen, first_entry, max_dist, envelopes, worst_time, envelope_time, window_steps, h):
+    """Run control periods from step ``k`` at ``phase`` until Python has something to do (see the module
+    docstring). Returns (k, phase, why). ``recorded`` (n_control + 1,) marks the recorded steps; ``stop_at`` is
+    the step whose decide ends the block (``BLOCK``) when nothing else returned first."""
+    n = eta.shape[0]
+    q0 = np.empty(2)
+    while True:
+        if phase == DECIDE:
+            t = k * h
+            tgt = targets[k]
+            u = counters[C_EDGES]
+            m = 2 * u
+            # each vessel's own edge rows, in their order (a stable bucket by edge_i)
+            count = np.zeros(n + 1, dtype=np.int64)
+            for e in range(m):
+                count[ei[e] + 1] += 1
+            for i in range(n):
+                count[i + 1] += count[i]
+            fill = count[:n].copy()
+            for e in range(m):
+                order[fill[ei[e]]] = e
+                fill[ei[e]] += 1
+            for i in range(n):
+                a, b = count[i], count[i + 1]
+                kk = b - a
+                for r in range(kk):
+                    e = order[a + r]
+                    v_ej[r] = ej[e]
+                    v_g[r], v_h[r] = in_g[e], in_h[e]
+                    for c in range(3):
+                        v_eta[r, c] = e_eta[e, c]
+                        v_nu[r, c] = e_nu[e, c]
+                kernel(i, t, eta[i:i + 1], nu[i:i + 1], tgt, rows0[:kk], v_ej[:kk], v_eta[:kk], v_nu[:kk], v_g[:kk],
+                       v_h[:kk], args, tau[i:i + 1])
+            for i in range(n):
+                for c in range(3):
+                    if not math.isfinite(tau[i, c]):
+                        return k, DECIDE, TAU_NOT_FINITE
+            if has_limits:
+                for i in range(n):
+                    clipped = False
+                    for c in range(3):
+                        x = min(max(tau[i, c], -limits[c]), limits[c])
+                        if x != tau[i, c]:
+                            clipped = True
+                        tau[i, c] = x
+                    if clipped:
+                        counters[C_SATURATED] += 1
+            sig_t[k] = t
+            for i in range(n):
+                for c in range(3):
+                    sig_eta[k, i, c], sig_nu[k, i, c], sig_tau[k, i, c] = eta[i, c], nu[i, c], tau[i, c]
+            if has_target:
+                q0[0], q0[1] = tgt[0], tgt[1]
+                sig_q0[k, 0], sig_q0[k, 1] = tgt[0], tgt[1]
+            judge_step(j_state, t, eta, nu, tau, q0, has_target, g_edges, j_direct, j_r0, j_R, j_L, j_settle,
+                       j_wlen, first_entry, max_dist, envelopes, worst_time, envelope_time, window_steps)
+            phase = PHYSICS
+            if k == n_control:
+                return k, PHYSICS, FINAL
+            if recorded[k]:
+                return k, PHYSICS, RECORD
+            if k == stop_at:
+                return k, PHYSICS, BLOCK
+        if phase == PHYSICS:
+            for i in range(n):
+                for c in range(3):
+                    ctrl[i, c] = tau[i, c]
+            for _ in range(substeps):
+                step_fn(m_ptr, d_ptr)
+            phase = AFTER_PHYSICS
+            if contact_count[0] > 0:
+                return k, AFTER_PHYSICS, CONTACTS
+        if phase == AFTER_PHYSICS:
+            for w in range(warnings.shape[0]):
+                if warnings[w] != 0:
+                    return k, AFTER_PHYSICS, WARNED
+            k += 1
+            phase = OBSERVE
+            if k == n_control:  # (Python reads the last stage's contact points first, as the Python loop has them)
+                return k, FORWARD, PRE_FORWARD
+        if phase == FORWARD:  # the final state, evaluated once, so that its contacts are judged too
+            forward_fn(m_ptr, d_ptr)
+            phase = OBSERVE
+            if contact_count[0] > 0:
+                return k, OBSERVE, CONTACTS
+        if phase == OBSERVE:
+            nbad = fleet_state(qpos, qvel, qidx, dof, eta, nu, bad)
+            if nbad:
+                counters[C_BAD] = nbad
+                return k, OBSERVE, STATE_NOT_FINITE
+            counters[C_EDGES] = observe_edges(eta, nu, g_edges, g_edges[:0], n, danger_radius, True, ei, ej, e_eta,
+                                              e_nu, in_g, in_h)
+            phase = DECIDE
