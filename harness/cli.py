@@ -101,6 +101,11 @@ def _parser() -> argparse.ArgumentParser:
                      "the current observation alone)")
     run.add_argument("--junit", type=Path, metavar="FILE", help="also write the verdicts as JUnit XML (a test case "
                      "per verdict) for CI systems")
+    run.add_argument("--loop", choices=("auto", "python"), default="auto",
+                     help="auto (default): the native loop, one compiled call per control period, when the "
+                     "controller declares a compiled step and the run allows it (timing.json says which ran and why); "
+                     "python: always the Python loop (the same results, bit for bit; for stepping through a "
+                     "controller in a debugger)")
     plot = command("plot", "write PNG figures of a run, like Figs. 4-6 of the paper (needs matplotlib)",
                    "Write PNG figures of a run folder: the trajectories with the region, the distances and the "
                    "margins, like Figs. 4-6 of the paper.")
@@ -423,7 +428,7 @@ def _cmd_run(args) -> int:
         steps = args.check_steps if args.check_steps is not None else _check_steps()
     copy = scenario_copy(scenario, args.controller, made.folder)  # the file as it is now, not after the run
     result = runner.execute(scenario, made, recorder=recorder, progress=Progress(scenario.duration),
-                            check_information_structure=steps, information_window=args.check_window,
+                            check_information_structure=steps, information_window=args.check_window, loop=args.loop,
                             on_start=lambda: print("running (Ctrl-C stops the run and keeps its results)", flush=True))
     written = [str(p) for p in write_run(out, copy, result.summary(), result.trajectory, result.timing,
                                          None if result.error is None else result.error["traceback"],

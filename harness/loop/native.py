@@ -180,7 +180,7 @@ class NativeLoop:
         self.tau = np.zeros((n, 3))
         limits = env.scenario.fleet.thrust_limits
         self.limits = np.zeros(3) if limits is None else np.asarray(limits, dtype=float)
-        self.counters = np.zeros(3, dtype=np.int64)
+        self.counters = np.zeros(4, dtype=np.int64)
         self.bad = np.empty(n, dtype=np.int64)
         obs = env._obs
         u = len(obs.edge_i) // 2
@@ -229,6 +229,7 @@ class NativeLoop:
                 k, phase, why = self._call(env.n_control)
                 self.k, self.phase = k, phase
                 env._k = k
+                self.log.steps = int(self.counters[nk.C_LOGGED])
                 if why == nk.CONTACTS:
                     rows = sim.take_contacts()
                     if phase == nk.AFTER_PHYSICS:  # as FleetEnv.step filters them (a reset by MuJoCo)
@@ -240,7 +241,6 @@ class NativeLoop:
                 elif why == nk.PRE_FORWARD:
                     self.points = sim.contact_points() if sim.hull_contacts() else env._points[:0]
                 elif why in (nk.RECORD, nk.FINAL):
-                    self.log.steps = k + 1
                     self._recorded_step(k, why == nk.FINAL)
                     if why == nk.FINAL:
                         env.done = True
@@ -251,7 +251,6 @@ class NativeLoop:
                         env.stop(fault)
                         break
                 elif why == nk.TAU_NOT_FINITE:
-                    self.log.steps = k
                     bad = np.flatnonzero(~np.all(np.isfinite(self.tau), axis=1))
                     env.stop(Fault("non_finite_tau", k * h, (bad + 1).tolist(), "the controller returned NaN or inf"))
                 elif why == nk.WARNED:

@@ -40,7 +40,7 @@ DECIDE, PHYSICS, AFTER_PHYSICS, FORWARD, OBSERVE = range(5)
 # why the call returned
 RECORD, FINAL, TAU_NOT_FINITE, CONTACTS, WARNED, STATE_NOT_FINITE, BLOCK, PRE_FORWARD = range(8)
 # the slots of the int64 counters array
-C_SATURATED, C_EDGES, C_BAD = range(3)
+C_SATURATED, C_EDGES, C_BAD, C_LOGGED = range(4)
 
 
 @njit(cache=True, nogil=True)
@@ -103,6 +103,7 @@ def periods(k, phase, stop_at, n_control, substeps, recorded, step_fn, forward_f
             if has_target:
                 q0[0], q0[1] = tgt[0], tgt[1]
                 sig_q0[k, 0], sig_q0[k, 1] = tgt[0], tgt[1]
+            counters[C_LOGGED] = k + 1  # the signal rows written
             judge_step(j_state, t, eta, nu, tau, q0, has_target, g_edges, j_direct, j_r0, j_R, j_L, j_settle,
                        j_wlen, first_entry, max_dist, envelopes, worst_time, envelope_time, window_steps)
             phase = PHYSICS

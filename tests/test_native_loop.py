@@ -1,0 +1,229 @@
+"""The native closed loop (harness.loop.native) against the Python loop: bit-identical trajectories, requirement
+signals, verdicts, metrics and recorded samples on every bundled closed-loop scenario it takes, and on a plugin's
+own compiled step; the same faults; and the runs it must leave to the Python loop, with the reason."""
+
+from __future__ import annotations
+
+import math
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+from harness.loop.runner import execute
+from harness.resources import bundled_scenarios
+from harness.scenarios.scenario import load
+
+#: The bundled closed-loop scenarios the native loop must take (a change that sends one back to the Python loop
+#: fails here), and why the others run in Python.
+NATIVE = {"circle_2014_fleet", "falsify_narrow_region", "line_2014_fleet", "paper_2014", "paper_2014_saturated",
+          "paper_2014_slow_saturated", "stationary_2014_fleet"}
+PYTHON = {"falsify_stretched_link": "thrusters", "falsify_thrusters_current": "thrusters",
+          "paper_2014_thrusters": "thrusters", "slow_thrusters_current": "thrusters",
+          "slow_thrusters_waves": "thrusters", "lattice": "KD-tree", "turning": "compiled step",
+          "zigzag_gauss_markov": "compiled step"}
+
+
+class Samples:
+    """A recorder that keeps what it is given."""
+
+    def __init__(self):
+        self.rows = []
+
+    def start(self, scenario, g_edges):
+        pass
+
+    def finish(self, verdicts, t_end, robustness=None):
+        pass
+
+    def sample(self, t, eta, nu, tau, q0, margins, diagnostics, contacts, *, actuators=None):
+        self.rows.append((t, eta.copy(), nu.copy(), tau.copy(), None if q0 is None else q0.copy(), dict(margins),
+                          {k: np.array(v, copy=True) for k, v in diagnostics.items()}, contacts.copy()))
+
+
+def _equal(a, b) -> bool:
+    if isinstance(a, dict):
+        return a.keys() == b.keys() and all(_equal(a[k], b[k]) for k in a)
+    if isinstance(a, (list, tuple)):
+        return len(a) == len(b) and all(_equal(x, y) for x, y in zip(a, b))
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return np.array_equal(a, b, equal_nan=True)
+    if isinstance(a, float) and math.isnan(a):
+        return isinstance(b, float) and math.isnan(b)
+    return a == b
+
+
+def _same_run(a, b) -> None:
+    """Every result of two runs, bit for bit (the timing aside)."""
+    ta, tb = a.trajectory.arrays(), b.trajectory.arrays()
+    assert ta.keys() == tb.keys()
+    for key in ta:
+        assert np.array_equal(ta[key], tb[key], equal_nan=True), key
+    for field in ("t", "eta", "nu", "tau", "q0"):
+        assert _equal(getattr(a.signals, field), getattr(b.signals, field)), field
+    assert _equal({k: v.as_dict() for k, v in a.verdicts.items()}, {k: v.as_dict() for k, v in b.verdicts.items()})
+    assert a.metrics == b.metrics and a.not_judged == b.not_judged and a.status == b.status
+    assert (a.fault is None) == (b.fault is None)
+    if a.fault is not None:
+        assert a.fault.as_dict() == b.fault.as_dict()
+
+
+def _closed_loop():
+    out = []
+    for name, path in sorted(bundled_scenarios().items()):
+        out.append(name)
+    return out
+
+
+@pytest.mark.parametrize("name", _closed_loop())
+def test_every_bundled_scenario_runs_the_same_in_both_loops_or_says_why_it_runs_in_python(name):
+    assert name in NATIVE or name in PYTHON, f"{name}: a new bundled scenario; say which loop it must take"
+    scenario = load(bundled_scenarios()[name])
+    recorded = Samples()
+    b = execute(scenario, recorder=recorded)  # loop = auto
+    if name in PYTHON:
+        assert b.timing["loop"] == "python" and PYTHON[name] in b.timing["python_loop_because"]
+        return
+    assert b.timing["loop"] == "native", b.timing.get("python_loop_because")
+    reference = Samples()
+    a = execute(scenario, recorder=reference, loop="python")
+    assert a.timing["loop"] == "python"
+    _same_run(a, b)
+    assert len(reference.rows) == len(recorded.rows) == len(a.trajectory.t)
+    assert _equal(reference.rows, recorded.rows)  # margins, the controller's diagnostics and contact points too
+
+
+def test_the_loop_of_the_saturated_scenario_meets_contacts_and_stays_identical():
+    """The saturated scenario's vessels touch (chaotic under contact: a last-bit difference ends 2 m away), so the
+    parametrised test above checks contacts; this says that they happen."""
+    result = execute(load(bundled_scenarios()["paper_2014_saturated"]))
+    assert result.timing["loop"] == "native"
+    assert result.verdicts["no_collision"].detail["contact_events"] > 0
+
+
+PLUGIN = '''
+import math
+import numpy as np
+from numba import njit
+from controllers.base import NativeStep
+
+
+@njit(cache=True, nogil=True)
+def kernel(i, t, eta, nu, tgt, edge_i, edge_j, edge_eta, edge_nu, in_g, in_h, args, tau):
+    gains, stop_at, steps = args
+    kp, kd = gains[i, 0], gains[i, 1]
+    c, s = math.cos(eta[0, 2]), math.sin(eta[0, 2])
+    ex, ey = tgt[0] - eta[0, 0], tgt[1] - eta[0, 1]
+    push = 0.0
+    for r in range(edge_j.shape[0]):  # away from each neighbour it knows of
+        dx, dy = eta[0, 0] - edge_eta[r, 0], eta[0, 1] - edge_eta[r, 1]
+        push += 1.0 / (0.1 + dx * dx + dy * dy)
+    fx, fy = kp * ex + push, kp * ey
+    tau[0, 0] = c * fx + s * fy - kd * nu[0, 0]
+    tau[0, 1] = -s * fx + c * fy - kd * nu[0, 1]
+    tau[0, 2] = -kd * nu[0, 2] + 0.1 * math.sin(tgt[8] - eta[0, 2])
+    steps[i, 0] += 1.0
+    if t >= stop_at[i, 0]:
+        tau[0, 0] = np.nan
+
+
+class Law:
+    def __init__(self, kp, kd, nan_from):
+        self.gains = np.array([[kp, kd]])
+        self.stop_at = np.array([[nan_from]])
+        self.steps = np.zeros((1, 1))
+
+    def reset(self, n_vessels, control_period):
+        self.steps[:] = 0.0
+
+    def act(self, obs):
+        tau = np.empty((1, 3))
+        tgt = np.array([*obs.target.q0, *obs.target.dq0, obs.target.dpsi_d, *obs.target.ddq0, obs.target.ddpsi_d,
+                        obs.target.psi_d])
+        kernel(0, obs.t, obs.eta[None], obs.nu[None], tgt, np.zeros(len(obs.edge_j), dtype=np.int64), obs.edge_j,
+               obs.edge_eta, obs.edge_nu, obs.edge_in_g, obs.edge_in_h, (self.gains, self.stop_at, self.steps), tau)
+        return tau[0]
+
+    def native(self):
+        return NativeStep(kernel, (self.gains.copy(), self.stop_at.copy(), self.steps.copy()), self.load)
+
+    def load(self, rows):
+        self.steps[:] = rows[2]
+
+
+def make(context, kp: float = 2.0, kd: float = 8.0, nan_from: float = 1e9):
+    return Law(kp, kd, nan_from)
+
+
+make.per_vessel = True
+'''
+
+
+def _plugin_scenario(tmp_path, monkeypatch, params="kp = 2.0"):
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))  # where the plugin's loop is generated
+    (tmp_path / "native_plugin_law.py").write_text(PLUGIN)
+    (tmp_path / "s.toml").write_text(textwrap.dedent(f'''\
+        extends = "paper_2014"
+        duration = 20.0
+        [controller]
+        kind = "python"
+        factory = "native_plugin_law:make"
+        [controller.params]
+        {params}
+        '''))
+    return load(tmp_path / "s.toml")
+
+
+def test_a_plugins_compiled_step_runs_natively_and_the_same_as_its_python_act(tmp_path, monkeypatch):
+    scenario = _plugin_scenario(tmp_path, monkeypatch)
+    b = execute(scenario)
+    assert b.timing["loop"] == "native", b.timing.get("python_loop_because")
+    assert list((tmp_path / "cache" / "cybership-harness" / "native").glob("periods_*.py"))  # its own loop
+    a = execute(scenario, loop="python")
+    _same_run(a, b)
+    assert b.controller["interface"] == "per_vessel"
+    module = sys.modules["native_plugin_law"]
+    assert module is not None
+
+
+def test_a_compiled_step_that_returns_nan_stops_both_loops_at_the_same_step(tmp_path, monkeypatch):
+    scenario = _plugin_scenario(tmp_path, monkeypatch, "nan_from = 2.5")
+    b = execute(scenario)
+    a = execute(scenario, loop="python")
+    assert b.timing["loop"] == "native" and a.timing["loop"] == "python"
+    assert b.fault is not None and b.fault.kind == "non_finite_tau" and b.fault.time == pytest.approx(2.5)
+    assert b.fault.vessels == list(range(1, scenario.fleet.n + 1))
+    _same_run(a, b)
+    assert not b.verdicts["bounded"].passed and b.status == "failed"
+
+
+def test_a_run_that_blows_up_the_physics_gets_the_same_mujoco_fault_and_files_in_both_loops(tmp_path):
+    """k1 = 3 blows the paper's fleet up within a second: MuJoCo warns and resets the state (contacts after the reset
+    are not judged). In processes of their own: the test session fails any test whose simulation warned."""
+    import json
+    import os
+    import subprocess
+
+    runs = {}
+    for loop in ("python", "auto"):
+        out = tmp_path / loop
+        proc = subprocess.run([sys.executable, "-m", "harness.cli", "run", "paper_2014", "--param", "k1=3",
+                               "--duration", "2", "--out", str(out), "--no-recording", "--loop", loop],
+                              capture_output=True, text=True, env=dict(os.environ, MUJOCO_GL="egl"), timeout=600)
+        assert proc.returncode == 1, proc.stdout + proc.stderr
+        assert json.loads((out / "timing.json").read_text())["loop"] == ("python" if loop == "python" else "native")
+        runs[loop] = out
+    a, b = (json.loads((runs[k] / "summary.json").read_text()) for k in ("python", "auto"))
+    assert a["fault"]["kind"] == "mujoco_warning" and a == b
+    with np.load(runs["python"] / "trajectory.npz") as x, np.load(runs["auto"] / "trajectory.npz") as y:
+        assert x.files == y.files and all(np.array_equal(x[f], y[f]) for f in x.files)
+    assert (runs["python"] / "signals.npz").read_bytes() == (runs["auto"] / "signals.npz").read_bytes()
+
+
+def test_runs_the_native_loop_cannot_take_name_their_reason(tmp_path):
+    paper = load(bundled_scenarios()["paper_2014"]).with_duration(1.0)
+    checked = execute(paper, check_information_structure=3)
+    assert checked.timing["loop"] == "python" and "conformance" in checked.timing["python_loop_because"]
+    forced = execute(paper, loop="python")
+    assert forced.timing["python_loop_because"] == "loop = python"
