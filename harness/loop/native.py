@@ -72,14 +72,12 @@ _PERIODS: dict = {}
 
 
 def periods_for(kernel):
-    """The compiled loop (:func:`harness.loop.native_kernel.periods`) calling ``kernel``: the module itself for the
-    bundled law's kernel; for another, a copy of its source with the kernel's import line naming that kernel,
-    written once to the user's cache folder (``$XDG_CACHE_HOME/cybership-harness/native``) and imported from there,
-    so that numba caches it beside it."""
+    """The compiled loop (:func:`harness.loop.native_kernel.periods`) calling ``kernel``: a copy of that template's
+    source with its kernel line importing ``kernel``, written once to the user's cache folder
+    (``$XDG_CACHE_HOME/cybership-harness/native``, else ``~/.cache/...``) and imported from there, so that numba
+    caches it beside it (the first run of a kernel compiles it: some seconds)."""
     from harness.loop import native_kernel
 
-    if kernel is native_kernel.kernel:
-        return native_kernel.periods
     found = _PERIODS.get(kernel)
     if found is not None:
         return found

@@ -1,5 +1,6 @@
 """The native closed loop's compiled part: control periods of a fleet on ideal motors as one numba call
-(:mod:`harness.loop.native` drives it; cached on disk, ``nogil``).
+(:mod:`harness.loop.native` drives it; a template, compiled per controller kernel by
+:func:`harness.loop.native.periods_for` and cached on disk; ``nogil``).
 
 Each control period does, in this order, what the Python loop (:class:`harness.loop.env.FleetEnv` with the runner's
 observers) does, with the same compiled functions where the Python loop has them:
@@ -30,10 +31,11 @@ from harness.judge.measures import judge_step
 from harness.loop.observe import observe_edges
 from harness.truth.state import fleet_state
 
-# The controller's compiled step (controllers.base.NativeStep.kernel), a global, so that numba caches this module's
-# loop on disk (a kernel passed as an argument, or closed over, is typed anew in every process, and the cache misses).
-# For another kernel, harness.loop.native generates a copy of this file with this line naming it instead.
-from controllers.region_tracking_kernel import vessel_step as kernel  # KERNEL
+# The controller's compiled step (controllers.base.NativeStep.kernel), a global of the module, so that numba caches
+# the loop on disk (a kernel passed as an argument, or closed over, is typed anew in every process, and the cache
+# misses). This file is a template: harness.loop.native.periods_for writes a copy of it for each kernel, with this
+# line importing that kernel, and compiles the copy; the harness itself imports no controller's code.
+kernel = None  # KERNEL
 
 # phases: where a control period stands when the call returns, and where the next call resumes
 DECIDE, PHYSICS, AFTER_PHYSICS, FORWARD, OBSERVE = range(5)
