@@ -116,15 +116,18 @@ from harness.loop import runner
 from harness.scenarios.scenario import load
 from harness.resources import bundled_scenarios
 from harness.truth import native_kernel, allocation, thrusters_compiled
-from harness.judge.measures import measure_step
+from harness.judge.measures import judge_step
+from harness.loop.native import periods_for
 from harness.loop.observe import observe_edges
 from harness.truth.state import all_finite, any_nonzero, fleet_state
 from controllers import region_tracking_kernel
 result = runner.execute(load(bundled_scenarios()["paper_2014"]).with_duration(0.05))
 ship = runner.execute(load(bundled_scenarios()["slow_thrusters_waves"]).with_duration(0.05))  # thrusters and waves
 assert ship.metrics["hydrodynamics_backend"] == "native"
-KERNELS = (observe_edges, measure_step, fleet_state, all_finite, any_nonzero,
-           region_tracking_kernel.step, native_kernel.compiled_layout, allocation.allocate)
+assert result.timing["loop"] == "native" and ship.timing["loop"] == "python"  # both loops' kernels
+KERNELS = (observe_edges, judge_step, fleet_state, all_finite, any_nonzero, region_tracking_kernel.step,
+           periods_for(region_tracking_kernel.vessel_step),  # (vessel_step is compiled into it)
+           native_kernel.compiled_layout, allocation.allocate)
 print(json.dumps({"backend": result.metrics["hydrodynamics_backend"],
                   "callback_hits": native_kernel.passive.cache_hits + native_kernel.actuator_bias.cache_hits,
                   "hits": {f.__name__: sum(f.stats.cache_hits.values()) for f in KERNELS},
@@ -137,7 +140,7 @@ def test_a_second_process_loads_every_kernel_from_numbas_disk_cache(tmp_path):
     """The first process with an empty cache compiles (misses); the second loads everything (hits, no misses). The
     callbacks' cached objects hold their bodies (``apply``, ``thrust`` and the maps they call), so the callbacks' own
     hits cover them; the allocation's is counted itself (its active set inside it)."""
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"))
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"), XDG_CACHE_HOME=str(tmp_path / "cache"))
 
     def probe():
         out = subprocess.run([sys.executable, "-c", _PROBE], env=env, capture_output=True, text=True, timeout=600)

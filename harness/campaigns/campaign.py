@@ -57,6 +57,8 @@ import numpy as np
 
 from harness.scenarios.schema import ScenarioError, suggest
 
+RECORD_MODES = ("worst", "all", "none")  # which runs of a campaign (or compare) keep their folders: --record
+
 SAMPLERS = ("monte_carlo", "sobol", "grid", "saltelli")
 TOP_KEYS = ("name", "description", "scenario", "sampler", "runs", "seed", "duration", "vary", "requirements", "guides")
 AXIS_KEYS = ("key", "offset", "low", "high", "values", "distribution", "mean", "sigma")

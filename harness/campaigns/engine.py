@@ -48,12 +48,12 @@ from pathlib import Path
 
 import numpy as np
 
+from harness.campaigns.campaign import RECORD_MODES
 from harness.judge.claims import INTERRUPTED  # the fault of a run stopped by Ctrl-C
 
 WRITE_EVERY_S = 10.0  # results.parquet and campaign.json are rewritten at least this often while runs finish
 WORST = 3
 ALLOWED_FAILURES = 2  # a LocalCluster's scheduler: the third worker a run kills makes it the fault worker_lost
-RECORD_MODES = ("worst", "all", "none")  # --record of campaign and compare
 TIMEOUT = "timeout"  # the fault of a run stopped by its time limit (status fault, fault timeout)
 
 

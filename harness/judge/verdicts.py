@@ -55,7 +55,6 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import stats
 
 from harness.truth.geometry import DIRECT_BELOW, closest_pair
 from harness.judge.measures import (S_BREAK_K, S_BREAK_T, S_COLL_I, S_COLL_J, S_COLL_T, S_FINITE, S_GAP, S_GAP_I,
@@ -341,6 +340,8 @@ class Monitor:
         envelopes as they stand (the margins and the verdict ask for it)."""
         if self._trend_cache is not None and np.array_equal(self._trend_cache[0], self.envelopes):
             return self._trend_cache[1]
+        from scipy import stats  # here: importing scipy.stats costs most of a second, and most runs never get here
+
         span = self.duration - self.settle_time
         confidence = 1.0 - 2.0 * self.one_sided_level  # theilslopes' two-sided interval
         out = []

@@ -27,6 +27,7 @@ from __future__ import annotations
 import ctypes
 import glob
 import os
+import sys
 import time
 
 import numpy as np
@@ -100,8 +101,10 @@ def periods_for(kernel):
         tmp = path.with_suffix(f".{os.getpid()}.tmp")
         tmp.write_text(source)
         os.replace(tmp, path)
-    spec = importlib.util.spec_from_file_location(f"harness_native_periods_{digest}", path)
+    name = f"harness_native_periods_{digest}"
+    spec = importlib.util.spec_from_file_location(name, path)
     loaded = importlib.util.module_from_spec(spec)
+    sys.modules[name] = loaded  # numba's cache finds the module of a cached function by its name
     spec.loader.exec_module(loaded)
     _PERIODS[kernel] = loaded.periods
     return loaded.periods
