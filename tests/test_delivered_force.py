@@ -28,6 +28,7 @@ from harness.resources import bundled_scenarios
 from harness.scenarios.scenario import load, parse
 from harness.truth import thrusters
 from harness.truth.params import CYBERSHIP2_THRUSTERS as P
+from harness.truth.thrusters_compiled import delivered
 
 #: |recorded tau - B f(recorded actuator)| with f from the numpy maps, N and N m: the run's f comes from the compiled
 #: twin of the same maps (:func:`harness.truth.thrusters_compiled.forces`), which agrees to float rounding (forces of
@@ -68,8 +69,11 @@ def test_the_recorded_tau_is_b_f_of_the_recorded_actuator_states(thruster_run):
     tr = result.trajectory
     assert result.fault is None and tr.tau_requested.shape == tr.tau.shape == (401, 8, 3)
     B = thrusters.allocation_matrix(P)
-    # the tau recorded is B f of the thrust recorded in the same row, exactly (the same product)
-    np.testing.assert_array_equal(tr.tau, tr.thrust @ B.T)
+    # the tau recorded is B f of the thrust recorded in the same row: exactly the product of the one implementation
+    # (summed f_1 .. f_5), and numpy's to rounding (OpenBLAS sums in its own order, with fused multiply-adds)
+    np.testing.assert_array_equal(tr.tau, delivered(tr.thrust.reshape(-1, 5), B, np.empty((tr.thrust[..., 0].size, 3)))
+                                  .reshape(tr.tau.shape))
+    np.testing.assert_allclose(tr.tau, tr.thrust @ B.T, rtol=1e-14, atol=1e-13)
     # and f is the maps of the recorded actuator state at the sample's relative surge speed, computed here anew with
     # the model's numpy functions (the run used the compiled twin)
     current = result.simulation.current
@@ -151,7 +155,7 @@ def test_a_saturated_request_on_thrusters_is_not_what_the_ship_got():
     grows past anything the actuators give, the delivered tau stays within their reach."""
     result = execute(load(bundled_scenarios()["paper_2014_thrusters"]).with_duration(5.0))
     tr = result.trajectory
-    np.testing.assert_array_equal(tr.tau, tr.thrust @ thrusters.allocation_matrix(P).T)
+    np.testing.assert_allclose(tr.tau, tr.thrust @ thrusters.allocation_matrix(P).T, rtol=1e-14, atol=1e-13)
     # the actuators' reach in surge: two propellers at +-n_max at the sample's u_r (the map is monotone in n; still
     # water, so u_r = u)
     u_r = tr.nu[..., 0]

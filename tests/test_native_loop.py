@@ -18,11 +18,9 @@ from harness.scenarios.scenario import load
 #: The bundled closed-loop scenarios the native loop must take (a change that sends one back to the Python loop
 #: fails here), and why the others run in Python.
 NATIVE = {"circle_2014_fleet", "falsify_narrow_region", "line_2014_fleet", "paper_2014", "paper_2014_saturated",
-          "paper_2014_slow_saturated", "stationary_2014_fleet"}
-PYTHON = {"falsify_stretched_link": "thrusters", "falsify_thrusters_current": "thrusters",
-          "paper_2014_thrusters": "thrusters", "slow_thrusters_current": "thrusters",
-          "slow_thrusters_waves": "thrusters", "lattice": "KD-tree", "turning": "compiled step",
-          "zigzag_gauss_markov": "compiled step"}
+          "paper_2014_slow_saturated", "stationary_2014_fleet", "falsify_stretched_link", "falsify_thrusters_current",
+          "paper_2014_thrusters", "slow_thrusters_current", "slow_thrusters_waves"}
+PYTHON = {"lattice": "KD-tree", "turning": "compiled step", "zigzag_gauss_markov": "compiled step"}
 
 
 class Samples:
@@ -219,6 +217,19 @@ def test_a_run_that_blows_up_the_physics_gets_the_same_mujoco_fault_and_files_in
     with np.load(runs["python"] / "trajectory.npz") as x, np.load(runs["auto"] / "trajectory.npz") as y:
         assert x.files == y.files and all(np.array_equal(x[f], y[f]) for f in x.files)
     assert (runs["python"] / "signals.npz").read_bytes() == (runs["auto"] / "signals.npz").read_bytes()
+
+
+def test_thrusters_in_a_gauss_markov_current_run_in_python_and_say_why():
+    import tomllib
+
+    from harness.scenarios.scenario import parse
+
+    document = tomllib.loads(bundled_scenarios()["slow_thrusters_current"].read_text())
+    document["duration"] = 1.0
+    document["current"] = {"kind": "gauss_markov", "speed": 0.1, "direction": 1.0, "speed_sigma": 0.02,
+                           "direction_sigma": 0.1, "time_constant": 10.0, "period": 1.0}
+    result = execute(parse(document))
+    assert result.timing["loop"] == "python" and "gauss_markov current" in result.timing["python_loop_because"]
 
 
 def test_runs_the_native_loop_cannot_take_name_their_reason(tmp_path):

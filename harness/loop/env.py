@@ -28,7 +28,8 @@ sample time t_k from their actual (lagged) state at t_k and the relative surge s
 (:meth:`harness.truth.physics.Simulation.thruster_forces`), mapped to body-frame [X, Y, N] by the configuration matrix
 B (:func:`harness.truth.thrusters.allocation_matrix`). It is the force on the hull at that instant (what MuJoCo's
 first integrator stage of the period applies), computed from the same samples as the ``actuator`` and ``thrust``
-rows of t_k, so that tau = thrust @ B.T holds exactly. It is not the period's mean: during [t_k, t_{k+1}) the
+rows of t_k: tau = B f, summed in the order f_1 .. f_5 (:func:`harness.truth.thrusters_compiled.delivered`;
+numpy's thrust @ B.T agrees to rounding). It is not the period's mean: during [t_k, t_{k+1}) the
 actuators move toward the new commands with their lags, and that motion shows in tau_{k+1}. A command takes effect
 through the lags only: tau_0 is the force of the actuators at rest, 0. The request is kept as
 :attr:`Step.tau_requested` and ``trajectory.npz`` ``tau_requested`` (NaN rows for a step given commands: nothing was
@@ -63,6 +64,7 @@ import numpy as np
 
 from controllers.base import Observations, TargetState
 from harness.truth.state import all_finite
+from harness.truth.thrusters_compiled import delivered
 from harness.loop.neighbours import InformationStructure
 from harness.truth.params import VesselParameters
 from harness.scenarios.target import target_of
@@ -75,7 +77,7 @@ class Trajectory:
     delta1, delta2 (rad)] applied from t; actuator (T, N, 5), their actual values at t; thrust (T, N, 5), the
     forces f = [T1, T2, T3, L1, L2] (N) at t; and tau_requested (T, N, 3), the controller's tau after thrust limits,
     the request that was allocated (NaN where a step gave commands). tau is then the delivered force B f at t, of
-    the same samples: tau = thrust @ B.T."""
+    the same samples: tau = B f (thrust @ B.T to rounding)."""
 
     t: np.ndarray
     eta: np.ndarray
@@ -312,7 +314,7 @@ class FleetEnv:
             self._allocation_unconverged += self._allocator.failed
             self._allocated += self.n
         if thrusters:  # what is judged and recorded: the generalised force the actuators deliver at t, B f
-            tau = thrust @ self._allocator.B.T
+            tau = delivered(thrust, self._allocator.B, np.empty((self.n, 3)))
         if not recorded:  # the Step carries the actuators' record on recorded steps only
             actual = thrust = None
         step = Step(k, t, self._eta, self._nu, tau, self._tstate, self._points, recorded, final, actual, thrust,

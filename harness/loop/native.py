@@ -1,8 +1,9 @@
 """The native closed loop: for a controller that declares a compiled step, a control period is one compiled call.
 
 The runner (:mod:`harness.loop.runner`) takes this loop instead of the Python one when :func:`plan` finds the run
-can: the controller is made per vessel and every instance offers a :class:`controllers.base.NativeStep`; the fleet
-is on ideal motors (tau), with the native hydrodynamics callback, perfect sensors and links, and fewer than
+can: the controller is made per vessel and every instance offers a :class:`controllers.base.NativeStep` (and asks
+for tau, not the actuators' commands); the fleet is on ideal motors, or on thrusters in still water or a constant
+current, with the native callbacks, perfect sensors and links, and fewer than
 :data:`harness.truth.geometry.DIRECT_BELOW` vessels; no requirement reads a reported signal, and neither
 conformance check (the information structure, a declared open loop) wraps the controller. Otherwise the Python loop
 runs, and :func:`plan` says why (``timing.json`` ``loop``).
@@ -16,8 +17,8 @@ order and on the same values, so both loops give bit-identical trajectories, sig
 (the recorder, the progress line, Ctrl-C and the time limit are checked there), every contact (the judge counts
 contact events), the faults and the end.
 
-Not covered, so the Python loop runs: thrusters (the allocation is Python), imperfect sensors or links, the numpy
-hydrodynamics, a large fleet (the judge's KD-tree), reported signals, the conformance checks. A MuJoCo error raised
+Not covered, so the Python loop runs: thrusters in a Gauss-Markov current (its velocity is evaluated in Python for
+the allocation), imperfect sensors or links, the numpy hydrodynamics, a large fleet (the judge's KD-tree), reported signals, the conformance checks. A MuJoCo error raised
 inside the compiled call (``mju_error``: out of arena memory under a pile of contacts) cannot be turned into the
 fault ``mujoco_error`` there, and ends the process; the Python loop reports it.
 """
@@ -51,8 +52,9 @@ def plan(scenario, made, env, *, wrapped: bool, logs_reports: bool) -> tuple[lis
         return None, "the controller declares no compiled step (native())"
     if ctrl.width != 3:
         return None, "the controller commands the actuators"
-    if getattr(fleet, "actuators", "tau") != "tau":
-        return None, "the fleet is on thrusters (the allocation runs in Python)"
+    if getattr(fleet, "actuators", "tau") == "thrusters" and scenario.current.kind not in ("none", "constant"):
+        return None, (f"a {scenario.current.kind} current on thrusters (the allocation's current is evaluated in "
+                      "Python)")
     if scenario.physics.hydrodynamics != "native":
         return None, "physics.hydrodynamics is not native"
     if fleet.n >= DIRECT_BELOW:
@@ -155,12 +157,30 @@ class NativeLoop:
         self.args = tuple(np.ascontiguousarray(np.concatenate([x.args[a] for x in steps])) for a in
                           range(len(steps[0].args)))
         self.step_fn, self.forward_fn = _mujoco_functions()
-        if sim.index.actuator is None:
-            self.ctrl = sim.hydrodynamics.tau  # the callback applies it (physics.actuation = "callback")
-        elif sim._ctrl_in_order:
-            self.ctrl = sim._ctrl
+        self.thr = sim.thrusters is not None
+        if self.thr:
+            if sim._thr_views is None or sim._native is None or sim._bias is None:
+                raise RuntimeError("the thrusters are not in vessel order, or their callbacks are not native")
+            self.ctrl, act = sim._thr_views
+            al = env._allocator
+            vc = np.zeros(2) if sim.current is None else np.asarray(sim.current.velocity(0.0), dtype=float)
+            self.thr_args = (act, al._p, al._peaks, al.B, al.H, al._Hinv, al._pinv, vc, np.empty((n, 5)),
+                             np.empty(n), np.empty((n, 5)), np.empty((n, 3)), np.empty((n, 5)), np.empty((n, 5)),
+                             np.empty(n), np.empty(n, dtype=np.bool_), np.empty((n, 5)), np.empty((n, 5)),
+                             np.empty((n, 2)), np.empty(n), env._allocation_error)
+            self.wls = al.method == "wls"
         else:
-            raise RuntimeError("the motors are not in vessel order")
+            self.wls = False
+            e5, e3, e1 = np.zeros((0, 5)), np.zeros((0, 3)), np.zeros(0)
+            self.thr_args = (np.zeros((n, 5)), np.zeros(15), np.zeros(2), np.zeros((3, 5)), np.zeros((5, 5)),
+                             np.zeros((5, 5)), np.zeros((5, 3)), np.zeros(2), e5, e1, e5, e3, e5, e5, e1,
+                             np.zeros(0, dtype=np.bool_), e5, e5, np.zeros((0, 2)), e1, np.zeros((0, 0)))
+            if sim.index.actuator is None:
+                self.ctrl = sim.hydrodynamics.tau  # the callback applies it (physics.actuation = "callback")
+            elif sim._ctrl_in_order:
+                self.ctrl = sim._ctrl
+            else:
+                raise RuntimeError("the motors are not in vessel order")
         tt = env._targets
         self.targets = np.zeros((s, 9))
         if tt is not None:
@@ -181,7 +201,7 @@ class NativeLoop:
         self.tau = np.zeros((n, 3))
         limits = env.scenario.fleet.thrust_limits
         self.limits = np.zeros(3) if limits is None else np.asarray(limits, dtype=float)
-        self.counters = np.zeros(4, dtype=np.int64)
+        self.counters = np.zeros(7, dtype=np.int64)
         self.bad = np.empty(n, dtype=np.int64)
         obs = env._obs
         u = len(obs.edge_i) // 2
@@ -210,7 +230,7 @@ class NativeLoop:
             self.e_eta, self.e_nu, self.in_g, self.in_h, self.order, self.v_ej, self.v_eta, self.v_nu, self.v_g,
             self.v_h, self.rows0, self.eta, self.nu, self.tau, self.limits, env.scenario.fleet.thrust_limits is not None,
             self.counters, self.bad, self.args, self.log.t, self.log.eta, self.log.nu, self.log.tau,
-            self.q0, *self.judge, float(env.control_period))
+            self.q0, *self.judge, float(env.control_period), self.thr, self.wls, self.thr_args)
         self.spent += time.perf_counter() - c0
         return out
 
@@ -237,11 +257,12 @@ class NativeLoop:
                         t_next = (k + 1) * h
                         if len(rows) and rows[:, 0].min() < t_next - h - 1e-9:
                             rows = rows[rows[:, 0] >= t_next - h - 1e-9]
-                        self.points = sim.contact_points() if sim.hull_contacts() else env._points[:0]
                     env._contacts(rows)
-                elif why == nk.PRE_FORWARD:
-                    self.points = sim.contact_points() if sim.hull_contacts() else env._points[:0]
+                elif why == nk.PRE_FORWARD:  # the final step's points are the last stage's, as FleetEnv has them
+                    self.points = self._contact_points()
                 elif why in (nk.RECORD, nk.FINAL):
+                    if why == nk.RECORD or k == 0:  # where the last evaluation found contacts (FleetEnv's points)
+                        self.points = self._contact_points()
                     self._recorded_step(k, why == nk.FINAL)
                     if why == nk.FINAL:
                         env.done = True
@@ -260,7 +281,15 @@ class NativeLoop:
                     bad = self.bad[:self.counters[nk.C_BAD]]
                     env.stop(Fault("non_finite_state", k * h, (bad + 1).tolist(), "the state became NaN or inf"))
         env._saturated = int(self.counters[nk.C_SATURATED])
+        if self.thr:
+            env._allocation_saturated = int(self.counters[nk.C_ALLOC_SATURATED])
+            env._allocation_unconverged = int(self.counters[nk.C_UNCONVERGED])
+            env._allocated = int(self.counters[nk.C_ALLOCATED])
         self.load()
+
+    def _contact_points(self) -> np.ndarray:
+        sim = self.env.simulation
+        return sim.contact_points() if sim.hull_contacts() else self.env._points[:0]
 
     def _recorded_step(self, k: int, final: bool) -> None:
         """A recorded step, after its decide: its trajectory row, and the observers Python feeds."""
@@ -273,8 +302,13 @@ class NativeLoop:
         tr.t[row], tr.eta[row], tr.nu[row], tr.tau[row] = t, eta, nu, tau
         if tr.q0 is not None:
             tr.q0[row] = target.q0
+        actual = thrust = requested = None
+        if self.thr:
+            a = self.thr_args
+            actual, thrust, requested = a[8].copy(), a[10].copy(), a[11].copy()
+            tr.command[row], tr.actuator[row], tr.thrust[row], tr.tau_requested[row] = a[12], actual, thrust, requested
         env._row += 1
-        step = Step(k, t, eta, nu, tau, target, self.points, True, final)
+        step = Step(k, t, eta, nu, tau, target, self.points, True, final, actual, thrust, requested)
         clock, timing = time.perf_counter, env.timing
         for observer in self.others:
             c0 = clock()

@@ -1,4 +1,4 @@
-"""The native closed loop's compiled part: control periods of a fleet on ideal motors as one numba call
+"""The native closed loop's compiled part: control periods of a fleet as one numba call
 (:mod:`harness.loop.native` drives it; a template, compiled per controller kernel by
 :func:`harness.loop.native.periods_for` and cached on disk; ``nogil``).
 
@@ -8,9 +8,12 @@ observers) does, with the same compiled functions where the Python loop has them
 1. **decide** step k: each vessel's compiled controller on vessel i's own observation (its own rows, and the edge
    rows with ``edge_i == i`` in their order, as :meth:`controllers.base.Observations.vessels` unpacks them), tau
    checked finite and saturated by ``fleet.thrust_limits``, the requirement signals' row k (:class:`SignalLog`'s
-   arrays) and the judge's step (:func:`harness.judge.measures.judge_step`);
-2. **physics**: tau into the motors (or the callback's buffer), ``mj_step`` ``substeps`` times through MuJoCo's C
-   API (a ctypes function pointer: the passive callback installed is the native one, which needs no GIL);
+   arrays) and the judge's step (:func:`harness.judge.measures.judge_step`). On thrusters tau is a request: the
+   actuators' actual state and forces at t_k, the allocation to commands, and the delivered tau B f (what is
+   judged), as :meth:`harness.loop.env.FleetEnv.step` has them;
+2. **physics**: tau into the motors (or the callback's buffer; on thrusters, the commands), ``mj_step``
+   ``substeps`` times through MuJoCo's C API (a ctypes function pointer: the callbacks installed are the native
+   ones, which need no GIL);
 3. **after the physics**: MuJoCo's warnings; before the final step, the final state's ``mj_forward``;
 4. **observe**: the state (:func:`harness.truth.state.fleet_state`) and the edges
    (:func:`harness.loop.observe.observe_edges`).
@@ -29,7 +32,9 @@ from numba import njit
 
 from harness.judge.measures import judge_step
 from harness.loop.observe import observe_edges
+from harness.truth.allocation import allocate
 from harness.truth.state import fleet_state
+from harness.truth.thrusters_compiled import delivered, forces, surge_relative
 
 # The controller's compiled step (controllers.base.NativeStep.kernel), a global of the module, so that numba caches
 # the loop on disk (a kernel passed as an argument, or closed over, is typed anew in every process, and the cache
@@ -42,7 +47,7 @@ DECIDE, PHYSICS, AFTER_PHYSICS, FORWARD, OBSERVE = range(5)
 # why the call returned
 RECORD, FINAL, TAU_NOT_FINITE, CONTACTS, WARNED, STATE_NOT_FINITE, BLOCK, PRE_FORWARD = range(8)
 # the slots of the int64 counters array
-C_SATURATED, C_EDGES, C_BAD, C_LOGGED = range(4)
+C_SATURATED, C_EDGES, C_BAD, C_LOGGED, C_ALLOC_SATURATED, C_UNCONVERGED, C_ALLOCATED = range(7)
 
 
 @njit(cache=True, nogil=True)
@@ -50,10 +55,13 @@ def periods(k, phase, stop_at, n_control, substeps, recorded, step_fn, forward_f
             qidx, dof, warnings, contact_count, targets, has_target, g_edges, danger_radius, ei, ej, e_eta, e_nu,
             in_g, in_h, order, v_ej, v_eta, v_nu, v_g, v_h, rows0, eta, nu, tau, limits, has_limits, counters, bad,
             args, sig_t, sig_eta, sig_nu, sig_tau, sig_q0, j_state, j_direct, j_r0, j_R, j_L, j_settle,
-            j_wlen, first_entry, max_dist, envelopes, worst_time, envelope_time, window_steps, h):
+            j_wlen, first_entry, max_dist, envelopes, worst_time, envelope_time, window_steps, h, thr, wls, thr_args):
     """Run control periods from step ``k`` at ``phase`` until Python has something to do (see the module
     docstring). Returns (k, phase, why). ``recorded`` (n_control + 1,) marks the recorded steps; ``stop_at`` is
-    the step whose decide ends the block (``BLOCK``) when nothing else returned first."""
+    the step whose decide ends the block (``BLOCK``) when nothing else returned first. With ``thr`` (a fleet on
+    thrusters) the tau asked is the request, allocated (:func:`harness.truth.allocation.allocate`) to the commands
+    that go into ``ctrl`` (N, 5), and the tau judged and logged is the one the actuators deliver at t_k, B f of their
+    actual state (:func:`harness.truth.thrusters_compiled.delivered`), as :meth:`FleetEnv.step` has it."""
     n = eta.shape[0]
     q0 = np.empty(2)
     while True:
@@ -98,6 +106,25 @@ def periods(k, phase, stop_at, n_control, substeps, recorded, step_fn, forward_f
                         tau[i, c] = x
                     if clipped:
                         counters[C_SATURATED] += 1
+            if thr:
+                (act, p, peaks, B, H, Hinv, pinv, vc, actual, u_r, thrust, requested, command, f, error, saturated,
+                 lb, ub, u_rud, u_r_alloc, alloc_error) = thr_args
+                for i in range(n):
+                    for c in range(5):
+                        actual[i, c] = act[i, c]
+                    u_r[i] = surge_relative(eta[i, 2], nu[i, 0], vc[0], vc[1])
+                    for c in range(3):
+                        requested[i, c] = tau[i, c]
+                forces(actual, u_r, p, thrust)
+                failed = allocate(p, peaks, B, H, Hinv, pinv, wls, requested, actual, eta, nu, vc, u_r_alloc, command, f,
+                                  error, saturated, lb, ub, u_rud)
+                for i in range(n):
+                    alloc_error[k, i] = error[i]
+                    if saturated[i]:
+                        counters[C_ALLOC_SATURATED] += 1
+                counters[C_UNCONVERGED] += failed
+                counters[C_ALLOCATED] += n
+                delivered(thrust, B, tau)
             sig_t[k] = t
             for i in range(n):
                 for c in range(3):
@@ -116,9 +143,15 @@ def periods(k, phase, stop_at, n_control, substeps, recorded, step_fn, forward_f
             if k == stop_at:
                 return k, PHYSICS, BLOCK
         if phase == PHYSICS:
-            for i in range(n):
-                for c in range(3):
-                    ctrl[i, c] = tau[i, c]
+            if thr:
+                command = thr_args[12]
+                for i in range(n):
+                    for c in range(5):
+                        ctrl[i, c] = command[i, c]
+            else:
+                for i in range(n):
+                    for c in range(3):
+                        ctrl[i, c] = tau[i, c]
             for _ in range(substeps):
                 step_fn(m_ptr, d_ptr)
             phase = AFTER_PHYSICS

@@ -221,12 +221,15 @@ class Simulation:
 
     def relative_surge(self, eta: np.ndarray | None = None, nu: np.ndarray | None = None) -> np.ndarray:
         """(N,): u_r, each vessel's surge speed relative to the water now, m/s (from the state now, or from its
-        ``eta`` and ``nu`` (N, 3) when the caller has them: u_r = u - (R(psi)^T V_c)_x)."""
-        from harness.truth.thrusters import relative_surge
+        ``eta`` and ``nu`` (N, 3) when the caller has them: u_r = u - (R(psi)^T V_c)_x; compiled,
+        :func:`harness.truth.thrusters_compiled.surge_all`, as the native loop computes it)."""
+        from harness.truth.thrusters_compiled import surge_all
 
         if eta is None or nu is None:
             eta, nu, _ = self.state()
-        return relative_surge(eta[:, 2], nu[:, 0], None if self.current is None else self.current.velocity(self.data.time))
+        vx, vy = (0.0, 0.0) if self.current is None else (float(v) for v in self.current.velocity(self.data.time))
+        return surge_all(np.ascontiguousarray(eta, dtype=float), np.ascontiguousarray(nu, dtype=float), vx, vy,
+                         np.empty(len(eta)))
 
     def step(self, n: int = 1) -> None:
         """Advance ``n`` physics steps, with the hydrodynamics callback installed."""

@@ -68,3 +68,25 @@ def forces(actual, u_r, p, out):
         out[i, 3] = lift(actual[i, 3], inflow(T1, u, p), p)
         out[i, 4] = lift(actual[i, 4], inflow(T2, u, p), p)
     return out
+
+
+@njit(cache=True)
+def surge_all(eta, nu, vx, vy, out):
+    """u_r (N,) into ``out``: :func:`surge_relative` of every vessel of eta, nu (N, 3) in a current (vx, vy)."""
+    for i in range(eta.shape[0]):
+        out[i] = surge_relative(eta[i, 2], nu[i, 0], vx, vy)
+    return out
+
+
+@njit(cache=True)
+def delivered(f, B, out):
+    """tau = B f of every vessel, into ``out`` (N, 3): the generalised force [X, Y, N] of the forces f (N, 5), each
+    component summed in the order f_1 .. f_5. The one implementation of the delivered tau, for both loops (numpy's
+    ``f @ B.T`` may sum in another order, with fused multiply-adds: it agrees to rounding)."""
+    for i in range(f.shape[0]):
+        for a in range(3):
+            x = 0.0
+            for k in range(5):
+                x += B[a, k] * f[i, k]
+            out[i, a] = x
+    return out
