@@ -86,26 +86,35 @@ def rate(runs: int, workers: int) -> tuple[float, float]:
     return (len(stamps) - 1) / (stamps[-1] - stamps[0]) * 60.0, wall
 
 
+def measure(runs: int = 8, reps: int = 3) -> dict:
+    """Print the rounds and the medians; return the medians (runs/min, and minutes for 1000 runs on 2 workers)."""
+    rounds = []
+    for rep in range(reps):
+        r = {"plain1": plain(runs, 1), "plain2": plain(runs, 2)}
+        r["one"], _ = rate(runs, 1)
+        r["two"], r["wall2"] = rate(2 * runs, 2)
+        rounds.append(r)
+        print(f"round {rep + 1}: plain processes 1: {r['plain1']:.1f}, 2: {r['plain2']:.1f} runs/min; campaign "
+              f"1 worker {r['one']:.1f}, 2 workers {r['two']:.1f} runs/min", flush=True)
+    med = lambda f: statistics.median(f(r) for r in rounds)  # noqa: E731
+    out = {"one": med(lambda r: r["one"]), "two": med(lambda r: r["two"]),
+           "efficiency": med(lambda r: r["two"] / (2 * r["one"])),
+           "hardware": med(lambda r: r["plain2"] / (2 * r["plain1"])), "against_plain": med(lambda r: r["two"] / r["plain2"]),
+           "minutes_1000": med(lambda r: 1000 / r["two"])}
+    print(f"paper_2014 (120 s) campaign, medians of {reps} interleaved rounds: 1 worker {out['one']:.1f} "
+          f"runs/min, 2 workers {out['two']:.1f} runs/min ({2 * runs} runs a round)")
+    print(f"scaling efficiency {out['efficiency']:.2f} (goal >= 0.9); plain processes' {out['hardware']:.2f} (the "
+          f"hardware's); 2 workers against 2 plain processes {out['against_plain']:.2f}")
+    print(f"1000 runs at the 2-worker rate: {out['minutes_1000']:.1f} min (goal <= 15 min)")
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=8, help="runs per worker in each measurement")
     ap.add_argument("--reps", type=int, default=3, help="interleaved rounds")
     args = ap.parse_args()
-    rounds = []
-    for rep in range(args.reps):
-        r = {"plain1": plain(args.runs, 1), "plain2": plain(args.runs, 2)}
-        r["one"], _ = rate(args.runs, 1)
-        r["two"], r["wall2"] = rate(2 * args.runs, 2)
-        rounds.append(r)
-        print(f"round {rep + 1}: plain processes 1: {r['plain1']:.1f}, 2: {r['plain2']:.1f} runs/min; campaign "
-              f"1 worker {r['one']:.1f}, 2 workers {r['two']:.1f} runs/min", flush=True)
-    med = lambda f: statistics.median(f(r) for r in rounds)  # noqa: E731
-    print(f"paper_2014 (120 s) campaign, medians of {args.reps} interleaved rounds: 1 worker {med(lambda r: r['one']):.1f} "
-          f"runs/min, 2 workers {med(lambda r: r['two']):.1f} runs/min ({2 * args.runs} runs a round)")
-    print(f"scaling efficiency {med(lambda r: r['two'] / (2 * r['one'])):.2f} (goal >= 0.9); plain processes' "
-          f"{med(lambda r: r['plain2'] / (2 * r['plain1'])):.2f} (the hardware's); 2 workers against 2 plain "
-          f"processes {med(lambda r: r['two'] / r['plain2']):.2f}")
-    print(f"1000 runs at the 2-worker rate: {med(lambda r: 1000 / r['two']):.1f} min (goal <= 15 min)")
+    measure(args.runs, args.reps)
 
 
 if __name__ == "__main__":

@@ -48,6 +48,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
+    measure(args.repeat)
+
+
+def measure(repeat: int = 3) -> dict:
+    """Print every ratio; return {name: ratio to its baseline}."""
     import tomllib
 
     from harness.resources import bundled_scenarios
@@ -60,21 +65,25 @@ def main() -> None:
         if current is not None:
             document["current"] = current
         scenarios[name] = parse(document)
-    best = best_times(scenarios, args.repeat, lambda name: name == "still water")
+    out = {}
+    best = best_times(scenarios, repeat, lambda name: name == "still water")
     for name in CURRENTS:
+        out[name] = best[name] / best["still water"]
         print(f"paper_2014 (120 s, no recording), {name}: {best[name]:.2f} s, "
-              f"{best[name] / best['still water']:.3f}x still water (goal <= 1.3x)")
+              f"{out[name]:.3f}x still water (goal <= 1.3x)")
     thrusters = tomllib.loads(bundled_scenarios()["slow_thrusters_current"].read_text())
     ideal = {**thrusters, "fleet": {**thrusters["fleet"], "actuators": "tau"}}
     ideal.pop("current")
     waves = tomllib.loads(bundled_scenarios()["slow_thrusters_waves"].read_text())
     pair = {"ideal actuators, still water": parse(ideal), "thrusters, current": parse(thrusters),
             "thrusters, current and waves": parse(waves)}
-    best = best_times(pair, args.repeat, lambda name: True)
+    best = best_times(pair, repeat, lambda name: True)
     base_time = best["ideal actuators, still water"]
     for name in pair:
+        out[name] = best[name] / base_time
         print(f"{pair[name].name} (8 vessels, 60 s, no recording), {name}: {best[name]:.2f} s, "
-              f"{best[name] / base_time:.3f}x ideal actuators in still water (goal <= 1.3x)")
+              f"{out[name]:.3f}x ideal actuators in still water (goal <= 1.3x)")
+    return out
 
 
 if __name__ == "__main__":

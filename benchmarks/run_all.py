@@ -12,7 +12,10 @@
 6. the controller per control step for N = 8 ... 2048 (benchmarks/controller.py);
 7. the recording's cost (benchmarks/recording.py);
 8. campaign throughput on 1 and 2 workers, and a 1000-run campaign extrapolated (benchmarks/campaign.py);
-9. the ocean current's cost against still water (benchmarks/environment.py; goal <= 1.3x).
+9. the ocean current's cost against still water, and the thrusters in a current against ideal motors
+   (benchmarks/environment.py; goal <= 1.3x);
+
+and then issue 27's table: each of its rows as measured in this run, beside its figure before and its goal.
 
 Ratios are measured side by side in this run, on this machine (it is shared and drifts by up to 2x within an hour).
 """
@@ -36,8 +39,9 @@ def section(title: str) -> None:
 
 def breakdown(result) -> str:
     b = result.timing["time_breakdown_s"]
-    return ", ".join(f"{k} {b[k]:.2f} s" for k in ("physics", "controller", "observations", "verdicts", "recording",
-                                                    "other"))
+    return f"{result.timing['loop']} loop: " + ", ".join(
+        f"{k} {b[k]:.2f} s" for k in ("native_loop", "physics", "controller", "observations", "verdicts", "recording",
+                                      "other") if k in b)
 
 
 def _timed(cmd, env=None) -> float:
@@ -71,8 +75,10 @@ def paper_slope():
     steps = results[120.0].metrics["control_steps"]
     b = results[120.0].timing["time_breakdown_s"]
     print("per control step, us: " + ", ".join(f"{k} {b[k] / steps * 1e6:.1f}" for k in
-                                                ("physics", "controller", "observations", "verdicts", "recording")))
+                                                ("native_loop", "physics", "controller", "observations", "verdicts",
+                                                 "recording") if k in b))
     print(f"hydrodynamics backend: {results[120.0].metrics['hydrodynamics_backend']}")
+    return 1 / per_s
 
 
 def open_loop_ratio():
@@ -103,6 +109,7 @@ def open_loop_ratio():
     sim.close()
     print(f"harness loop {best_h * 1000:.1f} ms, bare mj_step {best_b * 1000:.1f} ms per simulated second: "
           f"{best_h / best_b:.2f}x (goal <= 1.5x); breakdown of the last run: {breakdown(result)}")
+    return best_h / best_b
 
 
 def lattice_1024():
@@ -138,17 +145,39 @@ def start_up():
     print(f"cybership-harness run paper_2014 (120 s, recording on), prompt to prompt: cold {cold:.2f} s (an empty "
           f"numba cache), warm {warm:.2f} s (goal <= 3 s)")
     print(f"the same with --duration 0.1 (start-up alone), warm: {warm_short:.2f} s; run --help: {helped:.3f} s")
+    return warm
+
+
+def _module(name: str):
+    """A benchmark script of this folder, imported (its ``measure`` returns the figures it prints)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(f"benchmark_{name}", HERE / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+#: Issue 27's table: each row's figure before it (measured on main at the issue's filing) and its goal.
+TABLE = (
+    ("paper scenario end to end, recording on (x real time)", "66x", ">= 100x", lambda x: x >= 100.0, "{:.0f}x"),
+    ("open-loop harness / bare mj_step, 8 vessels", "1.79", "<= 1.5", lambda x: x <= 1.5, "{:.2f}"),
+    ("cybership-harness run paper_2014, warm, prompt to prompt", "3.6 s", "<= 3 s", lambda x: x <= 3.0, "{:.2f} s"),
+    ("1000 paper runs on this 2-core machine (2 workers)", "20.8 min", "<= 15 min", lambda x: x <= 15.0, "{:.1f} min"),
+    ("thrusters in a current / ideal motors", "1.48x", "<= 1.3x", lambda x: x <= 1.3, "{:.2f}x"),
+)
 
 
 def main() -> None:
+    figures = {}
     section("1. the paper scenario end to end, with its recording")
-    paper_slope()
+    figures[0] = paper_slope()
     section("2. open loop, 8 vessels, Euler 1 ms, control 10 ms, no recording, against a bare mj_step")
-    open_loop_ratio()
+    figures[1] = open_loop_ratio()
     section("3. the lattice family at N = 1024 (10 s simulated, no recording)")
     lattice_1024()
     section("4. start-up")
-    start_up()
+    figures[2] = start_up()
     section("5. physics step (benchmarks/physics.py)")
     subprocess.run([sys.executable, str(HERE / "physics.py"), "--steps", "500"], check=True)
     section("6. controller per control step (benchmarks/controller.py)")
@@ -156,9 +185,15 @@ def main() -> None:
     section("7. recording (benchmarks/recording.py)")
     subprocess.run([sys.executable, str(HERE / "recording.py")], check=True)
     section("8. campaign throughput (benchmarks/campaign.py)")
-    subprocess.run([sys.executable, str(HERE / "campaign.py")], check=True)
-    section("9. the ocean current against still water (benchmarks/environment.py)")
-    subprocess.run([sys.executable, str(HERE / "environment.py")], check=True)
+    figures[3] = _module("campaign").measure()["minutes_1000"]
+    section("9. the ocean current and the thrusters against still water and ideal motors (benchmarks/environment.py)")
+    figures[4] = _module("environment").measure()["thrusters, current"]
+    section("issue 27's table, measured in this run")
+    width = max(len(row[0]) for row in TABLE)
+    print(f"{'what':{width}s}  {'before':>9s}  {'now':>9s}  {'goal':>9s}  met")
+    for k, (what, before, goal, met, fmt) in enumerate(TABLE):
+        print(f"{what:{width}s}  {before:>9s}  {fmt.format(figures[k]):>9s}  {goal:>9s}  "
+              f"{'yes' if met(figures[k]) else 'NO'}")
 
 
 if __name__ == "__main__":

@@ -122,7 +122,7 @@ from harness.loop.observe import observe_edges
 from harness.truth.state import all_finite, any_nonzero, fleet_state
 from controllers import region_tracking_kernel
 result = runner.execute(load(bundled_scenarios()["paper_2014"]).with_duration(0.05))
-ship = runner.execute(load(bundled_scenarios()["slow_thrusters_waves"]).with_duration(0.05))  # thrusters and waves
+ship = runner.execute(load(bundled_scenarios()["slow_thrusters_waves"]).with_duration(0.05), loop="python")  # waves
 assert ship.metrics["hydrodynamics_backend"] == "native"
 assert result.timing["loop"] == "native" and ship.timing["loop"] == "python"  # both loops' kernels
 KERNELS = (observe_edges, judge_step, fleet_state, all_finite, any_nonzero, region_tracking_kernel.step,
