@@ -92,7 +92,7 @@ def open_loop_ratio():
     eta = [[2.5 * (i % 3), 2.5 * (i // 3), 0.0] for i in range(8)]
     doc = {"duration": 20.0, "physics": {"timestep": 0.001, "integrator": "Euler", "control_period": 0.01},
            "fleet": {"initial_eta": eta},
-           "controller": {"kind": "open_loop", "segments": [{"start": 0.0, "tau": [2.0, 0.3, 0.2]}]}}
+           "controller": {"kind": "open_loop", "params": {"segments": [{"start": 0.0, "tau": [2.0, 0.3, 0.2]}]}}}
     scenario = parse(doc)
     runner.execute(scenario.with_duration(0.1))
     sim = Simulation(scenario)

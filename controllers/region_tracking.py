@@ -117,8 +117,8 @@ class RegionTracking:
         once = ei < edge_j
         in_h, in_g = once & edge_in_h, once & edge_in_g
         return Diagnostics(alpha=alpha, w_norm=wnorm if self.gains.network else None, P_i0=P0,
-                           pairs=np.stack([ei[in_h], edge_j[in_h]], axis=1), P_ij=Pe[in_h],
-                           links=np.stack([ei[in_g], edge_j[in_g]], axis=1), Q_ij=Qe[in_g], V1=float(V1))
+                           pairs=_pairs(ei, edge_j, in_h), P_ij=Pe[in_h], links=_pairs(ei, edge_j, in_g),
+                           Q_ij=Qe[in_g], V1=float(V1))
 
     def _packed(self):
         """The potentials' and gains' constants as the kernel takes them (rebuilt when ``p`` or ``gains`` change)."""
@@ -317,6 +317,13 @@ class VesselRegionTracking:
         if k >= 0:  # the last step's outputs, for the diagnostics (as step() leaves them)
             law._last = (np.zeros(k, dtype=np.int64), edge_j[0, :k].copy(), in_g[0, :k].copy(), in_h[0, :k].copy(),
                          alpha.copy(), P0.copy(), Pe[0, :k].copy(), Qe[0, :k].copy(), wnorm.copy(), float(V1[0]))
+
+
+def _pairs(ei: np.ndarray, ej: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """(M, 2) the pairs (ei, ej) of the edges in ``mask`` (np.stack, without its cost on arrays this small)."""
+    out = np.empty((int(np.count_nonzero(mask)), 2), dtype=ei.dtype)
+    out[:, 0], out[:, 1] = ei[mask], ej[mask]
+    return out
 
 
 def _kernel():

@@ -156,6 +156,7 @@ class NativeLoop:
         self.steps = steps
         self.args = tuple(np.ascontiguousarray(np.concatenate([x.args[a] for x in steps])) for a in
                           range(len(steps[0].args)))
+        self._rows = [tuple(a[i:i + 1] for a in self.args) for i in range(n)]  # each vessel's rows (views)
         self.step_fn, self.forward_fn = _mujoco_functions()
         self.thr = sim.thrusters is not None
         if self.thr:
@@ -236,8 +237,8 @@ class NativeLoop:
 
     def load(self) -> None:
         """Hand each controller its rows of the stacked state (its W_hat, its diagnostics)."""
-        for i, x in enumerate(self.steps):
-            x.load(tuple(a[i:i + 1] for a in self.args))
+        for x, rows in zip(self.steps, self._rows):
+            x.load(rows)
 
     def run(self, stop) -> None:
         """Run to the end, a fault, or until ``stop()`` (checked at every recorded step) returns a Fault."""
