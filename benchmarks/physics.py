@@ -60,7 +60,7 @@ def main() -> None:
                 "duration": 1.0,
                 "physics": {"timestep": args.timestep, "integrator": args.integrator, "hydrodynamics": backend},
                 "fleet": {"initial_eta": lattice(n)},
-                "controller": {"kind": "open_loop", "segments": [{"start": 0.0, "tau": [2.0, 0.3, 0.2]}]},
+                "controller": {"kind": "open_loop", "params": {"segments": [{"start": 0.0, "tau": [2.0, 0.3, 0.2]}]}},
             }
             sims[backend] = physics.Simulation(parse(doc))
             assert sims[backend].hydrodynamics_backend == backend, f"{backend} path unavailable"
@@ -84,7 +84,7 @@ def main() -> None:
             doc = {"duration": 1.0,
                    "physics": {"timestep": args.timestep, "integrator": args.integrator, "actuation": actuation},
                    "fleet": {"initial_eta": lattice(n)},
-                   "controller": {"kind": "open_loop", "segments": [{"start": 0.0, "tau": [2.0, 0.3, 0.2]}]}}
+                   "controller": {"kind": "open_loop", "params": {"segments": [{"start": 0.0, "tau": [2.0, 0.3, 0.2]}]}}}
             sims[actuation] = physics.Simulation(parse(doc))
         row = dict.fromkeys(sims, float("inf"))
         for _ in range(ROUNDS):

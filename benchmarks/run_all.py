@@ -45,8 +45,11 @@ def breakdown(result) -> str:
 
 
 def _timed(cmd, env=None) -> float:
+    """Wall time of a command that must exit 0, 1 or 3 (passed, failed or inconclusive: a short run judges little)."""
     start = time.perf_counter()
-    subprocess.run(cmd, check=True, capture_output=True, env=env)
+    done = subprocess.run(cmd, capture_output=True, env=env)
+    if done.returncode not in (0, 1, 3):
+        raise RuntimeError(f"{' '.join(cmd)} exited {done.returncode}: {done.stderr.decode()[-2000:]}")
     return time.perf_counter() - start
 
 
@@ -169,31 +172,41 @@ TABLE = (
 
 
 def main() -> None:
+    import argparse
+
+    ap = argparse.ArgumentParser(description="Every performance figure of docs/performance.md in one run.")
+    ap.add_argument("--only", default="1,2,3,4,5,6,7,8,9", help="the sections to run, e.g. 4,8 (default: all)")
+    only = {int(x) for x in ap.parse_args().only.split(",")}
     figures = {}
-    section("1. the paper scenario end to end, with its recording")
-    figures[0] = paper_slope()
-    section("2. open loop, 8 vessels, Euler 1 ms, control 10 ms, no recording, against a bare mj_step")
-    figures[1] = open_loop_ratio()
-    section("3. the lattice family at N = 1024 (10 s simulated, no recording)")
-    lattice_1024()
-    section("4. start-up")
-    figures[2] = start_up()
-    section("5. physics step (benchmarks/physics.py)")
-    subprocess.run([sys.executable, str(HERE / "physics.py"), "--steps", "500"], check=True)
-    section("6. controller per control step (benchmarks/controller.py)")
-    subprocess.run([sys.executable, str(HERE / "controller.py"), "--repeat", "10"], check=True)
-    section("7. recording (benchmarks/recording.py)")
-    subprocess.run([sys.executable, str(HERE / "recording.py")], check=True)
-    section("8. campaign throughput (benchmarks/campaign.py)")
-    figures[3] = _module("campaign").measure()["minutes_1000"]
-    section("9. the ocean current and the thrusters against still water and ideal motors (benchmarks/environment.py)")
-    figures[4] = _module("environment").measure()["thrusters, current"]
+    sections = (
+        (1, "the paper scenario end to end, with its recording", 0, paper_slope),
+        (2, "open loop, 8 vessels, Euler 1 ms, control 10 ms, no recording, against a bare mj_step", 1,
+         open_loop_ratio),
+        (3, "the lattice family at N = 1024 (10 s simulated, no recording)", None, lattice_1024),
+        (4, "start-up", 2, start_up),
+        (5, "physics step (benchmarks/physics.py)", None,
+         lambda: subprocess.run([sys.executable, str(HERE / "physics.py"), "--steps", "500"], check=True)),
+        (6, "controller per control step (benchmarks/controller.py)", None,
+         lambda: subprocess.run([sys.executable, str(HERE / "controller.py"), "--repeat", "10"], check=True)),
+        (7, "recording (benchmarks/recording.py)", None,
+         lambda: subprocess.run([sys.executable, str(HERE / "recording.py")], check=True)),
+        (8, "campaign throughput (benchmarks/campaign.py)", 3, lambda: _module("campaign").measure()["minutes_1000"]),
+        (9, "the ocean current and the thrusters against still water and ideal motors (benchmarks/environment.py)", 4,
+         lambda: _module("environment").measure()["thrusters, current"]),
+    )
+    for number, title, row, measure in sections:
+        if number in only:
+            section(f"{number}. {title}")
+            figure = measure()
+            if row is not None:
+                figures[row] = figure
     section("issue 27's table, measured in this run")
     width = max(len(row[0]) for row in TABLE)
     print(f"{'what':{width}s}  {'before':>9s}  {'now':>9s}  {'goal':>9s}  met")
     for k, (what, before, goal, met, fmt) in enumerate(TABLE):
-        print(f"{what:{width}s}  {before:>9s}  {fmt.format(figures[k]):>9s}  {goal:>9s}  "
-              f"{'yes' if met(figures[k]) else 'NO'}")
+        now = fmt.format(figures[k]) if k in figures else "-"
+        verdict = ("yes" if met(figures[k]) else "NO") if k in figures else "not run"
+        print(f"{what:{width}s}  {before:>9s}  {now:>9s}  {goal:>9s}  {verdict}")
 
 
 if __name__ == "__main__":
