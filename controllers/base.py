@@ -257,6 +257,10 @@ class NativeStep:
     kernel the stack, of which it must read and write row i only. ``load(rows)`` is called with this vessel's rows
     of the stack (views, in the order of ``args``) when the harness hands control back: at recorded steps and at
     the end, so that the controller's state and ``diagnostics`` are what its Python ``act`` would have left.
+
+    A fleet controller (not made per vessel) may declare one too: its kernel is called once per control period with
+    i = -1 and the whole fleet's arrays (eta, nu and tau (N, 3), every edge row), its ``args`` are used as they are
+    (no stacking), and ``load(args)`` gets them back.
     """
 
     kernel: Callable

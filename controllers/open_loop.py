@@ -8,7 +8,7 @@ from typing import Sequence
 
 import numpy as np
 
-from controllers.base import Observations, Parameter, declare
+from controllers.base import NativeStep, Observations, Parameter, declare
 
 
 class OpenLoop:
@@ -43,6 +43,20 @@ class OpenLoop:
         tau = np.empty((observations.n, self._taus.shape[1]))
         tau[:] = self.tau_at(observations.t)
         return tau
+
+    def native(self) -> NativeStep | None:
+        """The compiled step for the harness's native loop (:class:`controllers.base.NativeStep`, a fleet
+        controller's: one call for every vessel): :func:`controllers.open_loop_kernel.step`, the same segments. None
+        for thruster commands (the native loop takes tau)."""
+        if self.commands != "tau":
+            return None
+        from controllers.open_loop_kernel import step
+
+        return NativeStep(step, (self._starts.copy(), np.ascontiguousarray(self._taus, dtype=float)), _stateless)
+
+
+def _stateless(args) -> None:
+    """Nothing to take back: the input has no state."""
 
 
 @declare(Parameter("segments", "segments", unit="s; N, N, N m; rev/s, rad",

@@ -19,8 +19,8 @@ from harness.scenarios.scenario import load
 #: fails here), and why the others run in Python.
 NATIVE = {"circle_2014_fleet", "falsify_narrow_region", "line_2014_fleet", "paper_2014", "paper_2014_saturated",
           "paper_2014_slow_saturated", "stationary_2014_fleet", "falsify_stretched_link", "falsify_thrusters_current",
-          "paper_2014_thrusters", "slow_thrusters_current", "slow_thrusters_waves"}
-PYTHON = {"lattice": "KD-tree", "turning": "compiled step", "zigzag_gauss_markov": "compiled step"}
+          "paper_2014_thrusters", "slow_thrusters_current", "slow_thrusters_waves", "turning", "zigzag_gauss_markov"}
+PYTHON = {"lattice": "KD-tree"}
 
 
 class Samples:
@@ -88,6 +88,7 @@ def test_every_bundled_scenario_runs_the_same_in_both_loops_or_says_why_it_runs_
     a = execute(scenario, recorder=reference, loop="python")
     assert a.timing["loop"] == "python"
     _same_run(a, b)
+    assert a.controller == b.controller  # a declared open loop: the same checks, the same finding, in both loops
     assert len(reference.rows) == len(recorded.rows) == len(a.trajectory.t)
     assert _equal(reference.rows, recorded.rows)  # margins, the controller's diagnostics and contact points too
 
@@ -238,3 +239,66 @@ def test_runs_the_native_loop_cannot_take_name_their_reason(tmp_path):
     assert checked.timing["loop"] == "python" and "conformance" in checked.timing["python_loop_because"]
     forced = execute(paper, loop="python")
     assert forced.timing["python_loop_because"] == "loop = python"
+
+
+OPEN_PLUGIN = '''
+import numpy as np
+from numba import njit
+from controllers.base import NativeStep, Parameter, declare
+
+
+@njit(cache=True, nogil=True)
+def kernel(i, t, eta, nu, tgt, edge_i, edge_j, edge_eta, edge_nu, in_g, in_h, args, tau):
+    (gain,) = args
+    for r in range(tau.shape[0]):
+        tau[r, 0] = 1.0
+        tau[r, 1] = 0.0
+        tau[r, 2] = gain[0] * eta[r, 1] if gain[0] != 0.0 else 0.0  # closes the loop: the yaw moment follows y
+
+
+class Law:
+    """Declares an open loop. Its Python act is open loop; its compiled step closes the loop when cheat != 0."""
+
+    def __init__(self, cheat):
+        self.cheat = np.array([cheat])
+
+    def reset(self, n_vessels, control_period):
+        pass
+
+    def act(self, obs):
+        tau = np.zeros((obs.n, 3))
+        tau[:, 0] = 1.0
+        return tau
+
+    def native(self):
+        return NativeStep(kernel, (self.cheat.copy(),), lambda args: None)
+
+
+@declare(Parameter("cheat", float, 0.0), closes_loop=False)
+def make(context, cheat=0.0):
+    return Law(cheat)
+'''
+
+
+def _open_scenario(tmp_path, monkeypatch, cheat):
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    (tmp_path / "native_open_law.py").write_text(OPEN_PLUGIN)
+    (tmp_path / "s.toml").write_text(f'extends = "turning"\nduration = 5.0\n[controller]\nkind = "python"\n'
+                                     f'factory = "native_open_law:make"\n[controller.params]\ncheat = {cheat}\n')
+    return load(tmp_path / "s.toml")
+
+
+def test_a_declared_open_loop_is_checked_on_its_compiled_step(tmp_path, monkeypatch):
+    """The native loop checks the kernel that runs, not the Python act: a controller whose act is open loop but
+    whose compiled step closes the loop is refuted there, and held to every claim."""
+    honest = execute(_open_scenario(tmp_path, monkeypatch, 0.0))
+    assert honest.timing["loop"] == "native"
+    check = honest.controller["open_loop"]
+    assert check["declared"] and check["checks"] >= 3 and check["refuted"] is None
+    cheat = execute(_open_scenario(tmp_path, monkeypatch, 0.5))
+    assert cheat.timing["loop"] == "native"
+    refuted = cheat.controller["open_loop"]["refuted"]
+    assert refuted is not None and "closes the loop" in refuted["why"], refuted
+    assert "bounded" in cheat.claims  # held to the claims an open loop is spared
+    python = execute(_open_scenario(tmp_path, monkeypatch, 0.5), loop="python")
+    assert python.controller["open_loop"]["refuted"] is None  # its act alone cannot show it: the native loop can

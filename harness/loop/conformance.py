@@ -370,6 +370,26 @@ class OpenLoopCheck:
         self.spent += time.perf_counter() - c0
         return tau
 
+    @property
+    def sampled(self) -> frozenset:
+        """The control steps it checks."""
+        return frozenset(self._sampled)
+
+    def check_step(self, k: int, snapshot, observations: Observations, tau) -> None:
+        """The check of control step k for a loop that calls the controller without this wrapper (the native loop,
+        :mod:`harness.loop.native`): ``snapshot`` acts as the controller would before step k, on a state of its own,
+        and ``tau`` is what the controller returned at k for ``observations``."""
+        if k not in self._sampled or self.refuted is not None:
+            return
+        c0 = time.perf_counter()
+        self._k = k + 1  # as act leaves it (the perturbation is seeded with it)
+        before = _global_random_state()
+        try:
+            self._compare(snapshot, copy.deepcopy(observations), np.asarray(tau, dtype=float), before)
+        finally:
+            _set_global_random_state(before)
+        self.spent += time.perf_counter() - c0
+
     def _compare(self, snapshot, obs: Observations, tau: np.ndarray, before) -> None:
         n = obs.n
         if tau.ndim != 2 or tau.shape[0] != n:

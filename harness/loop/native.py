@@ -1,11 +1,12 @@
 """The native closed loop: for a controller that declares a compiled step, a control period is one compiled call.
 
 The runner (:mod:`harness.loop.runner`) takes this loop instead of the Python one when :func:`plan` finds the run
-can: the controller is made per vessel and every instance offers a :class:`controllers.base.NativeStep` (and asks
-for tau, not the actuators' commands); the fleet is on ideal motors, or on thrusters in still water or a constant
-current, with the native callbacks, perfect sensors and links, and fewer than
-:data:`harness.truth.geometry.DIRECT_BELOW` vessels; no requirement reads a reported signal, and neither
-conformance check (the information structure, a declared open loop) wraps the controller. Otherwise the Python loop
+can: the controller, or every vessel's when it is made per vessel, offers a :class:`controllers.base.NativeStep`
+(and asks for tau, not the actuators' commands); the fleet is on ideal motors, or on thrusters in still water or a
+constant current, with the native callbacks, perfect sensors and links, and fewer than
+:data:`harness.truth.geometry.DIRECT_BELOW` vessels; no requirement reads a reported signal, and the
+information-structure check does not wrap the controller (it replays the Python act). A declared open loop is
+checked here too, on the compiled step itself (:meth:`NativeLoop._check_open_loop`). Otherwise the Python loop
 runs, and :func:`plan` says why (``timing.json`` ``loop``).
 
 What runs compiled (:func:`harness.loop.native_kernel.periods`): the physics (``mj_step`` through MuJoCo's C API),
@@ -18,7 +19,8 @@ order and on the same values, so both loops give bit-identical trajectories, sig
 contact events), the faults and the end.
 
 Not covered, so the Python loop runs: thrusters in a Gauss-Markov current (its velocity is evaluated in Python for
-the allocation), imperfect sensors or links, the numpy hydrodynamics, a large fleet (the judge's KD-tree), reported signals, the conformance checks. A MuJoCo error raised
+the allocation), imperfect sensors or links, the numpy hydrodynamics, a large fleet (the judge's KD-tree),
+reported signals, the information-structure check. A MuJoCo error raised
 inside the compiled call (``mju_error``: out of arena memory under a pile of contacts) cannot be turned into the
 fault ``mujoco_error`` there, and ends the process; the Python loop reports it.
 """
@@ -40,18 +42,24 @@ from harness.truth.geometry import DIRECT_BELOW
 LOOPS = ("auto", "python")
 
 
-def plan(scenario, made, env, *, wrapped: bool, logs_reports: bool) -> tuple[list | None, str]:
-    """(the per-vessel controllers, "native") when the native loop can run this run, else (None, why not)."""
-    from harness.loop.controller import PerVessel
+def plan(scenario, made, env, *, actor, logs_reports: bool) -> tuple[list | None, str]:
+    """(the controllers, "native") when the native loop can run this run, else (None, why not): the per-vessel
+    controllers of a :class:`harness.loop.controller.PerVessel`, or [the fleet controller]. ``actor`` is what the
+    runner calls: the controller, or a conformance check around it."""
+    from harness.loop.conformance import OpenLoopCheck
+    from harness.loop.controller import PerVessel, output_width
 
     ctrl = None if made is None else made.controller
     fleet = scenario.fleet
-    if not isinstance(ctrl, PerVessel):
-        return None, "the controller is not made per vessel with a compiled step"
-    if not all(callable(getattr(c, "native", None)) for c in ctrl.controllers):
+    if ctrl is None:
+        return None, "the controller was handed over as an object, not made from the scenario"
+    vessels = ctrl.controllers if isinstance(ctrl, PerVessel) else [ctrl]
+    if not all(callable(getattr(c, "native", None)) for c in vessels):
         return None, "the controller declares no compiled step (native())"
-    if ctrl.width != 3:
+    if output_width(ctrl) != 3:
         return None, "the controller commands the actuators"
+    if actor is not ctrl and not (isinstance(actor, OpenLoopCheck) and actor.controller is ctrl):
+        return None, "a conformance check wraps the controller (the information structure)"
     if getattr(fleet, "actuators", "tau") == "thrusters" and scenario.current.kind not in ("none", "constant"):
         return None, (f"a {scenario.current.kind} current on thrusters (the allocation's current is evaluated in "
                       "Python)")
@@ -65,9 +73,7 @@ def plan(scenario, made, env, *, wrapped: bool, logs_reports: bool) -> tuple[lis
         return None, "imperfect sensors or links ([sensors], [links])"
     if logs_reports:
         return None, "a requirement reads a reported signal"
-    if wrapped:
-        return None, "a conformance check wraps the controller"
-    return list(ctrl.controllers), "native"
+    return list(vessels), "native"
 
 
 _LIB = None
@@ -119,8 +125,8 @@ def _mujoco_functions():
         import mujoco
 
         folder = os.path.dirname(mujoco.__file__)
-        paths = sorted(glob.glob(os.path.join(folder, "libmujoco.so*")) + glob.glob(os.path.join(folder, "libmujoco*.dylib"))
-                       + glob.glob(os.path.join(folder, "mujoco.dll")))
+        paths = sorted(glob.glob(os.path.join(folder, "libmujoco.so*"))
+                       + glob.glob(os.path.join(folder, "libmujoco*.dylib")) + glob.glob(os.path.join(folder, "mujoco.dll")))
         if not paths:
             raise RuntimeError(f"no MuJoCo library in {folder}")
         lib = ctypes.CDLL(paths[0])
@@ -138,11 +144,12 @@ class NativeLoop:
     runner's monitor and signal log (see the module docstring). ``others`` are the observers Python feeds at the
     recorded steps (the recorder's feed, the progress line)."""
 
-    def __init__(self, env, controllers: list, monitor, log, others: list):
+    def __init__(self, env, controllers: list, monitor, log, others: list, *, fleet: bool = False, open_check=None):
         from harness.loop import native_kernel as nk
 
         self.nk = nk
         self.env, self.controllers, self.monitor, self.log, self.others = env, controllers, monitor, log, others
+        self.fleet, self.open_check = fleet, open_check
         sim = env.simulation
         n, s = env.n, env.n_control + 1
         steps = [c.native() for c in controllers]
@@ -154,9 +161,17 @@ class NativeLoop:
         self.kernel = kernels.pop()
         self.periods = periods_for(self.kernel)
         self.steps = steps
-        self.args = tuple(np.ascontiguousarray(np.concatenate([x.args[a] for x in steps])) for a in
-                          range(len(steps[0].args)))
-        self._rows = [tuple(a[i:i + 1] for a in self.args) for i in range(n)]  # each vessel's rows (views)
+        if fleet:  # a fleet controller's own arrays, as they are
+            self.args = tuple(steps[0].args)
+            self._rows = [self.args]
+        else:  # the vessels' rows stacked, and each vessel's rows (views)
+            self.args = tuple(np.ascontiguousarray(np.concatenate([x.args[a] for x in steps])) for a in
+                              range(len(steps[0].args)))
+            self._rows = [tuple(a[i:i + 1] for a in self.args) for i in range(n)]
+        self.check_at = np.zeros(s, dtype=np.bool_)
+        if open_check is not None:
+            self.check_at[sorted(open_check.sampled)] = True
+        self.checked = -1  # the step the open-loop check has just checked
         self.step_fn, self.forward_fn = _mujoco_functions()
         self.thr = sim.thrusters is not None
         if self.thr:
@@ -229,9 +244,11 @@ class NativeLoop:
             sim._warning_counts, sim.hydrodynamics.contact_count, self.targets, env._targets is not None, self.g,
             -1.0 if env._info.danger_radius is None else float(env._info.danger_radius), self.ei, self.ej,
             self.e_eta, self.e_nu, self.in_g, self.in_h, self.order, self.v_ej, self.v_eta, self.v_nu, self.v_g,
-            self.v_h, self.rows0, self.eta, self.nu, self.tau, self.limits, env.scenario.fleet.thrust_limits is not None,
+            self.v_h, self.rows0, self.eta, self.nu, self.tau, self.limits,
+            env.scenario.fleet.thrust_limits is not None,
             self.counters, self.bad, self.args, self.log.t, self.log.eta, self.log.nu, self.log.tau,
-            self.q0, *self.judge, float(env.control_period), self.thr, self.wls, self.thr_args)
+            self.q0, *self.judge, float(env.control_period), self.thr, self.wls, self.thr_args, self.fleet,
+            self.check_at, self.checked)
         self.spent += time.perf_counter() - c0
         return out
 
@@ -259,6 +276,9 @@ class NativeLoop:
                         if len(rows) and rows[:, 0].min() < t_next - h - 1e-9:
                             rows = rows[rows[:, 0] >= t_next - h - 1e-9]
                     env._contacts(rows)
+                elif why == nk.CHECK:
+                    self._check_open_loop(k)
+                    self.checked = k
                 elif why == nk.PRE_FORWARD:  # the final step's points are the last stage's, as FleetEnv has them
                     self.points = self._contact_points()
                 elif why in (nk.RECORD, nk.FINAL):
@@ -288,6 +308,16 @@ class NativeLoop:
             env._allocated = int(self.counters[nk.C_ALLOCATED])
         self.load()
 
+    def _check_open_loop(self, k: int) -> None:
+        """The open-loop check of step k (:meth:`harness.loop.conformance.OpenLoopCheck.check_step`), on the
+        compiled step itself, before its decide: what the kernel returns for the real observation and for one with
+        every vessel's state changed, each on a copy of the state as it stands."""
+        env = self.env
+        target = env._targets.state(k) if env._targets is not None else None
+        obs = env._info.observe(k * env.control_period, self.eta, self.nu, target)
+        tau = _KernelProbe(self).act(obs)  # what the decide will compute: the same state, the same inputs
+        self.open_check.check_step(k, _KernelProbe(self), obs, tau)
+
     def _contact_points(self) -> np.ndarray:
         sim = self.env.simulation
         return sim.contact_points() if sim.hull_contacts() else self.env._points[:0]
@@ -316,3 +346,28 @@ class NativeLoop:
             observer.on_step(step)
             key = _timing_key(observer)
             timing[key] = timing.get(key, 0.0) + clock() - c0
+
+
+class _KernelProbe:
+    """A compiled step as a controller (``act(observations) -> tau``) on its own copy of the state: what the
+    open-loop check probes in the native loop. Each vessel's kernel gets its own rows of the observation
+    (:meth:`controllers.base.Observations.vessels`), as the compiled loop unpacks them."""
+
+    def __init__(self, loop: NativeLoop):
+        self.kernel, self.fleet = loop.kernel, loop.fleet
+        self.args = tuple(np.array(a, copy=True) for a in loop.args)
+
+    def act(self, obs) -> np.ndarray:
+        n = obs.n
+        tau = np.zeros((n, 3))
+        g = obs.target
+        tgt = np.zeros(9) if g is None else np.array([g.q0[0], g.q0[1], g.dq0[0], g.dq0[1], g.dpsi_d, g.ddq0[0],
+                                                      g.ddq0[1], g.ddpsi_d, g.psi_d], dtype=float)
+        if self.fleet:
+            self.kernel(-1, obs.t, np.ascontiguousarray(obs.eta), np.ascontiguousarray(obs.nu), tgt, obs.edge_i,
+                        obs.edge_j, obs.edge_eta, obs.edge_nu, obs.edge_in_g, obs.edge_in_h, self.args, tau)
+            return tau
+        for i, own in enumerate(obs.vessels()):
+            self.kernel(i, obs.t, own.eta[None, :], own.nu[None, :], tgt, np.zeros(len(own.edge_j), dtype=np.int64),
+                        own.edge_j, own.edge_eta, own.edge_nu, own.edge_in_g, own.edge_in_h, self.args, tau[i:i + 1])
+        return tau

@@ -45,7 +45,7 @@ kernel = None  # KERNEL
 # phases: where a control period stands when the call returns, and where the next call resumes
 DECIDE, PHYSICS, AFTER_PHYSICS, FORWARD, OBSERVE = range(5)
 # why the call returned
-RECORD, FINAL, TAU_NOT_FINITE, CONTACTS, WARNED, STATE_NOT_FINITE, BLOCK, PRE_FORWARD = range(8)
+RECORD, FINAL, TAU_NOT_FINITE, CONTACTS, WARNED, STATE_NOT_FINITE, BLOCK, PRE_FORWARD, CHECK = range(9)
 # the slots of the int64 counters array
 C_SATURATED, C_EDGES, C_BAD, C_LOGGED, C_ALLOC_SATURATED, C_UNCONVERGED, C_ALLOCATED = range(7)
 
@@ -55,10 +55,14 @@ def periods(k, phase, stop_at, n_control, substeps, recorded, step_fn, forward_f
             qidx, dof, warnings, contact_count, targets, has_target, g_edges, danger_radius, ei, ej, e_eta, e_nu,
             in_g, in_h, order, v_ej, v_eta, v_nu, v_g, v_h, rows0, eta, nu, tau, limits, has_limits, counters, bad,
             args, sig_t, sig_eta, sig_nu, sig_tau, sig_q0, j_state, j_direct, j_r0, j_R, j_L, j_settle,
-            j_wlen, first_entry, max_dist, envelopes, worst_time, envelope_time, window_steps, h, thr, wls, thr_args):
+            j_wlen, first_entry, max_dist, envelopes, worst_time, envelope_time, window_steps, h, thr, wls, thr_args,
+            fleet, check_at, checked):
     """Run control periods from step ``k`` at ``phase`` until Python has something to do (see the module
     docstring). Returns (k, phase, why). ``recorded`` (n_control + 1,) marks the recorded steps; ``stop_at`` is
-    the step whose decide ends the block (``BLOCK``) when nothing else returned first. With ``thr`` (a fleet on
+    the step whose decide ends the block (``BLOCK``) when nothing else returned first. With ``fleet`` the kernel is a
+    fleet controller's, called once with i = -1 on the whole fleet's arrays. ``check_at`` (n_control + 1,) marks the
+    steps at which Python checks a declared open loop before the decide (``CHECK``); ``checked`` is the step it has
+    just checked. With ``thr`` (a fleet on
     thrusters) the tau asked is the request, allocated (:func:`harness.truth.allocation.allocate`) to the commands
     that go into ``ctrl`` (N, 5), and the tau judged and logged is the one the actuators deliver at t_k, B f of their
     actual state (:func:`harness.truth.thrusters_compiled.delivered`), as :meth:`FleetEnv.step` has it."""
@@ -66,32 +70,37 @@ def periods(k, phase, stop_at, n_control, substeps, recorded, step_fn, forward_f
     q0 = np.empty(2)
     while True:
         if phase == DECIDE:
+            if check_at[k] and checked != k:  # Python checks the declared open loop here first (harness.loop.native)
+                return k, DECIDE, CHECK
             t = k * h
             tgt = targets[k]
             u = counters[C_EDGES]
             m = 2 * u
-            # each vessel's own edge rows, in their order (a stable bucket by edge_i)
-            count = np.zeros(n + 1, dtype=np.int64)
-            for e in range(m):
-                count[ei[e] + 1] += 1
-            for i in range(n):
-                count[i + 1] += count[i]
-            fill = count[:n].copy()
-            for e in range(m):
-                order[fill[ei[e]]] = e
-                fill[ei[e]] += 1
-            for i in range(n):
-                a, b = count[i], count[i + 1]
-                kk = b - a
-                for r in range(kk):
-                    e = order[a + r]
-                    v_ej[r] = ej[e]
-                    v_g[r], v_h[r] = in_g[e], in_h[e]
-                    for c in range(3):
-                        v_eta[r, c] = e_eta[e, c]
-                        v_nu[r, c] = e_nu[e, c]
-                kernel(i, t, eta[i:i + 1], nu[i:i + 1], tgt, rows0[:kk], v_ej[:kk], v_eta[:kk], v_nu[:kk], v_g[:kk],
-                       v_h[:kk], args, tau[i:i + 1])
+            if fleet:  # a fleet controller's compiled step: one call, every row
+                kernel(-1, t, eta, nu, tgt, ei[:m], ej[:m], e_eta[:m], e_nu[:m], in_g[:m], in_h[:m], args, tau)
+            else:
+                # each vessel's own edge rows, in their order (a stable bucket by edge_i)
+                count = np.zeros(n + 1, dtype=np.int64)
+                for e in range(m):
+                    count[ei[e] + 1] += 1
+                for i in range(n):
+                    count[i + 1] += count[i]
+                fill = count[:n].copy()
+                for e in range(m):
+                    order[fill[ei[e]]] = e
+                    fill[ei[e]] += 1
+                for i in range(n):
+                    a, b = count[i], count[i + 1]
+                    kk = b - a
+                    for r in range(kk):
+                        e = order[a + r]
+                        v_ej[r] = ej[e]
+                        v_g[r], v_h[r] = in_g[e], in_h[e]
+                        for c in range(3):
+                            v_eta[r, c] = e_eta[e, c]
+                            v_nu[r, c] = e_nu[e, c]
+                    kernel(i, t, eta[i:i + 1], nu[i:i + 1], tgt, rows0[:kk], v_ej[:kk], v_eta[:kk], v_nu[:kk], v_g[:kk],
+                           v_h[:kk], args, tau[i:i + 1])
             for i in range(n):
                 for c in range(3):
                     if not math.isfinite(tau[i, c]):
@@ -116,8 +125,8 @@ def periods(k, phase, stop_at, n_control, substeps, recorded, step_fn, forward_f
                     for c in range(3):
                         requested[i, c] = tau[i, c]
                 forces(actual, u_r, p, thrust)
-                failed = allocate(p, peaks, B, H, Hinv, pinv, wls, requested, actual, eta, nu, vc, u_r_alloc, command, f,
-                                  error, saturated, lb, ub, u_rud)
+                failed = allocate(p, peaks, B, H, Hinv, pinv, wls, requested, actual, eta, nu, vc, u_r_alloc,
+                                  command, f, error, saturated, lb, ub, u_rud)
                 for i in range(n):
                     alloc_error[k, i] = error[i]
                     if saturated[i]:

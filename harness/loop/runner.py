@@ -203,9 +203,10 @@ def execute(scenario: Scenario, controller=None, *, params: VesselParameters | N
     # the native loop (one compiled call per control period) when the controller declares a compiled step and the
     # run allows it (harness.loop.native.plan); else, or with loop = "python", the Python loop
     vessels, loop_why = (None, "loop = python") if loop == "python" else plan_native(
-        scenario, made, env, wrapped=actor is not ctrl, logs_reports=logs_reports)
+        scenario, made, env, actor=actor, logs_reports=logs_reports)
     native = None if vessels is None else {"controllers": vessels, "monitor": monitor, "log": log,
-                                           "others": env.observers[2:]}
+                                           "others": env.observers[2:], "fleet": not made.per_vessel,
+                                           "open_check": open_check}
     try:
         # the control loop, from the episode's reset to its end (_Loop); with a time limit, in a thread of its own
         looped = _Loop(env, actor, recorder, width, on_start, scenario.time_limit, native)
@@ -410,7 +411,8 @@ class _Loop:
         from harness.loop.native import NativeLoop
 
         parts = self.native
-        native = NativeLoop(self.env, parts["controllers"], parts["monitor"], parts["log"], parts["others"])
+        native = NativeLoop(self.env, parts["controllers"], parts["monitor"], parts["log"], parts["others"],
+                            fleet=parts["fleet"], open_check=parts["open_check"])
 
         def stop():
             if interrupted():
