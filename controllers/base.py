@@ -266,6 +266,10 @@ class NativeStep:
     kernel: Callable
     args: tuple
     load: Callable
+    #: optional: ``diagnostics(args)``, the fleet's :class:`Diagnostics` read from the whole stack (every vessel's
+    #: rows), exactly as the harness joins the vessels' own (:class:`harness.loop.controller.PerVessel`); with it,
+    #: the native loop records the diagnostics without handing each vessel its rows at every recorded step
+    diagnostics: Callable | None = None
 
 
 @dataclass

@@ -305,7 +305,7 @@ class VesselRegionTracking:
                 np.zeros((1, n_edges)), np.zeros(1), np.zeros(1), np.full(1, -1, dtype=np.int64),
                 np.zeros((1, n_edges), dtype=np.int64), np.zeros((1, n_edges), dtype=bool),
                 np.zeros((1, n_edges), dtype=bool))
-        return NativeStep(vessel_step, args, self._load)
+        return NativeStep(vessel_step, args, self._load, _fleet_diagnostics)
 
     def _load(self, rows) -> None:
         """Take the state back from the native loop's rows (:meth:`native`)."""
@@ -317,6 +317,24 @@ class VesselRegionTracking:
         if k >= 0:  # the last step's outputs, for the diagnostics (as step() leaves them)
             law._last = (np.zeros(k, dtype=np.int64), edge_j[0, :k].copy(), in_g[0, :k].copy(), in_h[0, :k].copy(),
                          alpha.copy(), P0.copy(), Pe[0, :k].copy(), Qe[0, :k].copy(), wnorm.copy(), float(V1[0]))
+
+
+def _fleet_diagnostics(args) -> Diagnostics:
+    """The fleet's diagnostics from the native loop's stacked rows (:meth:`VesselRegionTracking.native`): the vessels'
+    own (:meth:`RegionTracking._assemble` of each), joined in vessel order as the harness joins them, V1 summed
+    vessel by vessel; ``tests/test_native_loop.py`` compares the recorded diagnostics of both loops bit for bit."""
+    from controllers.region_tracking_kernel import G_NETWORK
+
+    gains, alpha, P0, Pe, Qe, wnorm, V1, nedges, last_j, last_g, last_h = (args[1], *args[11:])
+    n, width = last_j.shape
+    rows = np.repeat(np.arange(n)[:, None], width, axis=1)
+    valid = np.arange(width)[None, :] < nedges[:, None]
+    once = valid & (rows < last_j)
+    in_h, in_g = once & last_h, once & last_g
+    network = bool(np.all(gains[:, G_NETWORK] != 0.0))
+    return Diagnostics(alpha=alpha.copy(), w_norm=wnorm.copy() if network else None, P_i0=P0.copy(),
+                       pairs=_pairs(rows, last_j, in_h), P_ij=Pe[in_h], links=_pairs(rows, last_j, in_g),
+                       Q_ij=Qe[in_g], V1=float(sum(V1.tolist())))
 
 
 def _pairs(ei: np.ndarray, ej: np.ndarray, mask: np.ndarray) -> np.ndarray:

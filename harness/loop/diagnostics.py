@@ -23,6 +23,14 @@ def diagnostics_of(controller, n: int) -> dict:
         return {}
 
 
+def checked(diagnostics, n: int) -> dict:
+    """A :class:`controllers.base.Diagnostics` (or None) checked as :func:`diagnostics_of` checks a controller's."""
+    try:
+        return _diagnostics(diagnostics, n)
+    except Exception:  # noqa: BLE001 - as diagnostics_of
+        return {}
+
+
 def _diagnostics(d, n: int) -> dict:
     out = {}
     if d is None:

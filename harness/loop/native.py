@@ -172,6 +172,14 @@ class NativeLoop:
         if open_check is not None:
             self.check_at[sorted(open_check.sampled)] = True
         self.checked = -1  # the step the open-loop check has just checked
+        fast = {x.diagnostics for x in steps}
+        self.diagnostics = fast.pop() if len(fast) == 1 else None  # the fleet's diagnostics from the stack
+        if self.diagnostics is not None:
+            from harness.loop.diagnostics import checked
+
+            for observer in others:  # the recorder's feed reads them from here
+                if hasattr(observer, "source"):
+                    observer.source = lambda n: checked(self.diagnostics(self.args), n)
         self.step_fn, self.forward_fn = _mujoco_functions()
         self.thr = sim.thrusters is not None
         if self.thr:
@@ -325,7 +333,8 @@ class NativeLoop:
     def _recorded_step(self, k: int, final: bool) -> None:
         """A recorded step, after its decide: its trajectory row, and the observers Python feeds."""
         env = self.env
-        self.load()  # the controllers' diagnostics of this step
+        if self.diagnostics is None:
+            self.load()  # the controllers' diagnostics of this step, through their own
         t = k * env.control_period
         target = env._targets.state(k) if env._targets is not None else None
         eta, nu, tau = self.eta.copy(), self.nu.copy(), self.tau.copy()

@@ -143,12 +143,15 @@ class _RecorderFeed:
 
     def __init__(self, recorder, monitor: Monitor, controller):
         self.recorder, self.monitor, self.controller = recorder, monitor, controller
+        #: what gives the diagnostics of the step being recorded: the controller's (checked), unless the native loop
+        #: reads them from its compiled step's state (harness.loop.native)
+        self.source = lambda n: diagnostics_of(self.controller, n)
 
     def on_step(self, step) -> None:
         if not step.recorded or isinstance(self.recorder, NullRecorder):
             return
         self.recorder.sample(step.t, step.eta, step.nu, step.tau, None if step.target is None else step.target.q0,
-                             self.monitor.margins(), diagnostics_of(self.controller, len(step.eta)),
+                             self.monitor.margins(), self.source(len(step.eta)),
                              step.contact_points,
                              actuators=None if step.actuator is None else (step.actuator, step.thrust))
 
