@@ -417,7 +417,8 @@ def _cmd_run(args) -> int:
     limit = _time_limit(args)
     if limit is not None:
         scenario = scenario.with_time_limit(limit)
-    _prefetch(("scipy.stats",) + (() if args.no_recording and not args.spawn else ("rerun", "rerun.blueprint")))
+    # (pandas: pyarrow imports it at rerun's first conversion, the blueprint's, when it is installed)
+    _prefetch(("scipy.stats",) + (() if args.no_recording and not args.spawn else ("rerun", "rerun.blueprint", "pandas")))
 
     from harness.loop.controller import make_controller
     from harness.scenarios import registry
