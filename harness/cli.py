@@ -41,24 +41,6 @@ class InputError(Exception):
     """Bad input that is not in the scenario file (an option, the output folder)."""
 
 
-def _prefetch(modules) -> None:
-    """Import ``modules``, which the run needs only at its end (``bounded``'s trend test, the recording), in a
-    thread of their own while this one builds the model and runs the loop, whose compiled parts release the GIL:
-    most of a second off a short run. A module that fails to import here fails again, with its error, where it is
-    used."""
-    import importlib
-    import threading
-
-    def load():
-        for name in modules:
-            try:
-                importlib.import_module(name)
-            except Exception:  # noqa: BLE001 - reported where the module is used
-                pass
-
-    threading.Thread(target=load, name="cybership-harness imports", daemon=True).start()
-
-
 def _parser() -> argparse.ArgumentParser:
     from harness.campaigns.campaign import RECORD_MODES
     from harness.campaigns.optimizers import DEFAULT as DEFAULT_OPTIMIZER
@@ -417,8 +399,6 @@ def _cmd_run(args) -> int:
     limit = _time_limit(args)
     if limit is not None:
         scenario = scenario.with_time_limit(limit)
-    # (pandas: pyarrow imports it at rerun's first conversion, the blueprint's, when it is installed)
-    _prefetch(("scipy.stats",) + (() if args.no_recording and not args.spawn else ("rerun", "rerun.blueprint", "pandas")))
 
     from harness.loop.controller import make_controller
     from harness.scenarios import registry
