@@ -246,7 +246,7 @@ class VesselController(Protocol):
 @dataclass
 class NativeStep:
     """A per-vessel controller's compiled step, for the harness's native loop (what its ``native()`` returns; see
-    ``docs/controllers.md``, "A compiled step").
+    ``docs/your-controller.md``, "A compiled step: the native loop").
 
     ``kernel`` is a numba ``@njit`` function (``cache=True, nogil=True``), called every control period for each
     vessel i as ``kernel(i, t, eta, nu, target, edge_i, edge_j, edge_eta, edge_nu, edge_in_g, edge_in_h, args,

@@ -5,6 +5,7 @@ own compiled step; the same faults; and the runs it must leave to the Python loo
 from __future__ import annotations
 
 import math
+import re
 import sys
 import textwrap
 
@@ -159,15 +160,20 @@ make.per_vessel = True
 '''
 
 
-def _plugin_scenario(tmp_path, monkeypatch, params="kp = 2.0"):
+def _module(tmp_path) -> str:
+    """A module name of the test's own (a python factory's folder is appended to sys.path: names must not repeat)."""
+    return "native_law_" + re.sub(r"\W", "_", tmp_path.name)
+
+
+def _plugin_scenario(tmp_path, monkeypatch, params="kp = 2.0", edit=None):
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))  # where the plugin's loop is generated
-    (tmp_path / "native_plugin_law.py").write_text(PLUGIN)
+    (tmp_path / f"{_module(tmp_path)}.py").write_text(PLUGIN if edit is None else edit(PLUGIN))
     (tmp_path / "s.toml").write_text(textwrap.dedent(f'''\
         extends = "paper_2014"
         duration = 20.0
         [controller]
         kind = "python"
-        factory = "native_plugin_law:make"
+        factory = "{_module(tmp_path)}:make"
         [controller.params]
         {params}
         '''))
@@ -182,8 +188,7 @@ def test_a_plugins_compiled_step_runs_natively_and_the_same_as_its_python_act(tm
     a = execute(scenario, loop="python")
     _same_run(a, b)
     assert b.controller["interface"] == "per_vessel"
-    module = sys.modules["native_plugin_law"]
-    assert module is not None
+    assert sys.modules[_module(tmp_path)] is not None
 
 
 def test_a_compiled_step_that_returns_nan_stops_both_loops_at_the_same_step(tmp_path, monkeypatch):
@@ -282,9 +287,10 @@ def make(context, cheat=0.0):
 
 def _open_scenario(tmp_path, monkeypatch, cheat):
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
-    (tmp_path / "native_open_law.py").write_text(OPEN_PLUGIN)
+    name = f"open_{_module(tmp_path)}_{str(cheat).replace('.', '_')}"
+    (tmp_path / f"{name}.py").write_text(OPEN_PLUGIN)
     (tmp_path / "s.toml").write_text(f'extends = "turning"\nduration = 5.0\n[controller]\nkind = "python"\n'
-                                     f'factory = "native_open_law:make"\n[controller.params]\ncheat = {cheat}\n')
+                                     f'factory = "{name}:make"\n[controller.params]\ncheat = {cheat}\n')
     return load(tmp_path / "s.toml")
 
 
@@ -302,3 +308,68 @@ def test_a_declared_open_loop_is_checked_on_its_compiled_step(tmp_path, monkeypa
     assert "bounded" in cheat.claims  # held to the claims an open loop is spared
     python = execute(_open_scenario(tmp_path, monkeypatch, 0.5), loop="python")
     assert python.controller["open_loop"]["refuted"] is None  # its act alone cannot show it: the native loop can
+
+
+def test_a_compiled_step_that_raises_is_the_controllers_failure_in_both_loops(tmp_path, monkeypatch):
+    scenario = _plugin_scenario(tmp_path, monkeypatch, "kp = 2.0", lambda text: text.replace(
+        "    steps[i, 0] += 1.0\n", "    steps[i, 0] += 1.0\n    if t >= 1.0:\n        raise ZeroDivisionError('at one second')\n"))
+    b = execute(scenario)
+    a = execute(scenario, loop="python")
+    assert b.timing["loop"] == "native" and a.timing["loop"] == "python"
+    for r in (a, b):
+        assert r.fault.kind == "controller_exception" and r.fault.time == pytest.approx(1.0), r.fault
+        assert r.error["type"] == "ZeroDivisionError" and "at one second" in r.error["message"]
+    _same_run(a, b)
+
+
+def test_a_controller_whose_native_returns_none_runs_the_python_loop_and_says_why(tmp_path, monkeypatch):
+    scenario = _plugin_scenario(tmp_path, monkeypatch, "kp = 2.0", lambda text: text.replace(
+        "    def native(self):\n", "    def native(self):\n        return None\n"))
+    result = execute(scenario)
+    assert result.timing["loop"] == "python" and "returned None" in result.timing["python_loop_because"]
+    assert result.fault is None
+
+
+def test_the_time_limit_stops_a_slow_compiled_step_between_steps_and_leaves_the_process_sound(tmp_path, monkeypatch):
+    """A compiled step of about 20 ms a call and a time limit of 0.6 s: the run stops with the fault timeout, keeping
+    the steps it finished; a later run in the same process is what it is alone (the callbacks were not left
+    half-installed)."""
+    scenario = _plugin_scenario(tmp_path, monkeypatch, "kp = 2.0", lambda text: text.replace(
+        "    steps[i, 0] += 1.0\n",
+        "    steps[i, 0] += 1.0\n    x = 0.0\n    for q in range(20_000_000):\n        x += 1e-30 * q\n"
+        "    tau[0, 1] += x * 0.0\n"))
+    slow = execute(scenario.with_time_limit(0.6))
+    assert slow.timing["loop"] == "native"
+    assert slow.fault is not None and slow.fault.kind == "timeout", slow.fault
+    assert 0 < len(slow.signals.t) < 2001 and slow.fault.time == pytest.approx(slow.signals.t[-1] + 0.01)
+    paper = load(bundled_scenarios()["paper_2014"]).with_duration(3.0)
+    again = execute(paper)
+    reference = execute(paper, loop="python")
+    _same_run(reference, again)
+
+
+def test_an_edited_kernel_is_compiled_anew_in_the_next_process(tmp_path):
+    """numba caches a function by its own file: the generated loop is fingerprinted with the kernel's module, so a
+    plugin edited between two runs runs its new kernel natively (the run agrees with the Python loop's)."""
+    import json
+    import os
+    import subprocess
+
+    env = dict(os.environ, MUJOCO_GL="egl", XDG_CACHE_HOME=str(tmp_path / "cache"), PYTHONPATH=str(tmp_path))
+    (tmp_path / "s.toml").write_text('extends = "paper_2014"\nduration = 2.0\n[controller]\nkind = "python"\n'
+                                     'factory = "edited_law:make"\n')
+    finals = {}
+    for kp in ("2.0", "20.0"):
+        (tmp_path / "edited_law.py").write_text(PLUGIN.replace("kp: float = 2.0", f"kp: float = {kp}"))
+        for loop in ("auto", "python"):
+            out = tmp_path / f"{kp}-{loop}"
+            proc = subprocess.run([sys.executable, "-m", "harness.cli", "run", str(tmp_path / "s.toml"), "--out",
+                                   str(out), "--no-recording", "--loop", loop], capture_output=True, text=True,
+                                  env=env, timeout=600, cwd=str(tmp_path))
+            assert proc.returncode in (0, 1, 3), proc.stderr[-2000:]
+            assert json.loads((out / "timing.json").read_text())["loop"] == ("native" if loop == "auto" else "python")
+            with np.load(out / "trajectory.npz") as npz:
+                finals[kp, loop] = npz["eta"][-1].copy()
+    assert np.array_equal(finals["2.0", "auto"], finals["2.0", "python"])
+    assert np.array_equal(finals["20.0", "auto"], finals["20.0", "python"])
+    assert not np.array_equal(finals["2.0", "auto"], finals["20.0", "auto"])

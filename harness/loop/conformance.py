@@ -382,6 +382,14 @@ class OpenLoopCheck:
         if k not in self._sampled or self.refuted is not None:
             return
         c0 = time.perf_counter()
+        try:  # as act checks it: a controller that cannot be copied cannot be checked
+            copy.deepcopy(self.probe)
+        except Exception as exc:  # noqa: BLE001 - a result of the check, not a crash
+            self.refuted = {"time": observations.t, "why": f"the controller cannot be deep-copied "
+                                                           f"({type(exc).__name__}: {exc}), so its open loop cannot "
+                                                           "be checked"}
+            self.spent += time.perf_counter() - c0
+            return
         self._k = k + 1  # as act leaves it (the perturbation is seeded with it)
         before = _global_random_state()
         try:

@@ -3,7 +3,7 @@
 The runner (:mod:`harness.loop.runner`) takes this loop instead of the Python one when :func:`plan` finds the run
 can: the controller, or every vessel's when it is made per vessel, offers a :class:`controllers.base.NativeStep`
 (and asks for tau, not the actuators' commands); the fleet is on ideal motors, or on thrusters in still water or a
-constant current, with the native callbacks, perfect sensors and links, and fewer than
+constant current (and waves), with the native callbacks, perfect sensors and links, and fewer than
 :data:`harness.truth.geometry.DIRECT_BELOW` vessels; no requirement reads a reported signal, and the
 information-structure check does not wrap the controller (it replays the Python act). A declared open loop is
 checked here too, on the compiled step itself (:meth:`NativeLoop._check_open_loop`). Otherwise the Python loop
@@ -20,7 +20,14 @@ contact events), the faults and the end.
 
 Not covered, so the Python loop runs: thrusters in a Gauss-Markov current (its velocity is evaluated in Python for
 the allocation), imperfect sensors or links, the numpy hydrodynamics, a large fleet (the judge's KD-tree),
-reported signals, the information-structure check. A MuJoCo error raised
+reported signals, the information-structure check. Those found only once the controller
+is made (its ``native()`` returns None, the vessels' kernels differ, the loop cannot be written to the cache folder,
+the native callbacks failed their check) fall back to the Python loop too (:class:`NativeUnavailable`). A compiled
+step that raises is the controller's failure (``controller_exception``), as in the Python loop.
+
+Compiled code has no memory isolation: each vessel's kernel is handed copies of its own rows and edge rows, but its
+state is a row of the stacked state, which it could read past. The information-structure verdict therefore runs the
+Python loop. A MuJoCo error raised
 inside the compiled call (``mju_error``: out of arena memory under a pile of contacts) cannot be turned into the
 fault ``mujoco_error`` there, and ends the process; the Python loop reports it.
 """
@@ -31,12 +38,16 @@ import ctypes
 import glob
 import os
 import sys
+import threading
 import time
 
 import numpy as np
 
 from harness.loop.env import Fault, Step, _timing_key
 from harness.truth.geometry import DIRECT_BELOW
+
+#: The most control steps one compiled call runs before it returns (Ctrl-C is checked then).
+BLOCK = 200
 
 #: ``--loop``'s choices: auto (the native loop when :func:`plan` allows it), python (always the Python loop).
 LOOPS = ("auto", "python")
@@ -79,6 +90,43 @@ def plan(scenario, made, env, *, actor, logs_reports: bool) -> tuple[list | None
 _LIB = None
 _PERIODS: dict = {}
 
+#: The harness's modules the compiled loop calls into: their source is part of the generated loop's fingerprint.
+_CALLED = ("harness.judge.measures", "harness.loop.observe", "harness.truth.allocation", "harness.truth.state",
+           "harness.truth.thrusters_compiled")
+
+
+class NativeUnavailable(RuntimeError):
+    """The native loop cannot run this run after all (found once the controller is made): the Python loop runs,
+    and ``timing.json`` says why."""
+
+
+def _fingerprint(kernel, module) -> str:
+    """What the generated loop's cached code depends on, besides the template: numba caches a function by its own
+    file alone, not by the functions it calls. The numba version; the kernel's module's file (its path, so that two
+    plugins of the same module name do not share a loop, and its text); the text of every other module whose numba
+    functions that module holds (what the kernel may call); and the text of the harness's modules the loop calls."""
+    import hashlib
+    import importlib
+    import inspect
+
+    import numba
+
+    parts = [numba.__version__, getattr(module, "__file__", "") or ""]
+    files = set()
+    for value in list(vars(module).values()) + [kernel]:
+        py = getattr(value, "py_func", None)
+        if py is not None:
+            source = inspect.getsourcefile(py)
+            if source:
+                files.add(source)
+    files.update(importlib.import_module(name).__file__ for name in _CALLED)
+    for path in sorted(files):
+        try:
+            parts.append(path + "\n" + open(path, encoding="utf-8").read())
+        except OSError:
+            parts.append(path)
+    return hashlib.sha256("\n".join(parts).encode()).hexdigest()
+
 
 def periods_for(kernel):
     """The compiled loop (:func:`harness.loop.native_kernel.periods`) calling ``kernel``: a copy of that template's
@@ -96,19 +144,27 @@ def periods_for(kernel):
 
     py = getattr(kernel, "py_func", None)
     if py is None:
-        raise TypeError(f"the compiled step {kernel!r} is not a numba @njit function")
+        raise NativeUnavailable(f"the compiled step {kernel!r} is not a numba @njit function")
     module, name = py.__module__, py.__name__
+    loaded_module = sys.modules.get(module)
+    if loaded_module is None or getattr(loaded_module, name, None) is not kernel or module == "__main__":
+        raise NativeUnavailable(f"the compiled step {module}.{name} cannot be imported by that name (a module-level "
+                                "@njit function of an importable module is needed)")
     source = Path(native_kernel.__file__).read_text()
     line = next(x for x in source.splitlines() if x.endswith("# KERNEL"))
-    source = source.replace(line, f"from {module} import {name} as kernel  # KERNEL", 1)
+    source = source.replace(line, f"from {module} import {name} as kernel  # KERNEL\n"
+                                  f"# fingerprint {_fingerprint(kernel, loaded_module)}", 1)
     digest = hashlib.sha256(source.encode()).hexdigest()[:16]
     folder = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "cybership-harness" / "native"
-    folder.mkdir(parents=True, exist_ok=True)
     path = folder / f"periods_{digest}.py"
-    if not path.exists() or path.read_text() != source:  # written once: numba's cache is stamped with its mtime
-        tmp = path.with_suffix(f".{os.getpid()}.tmp")
-        tmp.write_text(source)
-        os.replace(tmp, path)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        if not path.exists() or path.read_text() != source:  # written once: numba's cache is stamped with its mtime
+            tmp = path.with_suffix(f".{os.getpid()}.{threading.get_ident()}.tmp")
+            tmp.write_text(source)
+            os.replace(tmp, path)
+    except OSError as exc:
+        raise NativeUnavailable(f"the native loop cannot be written to {folder}: {exc}") from None
     name = f"harness_native_periods_{digest}"
     spec = importlib.util.spec_from_file_location(name, path)
     loaded = importlib.util.module_from_spec(spec)
@@ -154,10 +210,13 @@ class NativeLoop:
         n, s = env.n, env.n_control + 1
         steps = [c.native() for c in controllers]
         if any(x is None for x in steps):
-            raise RuntimeError("a controller's native() returned None")
+            raise NativeUnavailable("the controller's native() returned None (no compiled step for this run)")
         kernels = {x.kernel for x in steps}
         if len(kernels) != 1:
-            raise RuntimeError("the vessels' controllers have different compiled steps")
+            raise NativeUnavailable("the vessels' controllers have different compiled steps")
+        if not fleet and any(np.ndim(a) == 0 or np.shape(a)[0] != 1 for x in steps for a in x.args):
+            raise NativeUnavailable("a compiled step's args must each have a leading axis of length 1 (its vessel's "
+                                    "row)")
         self.kernel = kernels.pop()
         self.periods = periods_for(self.kernel)
         self.steps = steps
@@ -172,6 +231,10 @@ class NativeLoop:
         if open_check is not None:
             self.check_at[sorted(open_check.sampled)] = True
         self.checked = -1  # the step the open-loop check has just checked
+        self.pending = None  # (k, probe, observations): a checked step, compared once its decide has run
+        self.raw_tau = np.zeros((n, 3))  # the tau the controller returned at a checked step
+        self.stop_flag = np.zeros(1, dtype=np.int64)  # set by request_stop (the time limit), read every period
+        self.own_eta, self.own_nu = np.zeros((1, 3)), np.zeros((1, 3))
         fast = {x.diagnostics for x in steps}
         self.diagnostics = fast.pop() if len(fast) == 1 else None  # the fleet's diagnostics from the stack
         if self.diagnostics is not None:
@@ -181,10 +244,12 @@ class NativeLoop:
                 if hasattr(observer, "source"):
                     observer.source = lambda n: checked(self.diagnostics(self.args), n)
         self.step_fn, self.forward_fn = _mujoco_functions()
+        if sim._native is None:
+            raise NativeUnavailable("the native hydrodynamics callback did not pass its check (the numpy one runs)")
         self.thr = sim.thrusters is not None
         if self.thr:
-            if sim._thr_views is None or sim._native is None or sim._bias is None:
-                raise RuntimeError("the thrusters are not in vessel order, or their callbacks are not native")
+            if sim._thr_views is None or sim._bias is None:
+                raise NativeUnavailable("the thrusters are not in vessel order, or their callback is not native")
             self.ctrl, act = sim._thr_views
             al = env._allocator
             vc = np.zeros(2) if sim.current is None else np.asarray(sim.current.velocity(0.0), dtype=float)
@@ -204,7 +269,7 @@ class NativeLoop:
             elif sim._ctrl_in_order:
                 self.ctrl = sim._ctrl
             else:
-                raise RuntimeError("the motors are not in vessel order")
+                raise NativeUnavailable("the motors are not in vessel order")
         tt = env._targets
         self.targets = np.zeros((s, 9))
         if tt is not None:
@@ -225,7 +290,7 @@ class NativeLoop:
         self.tau = np.zeros((n, 3))
         limits = env.scenario.fleet.thrust_limits
         self.limits = np.zeros(3) if limits is None else np.asarray(limits, dtype=float)
-        self.counters = np.zeros(7, dtype=np.int64)
+        self.counters = np.zeros(8, dtype=np.int64)
         self.bad = np.empty(n, dtype=np.int64)
         obs = env._obs
         u = len(obs.edge_i) // 2
@@ -256,7 +321,7 @@ class NativeLoop:
             env.scenario.fleet.thrust_limits is not None,
             self.counters, self.bad, self.args, self.log.t, self.log.eta, self.log.nu, self.log.tau,
             self.q0, *self.judge, float(env.control_period), self.thr, self.wls, self.thr_args, self.fleet,
-            self.check_at, self.checked)
+            self.check_at, self.checked, self.raw_tau, self.stop_flag, self.own_eta, self.own_nu)
         self.spent += time.perf_counter() - c0
         return out
 
@@ -265,18 +330,41 @@ class NativeLoop:
         for x, rows in zip(self.steps, self._rows):
             x.load(rows)
 
-    def run(self, stop) -> None:
-        """Run to the end, a fault, or until ``stop()`` (checked at every recorded step) returns a Fault."""
+    def prepare(self) -> None:
+        """Compile the loop (or load it from numba's cache) with a call that stops at once."""
+        self.stop_flag[0] = 1
+        self._call(self.k)
+        self.stop_flag[0] = 0
+        self.spent = 0.0
+
+    def request_stop(self) -> None:
+        """Stop before the next control step's decide (the time limit's watch calls it, from its own thread)."""
+        self.stop_flag[0] = 1
+
+    def run(self, interrupted, timed_out) -> None:
+        """Run to the end or a fault. ``interrupted()`` (checked whenever the compiled call returns: at least every
+        :data:`BLOCK` control steps) gives the Fault of a Ctrl-C, or None; ``timed_out()`` the fault of the time limit,
+        once :meth:`request_stop` has stopped the loop before a step."""
         nk, env, sim = self.nk, self.env, self.env.simulation
         h = env.control_period
         from harness.truth import hydrodynamics
 
         with hydrodynamics.installed(sim._native, sim._bias):
             while not env.done:
-                k, phase, why = self._call(env.n_control)
+                try:
+                    k, phase, why = self._call(min(env.n_control, self.k + BLOCK))
+                except BaseException:  # the compiled step raised: the run stops at the step it was deciding
+                    env._k = int(self.counters[nk.C_STEP])
+                    self.log.steps = int(self.counters[nk.C_LOGGED])
+                    raise
                 self.k, self.phase = k, phase
                 env._k = k
                 self.log.steps = int(self.counters[nk.C_LOGGED])
+                if self.pending is not None and (why == nk.TAU_NOT_FINITE or (k, phase) != (self.pending[0], nk.DECIDE)):
+                    self._compare_open_loop()  # the checked step's decide has run
+                if why == nk.STOPPED:
+                    env.stop(timed_out())
+                    break
                 if why == nk.CONTACTS:
                     rows = sim.take_contacts()
                     if phase == nk.AFTER_PHYSICS:  # as FleetEnv.step filters them (a reset by MuJoCo)
@@ -296,11 +384,6 @@ class NativeLoop:
                     if why == nk.FINAL:
                         env.done = True
                         break
-                    fault = stop()
-                    if fault is not None:
-                        self.load()
-                        env.stop(fault)
-                        break
                 elif why == nk.TAU_NOT_FINITE:
                     bad = np.flatnonzero(~np.all(np.isfinite(self.tau), axis=1))
                     env.stop(Fault("non_finite_tau", k * h, (bad + 1).tolist(), "the controller returned NaN or inf"))
@@ -309,6 +392,10 @@ class NativeLoop:
                 elif why == nk.STATE_NOT_FINITE:
                     bad = self.bad[:self.counters[nk.C_BAD]]
                     env.stop(Fault("non_finite_state", k * h, (bad + 1).tolist(), "the state became NaN or inf"))
+                if not env.done and why in (nk.RECORD, nk.BLOCK):
+                    fault = interrupted()
+                    if fault is not None:
+                        env.stop(fault)
         env._saturated = int(self.counters[nk.C_SATURATED])
         if self.thr:
             env._allocation_saturated = int(self.counters[nk.C_ALLOC_SATURATED])
@@ -317,14 +404,19 @@ class NativeLoop:
         self.load()
 
     def _check_open_loop(self, k: int) -> None:
-        """The open-loop check of step k (:meth:`harness.loop.conformance.OpenLoopCheck.check_step`), on the
-        compiled step itself, before its decide: what the kernel returns for the real observation and for one with
-        every vessel's state changed, each on a copy of the state as it stands."""
+        """Before the decide of step k, which the open-loop check checks: a probe of the compiled step on a copy of
+        its state as it stands, and the observation. Once the decide has run, :meth:`_compare_open_loop` compares
+        the tau the controller returned there with the probe's for the observation with every vessel's state
+        changed (:meth:`harness.loop.conformance.OpenLoopCheck.check_step`)."""
         env = self.env
         target = env._targets.state(k) if env._targets is not None else None
         obs = env._info.observe(k * env.control_period, self.eta, self.nu, target)
-        tau = _KernelProbe(self).act(obs)  # what the decide will compute: the same state, the same inputs
-        self.open_check.check_step(k, _KernelProbe(self), obs, tau)
+        self.pending = (k, _KernelProbe(self), obs)
+
+    def _compare_open_loop(self) -> None:
+        k, probe, obs = self.pending
+        self.pending = None
+        self.open_check.check_step(k, probe, obs, self.raw_tau.copy())
 
     def _contact_points(self) -> np.ndarray:
         sim = self.env.simulation

@@ -45,9 +45,9 @@ kernel = None  # KERNEL
 # phases: where a control period stands when the call returns, and where the next call resumes
 DECIDE, PHYSICS, AFTER_PHYSICS, FORWARD, OBSERVE = range(5)
 # why the call returned
-RECORD, FINAL, TAU_NOT_FINITE, CONTACTS, WARNED, STATE_NOT_FINITE, BLOCK, PRE_FORWARD, CHECK = range(9)
+RECORD, FINAL, TAU_NOT_FINITE, CONTACTS, WARNED, STATE_NOT_FINITE, BLOCK, PRE_FORWARD, CHECK, STOPPED = range(10)
 # the slots of the int64 counters array
-C_SATURATED, C_EDGES, C_BAD, C_LOGGED, C_ALLOC_SATURATED, C_UNCONVERGED, C_ALLOCATED = range(7)
+C_SATURATED, C_EDGES, C_BAD, C_LOGGED, C_ALLOC_SATURATED, C_UNCONVERGED, C_ALLOCATED, C_STEP = range(8)
 
 
 @njit(cache=True, nogil=True)
@@ -56,13 +56,15 @@ def periods(k, phase, stop_at, n_control, substeps, recorded, step_fn, forward_f
             in_g, in_h, order, v_ej, v_eta, v_nu, v_g, v_h, rows0, eta, nu, tau, limits, has_limits, counters, bad,
             args, sig_t, sig_eta, sig_nu, sig_tau, sig_q0, j_state, j_direct, j_r0, j_R, j_L, j_settle,
             j_wlen, first_entry, max_dist, envelopes, worst_time, envelope_time, window_steps, h, thr, wls, thr_args,
-            fleet, check_at, checked):
+            fleet, check_at, checked, raw_tau, stop_flag, own_eta, own_nu):
     """Run control periods from step ``k`` at ``phase`` until Python has something to do (see the module
     docstring). Returns (k, phase, why). ``recorded`` (n_control + 1,) marks the recorded steps; ``stop_at`` is
     the step whose decide ends the block (``BLOCK``) when nothing else returned first. With ``fleet`` the kernel is a
     fleet controller's, called once with i = -1 on the whole fleet's arrays. ``check_at`` (n_control + 1,) marks the
     steps at which Python checks a declared open loop before the decide (``CHECK``); ``checked`` is the step it has
-    just checked. With ``thr`` (a fleet on
+    just checked, and ``raw_tau`` gets the tau the controller returned at such a step. ``stop_flag[0]`` set (by
+    the time limit's watch, from another thread) stops the loop before the next step's decide (``STOPPED``).
+    ``own_eta`` and ``own_nu`` (1, 3) are scratch: each vessel's own rows, copied for its kernel. With ``thr`` (a fleet on
     thrusters) the tau asked is the request, allocated (:func:`harness.truth.allocation.allocate`) to the commands
     that go into ``ctrl`` (N, 5), and the tau judged and logged is the one the actuators deliver at t_k, B f of their
     actual state (:func:`harness.truth.thrusters_compiled.delivered`), as :meth:`FleetEnv.step` has it."""
@@ -70,6 +72,9 @@ def periods(k, phase, stop_at, n_control, substeps, recorded, step_fn, forward_f
     q0 = np.empty(2)
     while True:
         if phase == DECIDE:
+            if stop_flag[0] != 0:  # the time limit (the runner's watch raises it): stop before this step
+                return k, DECIDE, STOPPED
+            counters[C_STEP] = k  # the step being decided (where a kernel that raises stopped the run)
             if check_at[k] and checked != k:  # Python checks the declared open loop here first (harness.loop.native)
                 return k, DECIDE, CHECK
             t = k * h
@@ -99,8 +104,14 @@ def periods(k, phase, stop_at, n_control, substeps, recorded, step_fn, forward_f
                         for c in range(3):
                             v_eta[r, c] = e_eta[e, c]
                             v_nu[r, c] = e_nu[e, c]
-                    kernel(i, t, eta[i:i + 1], nu[i:i + 1], tgt, rows0[:kk], v_ej[:kk], v_eta[:kk], v_nu[:kk], v_g[:kk],
+                    for c in range(3):  # its own rows, copied: the kernel is handed no view of the others'
+                        own_eta[0, c], own_nu[0, c] = eta[i, c], nu[i, c]
+                    kernel(i, t, own_eta, own_nu, tgt, rows0[:kk], v_ej[:kk], v_eta[:kk], v_nu[:kk], v_g[:kk],
                            v_h[:kk], args, tau[i:i + 1])
+            if check_at[k]:  # the tau of a step the open-loop check compares, as the controller returned it
+                for i in range(n):
+                    for c in range(3):
+                        raw_tau[i, c] = tau[i, c]
             for i in range(n):
                 for c in range(3):
                     if not math.isfinite(tau[i, c]):

@@ -102,8 +102,8 @@ _SIGINT = {"depth": 0, "hit": False}
 
 @contextmanager
 def sigint_flag():
-    """While running, Ctrl-C (SIGINT) sets a flag that the loop checks every control step, so the run stops between
-    steps and writes what it has. Re-entrant: the CLI holds it for a whole command, so a Ctrl-C while the model is
+    """While running, Ctrl-C (SIGINT) sets a flag that the loop checks every control step (the native loop: whenever
+    its compiled call returns), so the run stops between steps and writes what it has. Re-entrant: the CLI holds it for a whole command, so a Ctrl-C while the model is
     still being built stops the run at its first step. Outside the main thread the default handling stays."""
     if threading.current_thread() is not threading.main_thread():
         yield lambda: False
@@ -244,8 +244,10 @@ def execute(scenario: Scenario, controller=None, *, params: VesselParameters | N
         c0 = clock()
         recorder.finish(claimed, env.fault.time if env.fault is not None else scenario.duration, robustness)
         spent = {"physics": env.timing["physics"], "observations": env.timing["observations"],
-                 **({"native_loop": looped.native_spent} if native is not None else {}),
-                 "controller": spent_controller - sum(w.spent for w in (open_check, checked) if w is not None and w is not ctrl),
+                 **({"native_loop": looped.native_spent} if looped.native is not None else {}),
+                 "controller": spent_controller - (0.0 if looped.native is not None else  # (native: no act called)
+                                                   sum(w.spent for w in (open_check, checked)
+                                                       if w is not None and w is not ctrl)),
                  "verdicts": env.timing.get("verdicts", 0.0) + env.timing.get("signals", 0.0) + requirements_time,
                  "recording": env.timing.get("recording", 0.0) + clock() - c0}
         if checked is not ctrl:
@@ -263,8 +265,8 @@ def execute(scenario: Scenario, controller=None, *, params: VesselParameters | N
         if env.fault is not None:
             metrics["stopped_at_s"] = env.fault.time
         timing = {"wall_time_s": round(wall, 3), "time_breakdown_s": {k: round(v, 3) for k, v in spent.items()},
-                  "loop": "native" if native is not None else "python",
-                  **({"python_loop_because": loop_why} if native is None else {})}
+                  "loop": "native" if looped.native is not None else "python",
+                  **({"python_loop_because": looped.native_why or loop_why} if looped.native is None else {})}
         return RunResult(scenario, trajectory, env.simulation, verdicts, metrics, env.fault, timing, described, not_judged,
                          error, not_claimed, made_claims, base)
     finally:
@@ -312,6 +314,9 @@ class _Loop:
     def __init__(self, env: FleetEnv, actor, recorder, width: int, on_start, limit: float | None, native=None):
         self.env, self.actor, self.recorder, self.width, self.on_start = env, actor, recorder, width, on_start
         self.native = native  # the native loop's parts (harness.loop.native), or None: the Python loop
+        self.native_why = None  # why the native loop planned did not run after all (NativeUnavailable)
+        self.native_loop = None  # the NativeLoop running, whose stop flag the watch raises at the time limit
+        self.preparing = False  # the native loop is being compiled (the time limit waits)
         self.native_spent = 0.0  # s in the native loop's compiled calls
         self.limit = limit
         self.deadline = None  # time.perf_counter() past which the run stops: the limit after the model is built
@@ -409,23 +414,46 @@ class _Loop:
                 self.wall = clock() - self._loop_start
 
     def _run_native(self, interrupted) -> None:
-        """The loop as the native one (:class:`harness.loop.native.NativeLoop`): Ctrl-C and the time limit are
-        checked at every recorded step."""
+        """The loop as the native one (:class:`harness.loop.native.NativeLoop`): Ctrl-C is checked whenever its
+        compiled call returns (every recorded step, and every :data:`harness.loop.native.BLOCK` steps), the time limit
+        at every step (the watch raises the loop's stop flag). A compiled step that raises is the controller's
+        failure, as in the Python loop."""
         from harness.loop.native import NativeLoop
 
-        parts = self.native
-        native = NativeLoop(self.env, parts["controllers"], parts["monitor"], parts["log"], parts["others"],
-                            fleet=parts["fleet"], open_check=parts["open_check"])
+        from harness.loop.native import NativeUnavailable
 
-        def stop():
+        parts = self.native
+        try:
+            native = NativeLoop(self.env, parts["controllers"], parts["monitor"], parts["log"], parts["others"],
+                                fleet=parts["fleet"], open_check=parts["open_check"])
+        except NativeUnavailable as exc:  # found only once the controller is made and reset: the Python loop runs
+            self.native, self.native_why = None, str(exc)
+            return
+        c0 = time.perf_counter()
+        self.preparing = True
+        try:
+            native.prepare()  # compiled, or loaded from numba's cache: the harness's own work, not counted
+        finally:
+            if self.deadline is not None:
+                self.deadline += time.perf_counter() - c0
+            self.native_loop = native
+            self.preparing = False
+
+        def stopped():
             if interrupted():
                 return Fault("interrupted", self.env.time, [], "interrupted by SIGINT (Ctrl-C)")
-            if self.deadline is not None and time.perf_counter() >= self.deadline:
-                return self._timeout()
             return None
 
         try:
-            native.run(stop)
+            native.run(stopped, self._timeout)
+        except RunTimeout:
+            raise
+        except BaseException as exc:  # noqa: BLE001 - the compiled step (or its load) raised: the controller failed
+            if isinstance(exc, KeyboardInterrupt):
+                raise
+            self.error = _error(exc)
+            self.env.stop(Fault("controller_exception", self.env.time, [],
+                                f"the controller raised {type(exc).__name__}: {exc}"))
         finally:
             self.native_spent = native.spent
 
@@ -464,12 +492,16 @@ class _Loop:
         if self.deadline is None:  # building it failed: the thread ends with the harness's exception
             thread.join()
             return
-        thread.join(max(0.0, self.deadline - clock()))
+        # (the deadline moves on while the native loop compiles)
+        while thread.is_alive() and (clock() < self.deadline or self.preparing):
+            thread.join(max(0.0, min(0.05, self.deadline - clock())))
         if not thread.is_alive():
             return
         give_up = self.deadline + TIMEOUT_GRACE
         sent = False
         while thread.is_alive():
+            if self.native_loop is not None:  # the compiled loop stops itself before its next control step
+                self.native_loop.request_stop()
             with self.lock:
                 if self.calling is not None and not sent:  # only while the controller has control
                     _raise_in(thread, RunTimeout)
