@@ -172,6 +172,16 @@ def _timing_key(observer) -> str:
     return getattr(observer, "timing_key", None) or type(observer).__name__
 
 
+def notify(observers, step, timing: dict) -> None:
+    """``observer.on_step(step)`` for each, its time added to ``timing`` under its :func:`_timing_key`."""
+    clock = time.perf_counter
+    for observer in observers:
+        c0 = clock()
+        observer.on_step(step)
+        key = _timing_key(observer)
+        timing[key] = timing.get(key, 0.0) + clock() - c0
+
+
 class FleetEnv:
     """A scenario's fleet as an environment (see the module docstring).
 
@@ -328,13 +338,8 @@ class FleetEnv:
                 tr.command[row], tr.actuator[row], tr.thrust[row] = command, actual, thrust
                 tr.tau_requested[row] = requested
             self._row += 1
+        notify(self.observers, step, self.timing)
         clock = time.perf_counter
-        timing = self.timing
-        for observer in self.observers:
-            c0 = clock()
-            observer.on_step(step)
-            key = _timing_key(observer)
-            timing[key] = timing.get(key, 0.0) + clock() - c0
         if final:
             self.done = True
             return self._obs

@@ -43,7 +43,7 @@ import time
 
 import numpy as np
 
-from harness.loop.env import Fault, Step, _timing_key
+from harness.loop.env import Fault, Step, notify
 from harness.truth.geometry import DIRECT_BELOW
 
 #: The most control steps one compiled call runs before it returns (Ctrl-C is checked then).
@@ -440,13 +440,8 @@ class NativeLoop:
             actual, thrust, requested = a[8].copy(), a[10].copy(), a[11].copy()
             tr.command[row], tr.actuator[row], tr.thrust[row], tr.tau_requested[row] = a[12], actual, thrust, requested
         env._row += 1
-        step = Step(k, t, eta, nu, tau, target, self.points, True, final, actual, thrust, requested)
-        clock, timing = time.perf_counter, env.timing
-        for observer in self.others:
-            c0 = clock()
-            observer.on_step(step)
-            key = _timing_key(observer)
-            timing[key] = timing.get(key, 0.0) + clock() - c0
+        notify(self.others, Step(k, t, eta, nu, tau, target, self.points, True, final, actual, thrust, requested),
+               env.timing)
 
 
 class _KernelProbe:
