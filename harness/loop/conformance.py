@@ -349,12 +349,8 @@ class OpenLoopCheck:
         if k not in self._sampled or self.refuted is not None:
             return self.controller.act(observations)
         c0 = time.perf_counter()
-        try:
-            snapshot = copy.deepcopy(self.probe)
-        except Exception as exc:  # noqa: BLE001 - a result of the check, not a crash
-            self.refuted = {"time": observations.t, "why": f"the controller cannot be deep-copied "
-                                                           f"({type(exc).__name__}: {exc}), so its open loop cannot "
-                                                           "be checked"}
+        snapshot = self._copy(observations.t)
+        if snapshot is None:
             self.spent += time.perf_counter() - c0
             return self.controller.act(observations)
         seen = copy.deepcopy(observations)
@@ -382,12 +378,7 @@ class OpenLoopCheck:
         if k not in self._sampled or self.refuted is not None:
             return
         c0 = time.perf_counter()
-        try:  # as act checks it: a controller that cannot be copied cannot be checked
-            copy.deepcopy(self.probe)
-        except Exception as exc:  # noqa: BLE001 - a result of the check, not a crash
-            self.refuted = {"time": observations.t, "why": f"the controller cannot be deep-copied "
-                                                           f"({type(exc).__name__}: {exc}), so its open loop cannot "
-                                                           "be checked"}
+        if self._copy(observations.t) is None:  # as act checks it: a controller that cannot be copied
             self.spent += time.perf_counter() - c0
             return
         self._k = k + 1  # as act leaves it (the perturbation is seeded with it)
@@ -397,6 +388,16 @@ class OpenLoopCheck:
         finally:
             _set_global_random_state(before)
         self.spent += time.perf_counter() - c0
+
+    def _copy(self, t: float):
+        """A deep copy of the controller; None, and the declaration refuted, when it cannot be copied (it cannot be
+        checked, so it is held to every claim)."""
+        try:
+            return copy.deepcopy(self.probe)
+        except Exception as exc:  # noqa: BLE001 - a result of the check, not a crash
+            self.refuted = {"time": t, "why": f"the controller cannot be deep-copied ({type(exc).__name__}: {exc}), "
+                                              "so its open loop cannot be checked"}
+            return None
 
     def _compare(self, snapshot, obs: Observations, tau: np.ndarray, before) -> None:
         n = obs.n

@@ -49,8 +49,6 @@ from harness.truth.geometry import DIRECT_BELOW
 #: The most control steps one compiled call runs before it returns (Ctrl-C is checked then).
 BLOCK = 200
 
-#: ``--loop``'s choices: auto (the native loop when :func:`plan` allows it), python (always the Python loop).
-LOOPS = ("auto", "python")
 
 
 def plan(scenario, made, env, *, actor, logs_reports: bool) -> tuple[list | None, str]:
@@ -204,7 +202,7 @@ class NativeLoop:
         from harness.loop import native_kernel as nk
 
         self.nk = nk
-        self.env, self.controllers, self.monitor, self.log, self.others = env, controllers, monitor, log, others
+        self.env, self.log, self.others = env, log, others
         self.fleet, self.open_check = fleet, open_check
         sim = env.simulation
         n, s = env.n, env.n_control + 1
@@ -450,15 +448,14 @@ class _KernelProbe:
     (:meth:`controllers.base.Observations.vessels`), as the compiled loop unpacks them."""
 
     def __init__(self, loop: NativeLoop):
-        self.kernel, self.fleet = loop.kernel, loop.fleet
+        self.kernel, self.fleet, self.targets = loop.kernel, loop.fleet, loop.targets
+        self.h = loop.env.control_period
         self.args = tuple(np.array(a, copy=True) for a in loop.args)
 
     def act(self, obs) -> np.ndarray:
         n = obs.n
         tau = np.zeros((n, 3))
-        g = obs.target
-        tgt = np.zeros(9) if g is None else np.array([g.q0[0], g.q0[1], g.dq0[0], g.dq0[1], g.dpsi_d, g.ddq0[0],
-                                                      g.ddq0[1], g.ddpsi_d, g.psi_d], dtype=float)
+        tgt = self.targets[int(round(obs.t / self.h))]  # the target row of the step (observations at t = k h)
         if self.fleet:
             self.kernel(-1, obs.t, np.ascontiguousarray(obs.eta), np.ascontiguousarray(obs.nu), tgt, obs.edge_i,
                         obs.edge_j, obs.edge_eta, obs.edge_nu, obs.edge_in_g, obs.edge_in_h, self.args, tau)

@@ -103,8 +103,8 @@ _SIGINT = {"depth": 0, "hit": False}
 @contextmanager
 def sigint_flag():
     """While running, Ctrl-C (SIGINT) sets a flag that the loop checks every control step (the native loop: whenever
-    its compiled call returns), so the run stops between steps and writes what it has. Re-entrant: the CLI holds it for a whole command, so a Ctrl-C while the model is
-    still being built stops the run at its first step. Outside the main thread the default handling stays."""
+    its compiled call returns), so the run stops between steps and writes what it has. Re-entrant: the CLI holds it
+    for a whole command, so a Ctrl-C while the model is still being built stops the run at its first step. Outside the main thread the default handling stays."""
     if threading.current_thread() is not threading.main_thread():
         yield lambda: False
         return
@@ -171,6 +171,8 @@ def execute(scenario: Scenario, controller=None, *, params: VesselParameters | N
     ``loop`` is ``auto`` (the native loop, :mod:`harness.loop.native`, when the controller declares a compiled step
     and the run allows it; bit-identical to the Python loop) or ``python``.
     """
+    if loop not in ("auto", "python"):
+        raise ValueError(f"loop: expected 'auto' or 'python', got {loop!r}")
     started = time.perf_counter()
     if controller is None:
         controller = make_controller(scenario, params)
@@ -372,9 +374,7 @@ class _Loop:
             except BaseException as exc:  # noqa: BLE001 - the controller under test failed: a result, not a crash
                 # (KeyboardInterrupt too: Ctrl-C sets a flag here, never raises in the controller's call, so one
                 # raised there is the controller's own, and must not pass for an interruption, which is no failure)
-                self.error = _error(exc)
-                env.stop(Fault("controller_exception", 0.0, [],
-                               f"the controller's reset raised {type(exc).__name__}: {exc}"))
+                self._failed(exc, "'s reset")
             self._loop_start = clock()
             if self.on_start is not None:
                 self.on_start()
@@ -395,9 +395,7 @@ class _Loop:
                 except RunTimeout:
                     raise
                 except BaseException as exc:  # noqa: BLE001 - the controller failed (KeyboardInterrupt too: above)
-                    self.error = _error(exc)
-                    env.stop(Fault("controller_exception", env.time, [],
-                                   f"the controller raised {type(exc).__name__}: {exc}"))
+                    self._failed(exc)
                     break
                 if tau.shape != (env.n, self.width):
                     env.stop(Fault("controller_output", env.time, [],
@@ -451,11 +449,15 @@ class _Loop:
         except BaseException as exc:  # noqa: BLE001 - the compiled step (or its load) raised: the controller failed
             if isinstance(exc, KeyboardInterrupt):
                 raise
-            self.error = _error(exc)
-            self.env.stop(Fault("controller_exception", self.env.time, [],
-                                f"the controller raised {type(exc).__name__}: {exc}"))
+            self._failed(exc)
         finally:
             self.native_spent = native.spent
+
+    def _failed(self, exc: BaseException, call: str = "") -> None:
+        """The controller (its ``call``: "" for act, "'s reset") raised: the fault ``controller_exception``, now."""
+        self.error = _error(exc)
+        self.env.stop(Fault("controller_exception", self.env.time, [],
+                            f"the controller{call} raised {type(exc).__name__}: {exc}"))
 
     def _call(self, name: str, method, *args):
         """``method(*args)``, a call of the controller's: while it runs, the controller has control."""
