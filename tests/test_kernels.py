@@ -129,7 +129,7 @@ KERNELS = (observe_edges, judge_step, fleet_state, all_finite, any_nonzero, regi
            periods_for(region_tracking_kernel.vessel_step),  # (vessel_step is compiled into it)
            native_kernel.compiled_layout, allocation.allocate)
 print(json.dumps({"backend": result.metrics["hydrodynamics_backend"],
-                  "callback_hits": native_kernel.passive.cache_hits + native_kernel.actuator_bias.cache_hits,
+                  "callback_hits": native_kernel.passive.cache_hits,
                   "hits": {f.__name__: sum(f.stats.cache_hits.values()) for f in KERNELS},
                   "misses": {f.__name__: sum(f.stats.cache_misses.values()) for f in KERNELS}}))
 """
@@ -138,7 +138,7 @@ print(json.dumps({"backend": result.metrics["hydrodynamics_backend"],
 @pytest.mark.slow  # two fresh processes, each loading every kernel
 def test_a_second_process_loads_every_kernel_from_numbas_disk_cache(tmp_path):
     """The first process with an empty cache compiles (misses); the second loads everything (hits, no misses). The
-    callbacks' cached objects hold their bodies (``apply``, ``thrust`` and the maps they call), so the callbacks' own
+    callback's cached object holds its body (``apply`` and the maps it calls), so the callback's own
     hits cover them; the allocation's is counted itself (its active set inside it)."""
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"), XDG_CACHE_HOME=str(tmp_path / "cache"))
 
@@ -150,5 +150,5 @@ def test_a_second_process_loads_every_kernel_from_numbas_disk_cache(tmp_path):
     first, second = probe(), probe()
     assert first["backend"] == second["backend"] == "native"
     assert first["callback_hits"] == 0 and all(v >= 1 for v in first["misses"].values()), first
-    assert second["callback_hits"] == 2, second  # the passive callback and the thrusters' actuator bias
+    assert second["callback_hits"] == 1, second  # the passive callback (the thrusters' forces are in it)
     assert all(v >= 1 for v in second["hits"].values()) and not any(second["misses"].values()), second

@@ -305,3 +305,68 @@ def test_the_compiled_maps_are_the_numpy_ones():
     u_r = rng.uniform(-0.8, 1.2, 2000)
     np.testing.assert_allclose(forces(actual, u_r, thrusters.numbers(P), np.empty((2000, 5))),
                                thrusters.forces(actual, u_r), rtol=1e-13, atol=1e-15)
+
+
+def test_the_thrusters_move_the_fleet_as_mujocos_site_actuators_would():
+    """Issue 27's Deliver 2: the thrusters' forces, applied by the hydrodynamics callback as R(psi) B f (the actuators
+    only hold the lags), against the same fleet with each thruster a MuJoCo site transmission along its direction,
+    its force from MuJoCo's user-bias callback (the model before issue 27; here written again: the model's own
+    sites, MuJoCo's own site Jacobians for the moments). Two vessels with different commands, ahead and astern, in a
+    current, 10 s at 10 ms: the same motion to 1e-9 m (measured: 3e-15 m)."""
+    import mujoco
+
+    from harness.truth import hydrodynamics
+    from harness.truth.fleet import THRUSTERS, fleet_spec
+    from harness.truth.physics import Simulation, thruster_parameters, truth_parameters
+    from tests.reference import issue_forces
+
+    eta0, nu0 = [[0.0, 0.0, 0.2], [0.0, 3.0, -0.4]], [[0.3, 0.0, 0.0], [-0.1, 0.05, 0.1]]
+    ours = Simulation(thruster_scenario(MANOEUVRE, 10.0, initial_eta=eta0, initial_nu=nu0))  # commanded below
+    numpy_scenario = thruster_scenario(MANOEUVRE, 10.0, hydrodynamics="numpy", initial_eta=eta0, initial_nu=nu0)
+    spec = fleet_spec(eta0, nu0, truth_parameters(numpy_scenario), timestep=0.01, integrator="RK4",
+                      thrusters=thruster_parameters(numpy_scenario))
+    for actuator in spec.actuators:  # each thruster a site transmission along its direction, its force the user bias
+        k = THRUSTERS.index(actuator.name.split("/")[1])
+        actuator.trntype, actuator.target = mujoco.mjtTrn.mjTRN_SITE, actuator.name  # its own site
+        actuator.gear = [*P.directions[k], 0.0, 0.0, 0.0, 0.0]
+        actuator.biastype = mujoco.mjtBias.mjBIAS_USER
+    site = Simulation(numpy_scenario, model=spec.compile())
+    assert (ours.hydrodynamics_backend, site.hydrodynamics_backend) == ("native", "numpy")
+    m = site.model
+    site.hydrodynamics.thruster_forces = None  # the passive callback applies eq. (2) alone
+    acts = m.actuator_actadr[site.index.thruster]
+    psi_q, dof = site.index.qpos[:, 2], site.index.dof
+    vc = 0.15 * np.array([np.cos(1.2), np.sin(1.2)])
+    vessel_of = {int(a): (i, k) for i, row in enumerate(site.index.thruster) for k, a in enumerate(row)}
+
+    def bias(m_, d, a):
+        i, k = vessel_of[int(a)]
+        psi = d.qpos[psi_q[i]]
+        u_r = np.cos(psi) * (d.qvel[dof[i, 0]] - vc[0]) + np.sin(psi) * (d.qvel[dof[i, 1]] - vc[1])
+        return float(issue_forces(d.act[acts[i]], u_r)[k])  # the maps as issue 15 gives them
+
+    commands = [(0.0, [[25.0, 20.0, 40.0, 0.3, 0.2], [-20.0, -25.0, -50.0, -0.4, 0.1]]),
+                (5.0, [[-30.0, -30.0, 30.0, 0.4, -0.5], [30.0, 10.0, 60.0, 0.2, 0.3]])]
+    worst = 0.0
+    try:
+        previous = mujoco.get_mjcb_act_bias()
+        for step in range(1000):
+            command = np.array([c for t, c in commands if t <= step * 0.01][-1])
+            ours.command(command)
+            site.command(command)
+            ours.step()
+            mujoco.set_mjcb_act_bias(bias)
+            try:
+                with hydrodynamics.installed():
+                    mujoco.mj_step(m, site.data)
+            finally:
+                mujoco.set_mjcb_act_bias(previous)
+            if step % 10 == 9:
+                worst = max(worst, np.abs(ours.eta() - site.eta()).max())
+        assert np.abs(site.actuator_state()).max() > 20.0 and np.abs(site.nu()).max() > 0.2  # it went somewhere
+        assert np.abs(site.data.actuator_force).max() > 0.1 and not ours.data.actuator_force.any()
+        print(f"largest |eta difference| over 10 s: {worst:.3g} m")
+        assert worst < 1e-9, worst
+    finally:
+        ours.close()
+        site.close()

@@ -246,8 +246,8 @@ class NativeLoop:
             raise NativeUnavailable("the native hydrodynamics callback did not pass its check (the numpy one runs)")
         self.thr = sim.thrusters is not None
         if self.thr:
-            if sim._thr_views is None or sim._bias is None:
-                raise NativeUnavailable("the thrusters are not in vessel order, or their callback is not native")
+            if sim._thr_views is None:
+                raise NativeUnavailable("the thrusters are not in vessel order")
             self.ctrl, act = sim._thr_views
             al = env._allocator
             vc = np.zeros(2) if sim.current is None else np.asarray(sim.current.velocity(0.0), dtype=float)
@@ -347,7 +347,7 @@ class NativeLoop:
         h = env.control_period
         from harness.truth import hydrodynamics
 
-        with hydrodynamics.installed(sim._native, sim._bias):
+        with hydrodynamics.installed(sim._native):
             while not env.done:
                 try:
                     k, phase, why = self._call(min(env.n_control, self.k + BLOCK))

@@ -18,10 +18,10 @@ Model layout of one vessel (all names prefixed ``vessel_<i>/`` in a fleet):
 
 With ``[fleet] actuators = "thrusters"`` the motors give way to CyberShip II's five actuators
 (:data:`THRUSTERS`, :func:`add_thrusters`): a site on the hull for each, at its place in body axes from CO, and a
-MuJoCo actuator there acting along its direction (surge for the propellers, sway for the bow thruster and the rudders'
-lift). ``ctrl`` is the command [n1, n2, n3 (rev/s), delta1, delta2 (rad)], clamped to its range; the activation
-``act`` is the actual n or delta, a first-order lag of it (``dyntype="filter"``); the force is MuJoCo's user bias,
-computed from the actual n, delta and the relative surge speed at every integrator stage (:mod:`harness.truth.thrusters`).
+MuJoCo actuator of that name. ``ctrl`` is the command [n1, n2, n3 (rev/s), delta1, delta2 (rad)], clamped to its
+range; the activation ``act`` is the actual n or delta, a first-order lag of it (``dyntype="filter"``). The forces,
+computed from the actual n, delta and the relative surge speed (:mod:`harness.truth.thrusters`), are applied by the
+hydrodynamics callback at every integrator stage, along each site's direction: the actuator itself transmits none.
 """
 
 from __future__ import annotations
@@ -210,32 +210,39 @@ def fleet_spec(
 
 
 def add_thrusters(spec, prefix: str, p) -> None:
-    """CyberShip II's five actuators on the hull body ``<prefix>hull``: for each name of
-    :data:`THRUSTERS`, a site at its place (:attr:`harness.truth.params.ThrusterParameters.sites`, body axes from CO) and a
-    ``general`` actuator with a site transmission along its direction, so that its force F enters as the body-frame
-    wrench [F d_x, F d_y, x F d_y - y F d_x] (the columns of B, :func:`harness.truth.thrusters.allocation_matrix`):
+    """CyberShip II's five actuators on the hull body ``<prefix>hull``: for each name of :data:`THRUSTERS`, a site at
+    its place (:attr:`harness.truth.params.ThrusterParameters.sites`, body axes from CO; it shows where the force acts)
+    and a ``general`` actuator that holds the command and its lag:
 
     * ``ctrl``, the command n (rev/s) or delta (rad), clamped by MuJoCo to +-n_max, +-n3_max or +-delta_max before
       the lag (``ctrllimited``);
     * ``act`` the actual n or delta: ``dyntype="filter"``, act_dot = (ctrl - act) / T with T the propeller's or the
       rudder's time constant, starting at rest (act = 0);
-    * the force: ``gainprm = 0`` and ``biastype="user"``, so it is what MuJoCo's ``mjcb_act_bias`` returns, the map of
-      the actual act and relative surge speed (:mod:`harness.truth.thrusters`), at every integrator stage.
+    * no force of its own: ``gainprm = 0``, no bias, and a joint transmission (the vessel's ``yaw``) with gear 0.
+
+    The forces f = [T1, T2, T3, L1, L2] of the actual act and the relative surge speed enter as the body-frame
+    tau = B f (the columns of B, :func:`harness.truth.thrusters.allocation_matrix`, are the site wrenches
+    [d_x, d_y, x d_y - y d_x]), applied by the hydrodynamics callback at every integrator stage
+    (:class:`harness.truth.thrusters.ThrusterForces`).
+
+    **Deviation from MuJoCo's own way** (issue 27): each of the five could be a site transmission whose force comes
+    from the user-bias callback, and until issue 27 each was. That costs a site Jacobian and a callback per actuator
+    per integrator stage: for 8 vessels on RK4, 51 us a physics step against 28 us this way. The motion is the same to
+    rounding (``tests/test_thrusters.py`` checks it against that model to 1e-9 m); MuJoCo's ``actuator_force`` is 0.
     """
     import mujoco
 
     hull = spec.body(prefix + "hull")
     limits = (p.n_max, p.n_max, p.n3_max, p.delta_max, p.delta_max)
     lags = (p.propeller_time_constant,) * 3 + (p.rudder_time_constant,) * 2
-    for name, (x, y), (dx, dy), limit, lag in zip(THRUSTERS, p.sites, p.directions, limits, lags):
+    for name, (x, y), limit, lag in zip(THRUSTERS, p.sites, limits, lags):
         hull.add_site(name=prefix + name, pos=[float(x), float(y), 0.0], size=[0.015, 0.0, 0.0],
                       rgba=[0.2, 0.4, 0.9, 1.0])
         spec.add_actuator(
-            name=prefix + name, target=prefix + name, trntype=mujoco.mjtTrn.mjTRN_SITE,
-            gear=[float(dx), float(dy), 0.0, 0.0, 0.0, 0.0],
+            name=prefix + name, target=prefix + "yaw", trntype=mujoco.mjtTrn.mjTRN_JOINT, gear=[0.0] * 6,
             dyntype=mujoco.mjtDyn.mjDYN_FILTER, dynprm=[float(lag)] + [0.0] * 9,
             gaintype=mujoco.mjtGain.mjGAIN_FIXED, gainprm=[0.0] * 10,
-            biastype=mujoco.mjtBias.mjBIAS_USER, biasprm=[0.0] * 10,
+            biastype=mujoco.mjtBias.mjBIAS_NONE, biasprm=[0.0] * 10,
             ctrllimited=mujoco.mjtLimited.mjLIMITED_TRUE, ctrlrange=[-float(limit), float(limit)],
         )
 

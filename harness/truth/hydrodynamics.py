@@ -11,6 +11,9 @@ eq. (2), ``M_RB nu_dot + C_RB(nu) nu``. This module adds everything else in eq. 
   are used;
 * the added-mass Coriolis terms ``C_A(nu) nu = C(nu) nu - C_RB(nu) nu`` (C of eq. (2), C_RB of the rigid body);
 * the full nonlinear damping ``D(nu) nu`` with every coefficient of :class:`harness.truth.params.VesselParameters`;
+* the thrusters' forces ``tau = B f`` (``fleet.actuators = "thrusters"``, :class:`harness.truth.thrusters.ThrusterForces`:
+  MuJoCo's actuators hold only their lags, see :func:`harness.truth.fleet.add_thrusters`), or, with
+  ``physics.actuation = "callback"``, the ideal tau;
 * the environmental force ``R(psi)^T d(t)``, with d in the earth frame (:mod:`harness.truth.disturbances`);
 * the waves' first-order loads and slowly varying drift (``[waves]``, :mod:`harness.truth.waves`), which depend on the
   heading;
@@ -156,6 +159,9 @@ class Hydrodynamics:
         # R(psi) tau, exactly what the site transmission of the motors gives, at every integrator stage.
         self.tau = np.zeros((len(self._psi), 3))
         self.apply_tau = False
+        #: The fleet's thrusters (:class:`harness.truth.thrusters.ThrusterForces`), whose body-frame B f is applied
+        #: here at every integrator stage (see :func:`harness.truth.fleet.add_thrusters`), or None.
+        self.thruster_forces = None
 
     def body_force(self, nu: np.ndarray) -> np.ndarray:
         """f = M_A S(r) nu - C_A(nu) nu - D(nu) nu, body frame, (N, 3), for nu (N, 3): eq. (2) less M_RB, C_RB."""
@@ -198,6 +204,8 @@ class Hydrodynamics:
             f = self.body_force(nu)
         if self.apply_tau:
             f = f + self.tau
+        if self.thruster_forces is not None:
+            f = f + self.thruster_forces.tau(d)
         gen = to_earth(c, s, f)  # the generalised force R f of the body-frame force f
         if self.disturbance is not None:
             dist = self.disturbance.force(d.time)
@@ -238,8 +246,6 @@ class Hydrodynamics:
 
 _HANDLERS: dict[int, Callable] = {}
 _previous: list = [None]  # the callback that was installed when ours went in, chained for other MjData
-_BIAS_HANDLERS: dict[int, Callable] = {}  # the same for MuJoCo's actuator-bias callback (thrusters)
-_previous_bias: list = [None]
 
 
 def _dispatch(m, d) -> None:
@@ -250,31 +256,11 @@ def _dispatch(m, d) -> None:
         _previous[0](m, d)
 
 
-def dispatch_bias(m, d, actuator: int) -> float:
-    """The Python actuator-bias callback: the force of ``actuator`` from the handler registered for ``d``
-    (:func:`register_bias`: :class:`harness.truth.thrusters.ThrusterForces`), else from the callback that was installed
-    before ours, else 0."""
-    handler = _BIAS_HANDLERS.get(d._address)
-    if handler is not None:
-        return handler(m, d, actuator)
-    if _previous_bias[0] is not None:
-        return _previous_bias[0](m, d, actuator)
-    return 0.0
-
-
 def register(data, handler: Callable) -> None:
     """Run ``handler(m, d)`` in the passive stage of ``data``'s steps taken inside :func:`installed`."""
     address = data._address
     _HANDLERS[address] = handler
     weakref.finalize(data, _drop, address, handler)  # an MjData dropped without unregister takes its handler along
-
-
-def register_bias(data, handler: Callable) -> None:
-    """Take the forces of ``data``'s user-bias actuators from ``handler(m, d, id)`` in steps taken inside
-    :func:`installed` with ``bias=dispatch_bias``."""
-    address = data._address
-    _BIAS_HANDLERS[address] = handler
-    weakref.finalize(data, _drop, address, handler, _BIAS_HANDLERS)
 
 
 def _drop(address: int, handler, registry=_HANDLERS) -> None:
@@ -283,20 +269,16 @@ def _drop(address: int, handler, registry=_HANDLERS) -> None:
 
 
 def unregister(data) -> None:
-    """Stop applying hydrodynamics (and thruster forces) to ``data``."""
+    """Stop applying hydrodynamics to ``data``."""
     _HANDLERS.pop(data._address, None)
-    _BIAS_HANDLERS.pop(data._address, None)
 
 
 _active: list = [None]  # the callback this module has installed now, if any
-_active_bias: list = [None]
 
 
 class installed:
     """Install a passive callback for the duration of a block of steps: ``callback`` (a native one, see
     :mod:`harness.truth.native`) or, by default, the Python dispatcher. Used as ``with installed(callback): ...``.
-    ``bias``, when given, is installed as MuJoCo's actuator-bias callback too (a fleet with thrusters:
-    :func:`dispatch_bias` or the native one), in the same way.
 
     The callback is global to the process and, while a Python callable is installed, MuJoCo cannot compile a model
     (its compiler runs the callback on an internal MjData that has no Python wrapper, and compiling fails with
@@ -304,25 +286,19 @@ class installed:
     (A class, not a generator: entered every control step, it must cost little.)
     """
 
-    __slots__ = ("wanted", "bias", "current", "outer", "current_bias", "outer_bias", "nested")
+    __slots__ = ("wanted", "current", "outer", "nested")
 
-    def __init__(self, callback=None, bias=None):
+    def __init__(self, callback=None):
         self.wanted = callback if callback is not None else _dispatch
-        self.bias = bias
 
     def __enter__(self):
-        self.nested = _active[0] is self.wanted and (self.bias is None or _active_bias[0] is self.bias)
+        self.nested = _active[0] is self.wanted
         if self.nested:
             return self
         self.current = mujoco.get_mjcb_passive()
         _previous[0] = None if _active[0] is not None else self.current
         mujoco.set_mjcb_passive(self.wanted)
         self.outer, _active[0] = _active[0], self.wanted
-        if self.bias is not None:
-            self.current_bias = mujoco.get_mjcb_act_bias()
-            _previous_bias[0] = None if _active_bias[0] is not None else self.current_bias
-            mujoco.set_mjcb_act_bias(self.bias)
-            self.outer_bias, _active_bias[0] = _active_bias[0], self.bias
         return self
 
     def __exit__(self, *exc):
@@ -331,8 +307,4 @@ class installed:
         mujoco.set_mjcb_passive(self.current if self.outer is None else self.outer)
         _active[0] = self.outer
         _previous[0] = None
-        if self.bias is not None:
-            mujoco.set_mjcb_act_bias(self.current_bias if self.outer_bias is None else self.outer_bias)
-            _active_bias[0] = self.outer_bias
-            _previous_bias[0] = None
         return False

@@ -47,8 +47,7 @@ def _build():
     from harness.truth import native_kernel
 
     if native_kernel.compiled_layout() != LAYOUT_ID:  # a cache compiled for another layout (native_layout)
-        for compiled in (native_kernel.passive, native_kernel.apply, native_kernel.compiled_layout,
-                         native_kernel.actuator_bias, native_kernel.thrust):
+        for compiled in (native_kernel.passive, native_kernel.apply, native_kernel.compiled_layout):
             try:  # so that the next process compiles afresh
                 compiled._cache.flush()
             except Exception:
@@ -243,34 +242,20 @@ def native_handler(model, data, hydro) -> object | None:
         _FREG[e, FloatSlot.WAV_PERIOD] = waves.period
     forces = getattr(hydro, "thruster_forces", None)
     if forces is not None:  # the fleet's thrusters (harness.truth.thrusters.ThrusterForces): the same table, compiled
-        table = np.full((model.nu, 4), -1, dtype=np.int64)
-        table[:, 0], table[:, 1] = forces.vessel_of, forces.slot_of
-        ours = forces.vessel_of >= 0
-        table[ours, 2] = model.actuator_actadr[ours]
-        front = forces.slot_of >= 3  # a rudder's propeller: slot - 3
-        table[front, 3] = forces._act[forces.vessel_of[front], forces.slot_of[front] - 3]
         from harness.truth.thrusters import numbers as thruster_numbers
 
+        acts = np.ascontiguousarray(forces.act, dtype=np.int64)  # (N, 5) activation addresses
         numbers = thruster_numbers(forces.params)  # harness.truth.thrusters.NUMBERS
-        keep += [table, numbers]
-        row[IntSlot.THR], row[IntSlot.THR_P] = table.ctypes.data, numbers.ctypes.data
-        row[IntSlot.ACT], row[IntSlot.THR_N], row[IntSlot.NACT] = data.act.ctypes.data, model.nu, model.na
+        B = np.ascontiguousarray(forces.B, dtype=np.float64)
+        keep += [acts, numbers, B]
+        row[IntSlot.THR], row[IntSlot.THR_P], row[IntSlot.THR_B] = acts.ctypes.data, numbers.ctypes.data, B.ctypes.data
+        row[IntSlot.ACT], row[IntSlot.NACT] = data.act.ctypes.data, model.na
     row[IntSlot.D_PTR] = data._address  # last: the row becomes visible to the callback only when complete
     _IREG[e] = row
     token = next(_TOKENS)
     _KEEP[data._address] = (token, keep)
     weakref.finalize(data, _forget, data._address, token)  # an MjData dropped without close() takes its row along
     return _compiled.ctypes
-
-
-def native_bias():
-    """The compiled actuator-bias callback (thruster forces, :func:`harness.truth.native_kernel.actuator_bias`), for an
-    ``mjData`` registered by :func:`native_handler` with thrusters; None if numba is not there."""
-    try:
-        from harness.truth import native_kernel
-    except Exception:
-        return None
-    return native_kernel.actuator_bias.ctypes
 
 
 def _forget(address: int, token: int | None = None) -> None:

@@ -22,7 +22,7 @@ from numba.extending import intrinsic
 from harness.truth.hydrodynamics import CONTACT_CAPACITY
 from harness.truth.native_layout import (LAYOUT_ID, MAX_SIMS, NC, NCOEF, NF, NI, NW, TERMS, Coefficient, ContactField,
                                          Disturbance, FloatSlot, IntSlot, WaveNumber)
-from harness.truth.thrusters_compiled import T3_NN, inflow, lift, propeller, surge_relative
+from harness.truth.thrusters_compiled import surge_relative, vessel_forces, vessel_tau
 
 
 @njit(cache=True)
@@ -151,6 +151,12 @@ def apply(m, d):
     a11, a22, a32 = coef[Coefficient.A11], coef[Coefficient.A22], coef[Coefficient.A32]  # (a23 multiplies the yaw
     #                                                 part of [V_c_dot, 0]: zero)
     phi = np.empty(TERMS)
+    thr = ireg[e, IntSlot.THR] != 0  # thrusters: their forces B f enter here (see harness.truth.fleet.add_thrusters)
+    if thr:
+        acts = carray(as_pointer(ireg[e, IntSlot.THR]), (n, 5), np.int64)
+        act = carray(as_pointer(ireg[e, IntSlot.ACT]), (ireg[e, IntSlot.NACT],), np.float64)
+        p = carray(as_pointer(ireg[e, IntSlot.THR_P]), (15,), np.float64)  # harness.truth.thrusters.NUMBERS
+        B = carray(as_pointer(ireg[e, IntSlot.THR_B]), (3, 5), np.float64)
     for i in range(n):
         psi = qpos[psi_idx[i]]
         c, s = np.cos(psi), np.sin(psi)
@@ -179,6 +185,10 @@ def apply(m, d):
             f0 = tau[i, 0]
             f1 = tau[i, 1]
             f2 = tau[i, 2]
+        if thr:  # harness.truth.thrusters.ThrusterForces.tau: B f of the actual n, delta at u_r
+            u_r = surge_relative(psi, c * xd + s * yd, vcx, vcy)  # eq. (1): u = (R^T eta_dot)_x
+            f0, f1, f2 = vessel_tau(vessel_forces(act[acts[i, 0]], act[acts[i, 1]], act[acts[i, 2]], act[acts[i, 3]],
+                                                  act[acts[i, 4]], u_r, p), B)
         for k in range(TERMS):
             f0 += phi[k] * coef[3 * k]
             f1 += phi[k] * coef[3 * k + 1]
@@ -278,40 +288,3 @@ def apply(m, d):
 @cfunc(types.void(types.intp, types.intp), cache=True)
 def passive(m, d):
     apply(m, d)
-
-
-@njit(cache=True, fastmath=False)
-def thrust(m, d, a):
-    """The force (N) of actuator ``a`` of the mjData at address d: harness.truth.thrusters.ThrusterForces, compiled."""
-    ireg = carray(as_pointer(_slot(0)), (MAX_SIMS, NI), np.int64)
-    freg = carray(as_pointer(_slot(1)), (MAX_SIMS, NF), np.float64)
-    e = _row(ireg, d)
-    if e < 0 or ireg[e, IntSlot.THR] == 0 or a < 0 or a >= ireg[e, IntSlot.THR_N]:
-        return 0.0
-    table = carray(as_pointer(ireg[e, IntSlot.THR]), (ireg[e, IntSlot.THR_N], 4), np.int64)
-    i, k = table[a, 0], table[a, 1]
-    if k < 0:
-        return 0.0
-    n = ireg[e, IntSlot.N]
-    qpos = carray(as_pointer(ireg[e, IntSlot.QPOS]), (ireg[e, IntSlot.NQ],), np.float64)
-    qvel = carray(as_pointer(ireg[e, IntSlot.QVEL]), (ireg[e, IntSlot.NV],), np.float64)
-    psi_idx = carray(as_pointer(ireg[e, IntSlot.PSI]), (n,), np.int64)
-    dof = carray(as_pointer(ireg[e, IntSlot.DOF]), (n, 3), np.int64)
-    act = carray(as_pointer(ireg[e, IntSlot.ACT]), (ireg[e, IntSlot.NACT],), np.float64)
-    p = carray(as_pointer(ireg[e, IntSlot.THR_P]), (15,), np.float64)  # harness.truth.thrusters.NUMBERS
-    t = carray(as_pointer(d + ireg[e, IntSlot.TIME_OFF]), (1,), np.float64)[0]
-    vcx, vcy, acx, acy = _current(ireg, freg, e, t)
-    psi = qpos[psi_idx[i]]
-    u = np.cos(psi) * qvel[dof[i, 0]] + np.sin(psi) * qvel[dof[i, 1]]  # eq. (1): u = (R^T eta_dot)_x
-    u_r = surge_relative(psi, u, vcx, vcy)
-    x = act[table[a, 2]]
-    if k <= 1:
-        return propeller(x, u_r, p)
-    if k == 2:
-        return p[T3_NN] * abs(x) * x
-    return lift(x, inflow(propeller(act[table[a, 3]], u_r, p), u_r, p), p)
-
-
-@cfunc(types.float64(types.intp, types.intp, types.int32), cache=True)
-def actuator_bias(m, d, a):
-    return thrust(m, d, a)

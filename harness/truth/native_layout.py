@@ -57,12 +57,11 @@ class IntSlot(_InOrder):
     DK = auto()  # sinusoidal: K components; gauss_markov: S samples
     CUR_PTR = auto()  # a Gauss-Markov current's samples and tangents (S, 4), or 0
     CUR_S = auto()  # its S
-    THR = auto()  # thrusters: the actuator table (nu, 4): vessel, slot (0-4, or -1), activation address, the
-    #                activation of the propeller in front (rudders)
+    THR = auto()  # thrusters: (N, 5) the activation addresses of each vessel's [n1, n2, n3, delta1, delta2], or 0
     ACT = auto()  # thrusters: mjData.act
-    THR_N = auto()  # thrusters: model.nu
     NACT = auto()  # thrusters: model.na
     THR_P = auto()  # thrusters: the maps' numbers (harness.truth.thrusters.NUMBERS)
+    THR_B = auto()  # thrusters: B (3, 5), row-major (harness.truth.thrusters.allocation_matrix)
     WAV_PTR = auto()  # waves: samples (S, N, 2) of [y, w_p z], or 0
     WAV_S = auto()  # waves: S
     WAV_P = auto()  # waves: (NW,) the WaveNumber entries (wave_numbers())

@@ -120,15 +120,13 @@ class Simulation:
         self.hydrodynamics = hydrodynamics.Hydrodynamics(self.model, self.index, self.params, self.disturbance,
                                                          current=self.current, waves=self.waves)
         self.hydrodynamics.apply_tau = self.index.actuator is None and self.index.thruster is None
-        #: The thrusters' forces (``fleet.actuators = "thrusters"``): MuJoCo's actuator-bias callback, or None.
+        #: The thrusters' forces (``fleet.actuators = "thrusters"``), applied by the hydrodynamics callback, or None.
         self.thrusters = None
-        self._bias = None  # the actuator-bias callback installed while stepping (thrusters only)
         if self.index.thruster is not None:
             from harness.truth.thrusters import ThrusterForces
 
             self.thrusters = ThrusterForces(self.model, self.index, thruster_parameters(scenario), self.current)
             self.hydrodynamics.thruster_forces = self.thrusters
-            self._bias = hydrodynamics.dispatch_bias
             self._thr_act = self.model.actuator_actadr[self.index.thruster]  # (N, 5)
             from harness.truth.thrusters import numbers
 
@@ -141,13 +139,10 @@ class Simulation:
         self._native = None
         self.hydrodynamics_backend = "numpy"
         if ph.hydrodynamics == "native":
-            self._native, bias = _checked_native(self.model, self.data, self.hydrodynamics)
+            self._native = _checked_native(self.model, self.data, self.hydrodynamics)
             if self._native is not None:
                 self.hydrodynamics_backend = "native"
-                self._bias = bias if self.thrusters is not None else None
         hydrodynamics.register(self.data, self.hydrodynamics)
-        if self.thrusters is not None:
-            hydrodynamics.register_bias(self.data, self.thrusters)
         self._warning_counts = self.data.warning.number  # a view: it follows the counts without a copy
         self._vessel_of_geom = np.full(self.model.ngeom, -1)
         self._vessel_of_geom[self.index.geom] = np.arange(self.index.n)
@@ -211,8 +206,9 @@ class Simulation:
 
     def thruster_forces(self, actual: np.ndarray | None = None) -> np.ndarray:
         """(N, 5): f = [T1, T2, T3, L1, L2] (N) at the state now (the maps of :meth:`actuator_state` at
-        :meth:`relative_surge`, compiled: :func:`harness.truth.thrusters_compiled.forces`; MuJoCo's ``actuator_force``
-        holds those of its last integrator stage). ``actual`` is :meth:`actuator_state` when the caller has it."""
+        :meth:`relative_surge`, compiled: :func:`harness.truth.thrusters_compiled.forces`; the hydrodynamics callback
+        applies them at every integrator stage, and MuJoCo's ``actuator_force`` is 0: see
+        :func:`harness.truth.fleet.add_thrusters`). ``actual`` is :meth:`actuator_state` when the caller has it."""
         from harness.truth.thrusters_compiled import forces
 
         if actual is None:
@@ -233,12 +229,12 @@ class Simulation:
 
     def step(self, n: int = 1) -> None:
         """Advance ``n`` physics steps, with the hydrodynamics callback installed."""
-        with hydrodynamics.installed(self._native, self._bias):
+        with hydrodynamics.installed(self._native):
             mujoco.mj_step(self.model, self.data, nstep=n)
 
     def forward(self) -> None:
         """Recompute derived quantities (qacc included) for the current state, hydrodynamics included."""
-        with hydrodynamics.installed(self._native, self._bias):
+        with hydrodynamics.installed(self._native):
             mujoco.mj_forward(self.model, self.data)
 
     def hull_contacts(self) -> int:
@@ -279,6 +275,11 @@ class Simulation:
         (dv+/dx - [0 I 0]) / h and da/du = (dv+/du) / h, and A = [[0, I, 0], [da/dq, da/dv, da/dact],
         [dact_dot/dx]], B = [[0], [da/du], [dact_dot/du]]. The integrator is set back, and
         the state, time and derived quantities are left as they were, and so is the run's contact log.
+
+        On thrusters, da/dact is differenced here instead, with complete ``mj_forward`` calls (central when
+        ``centered``): MuJoCo's finite differences skip the position and velocity stages when they perturb an
+        activation, since only actuators read it, but the thrusters' forces are applied in the velocity stage's passive
+        callback (:func:`harness.truth.fleet.add_thrusters`), and would be missed.
         """
         m, d = self.model, self.data
         nv, nx = m.nv, 2 * m.nv + m.na
@@ -286,8 +287,9 @@ class Simulation:
         saved, pending = m.opt.integrator, int(self.hydrodynamics.contact_count[0])
         m.opt.integrator = int(mujoco.mjtIntegrator.mjINT_EULER)
         try:
-            with hydrodynamics.installed(self._native, self._bias):
+            with hydrodynamics.installed(self._native):
                 mujoco.mjd_transitionFD(m, d, eps, centered, Ad, Bd, None, None)
+                dadact = self._acceleration_by_activation(eps, centered) if self.thrusters is not None else None
                 mujoco.mj_forward(m, d)  # the derived quantities (M, qacc, contacts) of the state itself again
         finally:
             m.opt.integrator = saved
@@ -299,7 +301,30 @@ class Simulation:
         shift[:, nv:] = np.eye(nx - nv)
         A[nv:] = (Ad[nv:] - shift) / h
         B[nv:] = Bd[nv:] / h
+        if dadact is not None:
+            A[nv:2 * nv, 2 * nv:] = dadact
         return A, B
+
+    def _acceleration_by_activation(self, eps: float, centered: bool) -> np.ndarray:
+        """d(qacc)/d(act) (nv, na) by finite differences of complete ``mj_forward`` calls (see :meth:`linearise`);
+        ``act`` is left as it was."""
+        m, d = self.model, self.data
+        out = np.empty((m.nv, m.na))
+        mujoco.mj_forward(m, d)
+        base = d.qacc.copy()
+        for j in range(m.na):
+            saved = d.act[j]
+            d.act[j] = saved + eps
+            mujoco.mj_forward(m, d)
+            up = d.qacc.copy()
+            if centered:
+                d.act[j] = saved - eps
+                mujoco.mj_forward(m, d)
+                out[:, j] = (up - d.qacc) / (2.0 * eps)
+            else:
+                out[:, j] = (up - base) / eps
+            d.act[j] = saved
+        return out
 
     def contact_points(self) -> np.ndarray:
         """(K, 2) positions of the active contacts, m."""
@@ -322,12 +347,11 @@ class Simulation:
 
 
 def _checked_native(model, data, hydro):
-    """The native callbacks for ``data``, (passive, actuator bias), after checking that they give what the numpy path
-    gives (else (None, None)); the bias is None without thrusters.
+    """The native passive callback for ``data``, after checking that it gives what the numpy path gives (else None).
 
     Both paths run on a scratch MjData at a random moving state at t = 0.37 s (and, with thrusters, random actual
-    propeller speeds and rudder angles, both signs); qfrc_passive and the mass matrix must agree to 1e-12 (relative
-    to their size), the thrusters' forces to 1e-12 N and qacc to 1e-10.
+    propeller speeds and rudder angles, both signs); qfrc_passive (the thrusters' forces in it) and the mass matrix
+    must agree to 1e-12 (relative to their size) and qacc to 1e-10.
     """
     from harness.truth import native
 
@@ -339,30 +363,23 @@ def _checked_native(model, data, hydro):
     lagged = np.flatnonzero(model.actuator_actadr >= 0)  # the thrusters: actual n and delta across their ranges
     scratch.act[model.actuator_actadr[lagged]] = rng.uniform(-1.0, 1.0, len(lagged)) * model.actuator_ctrlrange[lagged, 1]
     scratch.time = 0.37
-    thrusters = getattr(hydro, "thruster_forces", None)
-    bias = native.native_bias() if thrusters is not None else None
     results = []
     for use_native in (True, False):
         cb = native.native_handler(model, scratch, hydro) if use_native else None
-        if use_native and (cb is None or (thrusters is not None and bias is None)):
+        if use_native and cb is None:
             native.unregister(scratch)
-            return None, None
+            return None
         if not use_native:
             hydrodynamics.register(scratch, hydro)
-            if thrusters is not None:
-                hydrodynamics.register_bias(scratch, thrusters)
-        with hydrodynamics.installed(cb, (bias if use_native else hydrodynamics.dispatch_bias) if thrusters else None):
+        with hydrodynamics.installed(cb):
             mujoco.mj_forward(model, scratch)
-        results.append((scratch.qfrc_passive.copy(), scratch.M.copy(), scratch.qacc.copy(),
-                        scratch.actuator_force.copy()))
+        results.append((scratch.qfrc_passive.copy(), scratch.M.copy(), scratch.qacc.copy()))
         native.unregister(scratch)
         hydrodynamics.unregister(scratch)
-    (fa, Ma, aa, ta), (fb, Mb, ab, tb) = results
+    (fa, Ma, aa), (fb, Mb, ab) = results
     scale = 1.0 + max(np.abs(fb).max(), np.abs(Mb).max())
     if max(np.abs(fa - fb).max(), np.abs(Ma - Mb).max()) > 1e-12 * scale:
-        return None, None
-    if len(ta) and np.abs(ta - tb).max() > 1e-12:
-        return None, None
+        return None
     if not np.allclose(aa, ab, rtol=1e-10, atol=1e-12):
-        return None, None
-    return native.native_handler(model, data, hydro), bias
+        return None
+    return native.native_handler(model, data, hydro)

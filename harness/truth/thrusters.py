@@ -1,10 +1,11 @@
 """CyberShip II's thrusters and rudders: the force maps (Skjetne, Smogeli & Fossen, MIC 25(1),
 2004), vectorised over vessels. The numbers are :class:`harness.truth.params.ThrusterParameters`.
 
-With ``[fleet] actuators = "thrusters"`` they are the forces of the fleet's MuJoCo actuators (:func:`harness.truth.fleet.
-add_thrusters`), evaluated by MuJoCo's actuator-bias callback at every integrator stage from the *actual* propeller
-speeds n (rev/s) and rudder angles delta (rad), the actuators' activations, and the surge speed relative to the water
-u_r (m/s): :class:`ThrusterForces` here (the numpy reference) and its compiled twin in :mod:`harness.truth.native_kernel`,
+With ``[fleet] actuators = "thrusters"`` they are the forces of the fleet's actuators (:func:`harness.truth.fleet.
+add_thrusters`). MuJoCo's actuators hold the commands and their lags (the activations, the actual propeller speeds n
+(rev/s) and rudder angles delta (rad)); the forces are applied by the hydrodynamics callback, as the generalised force
+R(psi) B f, at every integrator stage, from the actual n and delta and the surge speed relative to the water u_r (m/s):
+:class:`ThrusterForces` here (the numpy reference) and its compiled twin in :mod:`harness.truth.native_kernel`,
 which is checked against it before a run uses it.
 
 * Main propellers: T = Tp_nn |n| n - Tp_nu |n| u_r for n >= n_u = max(0, Tp_nu u_r / Tp_nn); T = Tm_nn |n| n -
@@ -97,31 +98,26 @@ def relative_surge(psi, u, current_velocity=None) -> np.ndarray:
 
 
 class ThrusterForces:
-    """MuJoCo's actuator-bias callback for the thrusters of one fleet, in numpy: the reference the compiled callback
-    (:mod:`harness.truth.native_kernel`) is checked against, and the path that runs without numba.
+    """The body-frame forces tau = B f of one fleet's thrusters at an integrator stage, in numpy: what the
+    hydrodynamics callback adds to eq. (2)'s right-hand side (:class:`harness.truth.hydrodynamics.Hydrodynamics`), the
+    reference the compiled callback (:mod:`harness.truth.native_kernel`) is checked against, and the path that runs
+    without numba.
 
-    Called as ``handler(m, d, id)`` for every actuator with ``biastype="user"`` in every evaluation of the actuation
-    stage (each integrator stage), it returns that actuator's force (N): the map of its actual activation, and, for a
-    rudder, of the thrust of the propeller in front, at the vessel's u_r now (:func:`forces`).
+    :meth:`tau` maps the actual activations [n1, n2, n3, delta1, delta2] of each vessel (MuJoCo's ``act``) at the
+    vessel's u_r now (:func:`forces`) through B (:func:`allocation_matrix`).
     """
 
     def __init__(self, model, index, params: ThrusterParameters = CYBERSHIP2_THRUSTERS, current=None):
         self.params = params
         self.current = current
-        ids = index.thruster
+        self.B = allocation_matrix(params)
         self._psi, self._dof = index.qpos[:, 2], index.dof
-        self._act = model.actuator_actadr[ids]  # (N, 5) activation addresses
-        self.vessel_of = np.full(model.nu, -1, dtype=np.int64)
-        self.slot_of = np.full(model.nu, -1, dtype=np.int64)
-        for i, row in enumerate(ids):
-            self.vessel_of[row], self.slot_of[row] = i, np.arange(len(row))
+        self.act = model.actuator_actadr[index.thruster]  # (N, 5) activation addresses
 
-    def __call__(self, m, d, actuator: int) -> float:
-        i = self.vessel_of[actuator]
-        if i < 0:
-            return 0.0
+    def tau(self, d) -> np.ndarray:
+        """(N, 3): B f of every vessel at the state of ``d`` (an ``MjData``), body frame [X, Y, N]."""
         vc = None if self.current is None else self.current.velocity(d.time)
-        psi = d.qpos[self._psi[i]]
-        xd, yd = d.qvel[self._dof[i, 0]], d.qvel[self._dof[i, 1]]
+        psi = d.qpos[self._psi]
+        xd, yd = d.qvel[self._dof[:, 0]], d.qvel[self._dof[:, 1]]
         u_r = relative_surge(psi, np.cos(psi) * xd + np.sin(psi) * yd, vc)  # eq. (1): u = (R^T eta_dot)_x
-        return float(forces(d.act[self._act[i]][None], np.array([u_r]), self.params)[0, self.slot_of[actuator]])
+        return forces(d.act[self.act], u_r, self.params) @ self.B.T

@@ -1,6 +1,7 @@
 """CyberShip II's thruster and rudder maps for one vessel at a time, compiled (numba, cached): the twin of the numpy
-maps of :mod:`harness.truth.thrusters` (the reference), read by the native actuator-bias callback
-(:mod:`harness.truth.native_kernel`) and by the allocation (:mod:`harness.truth.allocation`). ``p`` is
+maps of :mod:`harness.truth.thrusters` (the reference), read by the native hydrodynamics callback
+(:mod:`harness.truth.native_kernel`), by both closed loops (the delivered tau) and by the allocation
+(:mod:`harness.truth.allocation`). ``p`` is
 :func:`harness.truth.thrusters.numbers` (the order of :data:`harness.truth.thrusters.NUMBERS`).
 
 The native callback is checked against the numpy one before every run that uses it (to 1e-12 N), and the allocation
@@ -57,17 +58,36 @@ def surge_relative(psi, u, vx, vy):
 
 
 @njit(cache=True)
+def vessel_forces(n1, n2, n3, delta1, delta2, u_r, p):
+    """harness.truth.thrusters.forces of one vessel: (T1, T2, T3, L1, L2) of its actual n and delta at u_r, each
+    rudder in the slipstream of the propeller in front of it."""
+    T1, T2 = propeller(n1, u_r, p), propeller(n2, u_r, p)
+    return (T1, T2, p[T3_NN] * abs(n3) * n3, lift(delta1, inflow(T1, u_r, p), p), lift(delta2, inflow(T2, u_r, p), p))
+
+
+@njit(cache=True)
 def forces(actual, u_r, p, out):
     """harness.truth.thrusters.forces, into out (N, 5): f = [T1, T2, T3, L1, L2] of the actual [n1, n2, n3, delta1,
     delta2] (N, 5) at u_r (N,)."""
     for i in range(len(u_r)):
-        u = u_r[i]
-        T1, T2 = propeller(actual[i, 0], u, p), propeller(actual[i, 1], u, p)
-        out[i, 0], out[i, 1] = T1, T2
-        out[i, 2] = p[T3_NN] * abs(actual[i, 2]) * actual[i, 2]
-        out[i, 3] = lift(actual[i, 3], inflow(T1, u, p), p)
-        out[i, 4] = lift(actual[i, 4], inflow(T2, u, p), p)
+        f = vessel_forces(actual[i, 0], actual[i, 1], actual[i, 2], actual[i, 3], actual[i, 4], u_r[i], p)
+        for k in range(5):
+            out[i, k] = f[k]
     return out
+
+
+@njit(cache=True)
+def vessel_tau(f, B):
+    """tau = B f of one vessel's forces f (a 5-tuple or array): (X, Y, N), each component summed in the order
+    f_1 .. f_5 (as :func:`delivered`)."""
+    X = 0.0
+    Y = 0.0
+    N = 0.0
+    for k in range(5):
+        X += B[0, k] * f[k]
+        Y += B[1, k] * f[k]
+        N += B[2, k] * f[k]
+    return X, Y, N
 
 
 @njit(cache=True)
@@ -84,9 +104,5 @@ def delivered(f, B, out):
     component summed in the order f_1 .. f_5. The one implementation of the delivered tau, for both loops (numpy's
     ``f @ B.T`` may sum in another order, with fused multiply-adds: it agrees to rounding)."""
     for i in range(f.shape[0]):
-        for a in range(3):
-            x = 0.0
-            for k in range(5):
-                x += B[a, k] * f[i, k]
-            out[i, a] = x
+        out[i, 0], out[i, 1], out[i, 2] = vessel_tau(f[i], B)
     return out
