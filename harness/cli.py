@@ -422,17 +422,22 @@ def _cmd_run(args) -> int:
     if not args.no_recording or args.spawn:
         from harness.outputs.recording import Recorder
 
-        recorder = Recorder(None if args.no_recording else out / "recording.rrd", spawn=args.spawn)
-    steps = None
-    if args.check_information_structure:
-        steps = args.check_steps if args.check_steps is not None else _check_steps()
-    copy = scenario_copy(scenario, args.controller, made.folder)  # the file as it is now, not after the run
-    result = runner.execute(scenario, made, recorder=recorder, progress=Progress(scenario.duration),
-                            check_information_structure=steps, information_window=args.check_window, loop=args.loop,
-                            on_start=lambda: print("running (Ctrl-C stops the run and keeps its results)", flush=True))
-    written = [str(p) for p in write_run(out, copy, result.summary(), result.trajectory, result.timing,
-                                         None if result.error is None else result.error["traceback"],
-                                         signals=result.signals)]
+        recorder = Recorder(None if args.no_recording else out / "recording.rrd", spawn=args.spawn, helper=True)
+    try:
+        steps = None
+        if args.check_information_structure:
+            steps = args.check_steps if args.check_steps is not None else _check_steps()
+        copy = scenario_copy(scenario, args.controller, made.folder)  # the file as it is now, not after the run
+        result = runner.execute(scenario, made, recorder=recorder, progress=Progress(scenario.duration),
+                                check_information_structure=steps, information_window=args.check_window,
+                                loop=args.loop, on_start=lambda: print("running (Ctrl-C stops the run and keeps its "
+                                                                       "results)", flush=True))
+        written = [str(p) for p in write_run(out, copy, result.summary(), result.trajectory, result.timing,
+                                             None if result.error is None else result.error["traceback"],
+                                             signals=result.signals)]
+    finally:
+        if recorder is not None:  # the recording, written meanwhile by its helper process (or the helper stopped,
+            recorder.close()  # if the run never gave it one)
     m = result.metrics
     simulated = result.fault.time if result.fault is not None else scenario.duration
     wall = result.timing["wall_time_s"]

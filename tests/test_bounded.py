@@ -257,3 +257,24 @@ def test_the_bundled_law_under_a_gauss_markov_disturbance_passes(seed):
     result = runner.execute(parse(doc))
     b = result.verdicts["bounded"]
     assert b.passed and b.margin > 0.2, b.summary
+
+
+def test_the_judges_theil_sen_is_scipys():
+    """harness.judge.verdicts.theil_sen (written out so that a run does not import scipy.stats) against
+    scipy.stats.theilslopes: slope and Sen's bounds equal on random samples, on samples with ties in y and in x,
+    on constant ones, at several confidence levels, and with NaN in y."""
+    from harness.judge.verdicts import theil_sen
+
+    rng = np.random.default_rng(27)
+    cases = []
+    for k in (2, 3, 10, 30, 31):
+        x = np.sort(rng.uniform(0.0, 100.0, k))
+        cases += [(rng.normal(size=k), x), (np.round(rng.normal(size=k), 1), x), (np.full(k, 0.3), x),
+                  (rng.normal(size=k), np.round(x / 20.0) * 20.0)]
+    cases.append((np.array([0.1, np.nan, 0.4, 0.2, np.nan]), np.arange(5.0)))
+    for y, x in cases:
+        for confidence in (0.95, 1.0 - 2.0 * 0.01 / 96, 0.999999):
+            ours = theil_sen(y, x, confidence)
+            r = stats.theilslopes(y, x, confidence)
+            np.testing.assert_array_equal(ours, (r.low_slope, r.slope, r.high_slope), err_msg=f"{y}, {x}")
+    assert "scipy.stats" not in theil_sen.__code__.co_names

@@ -29,7 +29,11 @@ def recorded(tmp_path_factory):
     doc.setdefault("verdicts", {}).update(settle_time=4.0, growth_window=4.0, region_window=4.0)  # all judged in 12 s
     scenario = parse(doc)
     path = tmp_path_factory.mktemp("rec") / "recording.rrd"
-    result = runner.execute(scenario, recorder=Recorder(path))
+    recorder = Recorder(path, helper=True)  # as `run` writes it: by a helper process (the others here: in process)
+    assert recorder.helper is not None
+    result = runner.execute(scenario, recorder=recorder)
+    recorder.close()
+    assert recorder.helper_failed is None and path.exists()
     return scenario, result, path
 
 
@@ -216,3 +220,41 @@ def test_a_thruster_run_records_its_actuators(tmp_path):
     _, lift = _columns(path, "/thrusters/force/1/L1")
     np.testing.assert_array_equal(np.array(lift)[:, 0], tr.thrust[:, 0, 3])
     assert np.abs(tr.thrust[-1, 0, 3]) > 0.01  # rudder 1 over, in the slipstream: it lifts
+
+
+def test_a_failed_recording_helper_leaves_the_recording_to_the_runs_process(recorded, tmp_path, monkeypatch, capfd):
+    """The helper process dies before it writes (here: its interpreter exits with status 3): the run's process writes
+    the recording itself, with a one-line warning that says why, and the file holds what the helper's would have."""
+    import harness.outputs.recording as recording
+
+    scenario, result, helper_path = recorded
+    start = recording._Helper.start
+
+    def broken():
+        helper = start()
+        helper.process.kill()
+        helper.process.wait()
+        helper.process = subprocess.Popen([sys.executable, "-c", "import sys; sys.stderr.write('boom\\n'); "
+                                           "sys.exit(3)"], stdin=subprocess.PIPE, stderr=subprocess.PIPE)
+        return helper
+
+    monkeypatch.setattr(recording._Helper, "start", staticmethod(broken))
+    path = tmp_path / "recording.rrd"
+    recorder = Recorder(path, helper=True)
+    runner.execute(scenario, recorder=recorder)
+    recorder.close()
+    assert recorder.helper_failed is not None and path.exists()
+    warning = [line for line in capfd.readouterr().err.splitlines() if "helper process failed" in line]
+    assert len(warning) == 1 and "boom" in warning[0], warning
+    for entity in ("/tau/3/X", "/verdicts/no_collision", "/controller/potentials/V1", "/map/vessels/2/hull"):
+        t_ours, rows_ours = _columns(path, entity)
+        t_helper, rows_helper = _columns(helper_path, entity)
+        np.testing.assert_array_equal(t_ours, t_helper)
+        assert rows_ours == rows_helper, entity
+
+
+def test_a_recording_helper_that_is_never_given_a_run_is_stopped(tmp_path):
+    recorder = Recorder(tmp_path / "recording.rrd", helper=True)
+    process = recorder.helper.process
+    recorder.close()
+    assert process.poll() is not None and not (tmp_path / "recording.rrd").exists()

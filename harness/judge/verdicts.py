@@ -26,7 +26,7 @@ controller's potentials cannot bias its own verdict.
   magnitude) is taken over each of K = ``growth_windows`` (10) windows of equal length (the *growth* test), and over
   each third of them (the *fast growth* test, 3K windows). y_k = ln(envelope_k + floor) (:data:`FLOORS`: 0.01 m/s,
   0.01 m/s, 0.01 rad/s, 0.1 N, 0.1 N, 0.1 N m, so that signals that are all but zero make no trend of noise), at the
-  window's centre t_k. The Theil-Sen slope of y_k on t_k (``scipy.stats.theilslopes``), times W, is the log of the
+  window's centre t_k. The Theil-Sen slope of y_k on t_k (:func:`theil_sen`, ``scipy.stats.theilslopes``'s), times W, is the log of the
   envelope's fitted growth over the settled window; Sen's confidence bound on it, one-sided at level
   ``growth_alpha`` / (2 x 6N) (Bonferroni over both tests and every signal: the family-wise false-alarm rate on
   envelopes that do not grow, independent from window to window, is at most ``growth_alpha``, 1 %), its lower bound
@@ -70,6 +70,50 @@ SIGNAL_UNITS = ("m/s", "m/s", "rad/s", "N", "N", "N m")
 FAST = 3
 DIVERGENCE = ("non_finite_state", "non_finite_tau", "mujoco_warning", "mujoco_error")
 _NO_Q0 = np.zeros(2)
+
+
+def theil_sen(y, x, confidence: float) -> tuple[float, float, float]:
+    """(low, slope, high): the Theil-Sen slope of y on x (the median of the pairwise slopes) and Sen's two-sided
+    ``confidence`` interval on it (Sen 1968, eq. (2.6), with its correction for ties in x and in y); all NaN when
+    a sample is.
+
+    ``scipy.stats.theilslopes``'s computation, step for step, written here because importing ``scipy.stats`` costs
+    0.6 s of a 3 s run (issue 27), and every run with a settled window fits one. The normal quantile is the standard
+    library's (:class:`statistics.NormalDist`) where scipy uses its ``ndtri``. ``tests/test_verdicts.py`` compares it
+    with scipy's on random and tied samples: equal.
+    """
+    from statistics import NormalDist
+
+    y = np.asarray(y, dtype=float).ravel()
+    x = np.asarray(x, dtype=float).ravel()
+    if np.isnan(y).any() or np.isnan(x).any():  # scipy's nan_policy "propagate"
+        return math.nan, math.nan, math.nan
+    dx = x[:, np.newaxis] - x
+    dy = y[:, np.newaxis] - y
+    ahead = dx > 0
+    slopes = np.sort(dy[ahead] / dx[ahead])
+    slope = float(np.median(slopes))
+    alpha = 1.0 - confidence
+    if alpha > 0.5:
+        alpha = 1.0 - alpha
+    z = NormalDist().inv_cdf(alpha / 2.0)
+    n, nt = len(y), len(slopes)
+    sigsq = (n * (n - 1) * (2 * n + 5) - _ties(x) - _ties(y)) / 18.0
+    if nt == 0 or not sigsq >= 0.0:
+        return math.nan, slope, math.nan
+    sigma = math.sqrt(sigsq)
+    upper = min(int(np.round((nt - z * sigma) / 2.0)), nt - 1)
+    lower = max(int(np.round((nt + z * sigma) / 2.0)) - 1, 0)
+    return float(slopes[lower]), slope, float(slopes[upper])
+
+
+def _ties(v: np.ndarray) -> float:
+    """sum over groups of k > 1 equal values of k (k - 1) (2 k + 5): Sen's (2.6) correction for ties."""
+    v = np.sort(v)
+    starts = np.flatnonzero(np.r_[True, v[1:] != v[:-1]])  # each NaN its own group, as in scipy
+    counts = np.diff(np.r_[starts, v.size])
+    k = counts[counts > 1].astype(float)
+    return float(np.sum(k * (k - 1) * (2 * k + 5)))
 
 
 def _floats(a):
@@ -334,14 +378,12 @@ class Monitor:
 
     def trend(self) -> list[np.ndarray]:
         """The trend of every signal's log-envelope in each of :meth:`growth_tests`, (3, N, 6) each: Sen's lower
-        confidence bound, the Theil-Sen slope and Sen's upper bound (``scipy.stats.theilslopes`` of ln(envelope +
+        confidence bound, the Theil-Sen slope and Sen's upper bound (:func:`theil_sen` of ln(envelope +
         floor) on the windows' centres, the bounds one-sided at ``one_sided_level`` = growth_alpha / (2 x 6 N)
         each), times W: the natural log of the envelope's growth over the settled window. Computed once for the
         envelopes as they stand (the margins and the verdict ask for it)."""
         if self._trend_cache is not None and np.array_equal(self._trend_cache[0], self.envelopes):
             return self._trend_cache[1]
-        from scipy import stats  # here: importing scipy.stats costs most of a second, and most runs never get here
-
         span = self.duration - self.settle_time
         confidence = 1.0 - 2.0 * self.one_sided_level  # theilslopes' two-sided interval
         out = []
@@ -350,8 +392,8 @@ class Monitor:
             fit = np.empty((3,) + env.shape[1:])
             for i in range(env.shape[1]):
                 for c in range(env.shape[2]):
-                    r = stats.theilslopes(np.log(env[:, i, c] + FLOORS[c]), test["centres"], confidence)
-                    fit[:, i, c] = (r.low_slope * span, r.slope * span, r.high_slope * span)
+                    fit[:, i, c] = np.array(theil_sen(np.log(env[:, i, c] + FLOORS[c]), test["centres"],
+                                                      confidence)) * span
             out.append(fit)
         self._trend_cache = (self.envelopes.copy(), out)
         return out

@@ -24,10 +24,21 @@ Entities (vessels numbered from 1, as in the paper):
 
 Samples are buffered at the record period and sent in columns (``send_columns``) when the run ends, so recording
 costs a fraction of the run (``benchmarks/recording.py``).
+
+**Written by a helper process** (``Recorder(..., helper=True)``, what ``cybership-harness run`` does). Importing
+rerun, and the pandas its blueprint pulls in, takes about a second, as long as the paper run itself. So ``run``
+starts ``python -m harness.outputs.recording`` before the run. It imports them on the other core while the run
+computes, then takes the buffered samples (pickled, on its stdin) at ``finish`` and writes the file while the run's
+process writes its other files; ``close`` waits for it. If the helper fails, or cannot be started, the recording is
+written in the run's own process, and a warning says why.
 """
 
 from __future__ import annotations
 
+import os
+import pickle
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -109,9 +120,13 @@ def blueprint(has: set[str] | None = None):
 class Recorder:
     """Buffers a run's samples and writes them to ``path`` (an .rrd file) and/or a spawned viewer."""
 
-    def __init__(self, path: Path | None = None, *, spawn: bool = False):
+    def __init__(self, path: Path | None = None, *, spawn: bool = False, helper: bool = False):
         self.path = Path(path) if path is not None else None
         self.spawn = spawn
+        #: The helper process that will write the file (see the module docstring), or None: written here.
+        self.helper = _Helper.start() if helper and self.path is not None and not spawn else None
+        #: Why the helper did not write the recording, when it did not (it was then written here).
+        self.helper_failed: str | None = None
         self.rows: list[dict] = []
         self.scenario = None
         self.final: dict = {}  # the verdicts' margins at the end (finish)
@@ -140,11 +155,35 @@ class Recorder:
         margin series ends with the verdict's margin there, so that it ends where ``summary.json`` does even when a
         fault or the steps after the last sample moved it. ``robustness`` is each requirement's robustness over time,
         ``{name: (t (S,), rho (S,))}`` on the control-step grid (its value at t = 0 is the margin)."""
-        import rerun as rr
-
         self.final = {name: v.margin for name, v in verdicts.items()}
         self.t_end = t_end
         self.robustness = dict(robustness or {})
+        if self.helper is not None:
+            self.helper.send(self)  # written while the run's process writes its other files; close() waits for it
+            return
+        self.write()
+
+    def close(self) -> None:
+        """Wait for the helper process to write the recording (written here instead if it failed, with a warning
+        saying why), or stop it if :meth:`finish` never ran. Does nothing without a helper, or a second time."""
+        helper, self.helper = self.helper, None
+        if helper is None:
+            return
+        if not helper.sent:
+            helper.stop()
+            return
+        self.helper_failed = helper.wait()
+        if self.helper_failed is not None:
+            print(f"warning: the recording's helper process failed ({self.helper_failed}); writing {self.path} "
+                  "in this process", file=sys.stderr)
+            self.write()
+
+    def __getstate__(self):
+        return {**self.__dict__, "helper": None}
+
+    def write(self) -> None:
+        """Write the recording in this process (what the helper process does with the recorder it is sent)."""
+        import rerun as rr
 
         rec = rr.RecordingStream(APP_ID)
         bp = blueprint(self._has())
@@ -156,7 +195,7 @@ class Recorder:
             rec.save(tmp, default_blueprint=bp)
         try:
             if self.rows:  # a run stopped before its first sample leaves a valid, empty recording
-                self._send(rec, verdicts)
+                self._send(rec)
             rec.flush()
         finally:
             rec.disconnect()
@@ -204,7 +243,7 @@ class Recorder:
                                                        [r["diagnostics"].get(values, np.zeros(0)) for r in rows])
         return out
 
-    def _send(self, rec, verdicts: dict) -> None:
+    def _send(self, rec) -> None:
         import rerun as rr
 
         a = self.arrays()
@@ -340,3 +379,88 @@ def _green_to_red(x: np.ndarray) -> np.ndarray:
     rgba[..., 2] = 40
     rgba[..., 3] = 255
     return rgba
+
+
+class _Helper:
+    """The helper process that writes a recording (see the module docstring): ``python -m
+    harness.outputs.recording``, started with rerun's imports ahead of it, given the recorder on its stdin."""
+
+    TIMEOUT = 600.0  # s: a helper that has not written the file by then is stopped, and the run's process writes it
+
+    def __init__(self, process: subprocess.Popen):
+        self.process = process
+        self.sent = False
+        self._thread = None
+        self._failed: str | None = None
+
+    @classmethod
+    def start(cls) -> "_Helper | None":
+        here = str(Path(__file__).resolve().parents[2])  # the folder that holds the harness package
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join([here, *filter(None, [os.environ.get("PYTHONPATH")])]))
+        try:
+            return cls(subprocess.Popen([sys.executable, "-m", "harness.outputs.recording"], stdin=subprocess.PIPE,
+                                        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env,
+                                        start_new_session=True))  # a Ctrl-C at the terminal is the run's alone
+        except OSError:
+            return None
+
+    def send(self, recorder: Recorder) -> None:
+        """Give the helper ``recorder`` to write, from a thread (the pipe takes it as the helper reads it)."""
+        import threading
+
+        self.sent = True
+        self._thread = threading.Thread(target=self._send, args=(recorder,), name="recording-helper", daemon=True)
+        self._thread.start()
+
+    def _send(self, recorder: Recorder) -> None:
+        try:
+            payload = pickle.dumps(recorder, protocol=pickle.HIGHEST_PROTOCOL)
+            _, err = self.process.communicate(payload, timeout=self.TIMEOUT)
+        except subprocess.TimeoutExpired:
+            self.stop()
+            self._failed = f"no recording after {self.TIMEOUT:g} s"
+            return
+        except Exception as exc:  # pickling, or a broken pipe (the helper died): the run's process writes it
+            self.stop()
+            self._failed = f"{type(exc).__name__}: {exc}"
+            return
+        if self.process.returncode != 0:
+            lines = err.decode(errors="replace").strip().splitlines()
+            self._failed = lines[-1] if lines else f"exit status {self.process.returncode}"
+
+    def wait(self) -> str | None:
+        """None once the helper has written the file, else why it did not."""
+        self._thread.join()
+        return self._failed
+
+    def stop(self) -> None:
+        if self.process.poll() is None:
+            self.process.kill()
+        self.process.wait()
+        for stream in (self.process.stdin, self.process.stderr):
+            if stream is not None:
+                stream.close()
+
+
+def _helper_main() -> None:
+    """The helper process: import rerun (and pandas, which its blueprint needs), then write the recorder it is sent."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # a Ctrl-C stops the run, and the run's recording is still written
+    import pandas  # noqa: F401 (pyarrow imports it at the blueprint's first conversion)
+    import rerun  # noqa: F401
+    import rerun.blueprint  # noqa: F401
+
+    import harness.scenarios.scenario  # noqa: F401 (what the recorder's scenario unpickles into)
+
+    payload = sys.stdin.buffer.read()
+    if not payload:  # the run never finished (its process stopped the helper, or died)
+        return
+    recorder = pickle.loads(payload)
+    recorder.write()
+    sys.stderr.flush()
+    os._exit(0)  # the file is complete (written to a temporary name, then renamed): skip rerun's teardown (0.3 s)
+
+
+if __name__ == "__main__":
+    _helper_main()
