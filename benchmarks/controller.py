@@ -2,7 +2,7 @@
 
 A square lattice (spacing 2 m, so every vessel has up to 8 links within R = 3 m and its 4 nearest within the danger
 radius r = 2 m) around a stationary region. Prints microseconds per control step for building the observations
-(KD-tree neighbour search) and for the controller (eqs. (21)-(35)) as the factory makes it, one controller per vessel
+(the cell list's neighbour search, from 33 vessels on) and for the controller (eqs. (21)-(35)) as the factory makes it, one controller per vessel
 (the per-vessel interface, ``harness.loop.controller.PerVessel``), and for the same law in its vectorised fleet form
 (``controllers.region_tracking.RegionTracking``, one compiled call for every vessel, bit-identical), their ratio,
 and the costs per vessel: flat per-vessel figures mean cost linear in N.

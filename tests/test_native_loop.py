@@ -8,20 +8,22 @@ import math
 import re
 import sys
 import textwrap
+import tomllib
 
 import numpy as np
 import pytest
 
 from harness.loop.runner import execute
 from harness.resources import bundled_scenarios
-from harness.scenarios.scenario import load
+from harness.scenarios.scenario import load, parse
 
 #: The bundled closed-loop scenarios the native loop must take (a change that sends one back to the Python loop
 #: fails here), and why the others run in Python.
 NATIVE = {"circle_2014_fleet", "falsify_narrow_region", "line_2014_fleet", "paper_2014", "paper_2014_saturated",
           "paper_2014_slow_saturated", "stationary_2014_fleet", "falsify_stretched_link", "falsify_thrusters_current",
-          "paper_2014_thrusters", "slow_thrusters_current", "slow_thrusters_waves", "turning", "zigzag_gauss_markov"}
-PYTHON = {"lattice": "KD-tree"}
+          "paper_2014_thrusters", "slow_thrusters_current", "slow_thrusters_waves", "turning", "zigzag_gauss_markov",
+          "lattice"}
+PYTHON: dict = {}
 
 
 class Samples:
@@ -92,6 +94,31 @@ def test_every_bundled_scenario_runs_the_same_in_both_loops_or_says_why_it_runs_
     assert a.controller == b.controller  # a declared open loop: the same checks, the same finding, in both loops
     assert len(reference.rows) == len(recorded.rows) == len(a.trajectory.t)
     assert _equal(reference.rows, recorded.rows)  # margins, the controller's diagnostics and contact points too
+
+
+def test_a_large_fleet_with_more_danger_pairs_than_the_loops_buffers_runs_the_same_in_both_loops(monkeypatch):
+    """A fleet of DIRECT_BELOW vessels or more takes its pairs within the danger radius from the cell list, in both
+    loops. Here 36 vessels 4 m apart with r = 9 m: some 250 pairs within r. The native loop's first buffers are made
+    too small for them, so it returns for room and resumes; the two loops stay bit-identical."""
+    from harness.loop import native
+    from harness.truth.geometry import DIRECT_BELOW, pairs_within
+
+    grown = []
+    grow = native.NativeLoop._grow
+    monkeypatch.setattr(native, "FIRST_ROOM", 0.5)
+    monkeypatch.setattr(native.NativeLoop, "_grow", lambda self: (grown.append(1), grow(self)))
+
+    doc = tomllib.loads(bundled_scenarios()["lattice"].read_text())
+    doc["fleet"].update(lattice={"count": 36, "spacing": 4.0}, danger_radius=9.0, communication_radius=10.0)
+    doc["duration"] = 2.0
+    doc["verdicts"]["settle_time"] = 1.0
+    scenario = parse(doc)
+    assert scenario.fleet.n >= DIRECT_BELOW and len(pairs_within(scenario.fleet.initial_eta[:, :2], 9.0)) > 4 * 36
+    a, b = execute(scenario, loop="python"), execute(scenario)
+    assert (a.timing["loop"], b.timing["loop"]) == ("python", "native")
+    assert a.fault is None and not a.metrics["mujoco_warnings"] and "no_collision" in a.verdicts
+    assert grown
+    _same_run(a, b)
 
 
 def test_the_loop_of_the_saturated_scenario_meets_contacts_and_stays_identical():

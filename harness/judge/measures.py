@@ -9,6 +9,8 @@ import math
 import numpy as np
 from numba import njit
 
+from harness.truth.cells import closest_pair
+
 
 @njit(cache=True)
 def measure_step(eta, nu, tau, q0, has_q0, g_edges, direct, r0, settled, window, first_entry, t, max_dist_settled,
@@ -16,7 +18,7 @@ def measure_step(eta, nu, tau, q0, has_q0, g_edges, direct, r0, settled, window,
     """What the judge takes from one control step (:meth:`harness.judge.verdicts.Monitor.update`).
 
     Returns (finite, dmin, i, j, link, k, largest): whether eta, nu and tau are all finite; with ``direct``, the
-    closest pair's distance and pair (i < j; else dmin = inf, for the caller's KD-tree); the longest initial link's
+    closest pair's distance and pair (i < j; else dmin = inf, for the cell list: :func:`judge_closest`); the longest initial link's
     length and index in ``g_edges`` (-inf, -1 without links); the largest magnitude of the positions, nu and tau.
     With a target (``has_q0``): the first time each vessel is within r0 of q0 goes into ``first_entry`` (NaN until
     then) and, when ``settled``, the largest distance into ``max_dist_settled``, and the time t of the step where it
@@ -120,11 +122,22 @@ def judge_gap(state, dmin, i, j, t, L):
 
 
 @njit(cache=True)
+def judge_closest(state, eta, t, L):
+    """The closest pair of a finite step of a large fleet (:data:`harness.truth.geometry.DIRECT_BELOW` vessels or
+    more) into the state (:func:`judge_gap`), found by the cell list (:func:`harness.truth.cells.closest_pair`), its
+    cells sized just beyond the last step's closest distance (the answer does not depend on it)."""
+    last = state[S_LAST_GAP]
+    d, i, j = closest_pair(eta, eta.shape[0], np.nan if math.isnan(last) else 1.05 * last + 1e-6)
+    state[S_LAST_GAP] = d
+    judge_gap(state, d, i, j, t, L)
+
+
+@njit(cache=True)
 def judge_step(state, t, eta, nu, tau, q0, has_q0, g_edges, direct, r0, R, L, settle_time, window_length,
                first_entry, max_dist_settled, envelopes, worst_time, envelope_time, window_steps):
     """Judge one control step (:meth:`harness.judge.verdicts.Monitor.update`): :func:`measure_step`, then the running
-    state (``state``, the slots above): the closest pair (with ``direct``; otherwise the caller's KD-tree gives it to
-    :func:`judge_gap`), the longest link and the first at or beyond R (R < 0: no links), the settled steps, the
+    state (``state``, the slots above): the closest pair (with ``direct`` from :func:`measure_step`, otherwise from
+    the cell list, :func:`judge_closest`), the longest link and the first at or beyond R (R < 0: no links), the settled steps, the
     first non-finite step, the largest magnitude and the finite steps of each fine window. Returns whether the
     step was finite."""
     state[S_STEPS] += 1.0
@@ -136,8 +149,11 @@ def judge_step(state, t, eta, nu, tau, q0, has_q0, g_edges, direct, r0, R, L, se
     finite, dmin, i, j, link, k, largest = measure_step(
         eta, nu, tau, q0, has_q0, g_edges, direct, r0, settled, window, first_entry, t, max_dist_settled, envelopes,
         worst_time, envelope_time)
-    if n > 1 and finite and direct:
-        judge_gap(state, dmin, i, j, t, L)
+    if n > 1 and finite:
+        if direct:
+            judge_gap(state, dmin, i, j, t, L)
+        else:
+            judge_closest(state, eta, t, L)
     if k >= 0:
         if link > state[S_LINK]:
             state[S_LINK], state[S_LINK_K], state[S_LINK_T] = link, k, t

@@ -56,11 +56,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from harness.truth.geometry import DIRECT_BELOW, closest_pair
+from harness.truth.geometry import DIRECT_BELOW
 from harness.judge.measures import (S_BREAK_K, S_BREAK_T, S_COLL_I, S_COLL_J, S_COLL_T, S_FINITE, S_GAP, S_GAP_I,
-                                    S_GAP_J, S_GAP_T, S_LARGEST, S_LARGEST_T, S_LAST_GAP, S_LAST_T, S_LINK,
-                                    S_LINK_K, S_LINK_T, S_NONFINITE_T, S_SETTLED, S_STEPS, initial_state, judge_gap,
-                                    judge_step, window_of)
+                                    S_GAP_J, S_GAP_T, S_LARGEST, S_LARGEST_T, S_LAST_T, S_LINK, S_LINK_K, S_LINK_T,
+                                    S_NONFINITE_T, S_SETTLED, S_STEPS, initial_state, judge_step, window_of)
 
 #: Floors of the log-envelopes of ``bounded`` (ln(envelope + floor)), per component of nu (u, v, r) then tau (X, Y, N).
 FLOORS = np.array([0.01, 0.01, 0.01, 0.1, 0.1, 0.1])
@@ -254,20 +253,15 @@ class Monitor:
     def update(self, t: float, eta: np.ndarray, nu: np.ndarray, tau: np.ndarray, q0: np.ndarray | None) -> None:
         """Judge one control step: the state at t and the tau applied from t (contacts come by :meth:`on_contacts`).
 
-        The step's measures are compiled (:func:`harness.judge.measures.measure_step`); the closest pair of a large fleet
-        comes from a KD-tree (:func:`harness.truth.geometry.closest_pair`)."""
+        The step's measures are compiled (:func:`harness.judge.measures.judge_step`); the closest pair of a large fleet
+        comes from a cell list (:func:`harness.judge.measures.judge_closest`)."""
         has_q0 = q0 is not None
         direct = self.n < DIRECT_BELOW
-        finite = judge_step(self.state, float(t), _floats(eta), _floats(nu), _floats(tau), q0 if has_q0 else _NO_Q0,
+        judge_step(self.state, float(t), _floats(eta), _floats(nu), _floats(tau), q0 if has_q0 else _NO_Q0,
                             has_q0, self._g, direct, -1.0 if self.r0 is None else float(self.r0),
                             -1.0 if self.R is None else float(self.R), float(self.L), float(self.settle_time),
                             float(self._window_length), self.first_entry, self.max_dist_settled, self.envelopes,
                             self.worst_time, self.envelope_time, self.window_steps)
-        if self.n > 1 and finite and not direct:  # a KD-tree, its search pruned just beyond the last step's closest
-            last = self.state[S_LAST_GAP]
-            dmin, i, j = closest_pair(eta[:, :2], bound=None if math.isnan(last) else 1.05 * last + 1e-6)
-            self.state[S_LAST_GAP] = dmin
-            judge_gap(self.state, dmin, i, j, float(t), float(self.L))
 
     # --- the running state, as the verdicts read it -----------------------------------------------------------------
 

@@ -3,8 +3,8 @@
 The runner (:mod:`harness.loop.runner`) takes this loop instead of the Python one when :func:`plan` finds the run
 can: the controller, or every vessel's when it is made per vessel, offers a :class:`controllers.base.NativeStep`
 (and asks for tau, not the actuators' commands); the fleet is on ideal motors, or on thrusters in still water or a
-constant current (and waves), with the native callbacks, perfect sensors and links, and fewer than
-:data:`harness.truth.geometry.DIRECT_BELOW` vessels; no requirement reads a reported signal, and the
+constant current (and waves), with the native callbacks and perfect sensors and links; no requirement reads a
+reported signal, and the
 information-structure check does not wrap the controller (it replays the Python act). A declared open loop is
 checked here too, on the compiled step itself (:meth:`NativeLoop._check_open_loop`). Otherwise the Python loop
 runs, and :func:`plan` says why (``timing.json`` ``loop``).
@@ -19,8 +19,8 @@ order and on the same values, so both loops give bit-identical trajectories, sig
 contact events), the faults and the end.
 
 Not covered, so the Python loop runs: thrusters in a Gauss-Markov current (its velocity is evaluated in Python for
-the allocation), imperfect sensors or links, the numpy hydrodynamics, a large fleet (the judge's KD-tree),
-reported signals, the information-structure check. Those found only once the controller
+the allocation), imperfect sensors or links, the numpy hydrodynamics, reported signals, the information-structure
+check. Those found only once the controller
 is made (its ``native()`` returns None, the vessels' kernels differ, the loop cannot be written to the cache folder,
 the native callbacks failed their check) fall back to the Python loop too (:class:`NativeUnavailable`). A compiled
 step that raises is the controller's failure (``controller_exception``), as in the Python loop.
@@ -48,6 +48,9 @@ from harness.truth.geometry import DIRECT_BELOW
 
 #: The most control steps one compiled call runs before it returns (Ctrl-C is checked then).
 BLOCK = 200
+#: A large fleet's first buffers hold this many times the vessels, or the pairs within the danger radius at t = 0,
+#: whichever is more; a step that finds more returns for room (``ROOM``) and resumes.
+FIRST_ROOM = 4
 
 
 
@@ -74,8 +77,6 @@ def plan(scenario, made, env, *, actor, logs_reports: bool) -> tuple[list | None
                       "Python)")
     if scenario.physics.hydrodynamics != "native":
         return None, "physics.hydrodynamics is not native"
-    if fleet.n >= DIRECT_BELOW:
-        return None, f"a fleet of {fleet.n} vessels (the judge's closest pair is a KD-tree from {DIRECT_BELOW} on)"
     from harness.loop.neighbours import Channel
 
     if Channel.needed(scenario.sensors, scenario.links):
@@ -89,8 +90,8 @@ _LIB = None
 _PERIODS: dict = {}
 
 #: The harness's modules the compiled loop calls into: their source is part of the generated loop's fingerprint.
-_CALLED = ("harness.judge.measures", "harness.loop.observe", "harness.truth.allocation", "harness.truth.state",
-           "harness.truth.thrusters_compiled")
+_CALLED = ("harness.judge.measures", "harness.loop.observe", "harness.truth.allocation", "harness.truth.cells",
+           "harness.truth.state", "harness.truth.thrusters_compiled")
 
 
 class NativeUnavailable(RuntimeError):
@@ -277,21 +278,22 @@ class NativeLoop:
         self.recorded[env._record_steps] = True
         g = env._info._g
         self.g = g
-        size = 2 * (len(g) + n * (n - 1) // 2)
-        self.ei, self.ej = np.empty(size, np.int64), np.empty(size, np.int64)
-        self.e_eta, self.e_nu = np.empty((size, 3)), np.empty((size, 3))
-        self.in_g, self.in_h = np.empty(size, np.bool_), np.empty(size, np.bool_)
-        self.order = np.empty(size, np.int64)
+        obs = env._obs
+        u = len(obs.edge_i) // 2
+        if n < DIRECT_BELOW:  # every pair may be within the danger radius
+            self.h_pairs = np.zeros((0, 2), np.int64)
+            self._edge_buffers(2 * (len(g) + n * (n - 1) // 2))
+        else:  # room for the pairs within it (grown when a step needs more: ROOM)
+            self.h_pairs = np.empty((int(FIRST_ROOM * max(n, u)), 2), np.int64)
+            self._edge_buffers(2 * (len(g) + len(self.h_pairs)))
         self.v_ej, self.v_eta, self.v_nu = np.empty(n, np.int64), np.empty((n, 3)), np.empty((n, 3))
         self.v_g, self.v_h, self.rows0 = np.empty(n, np.bool_), np.empty(n, np.bool_), np.zeros(n, np.int64)
         self.eta, self.nu = np.ascontiguousarray(env._eta, dtype=float).copy(), np.ascontiguousarray(env._nu).copy()
         self.tau = np.zeros((n, 3))
         limits = env.scenario.fleet.thrust_limits
         self.limits = np.zeros(3) if limits is None else np.asarray(limits, dtype=float)
-        self.counters = np.zeros(8, dtype=np.int64)
+        self.counters = np.zeros(9, dtype=np.int64)
         self.bad = np.empty(n, dtype=np.int64)
-        obs = env._obs
-        u = len(obs.edge_i) // 2
         m = 2 * u
         self.ei[:m], self.ej[:m], self.e_eta[:m], self.e_nu[:m] = obs.edge_i, obs.edge_j, obs.edge_eta, obs.edge_nu
         self.in_g[:m], self.in_h[:m] = obs.edge_in_g, obs.edge_in_h
@@ -319,9 +321,22 @@ class NativeLoop:
             env.scenario.fleet.thrust_limits is not None,
             self.counters, self.bad, self.args, self.log.t, self.log.eta, self.log.nu, self.log.tau,
             self.q0, *self.judge, float(env.control_period), self.thr, self.wls, self.thr_args, self.fleet,
-            self.check_at, self.checked, self.raw_tau, self.stop_flag, self.own_eta, self.own_nu)
+            self.check_at, self.checked, self.raw_tau, self.stop_flag, self.own_eta, self.own_nu, self.h_pairs)
         self.spent += time.perf_counter() - c0
         return out
+
+    def _edge_buffers(self, size: int) -> None:
+        """The observation's edge rows, ``size`` of them (the compiled loop writes them at every step)."""
+        self.ei, self.ej = np.empty(size, np.int64), np.empty(size, np.int64)
+        self.e_eta, self.e_nu = np.empty((size, 3)), np.empty((size, 3))
+        self.in_g, self.in_h = np.empty(size, np.bool_), np.empty(size, np.bool_)
+        self.order = np.empty(size, np.int64)
+
+    def _grow(self) -> None:
+        """Room for the pairs within the danger radius the compiled loop found (``ROOM``), twice over."""
+        pairs = int(self.counters[self.nk.C_PAIRS])
+        self.h_pairs = np.empty((max(2 * pairs, len(self.h_pairs)), 2), np.int64)
+        self._edge_buffers(2 * (len(self.g) + len(self.h_pairs)))
 
     def load(self) -> None:
         """Hand each controller its rows of the stacked state (its W_hat, its diagnostics)."""
@@ -363,6 +378,9 @@ class NativeLoop:
                 if why == nk.STOPPED:
                     env.stop(timed_out())
                     break
+                if why == nk.ROOM:  # more pairs within the danger radius than the buffers hold: the step resumes
+                    self._grow()
+                    continue
                 if why == nk.CONTACTS:
                     rows = sim.take_contacts()
                     if phase == nk.AFTER_PHYSICS:  # as FleetEnv.step filters them (a reset by MuJoCo)

@@ -16,11 +16,14 @@ observers) does, with the same compiled functions where the Python loop has them
    ones, which need no GIL);
 3. **after the physics**: MuJoCo's warnings; before the final step, the final state's ``mj_forward``;
 4. **observe**: the state (:func:`harness.truth.state.fleet_state`) and the edges
-   (:func:`harness.loop.observe.observe_edges`).
+   (:func:`harness.loop.observe.observe_edges`; for a fleet of :data:`harness.truth.geometry.DIRECT_BELOW` vessels or
+   more, the pairs within the danger radius from the cell list, :func:`harness.truth.cells.pairs_within`, as
+   :class:`harness.loop.neighbours.InformationStructure` has them).
 
 It returns to Python whenever Python has something to do: a recorded step (after its decide: the recorder, the
 progress line), the final step, contacts logged by the callback (the judge's contact events are counted in Python),
-a fault (tau or state not finite, a warning), or the end of the block asked for.
+a fault (tau or state not finite, a warning), the end of the block asked for, or more pairs within the danger radius
+than the buffers hold (Python grows them, and the call resumes where it stopped).
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ from numba import njit
 from harness.judge.measures import judge_step
 from harness.loop.observe import observe_edges
 from harness.truth.allocation import allocate
+from harness.truth.cells import pairs_within
 from harness.truth.state import fleet_state
 from harness.truth.thrusters_compiled import delivered, forces, surge_relative
 
@@ -45,9 +49,9 @@ kernel = None  # KERNEL
 # phases: where a control period stands when the call returns, and where the next call resumes
 DECIDE, PHYSICS, AFTER_PHYSICS, FORWARD, OBSERVE = range(5)
 # why the call returned
-RECORD, FINAL, TAU_NOT_FINITE, CONTACTS, WARNED, STATE_NOT_FINITE, BLOCK, PRE_FORWARD, CHECK, STOPPED = range(10)
+RECORD, FINAL, TAU_NOT_FINITE, CONTACTS, WARNED, STATE_NOT_FINITE, BLOCK, PRE_FORWARD, CHECK, STOPPED, ROOM = range(11)
 # the slots of the int64 counters array
-C_SATURATED, C_EDGES, C_BAD, C_LOGGED, C_ALLOC_SATURATED, C_UNCONVERGED, C_ALLOCATED, C_STEP = range(8)
+C_SATURATED, C_EDGES, C_BAD, C_LOGGED, C_ALLOC_SATURATED, C_UNCONVERGED, C_ALLOCATED, C_STEP, C_PAIRS = range(9)
 
 
 @njit(cache=True, nogil=True)
@@ -56,7 +60,7 @@ def periods(k, phase, stop_at, n_control, substeps, recorded, step_fn, forward_f
             in_g, in_h, order, v_ej, v_eta, v_nu, v_g, v_h, rows0, eta, nu, tau, limits, has_limits, counters, bad,
             args, sig_t, sig_eta, sig_nu, sig_tau, sig_q0, j_state, j_direct, j_r0, j_R, j_L, j_settle,
             j_wlen, first_entry, max_dist, envelopes, worst_time, envelope_time, window_steps, h, thr, wls, thr_args,
-            fleet, check_at, checked, raw_tau, stop_flag, own_eta, own_nu):
+            fleet, check_at, checked, raw_tau, stop_flag, own_eta, own_nu, h_pairs):
     """Run control periods from step ``k`` at ``phase`` until Python has something to do (see the module
     docstring). Returns (k, phase, why). ``recorded`` (n_control + 1,) marks the recorded steps; ``stop_at`` is
     the step whose decide ends the block (``BLOCK``) when nothing else returned first. With ``fleet`` the kernel is a
@@ -64,7 +68,9 @@ def periods(k, phase, stop_at, n_control, substeps, recorded, step_fn, forward_f
     steps at which Python checks a declared open loop before the decide (``CHECK``); ``checked`` is the step it has
     just checked, and ``raw_tau`` gets the tau the controller returned at such a step. ``stop_flag[0]`` set (by
     the time limit's watch, from another thread) stops the loop before the next step's decide (``STOPPED``).
-    ``own_eta`` and ``own_nu`` (1, 3) are scratch: each vessel's own rows, copied for its kernel. With ``thr`` (a fleet on
+    ``own_eta`` and ``own_nu`` (1, 3) are scratch: each vessel's own rows, copied for its kernel. ``h_pairs`` (M, 2)
+    takes a large fleet's pairs within the danger radius (``j_direct`` false); when there are more than it, or
+    than the edge buffers, hold, the call returns ``ROOM`` with their number in ``counters[C_PAIRS]``. With ``thr`` (a fleet on
     thrusters) the tau asked is the request, allocated (:func:`harness.truth.allocation.allocate`) to the commands
     that go into ``ctrl`` (N, 5), and the tau judged and logged is the one the actuators deliver at t_k, B f of their
     actual state (:func:`harness.truth.thrusters_compiled.delivered`), as :meth:`FleetEnv.step` has it."""
@@ -195,6 +201,14 @@ def periods(k, phase, stop_at, n_control, substeps, recorded, step_fn, forward_f
             if nbad:
                 counters[C_BAD] = nbad
                 return k, OBSERVE, STATE_NOT_FINITE
-            counters[C_EDGES] = observe_edges(eta, nu, g_edges, g_edges[:0], n, danger_radius, True, ei, ej, e_eta,
-                                              e_nu, in_g, in_h)
+            if j_direct:  # a small fleet: every pair checked (as InformationStructure.observe decides, by N)
+                counters[C_EDGES] = observe_edges(eta, nu, g_edges, g_edges[:0], n, danger_radius, True, ei, ej,
+                                                  e_eta, e_nu, in_g, in_h)
+            else:
+                pairs = pairs_within(eta, n, danger_radius, h_pairs) if danger_radius >= 0 else 0
+                if pairs > h_pairs.shape[0] or 2 * (g_edges.shape[0] + pairs) > ei.shape[0]:
+                    counters[C_PAIRS] = pairs
+                    return k, OBSERVE, ROOM
+                counters[C_EDGES] = observe_edges(eta, nu, g_edges, h_pairs[:pairs], n, danger_radius, False, ei,
+                                                  ej, e_eta, e_nu, in_g, in_h)
             phase = DECIDE

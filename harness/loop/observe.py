@@ -1,5 +1,6 @@
 """Building every vessel's observation, compiled (numba, cached on disk): the one implementation of the edge lists
-of :class:`harness.loop.neighbours.InformationStructure`, tested against scipy's KD-tree and a direct loop."""
+of :class:`harness.loop.neighbours.InformationStructure`, tested against scipy's KD-tree and a direct loop. A large fleet's
+pairs within the danger radius come from the cell list (:func:`harness.truth.cells.pairs_within`)."""
 
 from __future__ import annotations
 

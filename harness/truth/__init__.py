@@ -5,8 +5,8 @@ MJCF fleet builder (:mod:`~harness.truth.fleet`), the hydrodynamics MuJoCo lacks
 (:mod:`~harness.truth.hydrodynamics`, compiled in :mod:`~harness.truth.native` with its registry declared in
 :mod:`~harness.truth.native_layout`), eq. (1)'s rotation (:mod:`~harness.truth.kinematics`), the thrusters and
 rudders and their allocation (:mod:`~harness.truth.thrusters`, :mod:`~harness.truth.allocation`), the water
-(:mod:`~harness.truth.disturbances`, :mod:`~harness.truth.waves`), the geometry of hulls
-(:mod:`~harness.truth.geometry`) and the :class:`~harness.truth.physics.Simulation` that owns one fleet in MuJoCo.
+(:mod:`~harness.truth.disturbances`, :mod:`~harness.truth.waves`), the geometry of a fleet's positions
+(:mod:`~harness.truth.geometry`, with its compiled cell list :mod:`~harness.truth.cells`) and the :class:`~harness.truth.physics.Simulation` that owns one fleet in MuJoCo.
 
 It knows nothing of controllers, verdicts or scenarios files: a change to how the water or the ship behaves belongs
 here, and nowhere else.

@@ -7,11 +7,14 @@ the code under test.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
-# Below this many vessels, every pair is checked directly (N (N - 1) / 2 <= 528 distances, cheaper than building a
-# KD-tree); from it on, a KD-tree, so that the cost grows as N log N. Both give the same pairs (tests/test_neighbours.py).
+# Below this many vessels, every pair is checked directly (N (N - 1) / 2 <= 528 distances); from it on, a cell list
+# (harness.truth.cells, compiled), so that the cost grows as N. Both give the same pairs and the same closest pair, to
+# the bit (tests/test_geometry.py).
 DIRECT_BELOW = 33
 _TRIU: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
@@ -28,7 +31,7 @@ def _every_pair(q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def pairs_within(q: np.ndarray, radius: float) -> np.ndarray:
     """Unordered pairs (i < j) with ||q_i - q_j|| <= radius, (K, 2), in lexicographic order: directly below
-    :data:`DIRECT_BELOW` vessels, else by a KD-tree, O(N log N)."""
+    :data:`DIRECT_BELOW` vessels, else by a cell list (:func:`harness.truth.cells.pairs_within`), O(N)."""
     q = np.asarray(q, float)
     if len(q) < 2:
         return np.zeros((0, 2), dtype=int)
@@ -36,40 +39,29 @@ def pairs_within(q: np.ndarray, radius: float) -> np.ndarray:
         i, j, dist = _every_pair(q)
         keep = dist <= radius
         return np.stack([i[keep], j[keep]], axis=1)
-    from scipy.spatial import cKDTree
+    from harness.truth import cells
 
-    pairs = cKDTree(q).query_pairs(radius, output_type="ndarray")
-    if len(pairs) == 0:
-        return np.zeros((0, 2), dtype=int)
-    i, j = np.minimum(pairs[:, 0], pairs[:, 1]).astype(np.int64), np.maximum(pairs[:, 0], pairs[:, 1]).astype(np.int64)
-    keys = np.sort(i * len(q) + j)  # lexicographic (i, j) as one integer sort
-    return np.stack([keys // len(q), keys % len(q)], axis=1)
+    q = np.ascontiguousarray(q)
+    out = np.empty((4 * len(q), 2), dtype=np.int64)
+    count = cells.pairs_within(q, len(q), float(radius), out)
+    if count > len(out):
+        out = np.empty((count, 2), dtype=np.int64)
+        count = cells.pairs_within(q, len(q), float(radius), out)
+    return out[:count].copy()
 
 
 def closest_pair(q: np.ndarray, bound: float | None = None) -> tuple[float, int, int]:
-    """The smallest ||q_i - q_j|| and its pair (i < j): directly below :data:`DIRECT_BELOW` vessels, else by a
-    KD-tree nearest-neighbour query, O(N log N). ``bound`` (m), a guess at least the smallest distance, narrows the
-    search to the pairs within it (the answer is the same: when no pair is within it, every vessel's nearest
-    neighbour is queried)."""
+    """The smallest ||q_i - q_j|| and its pair (i < j; of equal ones, the first in lexicographic order): directly
+    below :data:`DIRECT_BELOW` vessels, else by a cell list (:func:`harness.truth.cells.closest_pair`). ``bound``
+    (m), a guess at the smallest distance, sizes the cells (the answer is the same whatever it is)."""
     if len(q) < DIRECT_BELOW:
         i, j, dist = _every_pair(np.asarray(q, float))
         k = int(np.argmin(dist))
         return float(dist[k]), int(i[k]), int(j[k])
-    from scipy.spatial import cKDTree
+    from harness.truth import cells
 
-    tree = cKDTree(q)
-    if bound is not None:  # the pairs within the bound (few, when it is just above the smallest distance)
-        pairs = tree.query_pairs(bound, output_type="ndarray")
-        if len(pairs):
-            d = q[pairs[:, 0]] - q[pairs[:, 1]]
-            dist = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
-            k = int(np.argmin(dist))
-            i, j = int(pairs[k, 0]), int(pairs[k, 1])
-            return float(dist[k]), min(i, j), max(i, j)
-    dist, idx = tree.query(q, k=2)  # no bound, or no pair within it
-    i = int(np.argmin(dist[:, 1]))
-    j = int(idx[i, 1])
-    return float(dist[i, 1]), min(i, j), max(i, j)
+    d, i, j = cells.closest_pair(np.ascontiguousarray(q, dtype=float), len(q), math.nan if bound is None else bound)
+    return float(d), int(i), int(j)
 
 
 def components(n: int, edges: np.ndarray) -> list[list[int]]:

@@ -1,0 +1,189 @@
+"""A cell list: the pairs of a fleet's positions within a radius, and the closest pair, compiled (numba, cached).
+
+The neighbour search of both closed loops, and of the judge, for fleets of :data:`harness.truth.geometry.DIRECT_BELOW`
+vessels or more (below that, every pair is checked directly). The positions are binned in square cells at least as
+wide as the radius, so a pair within it lies in the same or adjacent cells; only those are checked, which costs
+about O(N) a call for a fleet spread over its cells, against the direct N (N - 1) / 2.
+
+**The same answers as the direct checks, to the bit.** Every distance is ``math.sqrt(dx * dx + dy * dy)`` of the
+pair (i < j), as in :func:`harness.loop.observe.observe_edges` and :func:`harness.judge.measures.measure_step`, and a
+pair is within the radius when that distance is at most the radius. The pairs come out in lexicographic order; the
+closest pair is the smallest distance and, of equal ones, the first pair in lexicographic order, as the direct scan
+finds it. So a fleet gives the same observations and verdicts whichever way its pairs were found
+(``tests/test_geometry.py`` checks both against brute force). (scipy's KD-tree, which this replaces, compares squared
+distances and could differ at the radius itself.)
+
+When the cells cannot be laid out safely (a position not finite, or the positions so far apart for the radius that
+a cell's index loses precision), every pair is checked directly instead, with the same arithmetic.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+#: The cells are this much wider than the radius, so that rounding in x / size never puts a pair within the radius
+#: two cells apart.
+_WIDER = 1.0 + 1e-9
+#: Cells are made wider until every position is within this many cells of the origin, so that a position's cell
+#: index is exact to far better than _WIDER's margin (2e-10 of a cell).
+_MAX_CELLS = 1e6
+
+
+@njit(cache=True)
+def _grid(q, n, size):
+    """Bin the first n positions of q (N, >= 2) in a grid of square cells at least ``size`` wide (wider when the
+    fleet is sparse, so that there are at most about 2 N cells): (nx, ny, cx, cy, order, start), the grid's columns
+    and rows, each point's cell column and row, the points sorted by cell (a counting sort) and where cell
+    c = column ny + row starts in ``order`` (``start``, nx ny + 1 entries). nx = -1 when the cells cannot be laid
+    out (see the module docstring)."""
+    cx = np.empty(n, dtype=np.int64)
+    cy = np.empty(n, dtype=np.int64)
+    order = np.empty(n, dtype=np.int64)
+    x_lo, x_hi, y_lo, y_hi = np.inf, -np.inf, np.inf, -np.inf
+    for i in range(n):
+        x_lo, x_hi = min(x_lo, q[i, 0]), max(x_hi, q[i, 0])
+        y_lo, y_hi = min(y_lo, q[i, 1]), max(y_hi, q[i, 1])
+    if not (math.isfinite(x_hi - x_lo) and math.isfinite(y_hi - y_lo) and math.isfinite(size) and size > 0.0):
+        return -1, 0, cx, cy, order, np.empty(1, dtype=np.int64)
+    for _ in range(200):  # coarser cells until there are at most 2 N + 9 (each step 1.5 times wider)
+        if max(abs(x_lo), abs(x_hi), abs(y_lo), abs(y_hi)) / size <= _MAX_CELLS:  # (so the spans are too)
+            nx = int((x_hi - x_lo) / size) + 1
+            ny = int((y_hi - y_lo) / size) + 1
+            if nx * ny <= 2 * n + 9:
+                break
+        size *= 1.5
+    else:
+        return -1, 0, cx, cy, order, np.empty(1, dtype=np.int64)
+    start = np.zeros(nx * ny + 1, dtype=np.int64)
+    for i in range(n):
+        cx[i] = min(int((q[i, 0] - x_lo) / size), nx - 1)
+        cy[i] = min(int((q[i, 1] - y_lo) / size), ny - 1)
+        start[cx[i] * ny + cy[i] + 1] += 1
+    for c in range(nx * ny):
+        start[c + 1] += start[c]
+    fill = start[:nx * ny].copy()
+    for i in range(n):  # in increasing i within each cell
+        c = cx[i] * ny + cy[i]
+        order[fill[c]] = i
+        fill[c] += 1
+    return nx, ny, cx, cy, order, start
+
+
+@njit(cache=True)
+def pairs_within(q, n, radius, out):
+    """The unordered pairs (i < j) of the first n positions of q (N, >= 2) with ``sqrt(dx^2 + dy^2) <= radius``,
+    written to ``out`` (capacity, 2) in lexicographic order. Returns how many there are; when that is more than
+    ``out`` holds, nothing is written and the caller calls again with room for them all."""
+    if n < 2 or not radius >= 0.0:
+        return 0
+    nx, ny, cx, cy, order, start = _grid(q, n, radius * _WIDER if radius > 0.0 else 1.0)
+    if nx < 0:
+        return _direct_pairs(q, n, radius, out)
+    count = 0
+    packed = np.empty(max(out.shape[0], 16), dtype=np.int64)  # i n + j of each pair found, sorted at the end
+    for i in range(n):
+        for a in range(max(cx[i] - 1, 0), min(cx[i] + 2, nx)):
+            for b in range(max(cy[i] - 1, 0), min(cy[i] + 2, ny)):
+                c = a * ny + b
+                for s in range(start[c], start[c + 1]):
+                    j = order[s]
+                    if j <= i:
+                        continue
+                    dx = q[i, 0] - q[j, 0]
+                    dy = q[i, 1] - q[j, 1]
+                    if math.sqrt(dx * dx + dy * dy) <= radius:
+                        if count >= packed.shape[0]:
+                            grown = np.empty(2 * packed.shape[0], dtype=np.int64)
+                            grown[:count] = packed[:count]
+                            packed = grown
+                        packed[count] = i * n + j
+                        count += 1
+    if count > out.shape[0]:
+        return count
+    packed = np.sort(packed[:count])
+    for k in range(count):
+        out[k, 0] = packed[k] // n
+        out[k, 1] = packed[k] % n
+    return count
+
+
+@njit(cache=True)
+def _direct_pairs(q, n, radius, out):
+    """:func:`pairs_within` by checking every pair."""
+    count = 0
+    for i in range(n):
+        for j in range(i + 1, n):
+            dx = q[i, 0] - q[j, 0]
+            dy = q[i, 1] - q[j, 1]
+            if math.sqrt(dx * dx + dy * dy) <= radius:
+                count += 1
+    if count > out.shape[0]:
+        return count
+    k = 0
+    for i in range(n):
+        for j in range(i + 1, n):
+            dx = q[i, 0] - q[j, 0]
+            dy = q[i, 1] - q[j, 1]
+            if math.sqrt(dx * dx + dy * dy) <= radius:
+                out[k, 0] = i
+                out[k, 1] = j
+                k += 1
+    return count
+
+
+@njit(cache=True)
+def _direct_closest(q, n):
+    """:func:`closest_pair` by checking every pair."""
+    dmin, bi, bj = np.inf, -1, -1
+    for i in range(n):
+        for j in range(i + 1, n):
+            dx = q[i, 0] - q[j, 0]
+            dy = q[i, 1] - q[j, 1]
+            d = math.sqrt(dx * dx + dy * dy)
+            if d < dmin:
+                dmin, bi, bj = d, i, j
+    return dmin, bi, bj
+
+
+@njit(cache=True)
+def closest_pair(q, n, bound):
+    """(d, i, j): the smallest ``sqrt(dx^2 + dy^2)`` of the first n positions of q (N, >= 2), n >= 2, and its pair
+    (i < j), the first in lexicographic order of equal ones. ``bound`` (m), a guess at the distance (the last
+    step's, a little more), sets the cells' size; when no pair is within it, it is doubled until one is (or the
+    search becomes a direct one). Any bound gives the same answer; NaN or <= 0 starts from the fleet's mean
+    spacing."""
+    x_lo, x_hi, y_lo, y_hi = np.inf, -np.inf, np.inf, -np.inf
+    for i in range(n):
+        x_lo, x_hi = min(x_lo, q[i, 0]), max(x_hi, q[i, 0])
+        y_lo, y_hi = min(y_lo, q[i, 1]), max(y_hi, q[i, 1])
+    span = math.sqrt((x_hi - x_lo) ** 2 + (y_hi - y_lo) ** 2)
+    if not (math.isfinite(span) and span > 0.0):  # not finite, or every position the same
+        return _direct_closest(q, n)
+    h = bound if (bound > 0.0 and math.isfinite(bound)) else span / math.sqrt(n)
+    for _ in range(64):
+        if h >= span:  # every pair is within h
+            return _direct_closest(q, n)
+        nx, ny, cx, cy, order, start = _grid(q, n, h * _WIDER)
+        if nx < 0:
+            return _direct_closest(q, n)
+        dmin, bi, bj = np.inf, -1, -1
+        for i in range(n):
+            for a in range(max(cx[i] - 1, 0), min(cx[i] + 2, nx)):
+                for b in range(max(cy[i] - 1, 0), min(cy[i] + 2, ny)):
+                    c = a * ny + b
+                    for s in range(start[c], start[c + 1]):
+                        j = order[s]
+                        if j <= i:
+                            continue
+                        dx = q[i, 0] - q[j, 0]
+                        dy = q[i, 1] - q[j, 1]
+                        d = math.sqrt(dx * dx + dy * dy)
+                        if d <= h and (d < dmin or (d == dmin and (i < bi or (i == bi and j < bj)))):
+                            dmin, bi, bj = d, i, j
+        if bi >= 0:
+            return dmin, bi, bj
+        h *= 2.0
+    return _direct_closest(q, n)
