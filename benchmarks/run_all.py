@@ -128,8 +128,10 @@ def lattice_1024():
     print(f"10 s simulated in {wall:.1f} s wall ({10 / wall:.2f}x real time; the loop alone {10 / b['loop']:.2f}x; "
           f"goal 1x); {breakdown(result)}")
     steps = result.metrics["control_steps"]
-    print("per control step, ms: " + ", ".join(f"{k} {b[k] / steps * 1e3:.2f}" for k in
-                                                ("physics", "controller", "observations", "verdicts")))
+    parts = ("native_loop",) if result.timing["loop"] == "native" else ("physics", "controller", "observations",
+                                                                         "verdicts")
+    print(f"the {result.timing['loop']} loop; per control step, ms: " +
+          ", ".join(f"{k} {b[k] / steps * 1e3:.2f}" for k in parts))
     print("verdicts: " + ", ".join(f"{k} {'PASS' if v.passed else 'FAIL'} ({v.margin:+.3f} {v.unit})"
                                    for k, v in result.verdicts.items()))
     if result.fault is not None:
@@ -176,7 +178,10 @@ def main() -> None:
 
     ap = argparse.ArgumentParser(description="Every performance figure of docs/performance.md in one run.")
     ap.add_argument("--only", default="1,2,3,4,5,6,7,8,9", help="the sections to run, e.g. 4,8 (default: all)")
-    only = {int(x) for x in ap.parse_args().only.split(",")}
+    try:
+        only = {int(x) for x in ap.parse_args().only.split(",")}
+    except ValueError:
+        ap.error("--only: section numbers 1-9, separated by commas, e.g. 4,8")
     figures = {}
     sections = (
         (1, "the paper scenario end to end, with its recording", 0, paper_slope),
