@@ -179,14 +179,29 @@ class Recorder:
             self.write()
 
     def __getstate__(self):
-        return {**self.__dict__, "helper": None}
+        """What the helper process is sent: the samples as a few arrays (:meth:`_content`), not as rows of small
+        ones, which take longer to pickle and to load than to write."""
+        return {**self.__dict__, "helper": None, "rows": [], "_packed": self._content()}
+
+    def _content(self) -> dict:
+        """The buffered samples as the file needs them, computed once: ``arrays`` (:meth:`arrays`), ``has``
+        (:meth:`_has`), ``empty`` (no sample), and the contact points of all samples stacked (``contacts``) with
+        each sample's count (``counts``)."""
+        packed = getattr(self, "_packed", None)
+        if packed is None:
+            contacts = [row["contacts"] for row in self.rows]
+            packed = {"arrays": self.arrays(), "has": self._has(), "empty": not self.rows,
+                      "counts": [len(cp) for cp in contacts],
+                      "contacts": np.vstack(contacts) if contacts else np.zeros((0, 2))}
+        return packed
 
     def write(self) -> None:
         """Write the recording in this process (what the helper process does with the recorder it is sent)."""
         import rerun as rr
 
         rec = rr.RecordingStream(APP_ID)
-        bp = blueprint(self._has())
+        content = self._content()
+        bp = blueprint(content["has"])
         if self.spawn:
             rec.spawn(default_blueprint=bp)
         tmp = None
@@ -194,8 +209,8 @@ class Recorder:
             tmp = self.path.with_name(f".{self.path.name}.tmp")
             rec.save(tmp, default_blueprint=bp)
         try:
-            if self.rows:  # a run stopped before its first sample leaves a valid, empty recording
-                self._send(rec)
+            if not content["empty"]:  # a run stopped before its first sample leaves a valid, empty recording
+                self._send(rec, content)
             rec.flush()
         finally:
             rec.disconnect()
@@ -243,10 +258,10 @@ class Recorder:
                                                        [r["diagnostics"].get(values, np.zeros(0)) for r in rows])
         return out
 
-    def _send(self, rec) -> None:
+    def _send(self, rec, content: dict) -> None:
         import rerun as rr
 
-        a = self.arrays()
+        a = content["arrays"]
         t, eta, tau = a["t"], a["eta"], a["tau"]
         T, n = eta.shape[:2]
         sc = self.scenario
@@ -305,11 +320,10 @@ class Recorder:
             K = len(self.g_edges)
             rec.send_columns("map/links", indexes=times, columns=rr.LineStrips2D.columns(
                 strips=ends.reshape(-1, 2, 2), colors=colours).partition([K] * T))
-        contacts = [row["contacts"] for row in self.rows]
-        counts = [len(cp) for cp in contacts]
+        counts = content["counts"]
         if sum(counts):
             rec.send_columns("map/contacts", indexes=times, columns=rr.Points2D.columns(
-                positions=np.vstack([cp for cp in contacts if len(cp)])).partition(counts))
+                positions=content["contacts"]).partition(counts))
             rec.log("map/contacts", rr.Points2D.from_fields(colors=[255, 0, 0], radii=0.08), static=True)
         if "q0" in a:
             r0 = sc.target.params["radius"]
