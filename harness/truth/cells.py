@@ -44,6 +44,8 @@ def _grid(q, n, size):
     order = np.empty(n, dtype=np.int64)
     x_lo, x_hi, y_lo, y_hi = np.inf, -np.inf, np.inf, -np.inf
     for i in range(n):
+        if not (math.isfinite(q[i, 0]) and math.isfinite(q[i, 1])):  # (min and max would skip a NaN)
+            return -1, 0, cx, cy, order, np.empty(1, dtype=np.int64)
         x_lo, x_hi = min(x_lo, q[i, 0]), max(x_hi, q[i, 0])
         y_lo, y_hi = min(y_lo, q[i, 1]), max(y_hi, q[i, 1])
     if not (math.isfinite(x_hi - x_lo) and math.isfinite(y_hi - y_lo) and math.isfinite(size) and size > 0.0):
@@ -157,10 +159,12 @@ def closest_pair(q, n, bound):
     spacing."""
     x_lo, x_hi, y_lo, y_hi = np.inf, -np.inf, np.inf, -np.inf
     for i in range(n):
+        if not (math.isfinite(q[i, 0]) and math.isfinite(q[i, 1])):  # (min and max would skip a NaN)
+            return _direct_closest(q, n)
         x_lo, x_hi = min(x_lo, q[i, 0]), max(x_hi, q[i, 0])
         y_lo, y_hi = min(y_lo, q[i, 1]), max(y_hi, q[i, 1])
     span = math.sqrt((x_hi - x_lo) ** 2 + (y_hi - y_lo) ** 2)
-    if not (math.isfinite(span) and span > 0.0):  # not finite, or every position the same
+    if not (math.isfinite(span) and span > 0.0):  # every position the same
         return _direct_closest(q, n)
     h = bound if (bound > 0.0 and math.isfinite(bound)) else span / math.sqrt(n)
     for _ in range(64):
