@@ -374,8 +374,10 @@ def _output_dir(out: Path | None, name: str, overwrite: bool) -> Path:
         raise InputError(f"--out {out}: holds an earlier run ({', '.join(earlier)}); pass --overwrite to replace it")
     try:
         out.mkdir(parents=True, exist_ok=True)
+        for f in earlier:  # replaced: none of the earlier run's files may stand beside this run's (its recording)
+            (out / f).unlink()
     except OSError as exc:
-        raise InputError(f"--out {out}: cannot create the folder: {exc.strerror}") from None
+        raise InputError(f"--out {out}: cannot create the folder or replace its files: {exc.strerror}") from None
     return out
 
 
@@ -436,8 +438,8 @@ def _cmd_run(args) -> int:
                                              None if result.error is None else result.error["traceback"],
                                              signals=result.signals)]
     finally:
-        if recorder is not None:  # the recording, written meanwhile by its helper process (or the helper stopped,
-            recorder.close()  # if the run never gave it one)
+        if recorder is not None:
+            recorder.close()  # the helper process, if the run stopped before it was given the recording
     m = result.metrics
     simulated = result.fault.time if result.fault is not None else scenario.duration
     wall = result.timing["wall_time_s"]
@@ -465,7 +467,7 @@ def _cmd_run(args) -> int:
         print(f"{name}: not claimed: {why}" + ("" if measured is None else
                                                f" (measured all the same: {_margin_text(measured)})"))
     print()
-    written += [] if args.no_recording else [str(out / "recording.rrd")]
+    written += [str(out / "recording.rrd")] if (out / "recording.rrd").exists() else []
     if args.junit is not None:
         from harness.outputs import junit
 

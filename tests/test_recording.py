@@ -258,3 +258,25 @@ def test_a_recording_helper_that_is_never_given_a_run_is_stopped(tmp_path):
     process = recorder.helper.process
     recorder.close()
     assert process.poll() is not None and not (tmp_path / "recording.rrd").exists()
+
+
+def test_runs_helper_imports_the_runs_own_harness_whatever_the_current_folder_holds(tmp_path):
+    """`run` from a folder that holds another package named harness (a checkout, a worktree): the helper that writes
+    the recording imports the run's own harness (the run's sys.path, not the current folder), and writes the
+    file itself, with no warning; --overwrite leaves no earlier run's recording behind."""
+    fake = tmp_path / "harness"
+    fake.mkdir()
+    (fake / "__init__.py").write_text("raise ImportError('the wrong harness')\n")
+    cli = Path(sys.executable).parent / "cybership-harness"
+    env = dict(os.environ, MUJOCO_GL="egl")
+    out = tmp_path / "run"
+    args = [str(cli), "run", "turning", "--duration", "2", "--out", str(out)]
+    first = subprocess.run(args, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+    assert first.returncode == 0, first.stderr[-2000:]
+    assert "helper process failed" not in first.stderr and (out / "recording.rrd").exists()
+    t_first, _ = _columns(out / "recording.rrd", "/tau/1/X")
+    again = subprocess.run([*args[:4], "3", *args[5:], "--overwrite"], cwd=tmp_path, env=env, capture_output=True,
+                           text=True, timeout=300)
+    assert again.returncode == 0 and "helper process failed" not in again.stderr, again.stderr[-2000:]
+    t_again, _ = _columns(out / "recording.rrd", "/tau/1/X")
+    assert t_first[-1] == pytest.approx(2.0) and t_again[-1] == pytest.approx(3.0)  # this run's, not the first's

@@ -27,10 +27,11 @@ costs a fraction of the run (``benchmarks/recording.py``).
 
 **Written by a helper process** (``Recorder(..., helper=True)``, what ``cybership-harness run`` does). Importing
 rerun, and the pandas its blueprint pulls in, takes about a second, as long as the paper run itself. So ``run``
-starts ``python -m harness.outputs.recording`` before the run. It imports them on the other core while the run
-computes, then takes the buffered samples (pickled, on its stdin) at ``finish`` and writes the file while the run's
-process writes its other files; ``close`` waits for it. If the helper fails, or cannot be started, the recording is
-written in the run's own process, and a warning says why.
+starts a helper process before the run, with the run's own module path (``python -P``, then the parent's
+``sys.path``: the same harness, whatever the current folder holds). It imports them on the other core while the run
+computes. At ``finish`` it is sent the samples (pickled, on its stdin, as a few arrays), writes the file and says so;
+``finish`` waits for that, so the run's timing counts it. If the helper fails, or cannot be started, or does not say
+it wrote the file, the recording is written in the run's own process, and a warning says why.
 """
 
 from __future__ import annotations
@@ -158,25 +159,21 @@ class Recorder:
         self.final = {name: v.margin for name, v in verdicts.items()}
         self.t_end = t_end
         self.robustness = dict(robustness or {})
-        if self.helper is not None:
-            self.helper.send(self)  # written while the run's process writes its other files; close() waits for it
-            return
+        helper, self.helper = self.helper, None
+        if helper is not None:
+            self.helper_failed = helper.write(self)
+            if self.helper_failed is None:
+                return
+            print(f"warning: the recording's helper process failed ({self.helper_failed}); writing {self.path} "
+                  "in this process", file=sys.stderr)
         self.write()
 
     def close(self) -> None:
-        """Wait for the helper process to write the recording (written here instead if it failed, with a warning
-        saying why), or stop it if :meth:`finish` never ran. Does nothing without a helper, or a second time."""
+        """Stop the helper process if :meth:`finish` never ran (a run that did not start). Does nothing without a
+        helper, or after :meth:`finish`."""
         helper, self.helper = self.helper, None
-        if helper is None:
-            return
-        if not helper.sent:
+        if helper is not None:
             helper.stop()
-            return
-        self.helper_failed = helper.wait()
-        if self.helper_failed is not None:
-            print(f"warning: the recording's helper process failed ({self.helper_failed}); writing {self.path} "
-                  "in this process", file=sys.stderr)
-            self.write()
 
     def __getstate__(self):
         """What the helper process is sent: the samples as a few arrays (:meth:`_content`), not as rows of small
@@ -396,62 +393,52 @@ def _green_to_red(x: np.ndarray) -> np.ndarray:
 
 
 class _Helper:
-    """The helper process that writes a recording (see the module docstring): ``python -m
-    harness.outputs.recording``, started with rerun's imports ahead of it, given the recorder on its stdin."""
+    """The helper process that writes a recording (see the module docstring), started with rerun's imports ahead
+    of it, given the recorder on its stdin."""
 
     TIMEOUT = 600.0  # s: a helper that has not written the file by then is stopped, and the run's process writes it
+    DONE = b"recording written\n"  # what the helper prints once the file is in place
 
     def __init__(self, process: subprocess.Popen):
         self.process = process
-        self.sent = False
-        self._thread = None
-        self._failed: str | None = None
 
     @classmethod
     def start(cls) -> "_Helper | None":
-        here = str(Path(__file__).resolve().parents[2])  # the folder that holds the harness package
-        env = dict(os.environ, PYTHONPATH=os.pathsep.join([here, *filter(None, [os.environ.get("PYTHONPATH")])]))
+        import json
+
+        env = dict(os.environ, CYBERSHIP_HARNESS_PATH=json.dumps(sys.path))
+        code = ("import json, os, sys; sys.path[:] = json.loads(os.environ['CYBERSHIP_HARNESS_PATH']); "
+                "from harness.outputs.recording import _helper_main; _helper_main()")
         try:
-            return cls(subprocess.Popen([sys.executable, "-m", "harness.outputs.recording"], stdin=subprocess.PIPE,
-                                        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env,
+            return cls(subprocess.Popen([sys.executable, "-P", "-c", code], stdin=subprocess.PIPE,
+                                        stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env,
                                         start_new_session=True))  # a Ctrl-C at the terminal is the run's alone
         except OSError:
             return None
 
-    def send(self, recorder: Recorder) -> None:
-        """Give the helper ``recorder`` to write, from a thread (the pipe takes it as the helper reads it)."""
-        import threading
-
-        self.sent = True
-        self._thread = threading.Thread(target=self._send, args=(recorder,), name="recording-helper", daemon=True)
-        self._thread.start()
-
-    def _send(self, recorder: Recorder) -> None:
+    def write(self, recorder: Recorder) -> str | None:
+        """Have the helper write ``recorder``'s file and wait for it; None when it did, else why not."""
         try:
             payload = pickle.dumps(recorder, protocol=pickle.HIGHEST_PROTOCOL)
-            _, err = self.process.communicate(payload, timeout=self.TIMEOUT)
+            out, err = self.process.communicate(payload, timeout=self.TIMEOUT)
         except subprocess.TimeoutExpired:
             self.stop()
-            self._failed = f"no recording after {self.TIMEOUT:g} s"
-            return
+            return f"no recording after {self.TIMEOUT:g} s"
         except Exception as exc:  # pickling, or a broken pipe (the helper died): the run's process writes it
             self.stop()
-            self._failed = f"{type(exc).__name__}: {exc}"
-            return
+            return f"{type(exc).__name__}: {exc}"
         if self.process.returncode != 0:
             lines = err.decode(errors="replace").strip().splitlines()
-            self._failed = lines[-1] if lines else f"exit status {self.process.returncode}"
-
-    def wait(self) -> str | None:
-        """None once the helper has written the file, else why it did not."""
-        self._thread.join()
-        return self._failed
+            return lines[-1] if lines else f"exit status {self.process.returncode}"
+        if not (out or b"").endswith(self.DONE) or not recorder.path.exists():
+            return "it did not write the file"
+        return None
 
     def stop(self) -> None:
         if self.process.poll() is None:
             self.process.kill()
         self.process.wait()
-        for stream in (self.process.stdin, self.process.stderr):
+        for stream in (self.process.stdin, self.process.stdout, self.process.stderr):
             if stream is not None:
                 stream.close()
 
@@ -472,9 +459,8 @@ def _helper_main() -> None:
         return
     recorder = pickle.loads(payload)
     recorder.write()
+    sys.stdout.buffer.write(_Helper.DONE)
+    sys.stdout.flush()
     sys.stderr.flush()
     os._exit(0)  # the file is complete (written to a temporary name, then renamed): skip rerun's teardown (0.3 s)
 
-
-if __name__ == "__main__":
-    _helper_main()
