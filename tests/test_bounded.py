@@ -277,4 +277,18 @@ def test_the_judges_theil_sen_is_scipys():
             ours = theil_sen(y, x, confidence)
             r = stats.theilslopes(y, x, confidence)
             np.testing.assert_array_equal(ours, (r.low_slope, r.slope, r.high_slope), err_msg=f"{y}, {x}")
-    assert "scipy.stats" not in theil_sen.__code__.co_names
+
+
+def test_a_run_judges_bounded_without_importing_scipy_stats():
+    """What theil_sen is written out for: a run of the paper scenario, in a fresh process, judges bounded and never
+    imports scipy.stats (0.6 s of a 3 s run)."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from harness.loop import runner; from harness.resources import bundled_scenarios; "
+            "from harness.scenarios.scenario import load; "
+            "r = runner.execute(load(bundled_scenarios()['paper_2014'])); "
+            "print('bounded' in r.verdicts, 'scipy.stats' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.split() == ["True", "False"], out.stdout

@@ -78,7 +78,7 @@ def theil_sen(y, x, confidence: float) -> tuple[float, float, float]:
 
     ``scipy.stats.theilslopes``'s computation, step for step, written here because importing ``scipy.stats`` costs
     0.6 s of a 3 s run (issue 27), and every run with a settled window fits one. The normal quantile is the standard
-    library's (:class:`statistics.NormalDist`) where scipy uses its ``ndtri``. ``tests/test_verdicts.py`` compares it
+    library's (:class:`statistics.NormalDist`) where scipy uses its ``ndtri``. ``tests/test_bounded.py`` compares it
     with scipy's on random and tied samples: equal.
     """
     from statistics import NormalDist
