@@ -3,7 +3,8 @@
 The neighbour search of both closed loops, and of the judge, for fleets of :data:`harness.truth.geometry.DIRECT_BELOW`
 vessels or more (below that, every pair is checked directly). The positions are binned in square cells at least as
 wide as the radius, so a pair within it lies in the same or adjacent cells; only those are checked, which costs
-about O(N) a call for a fleet spread over its cells, against the direct N (N - 1) / 2.
+about O(N) a call, against the direct N (N - 1) / 2. Only the cells that hold a vessel exist (a hash table finds
+them), so a fleet spread far apart, or one vessel far from the rest, costs no more.
 
 **The same answers as the direct checks, to the bit.** Every distance is ``math.sqrt(dx * dx + dy * dy)`` of the
 pair (i < j), as in :func:`harness.loop.observe.observe_edges` and :func:`harness.judge.measures.measure_step`, and a
@@ -28,50 +29,76 @@ from numba import njit
 #: two cells apart.
 _WIDER = 1.0 + 1e-9
 #: Cells are made wider until every position is within this many cells of the origin, so that a position's cell
-#: index is exact to far better than _WIDER's margin (2e-10 of a cell).
+#: index is exact to far better than _WIDER's margin (2e-10 of a cell), and the hash's products fit in int64.
 _MAX_CELLS = 1e6
 
 
 @njit(cache=True)
 def _grid(q, n, size):
-    """Bin the first n positions of q (N, >= 2) in a grid of square cells at least ``size`` wide (wider when the
-    fleet is sparse, so that there are at most about 2 N cells): (nx, ny, cx, cy, order, start), the grid's columns
-    and rows, each point's cell column and row, the points sorted by cell (a counting sort) and where cell
-    c = column ny + row starts in ``order`` (``start``, nx ny + 1 entries). nx = -1 when the cells cannot be laid
-    out (see the module docstring)."""
+    """Bin the first n positions of q (N, >= 2) in square cells ``size`` wide (wider only for positions so far from
+    the origin that a cell index would lose precision): (cells, cx, cy, order, start, slot_x, slot_y, slot_cell),
+    each point's cell column and row, the points sorted by cell (a counting sort; increasing i within a cell) and
+    where cell c starts in ``order`` (``start``, cells + 1 entries). Only the cells that hold a point exist: they
+    are found by (column, row) in a hash table (``slot_*``, :func:`_find`), so a vessel far from the others costs
+    nothing. cells = -1 when a position is not finite."""
     cx = np.empty(n, dtype=np.int64)
     cy = np.empty(n, dtype=np.int64)
     order = np.empty(n, dtype=np.int64)
-    x_lo, x_hi, y_lo, y_hi = np.inf, -np.inf, np.inf, -np.inf
+    size_p = 16
+    while size_p < 2 * n:
+        size_p *= 2
+    slot_x = np.empty(size_p, dtype=np.int64)
+    slot_y = np.empty(size_p, dtype=np.int64)
+    slot_cell = np.full(size_p, -1, dtype=np.int64)
+    start = np.zeros(n + 1, dtype=np.int64)
+    far = 0.0
     for i in range(n):
-        if not (math.isfinite(q[i, 0]) and math.isfinite(q[i, 1])):  # (min and max would skip a NaN)
-            return -1, 0, cx, cy, order, np.empty(1, dtype=np.int64)
-        x_lo, x_hi = min(x_lo, q[i, 0]), max(x_hi, q[i, 0])
-        y_lo, y_hi = min(y_lo, q[i, 1]), max(y_hi, q[i, 1])
-    if not (math.isfinite(x_hi - x_lo) and math.isfinite(y_hi - y_lo) and math.isfinite(size) and size > 0.0):
-        return -1, 0, cx, cy, order, np.empty(1, dtype=np.int64)
-    for _ in range(200):  # coarser cells until there are at most 2 N + 9 (each step 1.5 times wider)
-        if max(abs(x_lo), abs(x_hi), abs(y_lo), abs(y_hi)) / size <= _MAX_CELLS:  # (so the spans are too)
-            nx = int((x_hi - x_lo) / size) + 1
-            ny = int((y_hi - y_lo) / size) + 1
-            if nx * ny <= 2 * n + 9:
-                break
-        size *= 1.5
-    else:
-        return -1, 0, cx, cy, order, np.empty(1, dtype=np.int64)
-    start = np.zeros(nx * ny + 1, dtype=np.int64)
+        if not (math.isfinite(q[i, 0]) and math.isfinite(q[i, 1])):
+            return -1, cx, cy, order, start, slot_x, slot_y, slot_cell
+        far = max(far, abs(q[i, 0]), abs(q[i, 1]))
+    if not (math.isfinite(size) and size > 0.0):
+        return -1, cx, cy, order, start, slot_x, slot_y, slot_cell
+    while far / size > _MAX_CELLS:
+        size *= 2.0
+    cell_of = np.empty(n, dtype=np.int64)
+    cells = 0
     for i in range(n):
-        cx[i] = min(int((q[i, 0] - x_lo) / size), nx - 1)
-        cy[i] = min(int((q[i, 1] - y_lo) / size), ny - 1)
-        start[cx[i] * ny + cy[i] + 1] += 1
-    for c in range(nx * ny):
+        cx[i] = int(math.floor(q[i, 0] / size))
+        cy[i] = int(math.floor(q[i, 1] / size))
+        h = _hash(cx[i], cy[i], size_p)
+        while slot_cell[h] >= 0 and (slot_x[h] != cx[i] or slot_y[h] != cy[i]):
+            h = (h + 1) & (size_p - 1)
+        if slot_cell[h] < 0:
+            slot_x[h], slot_y[h], slot_cell[h] = cx[i], cy[i], cells
+            cells += 1
+        cell_of[i] = slot_cell[h]
+        start[slot_cell[h] + 1] += 1
+    for c in range(cells):
         start[c + 1] += start[c]
-    fill = start[:nx * ny].copy()
-    for i in range(n):  # in increasing i within each cell
-        c = cx[i] * ny + cy[i]
+    fill = start[:cells].copy()
+    for i in range(n):
+        c = cell_of[i]
         order[fill[c]] = i
         fill[c] += 1
-    return nx, ny, cx, cy, order, start
+    return cells, cx, cy, order, start, slot_x, slot_y, slot_cell
+
+
+@njit(cache=True)
+def _hash(x, y, size_p):
+    """The hash table's first slot for cell (x, y) (|x|, |y| <= 1e6 + 1: the products fit in int64)."""
+    return ((x * 73856093) ^ (y * 19349663)) & (size_p - 1)
+
+
+@njit(cache=True)
+def _find(x, y, slot_x, slot_y, slot_cell):
+    """The cell (x, y)'s index, or -1 when no point is in it."""
+    size_p = slot_cell.shape[0]
+    h = _hash(x, y, size_p)
+    while slot_cell[h] >= 0:
+        if slot_x[h] == x and slot_y[h] == y:
+            return slot_cell[h]
+        h = (h + 1) & (size_p - 1)
+    return -1
 
 
 @njit(cache=True)
@@ -81,15 +108,17 @@ def pairs_within(q, n, radius, out):
     ``out`` holds, nothing is written and the caller calls again with room for them all."""
     if n < 2 or not radius >= 0.0:
         return 0
-    nx, ny, cx, cy, order, start = _grid(q, n, radius * _WIDER if radius > 0.0 else 1.0)
-    if nx < 0:
+    cells, cx, cy, order, start, slot_x, slot_y, slot_cell = _grid(q, n, radius * _WIDER if radius > 0.0 else 1.0)
+    if cells < 0:
         return _direct_pairs(q, n, radius, out)
     count = 0
     packed = np.empty(max(out.shape[0], 16), dtype=np.int64)  # i n + j of each pair found, sorted at the end
     for i in range(n):
-        for a in range(max(cx[i] - 1, 0), min(cx[i] + 2, nx)):
-            for b in range(max(cy[i] - 1, 0), min(cy[i] + 2, ny)):
-                c = a * ny + b
+        for a in range(cx[i] - 1, cx[i] + 2):
+            for b in range(cy[i] - 1, cy[i] + 2):
+                c = _find(a, b, slot_x, slot_y, slot_cell)
+                if c < 0:
+                    continue
                 for s in range(start[c], start[c + 1]):
                     j = order[s]
                     if j <= i:
@@ -170,14 +199,16 @@ def closest_pair(q, n, bound):
     for _ in range(64):
         if h >= span:  # every pair is within h
             return _direct_closest(q, n)
-        nx, ny, cx, cy, order, start = _grid(q, n, h * _WIDER)
-        if nx < 0:
+        cells, cx, cy, order, start, slot_x, slot_y, slot_cell = _grid(q, n, h * _WIDER)
+        if cells < 0:
             return _direct_closest(q, n)
         dmin, bi, bj = np.inf, -1, -1
         for i in range(n):
-            for a in range(max(cx[i] - 1, 0), min(cx[i] + 2, nx)):
-                for b in range(max(cy[i] - 1, 0), min(cy[i] + 2, ny)):
-                    c = a * ny + b
+            for a in range(cx[i] - 1, cx[i] + 2):
+                for b in range(cy[i] - 1, cy[i] + 2):
+                    c = _find(a, b, slot_x, slot_y, slot_cell)
+                    if c < 0:
+                        continue
                     for s in range(start[c], start[c + 1]):
                         j = order[s]
                         if j <= i:
