@@ -152,3 +152,40 @@ def test_a_second_process_loads_every_kernel_from_numbas_disk_cache(tmp_path):
     assert first["callback_hits"] == 0 and all(v >= 1 for v in first["misses"].values()), first
     assert second["callback_hits"] == 1, second  # the passive callback (the thrusters' forces are in it)
     assert all(v >= 1 for v in second["hits"].values()) and not any(second["misses"].values()), second
+
+
+_BLAS_PROBE = r"""
+import json, sys
+import numpy as np
+from numba import njit
+from harness.loop import runner
+from harness.resources import bundled_scenarios
+from harness.scenarios.scenario import load
+result = runner.execute(load(bundled_scenarios()["paper_2014"]).with_duration(1.0))
+after_run = {"scipy.linalg": "scipy.linalg" in sys.modules, "cython_blas": "scipy.linalg.cython_blas" in sys.modules}
+from numba.np import arraymath
+
+@njit
+def dot(a, b):
+    return np.dot(a, b)
+
+a = np.arange(12.0).reshape(3, 4)
+compiled = dot(a, a.T)
+import scipy.linalg
+from scipy.linalg import cython_blas
+print(json.dumps({"status": result.status, **after_run, "have_blas": arraymath._HAVE_BLAS,
+                  "dot": bool(np.array_equal(compiled, a @ a.T)), "expm": float(scipy.linalg.expm(np.eye(2))[0, 0]),
+                  "same_module": cython_blas is sys.modules["scipy.linalg.cython_blas"]}))
+"""
+
+
+def test_numba_starts_without_scipy_linalg_and_blas_still_works(tmp_path):
+    """harness.truth.blas: a run in a fresh process loads numba's target without importing scipy.linalg (0.4 s of a
+    warm run); numba still sees BLAS, a compiled np.dot gives numpy's product, and scipy.linalg imported afterwards
+    works and shares the one cython_blas module."""
+    env = dict(os.environ, MUJOCO_GL="egl")
+    out = subprocess.run([sys.executable, "-c", _BLAS_PROBE], env=env, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-2000:]
+    got = json.loads(out.stdout.strip().splitlines()[-1])
+    assert got == {"status": got["status"], "scipy.linalg": False, "cython_blas": True, "have_blas": True,
+                   "dot": True, "expm": pytest.approx(np.e, rel=1e-12), "same_module": True}, got

@@ -40,7 +40,9 @@ def pairs_within(q: np.ndarray, radius: float) -> np.ndarray:
         keep = dist <= radius
         return np.stack([i[keep], j[keep]], axis=1)
     from harness.truth import cells
+    from harness.truth.blas import preload
 
+    preload()
     q = np.ascontiguousarray(q)
     out = np.empty((4 * len(q), 2), dtype=np.int64)
     count = cells.pairs_within(q, len(q), float(radius), out)
@@ -59,7 +61,9 @@ def closest_pair(q: np.ndarray, bound: float | None = None) -> tuple[float, int,
         k = int(np.argmin(dist))
         return float(dist[k]), int(i[k]), int(j[k])
     from harness.truth import cells
+    from harness.truth.blas import preload
 
+    preload()
     d, i, j = cells.closest_pair(np.ascontiguousarray(q, dtype=float), len(q), math.nan if bound is None else bound)
     return float(d), int(i), int(j)
 

@@ -90,6 +90,9 @@ class Simulation:
     """
 
     def __init__(self, scenario, params: VesselParameters | None = None, *, model=None):
+        from harness.truth.blas import preload
+
+        preload()  # before the first compiled function of the process loads (numba's BLAS check)
         self.scenario = scenario
         self.params = truth_parameters(scenario, params)
         ph = scenario.physics
