@@ -9,7 +9,7 @@ import math
 import numpy as np
 from numba import njit
 
-from harness.truth.cells import closest_pair
+from harness.truth.cells import closest_pair, direct_closest
 
 
 @njit(cache=True)
@@ -37,13 +37,7 @@ def measure_step(eta, nu, tau, q0, has_q0, g_edges, direct, r0, settled, window,
                 finite = False
     dmin, bi, bj = np.inf, -1, -1
     if direct and finite:
-        for i in range(n):
-            for j in range(i + 1, n):
-                dx = eta[i, 0] - eta[j, 0]
-                dy = eta[i, 1] - eta[j, 1]
-                d = math.sqrt(dx * dx + dy * dy)
-                if d < dmin:
-                    dmin, bi, bj = d, i, j
+        dmin, bi, bj = direct_closest(eta, n)
     link, bk = -np.inf, -1
     for k in range(g_edges.shape[0]):
         dx = eta[g_edges[k, 0], 0] - eta[g_edges[k, 1], 0]

@@ -4,10 +4,10 @@ pairs within the danger radius come from the cell list (:func:`harness.truth.cel
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numba import njit
+
+from harness.truth.cells import direct_pairs
 
 
 @njit(cache=True)
@@ -23,18 +23,8 @@ def observe_edges(eta, nu, g_edges, h_pairs, n, danger_radius, direct, ei, ej, e
     number of unordered pairs. (Buffers, because a numba function that returns new arrays costs microseconds each.)
     """
     if direct:
-        count = 0
         buf = np.empty((n * (n - 1) // 2, 2), dtype=np.int64)
-        if danger_radius >= 0:
-            for i in range(n):
-                for j in range(i + 1, n):
-                    dx = eta[i, 0] - eta[j, 0]
-                    dy = eta[i, 1] - eta[j, 1]
-                    if math.sqrt(dx * dx + dy * dy) <= danger_radius:
-                        buf[count, 0] = i
-                        buf[count, 1] = j
-                        count += 1
-        h = buf[:count]
+        h = buf[:direct_pairs(eta, n, danger_radius, buf) if danger_radius >= 0 else 0]
     else:
         h = h_pairs
     ng, nh = g_edges.shape[0], h.shape[0]

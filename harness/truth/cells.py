@@ -102,17 +102,17 @@ def _find(x, y, slot_x, slot_y, slot_cell):
 
 
 @njit(cache=True)
-def pairs_within(q, n, radius, out):
-    """The unordered pairs (i < j) of the first n positions of q (N, >= 2) with ``sqrt(dx^2 + dy^2) <= radius``,
-    written to ``out`` (capacity, 2) in lexicographic order. Returns how many there are; when that is more than
-    ``out`` holds, nothing is written and the caller calls again with room for them all."""
-    if n < 2 or not radius >= 0.0:
-        return 0
-    cells, cx, cy, order, start, slot_x, slot_y, slot_cell = _grid(q, n, radius * _WIDER if radius > 0.0 else 1.0)
+def _scan(q, n, h, collect, capacity):
+    """The pairs (i < j) of the first n positions of q within distance h, by the cells: (laid, count, packed, d, i,
+    j), how many there are, with ``collect`` their keys i n + j (unsorted, at least ``capacity`` slots), and the
+    closest of them (the first in lexicographic order of equal distances; i = -1 when there is none). laid is False
+    when the cells cannot be laid out (nothing else is then computed)."""
+    packed = np.empty(max(capacity, 16) if collect else 0, dtype=np.int64)
+    cells, cx, cy, order, start, slot_x, slot_y, slot_cell = _grid(q, n, h * _WIDER if h > 0.0 else 1.0)
     if cells < 0:
-        return _direct_pairs(q, n, radius, out)
+        return False, 0, packed, np.inf, -1, -1
     count = 0
-    packed = np.empty(max(out.shape[0], 16), dtype=np.int64)  # i n + j of each pair found, sorted at the end
+    dmin, bi, bj = np.inf, -1, -1
     for i in range(n):
         for a in range(cx[i] - 1, cx[i] + 2):
             for b in range(cy[i] - 1, cy[i] + 2):
@@ -125,13 +125,31 @@ def pairs_within(q, n, radius, out):
                         continue
                     dx = q[i, 0] - q[j, 0]
                     dy = q[i, 1] - q[j, 1]
-                    if math.sqrt(dx * dx + dy * dy) <= radius:
+                    d = math.sqrt(dx * dx + dy * dy)
+                    if d > h:
+                        continue
+                    if d < dmin or (d == dmin and (i < bi or (i == bi and j < bj))):
+                        dmin, bi, bj = d, i, j
+                    if collect:
                         if count >= packed.shape[0]:
                             grown = np.empty(2 * packed.shape[0], dtype=np.int64)
                             grown[:count] = packed[:count]
                             packed = grown
                         packed[count] = i * n + j
-                        count += 1
+                    count += 1
+    return True, count, packed, dmin, bi, bj
+
+
+@njit(cache=True)
+def pairs_within(q, n, radius, out):
+    """The unordered pairs (i < j) of the first n positions of q (N, >= 2) with ``sqrt(dx^2 + dy^2) <= radius``,
+    written to ``out`` (capacity, 2) in lexicographic order. Returns how many there are; when that is more than
+    ``out`` holds, what it holds is incomplete, and the caller calls again with room for them all."""
+    if n < 2 or not radius >= 0.0:
+        return 0
+    laid, count, packed, _, _, _ = _scan(q, n, radius, True, out.shape[0])
+    if not laid:
+        return direct_pairs(q, n, radius, out)
     if count > out.shape[0]:
         return count
     packed = np.sort(packed[:count])
@@ -142,32 +160,24 @@ def pairs_within(q, n, radius, out):
 
 
 @njit(cache=True)
-def _direct_pairs(q, n, radius, out):
-    """:func:`pairs_within` by checking every pair."""
+def direct_pairs(q, n, radius, out):
+    """:func:`pairs_within` by checking every pair: the direct check of a small fleet, and the cells' fallback."""
     count = 0
     for i in range(n):
         for j in range(i + 1, n):
             dx = q[i, 0] - q[j, 0]
             dy = q[i, 1] - q[j, 1]
             if math.sqrt(dx * dx + dy * dy) <= radius:
+                if count < out.shape[0]:
+                    out[count, 0] = i
+                    out[count, 1] = j
                 count += 1
-    if count > out.shape[0]:
-        return count
-    k = 0
-    for i in range(n):
-        for j in range(i + 1, n):
-            dx = q[i, 0] - q[j, 0]
-            dy = q[i, 1] - q[j, 1]
-            if math.sqrt(dx * dx + dy * dy) <= radius:
-                out[k, 0] = i
-                out[k, 1] = j
-                k += 1
     return count
 
 
 @njit(cache=True)
-def _direct_closest(q, n):
-    """:func:`closest_pair` by checking every pair."""
+def direct_closest(q, n):
+    """:func:`closest_pair` by checking every pair: the direct check of a small fleet, and the cells' fallback."""
     dmin, bi, bj = np.inf, -1, -1
     for i in range(n):
         for j in range(i + 1, n):
@@ -189,36 +199,20 @@ def closest_pair(q, n, bound):
     x_lo, x_hi, y_lo, y_hi = np.inf, -np.inf, np.inf, -np.inf
     for i in range(n):
         if not (math.isfinite(q[i, 0]) and math.isfinite(q[i, 1])):  # (min and max would skip a NaN)
-            return _direct_closest(q, n)
+            return direct_closest(q, n)
         x_lo, x_hi = min(x_lo, q[i, 0]), max(x_hi, q[i, 0])
         y_lo, y_hi = min(y_lo, q[i, 1]), max(y_hi, q[i, 1])
     span = math.sqrt((x_hi - x_lo) ** 2 + (y_hi - y_lo) ** 2)
     if not (math.isfinite(span) and span > 0.0):  # every position the same
-        return _direct_closest(q, n)
+        return direct_closest(q, n)
     h = bound if (bound > 0.0 and math.isfinite(bound)) else span / math.sqrt(n)
     for _ in range(64):
         if h >= span:  # every pair is within h
-            return _direct_closest(q, n)
-        cells, cx, cy, order, start, slot_x, slot_y, slot_cell = _grid(q, n, h * _WIDER)
-        if cells < 0:
-            return _direct_closest(q, n)
-        dmin, bi, bj = np.inf, -1, -1
-        for i in range(n):
-            for a in range(cx[i] - 1, cx[i] + 2):
-                for b in range(cy[i] - 1, cy[i] + 2):
-                    c = _find(a, b, slot_x, slot_y, slot_cell)
-                    if c < 0:
-                        continue
-                    for s in range(start[c], start[c + 1]):
-                        j = order[s]
-                        if j <= i:
-                            continue
-                        dx = q[i, 0] - q[j, 0]
-                        dy = q[i, 1] - q[j, 1]
-                        d = math.sqrt(dx * dx + dy * dy)
-                        if d <= h and (d < dmin or (d == dmin and (i < bi or (i == bi and j < bj)))):
-                            dmin, bi, bj = d, i, j
+            return direct_closest(q, n)
+        laid, count, _, dmin, bi, bj = _scan(q, n, h, False, 0)
+        if not laid:
+            return direct_closest(q, n)
         if bi >= 0:
             return dmin, bi, bj
         h *= 2.0
-    return _direct_closest(q, n)
+    return direct_closest(q, n)
