@@ -141,7 +141,7 @@ high = 1.1
 @pytest.mark.slow  # a Dask cluster
 def test_decide_stops_a_campaign_once_decided_and_replays(tmp_path, capsys):
     path = tmp_path / "q.toml"
-    path.write_text(QUICK)
+    path.write_text(QUICK.replace("runs = 40", "runs = 200"))
     code = main(["campaign", str(path), "--out", str(tmp_path / "a"), "--workers", "2", "--record", "none",
                  "--decide", "pass_rate >= 0.5"])
     out = capsys.readouterr().out
@@ -154,7 +154,10 @@ def test_decide_stops_a_campaign_once_decided_and_replays(tmp_path, capsys):
     assert (decision["decision"], decision["runs"], decision["passes"], decision["samples_used"]) == (
         "holds", 15, 15, 15)
     rows = pq.read_table(tmp_path / "a" / "results.parquet").to_pylist()
-    assert 15 <= len(rows) < 40  # the runs in flight when it decided may have finished; the rest never ran
+    # the runs in flight when it decided may have finished, and so may runs after an early one that was slow (the
+    # decision takes the runs in the campaign's order: seen in CI, when every later run of 40 finished while a
+    # worker's first run started); the rest never ran
+    assert 15 <= len(rows) < 200
     assert [r["index"] for r in rows][:15] == list(range(15))
     assert "decision: pass_rate >= 0.5 holds after 15 judged runs" in out
     assert main(["campaign", str(path), "--out", str(tmp_path / "b"), "--workers", "1", "--record", "none",
