@@ -45,6 +45,26 @@ def test_a_head_on_open_loop_run_fails_no_collision_with_the_right_margin():
     assert "connectivity" not in result.verdicts and "region_tracking" not in result.verdicts  # do not apply
 
 
+def test_a_collision_hidden_in_a_large_fleet_fails_no_collision_with_the_right_margin():
+    """The head-on pair above, among 38 more vessels on parallel tracks far from it: 40 vessels, so the judge's
+    closest pair comes from the cell list (harness.truth.cells), not the direct check. The pair is found, and the
+    margin is the smallest distance over every pair and step (scipy's pdist of the recorded states) less L, or the
+    deepest penetration."""
+    from scipy.spatial.distance import pdist
+
+    from harness.truth.geometry import DIRECT_BELOW
+
+    others = [[0.0, 10.0 + 3.0 * k, 0.0] for k in range(38)]
+    result = _open_loop([[0.0, 0.0, 0.0], [6.0, 0.0, math.pi], *others], [2.0, 0.0, 0.0], 15.0,
+                        fleet={"communication_radius": 2.5, "danger_radius": 2.0})
+    assert result.trajectory.eta.shape[1] == 40 >= DIRECT_BELOW
+    v = result.verdicts["no_collision"]
+    closest = min(pdist(eta[:, :2]).min() for eta in result.trajectory.eta)
+    assert not v.passed and v.detail["pair"] == [1, 2] and v.detail["contact_events"] > 0
+    assert v.margin == pytest.approx(min(closest - 1.255, -v.detail["deepest_penetration"]["depth"]), abs=1e-12)
+    assert v.detail["min_distance"] == pytest.approx(closest, abs=1e-12)
+
+
 def test_hull_contacts_alone_fail_no_collision():
     """Side by side at 0.3 m apart (centre distance below L only when they touch): contact counts."""
     result = _open_loop([[0.0, 0.0, 0.0], [0.0, 0.6, 0.0]], [0.0, 0.0, 0.0], 0.5,

@@ -257,11 +257,11 @@ class Monitor:
         comes from a cell list (:func:`harness.judge.measures.judge_closest`)."""
         has_q0 = q0 is not None
         direct = self.n < DIRECT_BELOW
-        judge_step(self.state, float(t), _floats(eta), _floats(nu), _floats(tau), q0 if has_q0 else _NO_Q0,
-                            has_q0, self._g, direct, -1.0 if self.r0 is None else float(self.r0),
-                            -1.0 if self.R is None else float(self.R), float(self.L), float(self.settle_time),
-                            float(self._window_length), self.first_entry, self.max_dist_settled, self.envelopes,
-                            self.worst_time, self.envelope_time, self.window_steps)
+        judge_step(self.state, float(t), _floats(eta), _floats(nu), _floats(tau), q0 if has_q0 else _NO_Q0, has_q0,
+                   self._g, direct, -1.0 if self.r0 is None else float(self.r0),
+                   -1.0 if self.R is None else float(self.R), float(self.L), float(self.settle_time),
+                   float(self._window_length), self.first_entry, self.max_dist_settled, self.envelopes,
+                   self.worst_time, self.envelope_time, self.window_steps)
 
     # --- the running state, as the verdicts read it -----------------------------------------------------------------
 

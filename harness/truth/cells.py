@@ -14,8 +14,9 @@ finds it. So a fleet gives the same observations and verdicts whichever way its 
 (``tests/test_geometry.py`` checks both against brute force). (scipy's KD-tree, which this replaces, compares squared
 distances and could differ at the radius itself.)
 
-When the cells cannot be laid out safely (a position not finite, or the positions so far apart for the radius that
-a cell's index loses precision), every pair is checked directly instead, with the same arithmetic.
+A position so far from the origin that its cell index would lose precision makes every cell wider (still correct,
+only slower); a position that is not finite sends the search to the direct check of every pair
+(:func:`direct_pairs`, :func:`direct_closest`), with the same arithmetic.
 """
 
 from __future__ import annotations
